@@ -1,0 +1,104 @@
+"""One plain record per control cycle, and the sink the planner hands it to.
+
+The `planner` package does no file I/O: a simulator or controller loop passes
+each `CycleRecord` to a `CycleSink` (birm_logs provides the MCAP one). Field
+names match the `birm.Cycle` protobuf message in `schemas/birm/cycle.proto`.
+All values SI: s, rad (m for the prismatic joint 3), rad/s, m, J.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+Status = Literal["ok", "relaxed", "infeasible", "error"]
+STATUSES: tuple[Status, ...] = ("ok", "relaxed", "infeasible", "error")
+
+
+def _zeros(n: int) -> FloatArray:
+    return np.zeros(n)
+
+
+@dataclass
+class CycleRecord:
+    """Everything needed to rebuild one cycle's QP exactly (with the logged model).
+
+    `active` convention: i = lower bound Ω⁻ of joint i active, n + i = upper bound
+    Ω⁺ of joint i active, 2n + r = row r of `a_rows` active (n = 5).
+    `a_rows` is (j, n); `b`, `distances`, `distance_points`, `distance_obstacles`
+    have one entry per damper row / measured distance pair (j entries).
+    `x`, `x_ref` are in the world (bridge) frame; `xdot_ref` in the world frame,
+    `xdot_task` (the exact right-hand side of J q̇ = ẋ that was solved) in the
+    robot-base frame. `base_pose` = platform position xyz (m) + quaternion xyzw,
+    world frame.
+    """
+
+    t: float
+    index: int
+    q: FloatArray
+    dq: FloatArray
+    dq_cmd: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    x: FloatArray
+    x_ref: FloatArray
+    xdot_ref: FloatArray
+    xdot_task: FloatArray
+    a_rows: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
+    b: FloatArray = field(default_factory=lambda: _zeros(0))
+    distances: FloatArray = field(default_factory=lambda: _zeros(0))
+    distance_points: list[str] = field(default_factory=list)
+    distance_obstacles: list[str] = field(default_factory=list)
+    active: list[int] = field(default_factory=list)
+    iterations: int = 0
+    residual: float = 0.0
+    solve_time: float = 0.0
+    status: Status = "ok"
+    kinetic_energy: float = 0.0
+    base_pose: FloatArray = field(
+        default_factory=lambda: np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    )
+    min_clearance: float = float("inf")
+    """Smallest robot↔bridge distance of this cycle over all pairs (m), inf if none measured."""
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a log carries once: the model, the scenario and the settings of the run."""
+
+    planner: str
+    solver: str
+    ee_frame: str
+    dt: float
+    limits: dict[str, list[float]]
+    """`q_min`, `q_max`, `dq_max`, `ddq_max` per joint (rad, rad/s, rad/s²; m, m/s, m/s² for joint 3)."""
+    obstacles: list[dict[str, object]]
+    """`{"name": str, "vertices": [[x, y, z], ...]}` in the world frame, metres."""
+    d_s: float
+    delta: float
+    scenario: str
+    scenario_toml: str
+    urdf: str
+    software_version: str
+    settings: dict[str, object] = field(default_factory=dict)
+    """Planner and solver settings (tolerances, gains), JSON-serialisable."""
+
+
+class CycleSink(Protocol):
+    """Where a planner loop puts each cycle (an MCAP recorder, a list, a live view)."""
+
+    def write(self, record: CycleRecord) -> None: ...
+
+
+class ListSink:
+    """Keeps the records in memory (tests, notebooks)."""
+
+    def __init__(self) -> None:
+        self.records: list[CycleRecord] = []
+
+    def write(self, record: CycleRecord) -> None:
+        self.records.append(record)
