@@ -1,0 +1,272 @@
+"""What every planner shares: the cycle input, the Planner protocol, the
+registry, and the common cycle (model update → bounds → constraint rows →
+velocity solve → record) that concrete planners specialise.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.bounds import VelocityBounds, velocity_bounds
+from planner.errors import InvalidStateError, UnknownPlannerError
+from planner.frames import IDENTITY_POSE, pose_rotation_translation
+from planner.model import JointLimits, Kinematics, RobotModel
+from planner.record import CycleRecord, Status
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class CycleInput:
+    """The measured state and the reference for one control cycle.
+
+    `x_ref` is x_ref(t_{k+1}) and `xdot_ref` its rate, both in the world frame
+    (m, m/s); `base_pose` the platform pose in the world frame (xyz + quat xyzw).
+    """
+
+    t: float
+    index: int
+    q: FloatArray
+    dq: FloatArray
+    x_ref: FloatArray
+    xdot_ref: FloatArray
+    base_pose: FloatArray = field(default_factory=lambda: IDENTITY_POSE.copy())
+
+
+@dataclass
+class ConstraintRows:
+    """Inequality rows G q̇ ≤ h for this cycle plus what was measured to build them."""
+
+    G: FloatArray
+    h: FloatArray
+    distances: FloatArray = field(default_factory=lambda: np.zeros(0))
+    points: list[str] = field(default_factory=list)
+    obstacles: list[str] = field(default_factory=list)
+    min_clearance: float = float("inf")
+
+
+EMPTY_ROWS_N5 = ConstraintRows(np.zeros((0, 5)), np.zeros(0))
+
+
+@dataclass
+class CycleContext:
+    """What the common cycle computed before the velocity solve (robot-base frame)."""
+
+    inp: CycleInput
+    kin: Kinematics
+    bounds: VelocityBounds
+    xdot_task: FloatArray
+    rows: ConstraintRows
+    base_R: FloatArray
+    base_p: FloatArray
+
+
+@dataclass
+class VelocitySolution:
+    dq: FloatArray
+    status: Status
+    iterations: int = 0
+    residual: float = 0.0
+    active: list[int] = field(default_factory=list)
+    kinetic_energy: float | None = None
+
+
+class CycleConstraint(Protocol):
+    """A constraint family that adds rows every cycle (collision dampers, …)."""
+
+    def rows(self, model: RobotModel, kin: Kinematics, base_pose: FloatArray) -> ConstraintRows: ...
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """A velocity-level planner, called once per control cycle."""
+
+    name: str
+    solver_name: str
+
+    def step(self, inp: CycleInput) -> CycleRecord: ...
+
+    def reset(self) -> None: ...
+
+    def settings(self) -> dict[str, Any]: ...
+
+
+def _check_vector(name: str, value: FloatArray, n: int) -> FloatArray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise InvalidStateError(name, f"expected shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidStateError(name, f"contains NaN or inf: {arr.tolist()}")
+    return arr
+
+
+class VelocityPlannerBase:
+    """The common cycle. Subclasses implement `solve_velocity(ctx)`.
+
+    `kp` (1/s) is the task-space position feedback: ẋ_task = ẋ_ref + kp (x_ref − x)
+    in the base frame. `constraints` add rows A q̇ ≤ B; `measure_only` constraints
+    are evaluated for the record (distances) but their rows are not given to the
+    solver (the baselines, which ignore obstacles, still log their clearance).
+    """
+
+    name = "base"
+    solver_name = "none"
+
+    def __init__(
+        self,
+        model: RobotModel,
+        limits: JointLimits,
+        dt: float,
+        kp: float = 2.0,
+        braking_bounds: bool = True,
+        constraints: list[CycleConstraint] | None = None,
+        use_constraint_rows: bool = True,
+        braking_margin_s: float = 0.0,
+    ) -> None:
+        self.model = model
+        self.braking_margin_s = float(braking_margin_s)
+        self.limits = limits
+        self.dt = float(dt)
+        self.kp = float(kp)
+        self.braking_bounds = braking_bounds
+        self.constraints = list(constraints or [])
+        self.use_constraint_rows = use_constraint_rows
+
+    def reset(self) -> None:
+        """Forget warm-start state (a new run)."""
+
+    def settings(self) -> dict[str, Any]:
+        return {
+            "kp": self.kp,
+            "braking_bounds": self.braking_bounds,
+            "braking_margin_s": self.braking_margin_s,
+            "collision_rows": self.use_constraint_rows and bool(self.constraints),
+        }
+
+    # -- the cycle ---------------------------------------------------------------
+    def prepare(self, inp: CycleInput) -> CycleContext:
+        n = self.model.n
+        q = _check_vector("q", inp.q, n)
+        dq = _check_vector("dq", inp.dq, n)
+        x_ref = _check_vector("x_ref", inp.x_ref, 3)
+        xdot_ref = _check_vector("xdot_ref", inp.xdot_ref, 3)
+        pose = _check_vector("base_pose", inp.base_pose, 7)
+        kin = self.model.kinematics(q)
+        R, p = pose_rotation_translation(pose)
+        x_ref_base = R.T @ (x_ref - p)
+        xdot_task = R.T @ xdot_ref + self.kp * (x_ref_base - kin.x)
+        bounds = velocity_bounds(
+            q, dq, self.limits, self.dt, self.braking_bounds, self.braking_margin_s
+        )
+        rows = self._constraint_rows(kin, pose)
+        return CycleContext(inp, kin, bounds, xdot_task, rows, R, p)
+
+    def _constraint_rows(self, kin: Kinematics, pose: FloatArray) -> ConstraintRows:
+        if not self.constraints:
+            return ConstraintRows(np.zeros((0, self.model.n)), np.zeros(0))
+        parts = [c.rows(self.model, kin, pose) for c in self.constraints]
+        if len(parts) == 1:
+            return parts[0]
+        return ConstraintRows(
+            np.vstack([r.G for r in parts]),
+            np.concatenate([r.h for r in parts]),
+            np.concatenate([r.distances for r in parts]),
+            [s for r in parts for s in r.points],
+            [s for r in parts for s in r.obstacles],
+            min(r.min_clearance for r in parts),
+        )
+
+    def solve_velocity(self, ctx: CycleContext) -> VelocitySolution:
+        raise NotImplementedError
+
+    def step(self, inp: CycleInput) -> CycleRecord:
+        ctx = self.prepare(inp)
+        t0 = time.perf_counter()
+        sol = self.solve_velocity(ctx)
+        solve_time = time.perf_counter() - t0
+        dq_cmd = sol.dq
+        status = sol.status
+        if not np.all(np.isfinite(dq_cmd)):
+            # never hand a NaN to the servos: hold the safest command the bounds allow
+            dq_cmd = np.clip(np.zeros(self.model.n), ctx.bounds.lower, ctx.bounds.upper)
+            status = "error"
+        M = ctx.kin.M
+        ke = sol.kinetic_energy if sol.kinetic_energy is not None else float(0.5 * dq_cmd @ M @ dq_cmd)
+        G = ctx.rows.G if self.use_constraint_rows else np.zeros((0, self.model.n))
+        h = ctx.rows.h if self.use_constraint_rows else np.zeros(0)
+        return CycleRecord(
+            t=float(inp.t),
+            index=int(inp.index),
+            q=ctx.kin.q,
+            dq=np.asarray(inp.dq, dtype=float),
+            dq_cmd=dq_cmd,
+            lower=ctx.bounds.lower,
+            upper=ctx.bounds.upper,
+            x=ctx.base_R @ ctx.kin.x + ctx.base_p,
+            x_ref=np.asarray(inp.x_ref, dtype=float),
+            xdot_ref=np.asarray(inp.xdot_ref, dtype=float),
+            xdot_task=ctx.xdot_task,
+            a_rows=G,
+            b=h,
+            distances=ctx.rows.distances,
+            distance_points=ctx.rows.points,
+            distance_obstacles=ctx.rows.obstacles,
+            active=sol.active,
+            iterations=sol.iterations,
+            residual=sol.residual,
+            solve_time=solve_time,
+            status=status,
+            kinetic_energy=ke,
+            base_pose=np.asarray(inp.base_pose, dtype=float),
+            min_clearance=ctx.rows.min_clearance,
+        )
+
+
+# ------------------------------------------------------------------------ registry
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    name: str
+    description: str
+    factory: Callable[..., Planner]
+
+
+_REGISTRY: dict[str, PlannerSpec] = {}
+
+
+def register_planner(name: str, description: str) -> Callable[[Callable[..., Planner]], Callable[..., Planner]]:
+    """Decorator for a factory `(scenario, model=None, **settings) -> Planner`."""
+
+    def deco(factory: Callable[..., Planner]) -> Callable[..., Planner]:
+        _REGISTRY[name] = PlannerSpec(name, description, factory)
+        return factory
+
+    return deco
+
+
+def _load_builtin() -> None:
+    import planner.planners.builtin  # noqa: F401  (registers the built-in planners)
+
+
+def planner_specs() -> list[PlannerSpec]:
+    _load_builtin()
+    return [_REGISTRY[k] for k in sorted(_REGISTRY)]
+
+
+def planner_names() -> list[str]:
+    return [s.name for s in planner_specs()]
+
+
+def make_planner(name: str, scenario: Any, model: RobotModel | None = None, **settings: Any) -> Planner:
+    """A fresh planner for `scenario` (planner.scenario.Scenario)."""
+    _load_builtin()
+    if name not in _REGISTRY:
+        raise UnknownPlannerError(name, list(_REGISTRY))
+    return _REGISTRY[name].factory(scenario, model=model, **settings)

@@ -1,0 +1,48 @@
+"""The built-in planners, registered by name (`birm planners` lists them)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from planner.model import RobotModel
+from planner.planners.base import CycleConstraint, register_planner
+from planner.planners.ke import KineticEnergyPlanner
+from planner.solvers.base import make_solver
+
+
+def scenario_constraints(scenario: Any, model: RobotModel) -> list[CycleConstraint]:
+    """The collision dampers (17)–(20) for the scenario's bridge."""
+    from planner.collision import CollisionAvoidance
+
+    return [CollisionAvoidance.from_scenario(scenario, model)]
+
+
+def _ke(name: str, solver: str, scenario: Any, model: RobotModel | None, **settings: Any) -> KineticEnergyPlanner:
+    model = model or scenario.model()
+    collision = bool(settings.pop("collision", True))
+    solver_settings = settings.pop("solver_settings", {})
+    c = scenario.controller
+    return KineticEnergyPlanner(
+        model,
+        scenario.limits,
+        scenario.dt,
+        make_solver(solver, **solver_settings),
+        name=name,
+        kp=settings.pop("kp", c.kp),
+        braking_bounds=settings.pop("braking_bounds", c.braking_bounds),
+        relax_weight=settings.pop("relax_weight", c.relax_weight),
+        braking_margin_s=settings.pop("braking_margin_s", c.braking_margin_s),
+        constraints=scenario_constraints(scenario, model),
+        use_constraint_rows=collision,
+        **settings,
+    )
+
+
+@register_planner("ke-alm", "the paper's planner: kinetic-energy QP (21) solved by PHR-ALM (25)")
+def ke_alm(scenario: Any, model: RobotModel | None = None, **settings: Any) -> KineticEnergyPlanner:
+    return _ke("ke-alm", "alm", scenario, model, **settings)
+
+
+@register_planner("ke-qp", "the same QP solved by the daqp active-set solver (reference)")
+def ke_qp(scenario: Any, model: RobotModel | None = None, **settings: Any) -> KineticEnergyPlanner:
+    return _ke("ke-qp", "daqp", scenario, model, **settings)

@@ -1,0 +1,122 @@
+"""The paper's planner: minimise kinetic energy ½ q̇ᵀM(q)q̇ subject to the task
+J q̇ = ẋ, the collision dampers A q̇ ≤ B and the merged bounds Ω± (QP 21).
+
+When the QP has no solution the cycle falls back, in this documented order,
+keeping safety before tracking:
+1. `relaxed`: the task moves into the cost (½ q̇ᵀ(M + w JᵀJ)q̇ − w ẋᵀJ q̇); all
+   bounds and collision rows stay hard;
+2. `relaxed`: also the acceleration limit is dropped (velocity and position
+   limits and collision rows stay hard) — the collision rows demand a faster
+   change than the acceleration limit allows;
+3. `infeasible`: even velocity/position limits and collision rows conflict; the
+   command is the solver's best point clipped to the velocity/position interval.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planner.errors import InfeasibleQPError, SolverError
+from planner.model import JointLimits, RobotModel
+from planner.planners.base import (
+    CycleConstraint,
+    CycleContext,
+    VelocityPlannerBase,
+    VelocitySolution,
+)
+from planner.qp import VelocityQP
+from planner.record import Status
+from planner.solvers.base import QPSolver, SolveResult
+
+
+class KineticEnergyPlanner(VelocityPlannerBase):
+    def __init__(
+        self,
+        model: RobotModel,
+        limits: JointLimits,
+        dt: float,
+        solver: QPSolver,
+        name: str = "ke-alm",
+        kp: float = 2.0,
+        braking_bounds: bool = True,
+        relax_weight: float = 1.0e4,
+        constraints: list[CycleConstraint] | None = None,
+        use_constraint_rows: bool = True,
+        braking_margin_s: float = 0.0,
+    ) -> None:
+        super().__init__(
+            model, limits, dt, kp, braking_bounds, constraints, use_constraint_rows, braking_margin_s
+        )
+        self.solver = solver
+        self.name = name
+        self.solver_name = solver.name
+        self.relax_weight = float(relax_weight)
+
+    def reset(self) -> None:
+        reset = getattr(self.solver, "reset", None)
+        if callable(reset):
+            reset()
+
+    def settings(self) -> dict[str, Any]:
+        out = super().settings()
+        out["relax_weight"] = self.relax_weight
+        solver_settings = getattr(self.solver, "settings", None)
+        if callable(solver_settings):
+            out["solver"] = solver_settings()
+        return out
+
+    def build_qp(self, ctx: CycleContext) -> VelocityQP:
+        """QP (21) for this cycle, exactly as solved when the cycle is `ok`."""
+        G = ctx.rows.G if self.use_constraint_rows else np.zeros((0, self.model.n))
+        h = ctx.rows.h if self.use_constraint_rows else np.zeros(0)
+        return VelocityQP(
+            H=ctx.kin.M,
+            J=ctx.kin.J,
+            xdot=ctx.xdot_task,
+            lower=ctx.bounds.lower,
+            upper=ctx.bounds.upper,
+            A=G,
+            b=h,
+        )
+
+    def _relaxed(self, qp: VelocityQP, lower: np.ndarray, upper: np.ndarray) -> VelocityQP:
+        w = self.relax_weight
+        J, xdot = qp.J, qp.xdot
+        return VelocityQP(
+            H=qp.H + w * (J.T @ J),
+            J=np.zeros((0, qp.n)),
+            xdot=np.zeros(0),
+            lower=lower,
+            upper=upper,
+            A=qp.A,
+            b=qp.b,
+            f=-w * (J.T @ xdot),
+        )
+
+    @staticmethod
+    def _solution(res: SolveResult, status: Status, qp: VelocityQP) -> VelocitySolution:
+        return VelocitySolution(res.dq, status, res.iterations, res.residual, res.active)
+
+    def solve_velocity(self, ctx: CycleContext) -> VelocitySolution:
+        qp = self.build_qp(ctx)
+        base_status: Status = "relaxed" if ctx.bounds.relaxed else "ok"
+        try:
+            res = self.solver.solve(qp)
+            return self._solution(res, base_status, qp)
+        except InfeasibleQPError:
+            pass
+        relaxed = self._relaxed(qp, qp.lower, qp.upper)
+        try:
+            return self._solution(self.solver.solve(relaxed), "relaxed", relaxed)
+        except InfeasibleQPError:
+            pass
+        safe = self._relaxed(qp, ctx.bounds.safe_lower, ctx.bounds.safe_upper)
+        try:
+            return self._solution(self.solver.solve(safe), "relaxed", safe)
+        except SolverError as exc:
+            best = getattr(exc.result, "dq", None)
+            guess = np.zeros(qp.n) if best is None else np.nan_to_num(np.asarray(best, float))
+            dq = np.clip(guess, ctx.bounds.safe_lower, ctx.bounds.safe_upper)
+            return VelocitySolution(dq, "infeasible", 0, safe.inequality_violation(dq), [])
