@@ -14,9 +14,10 @@ numpy; it agrees with (16) and with coal's GJK/EPA to 1e-9 (tests/distance).
 Conventions (all results):
 - `distance` is signed: > 0 separated, < 0 penetrating (= −penetration depth), for capsules and
   spheres the radius is already subtracted.
-- `normal` is a unit vector pointing FROM the polytope TO the robot geometry (coal's `normal` with the
-  polytope as object 1). The paper's collision vector points the other way: n_paper = −d·normal.
-  The damper row of eq. (19) with this convention is  −normalᵀ J_p(q) q̇ ≤ δ (d − d_s).
+- `normal` is a unit vector pointing FROM the polytope TO the robot geometry (coal's `normal`
+  with the polytope as object 1). The paper's collision vector n (robot point → obstacle) points
+  the other way: n_paper = −d·normal, and nᵀṖ in eq. (17) is the approach speed, so the damper
+  row of eq. (19) with this convention is  −normalᵀ J_p(q) q̇ ≤ δ (d − d_s).
 - Penetration depth is the minimum translation distance (what EPA reports); for a point it is the
   distance to the nearest facet plane.
 
@@ -73,7 +74,7 @@ _NORMAL_TOL = 1e-12
 
 
 class GeometryError(PlannerError):
-    """A polytope or a query is unusable. `name` names the polytope (or argument), `problem` says why."""
+    """A polytope or a query is unusable: `name` is the polytope or argument, `problem` says why."""
 
     def __init__(self, name: str, problem: str) -> None:
         super().__init__(f"geometry '{name}': {problem}")
@@ -279,9 +280,11 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, _Feature
             hull2 = ConvexHull(flat2)
         except QhullError as exc:  # pragma: no cover
             raise GeometryError(name, f"polygon hull failed: {exc}") from exc
-        # Points of the polygon, exactly in the plane nᵀx = off (qhull 2-D order is counter-clockwise
-        # in (u, w), i.e. about +n since u × w = ±n; fix the orientation explicitly).
-        poly = centroid + np.outer(flat2[hull2.vertices, 0], u) + np.outer(flat2[hull2.vertices, 1], w)
+        # Points of the polygon, exactly in the plane nᵀx = off. qhull's 2-D order is
+        # counter-clockwise in (u, w), i.e. about u × w = ±n: fix the orientation explicitly.
+        poly = (
+            centroid + np.outer(flat2[hull2.vertices, 0], u) + np.outer(flat2[hull2.vertices, 1], w)
+        )
         if np.dot(np.cross(u, w), nrm) < 0:
             poly = poly[::-1]
         for sgn in (1.0, -1.0):
@@ -306,7 +309,10 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, _Feature
         facets_b = [0.0]
         facets_hp = [(np.zeros((1, 3)), np.array([-1.0]))]
     if edge_arrays is None:
-        edge_arrays = (np.array([s[0] for s in segs], dtype=float), np.array([s[1] for s in segs], dtype=float))
+        edge_arrays = (
+            np.array([s[0] for s in segs], dtype=float),
+            np.array([s[1] for s in segs], dtype=float),
+        )
     K = max(len(h[1]) for h in facets_hp)
     hp_n = np.array([_pad(h[0], K, 0) for h in facets_hp])
     hp_c = np.array([_pad(h[1], K, 0) for h in facets_hp])
@@ -331,7 +337,9 @@ def _as_rotation(R: ArrayLike, p: ArrayLike, what: str) -> tuple[FloatArray, Flo
     Rm = np.asarray(R, dtype=float)
     pv = np.asarray(p, dtype=float)
     if Rm.shape != (3, 3) or pv.shape != (3,):
-        raise GeometryError(what, f"rigid transform needs R (3,3) and p (3,), got {Rm.shape}, {pv.shape}")
+        raise GeometryError(
+            what, f"rigid transform needs R (3,3) and p (3,), got {Rm.shape}, {pv.shape}"
+        )
     if not (np.all(np.isfinite(Rm)) and np.all(np.isfinite(pv))):
         raise GeometryError(what, "rigid transform is not finite")
     if np.max(np.abs(Rm.T @ Rm - np.eye(3))) > 1e-9 or np.linalg.det(Rm) < 0:
@@ -407,8 +415,14 @@ class ConvexPolytope:
         if m < 4:
             raise GeometryError(self.name, f"a solid needs at least 4 vertices, got {m}")
         if self.affine_dim < 3:
-            kind = {0: "all vertices coincide", 1: "the vertices are collinear", 2: "the vertices are coplanar"}
-            raise GeometryError(self.name, f"degenerate polytope: {kind[self.affine_dim]} (no volume)")
+            kind = {
+                0: "all vertices coincide",
+                1: "the vertices are collinear",
+                2: "the vertices are coplanar",
+            }
+            raise GeometryError(
+                self.name, f"degenerate polytope: {kind[self.affine_dim]} (no volume)"
+            )
 
     def contains(self, point: ArrayLike, tol: float = 0.0) -> bool:
         """True if `point` is inside or within `tol` of the polytope."""
@@ -452,7 +466,7 @@ class PolytopeSet:
         return out
 
     def transformed_features_only(self, R: ArrayLike, p: ArrayLike) -> PolytopeSet:
-        """Like `transformed`, but `polytopes` keeps the untransformed objects (cheapest per cycle)."""
+        """Like `transformed`, but `polytopes` keeps the untransformed objects (cheapest)."""
         Rm, pv = _as_rotation(R, p, "PolytopeSet")
         out = object.__new__(PolytopeSet)
         out.polytopes = self.polytopes
@@ -507,7 +521,9 @@ def _point_core(X: FloatArray, f: _Features) -> _PointCore:
     dFmin = _take1(dF, jf, shape)
     # edges (and through their endpoints, vertices)
     W = X[..., None, :] - f.edge_a  # (..., E, 3)
-    t = np.clip(np.einsum("...ek,...ek->...e", W, np.broadcast_to(f.edge_d, W.shape)) * f.edge_inv, 0.0, 1.0)
+    t = np.clip(
+        np.einsum("...ek,...ek->...e", W, np.broadcast_to(f.edge_d, W.shape)) * f.edge_inv, 0.0, 1.0
+    )
     R = W - t[..., None] * f.edge_d
     dE2 = np.einsum("...ek,...ek->...e", R, R)
     je = np.argmin(dE2, axis=-1)
@@ -525,7 +541,9 @@ def _point_core(X: FloatArray, f: _Features) -> _PointCore:
     # facet candidate: signed side (a flat polygon is seen from both sides through ±n)
     n_facet = np.where((sf >= 0.0)[..., None], nf, -nf)
     tiny = _NORMAL_TOL * f.scale
-    n_edge = np.where((dEmin > tiny)[..., None], Rmin / np.where(dEmin > tiny, dEmin, 1.0)[..., None], nmax)
+    n_edge = np.where(
+        (dEmin > tiny)[..., None], Rmin / np.where(dEmin > tiny, dEmin, 1.0)[..., None], nmax
+    )
     n_out = _safe_unit(np.where(use_f[..., None], n_facet, n_edge), nmax)
     d_out = np.where(use_f, dFmin, dEmin)
     c_out = np.where(use_f[..., None], X - sf[..., None] * nf, X - Rmin)
@@ -596,15 +614,15 @@ def _segment_core(A0: FloatArray, A1: FloatArray, f: _Features) -> _SegCore:
     d_out = _take1(cand_d, k, shape)
     s_out = np.choose(k, [np.zeros(shape), np.ones(shape), sv, see])
     seg_pt = A0 + s_out[..., None] * u
-    poly_pt = np.choose(
-        k[..., None], [p0.closest, p1.closest, yv, seg_pt - Ree]
-    )
+    poly_pt = np.choose(k[..., None], [p0.closest, p1.closest, yv, seg_pt - Ree])
     tiny = (_NORMAL_TOL * f.scale)[..., None]
     sep = seg_pt - poly_pt
     nsep = np.linalg.norm(sep, axis=-1, keepdims=True)
     n_pt = np.where((k == 0)[..., None], p0.normal, p1.normal)
     n_out = np.where(
-        (k <= 1)[..., None], n_pt, np.where(nsep > tiny, sep / np.where(nsep > tiny, nsep, 1.0), n_pt)
+        (k <= 1)[..., None],
+        n_pt,
+        np.where(nsep > tiny, sep / np.where(nsep > tiny, nsep, 1.0), n_pt),
     )
 
     # penetration: origin in K = O ⊕ (−S); depth = min over candidate normals of h_K
@@ -759,7 +777,9 @@ def point_polytope_distance(p: ArrayLike, poly: ConvexPolytope) -> DistanceResul
     )
 
 
-def sphere_polytope_distance(center: ArrayLike, radius: float, poly: ConvexPolytope) -> DistanceResult:
+def sphere_polytope_distance(
+    center: ArrayLike, radius: float, poly: ConvexPolytope
+) -> DistanceResult:
     """Point distance minus radius (the detection platform is a sphere)."""
     r = point_polytope_distance(center, poly)
     return DistanceResult(
@@ -804,7 +824,7 @@ def points_polytopes_distance(
     *,
     pairwise: bool = False,
 ) -> PointDistances:
-    """All pairs (Q points × P polytopes) → arrays (Q, P); with `pairwise`, point i vs polytope i → (P,)."""
+    """All pairs (Q points × P polytopes) → arrays (Q, P); `pairwise`: point i vs polytope i."""
     S = _as_set(polys)
     X = _pts(points, "points")
     if pairwise:
@@ -940,13 +960,17 @@ def eq16_distance(
 
 def _polygon2_ccw(poly: FloatArray, name: str) -> FloatArray:
     if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3 or not np.all(np.isfinite(poly)):
-        raise GeometryError(name, f"cross-section must be a finite (k, 2) polygon, k ≥ 3, got {poly.shape}")
+        raise GeometryError(
+            name, f"cross-section must be a finite (k, 2) polygon, k ≥ 3, got {poly.shape}"
+        )
     try:
         h = ConvexHull(poly)
     except QhullError as exc:
         raise GeometryError(name, f"degenerate cross-section: {exc}".splitlines()[0]) from exc
     if len(h.vertices) != poly.shape[0]:
-        raise GeometryError(name, "cross-section is not strictly convex (a vertex lies inside or on an edge)")
+        raise GeometryError(
+            name, "cross-section is not strictly convex (a vertex inside or on an edge)"
+        )
     return np.asarray(poly[h.vertices], dtype=float)  # qhull 2-D: counter-clockwise
 
 
@@ -1011,26 +1035,29 @@ class PrismPolytope:
         dx = max(-lo, -hi, 0.0)  # > 0 beyond an end cap
         ex = np.array([-1.0 if lo < hi else 1.0, 0.0, 0.0])
         xc = min(max(X[0], self.x_min), self.x_max)
-        if dx == 0.0:
-            if in2:
-                depth_x = min(lo, hi)
-                if depth_x < -d2:  # an end cap is nearest
-                    cp = np.array([self.x_min if lo < hi else self.x_max, X[1], X[2]])
-                    return DistanceResult(-depth_x, ex, cp, True, depth_x) if depth_x > 0 else \
-                        DistanceResult(0.0, ex, cp, False, 0.0)
-                n = np.array([0.0, n2[0], n2[1]])
-                return DistanceResult(d2, n, np.array([X[0], *c2]), d2 < 0, max(-d2, 0.0))
-            return DistanceResult(d2, np.array([0.0, n2[0], n2[1]]), np.array([X[0], *c2]), False, 0.0)
-        if in2:
+        lateral = np.array([0.0, n2[0], n2[1]])
+        if dx == 0.0:  # within the slab x_min ≤ x ≤ x_max
+            if not in2:
+                return DistanceResult(d2, lateral, np.array([X[0], *c2]), False, 0.0)
+            depth = min(-d2, lo, hi)
+            if depth == -d2:  # a side wall is nearest
+                cp = np.array([X[0], *c2])
+                return DistanceResult(-depth, lateral, cp, depth > 0, depth)
+            cp = np.array([self.x_min if lo < hi else self.x_max, X[1], X[2]])
+            return DistanceResult(-depth, ex, cp, depth > 0, depth)
+        if in2:  # beyond an end cap, in front of the section
             return DistanceResult(dx, ex, np.array([xc, X[1], X[2]]), False, 0.0)
         v = np.array([X[0] - xc, X[1] - c2[0], X[2] - c2[1]])
         d = float(np.linalg.norm(v))
         return DistanceResult(d, v / d, np.array([xc, *c2]), False, 0.0)
 
     def capsule_distance(self, a: ArrayLike, b: ArrayLike, radius: float) -> CapsuleDistanceResult:
-        """2-D capsule–prism distance when the segment's x-range lies within [x_min, x_max] and it is
-        separated from the prism (then the nearest prism point of each segment point has the same x,
-        so the problem is exactly the 2-D segment–polygon one). Otherwise the 3-D path is used."""
+        """Capsule–prism distance in 2-D where that is exact, else the 3-D path.
+
+        Exact in 2-D when the segment's x-range lies within [x_min, x_max] and the segment is
+        separated from the prism: then the nearest prism point of each segment point has the same
+        x, so the problem is the 2-D segment–polygon one.
+        """
         A0 = _vec3(a, "capsule a")
         A1 = _vec3(b, "capsule b")
         if min(A0[0], A1[0]) < self.x_min or max(A0[0], A1[0]) > self.x_max:
