@@ -81,10 +81,14 @@ def velocity_bounds(
     to_lower = q - limits.q_min
     if braking:
         pos_hi = np.where(
-            to_upper >= 0.0, position_speed_limit(to_upper, limits.ddq_max, dt, margin_s), to_upper / dt
+            to_upper >= 0.0,
+            position_speed_limit(to_upper, limits.ddq_max, dt, margin_s),
+            to_upper / dt,
         )
         pos_lo = np.where(
-            to_lower >= 0.0, -position_speed_limit(to_lower, limits.ddq_max, dt, margin_s), -to_lower / dt
+            to_lower >= 0.0,
+            -position_speed_limit(to_lower, limits.ddq_max, dt, margin_s),
+            -to_lower / dt,
         )
     else:
         pos_hi = to_upper / dt
@@ -97,7 +101,7 @@ def velocity_bounds(
     upper = np.minimum(pv_hi, acc_hi)
     crossed = lower > upper
     if crossed.any():
-        # rule 2–3: stay in the velocity/position interval, as close to the acceleration band as it allows
+        # rules 2–3: stay in the velocity/position interval, nearest the acceleration band
         pinned = np.where(acc_hi < pv_lo, pv_lo, pv_hi)
         lower = np.where(crossed, pinned, lower)
         upper = np.where(crossed, pinned, upper)

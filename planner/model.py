@@ -50,7 +50,9 @@ class JointLimits:
 
     @classmethod
     def from_dict(cls, d: dict[str, list[float]]) -> JointLimits:
-        return cls(*(np.asarray(d[k], dtype=float) for k in ("q_min", "q_max", "dq_max", "ddq_max")))
+        return cls(
+            *(np.asarray(d[k], dtype=float) for k in ("q_min", "q_max", "dq_max", "ddq_max"))
+        )
 
 
 @dataclass(frozen=True)
@@ -171,12 +173,17 @@ class RobotModel:
                 elif sph is not None:
                     shapes.append(
                         CollisionShape(
-                            name, link_to_joint[lname], xyz, xyz.copy(), float(sph.get("radius", "0"))
+                            name,
+                            link_to_joint[lname],
+                            xyz,
+                            xyz.copy(),
+                            float(sph.get("radius", "0")),
                         )
                     )
                 else:
                     raise ModelError(
-                        f"collision '{name}' of link '{lname}': only cylinder and sphere are supported"
+                        f"collision '{name}' of link '{lname}': only cylinder and sphere"
+                        " are supported"
                     )
         return shapes
 
@@ -218,7 +225,9 @@ class RobotModel:
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         """Joint torques/forces τ (N·m, N for joint 3) by RNEA, gravity along −z of the base."""
         q = self._check_q(q)
-        return np.array(pin.rnea(self.model, self.data, q, np.asarray(dq, float), np.asarray(ddq, float)))
+        return np.array(
+            pin.rnea(self.model, self.data, q, np.asarray(dq, float), np.asarray(ddq, float))
+        )
 
     def joint_placements(self, q: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
         """(R, p) of each joint frame in the base frame (after `kinematics` or fk)."""

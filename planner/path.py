@@ -63,7 +63,9 @@ class WaypointPath:
 
     def segment_at(self, t: float) -> int:
         starts: FloatArray = self._starts  # type: ignore[attr-defined]
-        return int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.durations) - 1))
+        return int(
+            np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.durations) - 1)
+        )
 
     def sample(self, t: float) -> tuple[FloatArray, FloatArray]:
         """x_ref(t) (m) and ẋ_ref(t) (m/s)."""

@@ -75,7 +75,8 @@ class RunInfo:
     ee_frame: str
     dt: float
     limits: dict[str, list[float]]
-    """`q_min`, `q_max`, `dq_max`, `ddq_max` per joint (rad, rad/s, rad/s²; m, m/s, m/s² for joint 3)."""
+    """`q_min`, `q_max`, `dq_max`, `ddq_max` per joint: rad, rad/s, rad/s² (m, m/s, m/s² for
+    the prismatic joint 3)."""
     obstacles: list[dict[str, object]]
     """`{"name": str, "vertices": [[x, y, z], ...]}` in the world frame, metres."""
     d_s: float

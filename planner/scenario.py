@@ -37,7 +37,8 @@ def builtin_scenario_names() -> list[str]:
 def builtin_scenario_text(name: str) -> str:
     if name not in builtin_scenario_names():
         raise ScenarioError(
-            "name", f"no built-in scenario '{name}' (built-in: {', '.join(builtin_scenario_names())})"
+            "name",
+            f"no built-in scenario '{name}' (built-in: {', '.join(builtin_scenario_names())})",
         )
     return resources.files("planner").joinpath(f"scenarios/{name}.toml").read_text(encoding="utf-8")
 
@@ -97,7 +98,7 @@ class Scenario:
 
     @property
     def cycles(self) -> int:
-        return int(math.floor(self.path.duration / self.dt + 1e-9))
+        return math.floor(self.path.duration / self.dt + 1e-9)
 
     def model(self) -> RobotModel:
         return RobotModel(self.urdf_text, self.ee_frame)
@@ -134,8 +135,12 @@ def _vector(data: Mapping[str, Any], key: str, where: str, n: int) -> FloatArray
     return arr
 
 
-def parse_scenario(text: str, base_dir: Path | None = None) -> Scenario:
-    """Build a Scenario from TOML text; every bad value raises ScenarioError naming its key."""
+def parse_scenario(
+    text: str, base_dir: Path | None = None, urdf_text: str | None = None
+) -> Scenario:
+    """Build a Scenario from TOML text; every bad value raises ScenarioError naming its key.
+
+    `urdf_text` overrides the scenario's `robot.urdf` (a log replays with the model it carries)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -145,7 +150,9 @@ def parse_scenario(text: str, base_dir: Path | None = None) -> Scenario:
     dt = _number(data, "dt", "", positive=True)
     robot = _table(data, "robot")
     urdf_ref = str(robot.get("urdf", BUILTIN_URDF))
-    if urdf_ref == BUILTIN_URDF:
+    if urdf_text is not None:
+        pass
+    elif urdf_ref == BUILTIN_URDF:
         urdf_text = default_urdf_text()
     else:
         urdf_path = (base_dir or Path.cwd()) / urdf_ref

@@ -49,11 +49,15 @@ class FirstOrderServo:
 
 def servo_for(scenario: Scenario, seed: int) -> FirstOrderServo:
     rng = np.random.default_rng([seed, 7])
-    tau = scenario.controller.servo_tau * (1.0 + 0.1 * rng.uniform(-1.0, 1.0, scenario.limits.q_min.size))
+    tau = scenario.controller.servo_tau * (
+        1.0 + 0.1 * rng.uniform(-1.0, 1.0, scenario.limits.q_min.size)
+    )
     return FirstOrderServo(tau, scenario.dt)
 
 
-def disturbance_for(scenario: Scenario, seed: int, lateral_m: float | None = None) -> PlatformDisturbance:
+def disturbance_for(
+    scenario: Scenario, seed: int, lateral_m: float | None = None
+) -> PlatformDisturbance:
     d = scenario.drift
     return make_disturbance(
         seed,
@@ -119,4 +123,4 @@ def simulate(
 
 
 def cycles_for_duration(scenario: Scenario, seconds: float) -> int:
-    return int(math.floor(seconds / scenario.dt + 1e-9))
+    return math.floor(seconds / scenario.dt + 1e-9)

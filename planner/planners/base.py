@@ -197,7 +197,11 @@ class VelocityPlannerBase:
             dq_cmd = np.clip(np.zeros(self.model.n), ctx.bounds.lower, ctx.bounds.upper)
             status = "error"
         M = ctx.kin.M
-        ke = sol.kinetic_energy if sol.kinetic_energy is not None else float(0.5 * dq_cmd @ M @ dq_cmd)
+        ke = (
+            sol.kinetic_energy
+            if sol.kinetic_energy is not None
+            else float(0.5 * dq_cmd @ M @ dq_cmd)
+        )
         G = ctx.rows.G if self.use_constraint_rows else np.zeros((0, self.model.n))
         h = ctx.rows.h if self.use_constraint_rows else np.zeros(0)
         return CycleRecord(
@@ -241,7 +245,9 @@ class PlannerSpec:
 _REGISTRY: dict[str, PlannerSpec] = {}
 
 
-def register_planner(name: str, description: str) -> Callable[[Callable[..., Planner]], Callable[..., Planner]]:
+def register_planner(
+    name: str, description: str
+) -> Callable[[Callable[..., Planner]], Callable[..., Planner]]:
     """Decorator for a factory `(scenario, model=None, **settings) -> Planner`."""
 
     def deco(factory: Callable[..., Planner]) -> Callable[..., Planner]:
@@ -264,7 +270,9 @@ def planner_names() -> list[str]:
     return [s.name for s in planner_specs()]
 
 
-def make_planner(name: str, scenario: Any, model: RobotModel | None = None, **settings: Any) -> Planner:
+def make_planner(
+    name: str, scenario: Any, model: RobotModel | None = None, **settings: Any
+) -> Planner:
     """A fresh planner for `scenario` (planner.scenario.Scenario)."""
     _load_builtin()
     if name not in _REGISTRY:

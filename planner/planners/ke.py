@@ -47,7 +47,14 @@ class KineticEnergyPlanner(VelocityPlannerBase):
         braking_margin_s: float = 0.0,
     ) -> None:
         super().__init__(
-            model, limits, dt, kp, braking_bounds, constraints, use_constraint_rows, braking_margin_s
+            model,
+            limits,
+            dt,
+            kp,
+            braking_bounds,
+            constraints,
+            use_constraint_rows,
+            braking_margin_s,
         )
         self.solver = solver
         self.name = name

@@ -48,11 +48,15 @@ def test_jacobian_matches_finite_differences(model: RobotModel) -> None:
 
 def test_home_configuration_is_table_one(model: RobotModel) -> None:
     # joint 5's axis point plus the documented 0.3 m platform offset
-    assert np.allclose(model.fk(np.zeros(5)), [0.0, 2.4585 + 0.173 - 4.52885, 0.614 - 4.03 + 0.327 + 0.3])
+    assert np.allclose(
+        model.fk(np.zeros(5)), [0.0, 2.4585 + 0.173 - 4.52885, 0.614 - 4.03 + 0.327 + 0.3]
+    )
     assert model.joint_types == ["revolute", "revolute", "prismatic", "revolute", "revolute"]
 
 
-def test_mass_matrix_symmetric_positive_definite_and_gives_kinetic_energy(model: RobotModel) -> None:
+def test_mass_matrix_symmetric_positive_definite_and_gives_kinetic_energy(
+    model: RobotModel,
+) -> None:
     rng = np.random.default_rng(3)
     for _ in range(100):
         q, dq = _random_q(rng), rng.normal(size=5)

@@ -9,9 +9,16 @@ import pytest
 
 from planner.errors import ScenarioError
 from planner.path import WaypointPath, quintic
-from planner.scenario import builtin_scenario_names, builtin_scenario_text, load_scenario, parse_scenario
+from planner.scenario import (
+    builtin_scenario_names,
+    builtin_scenario_text,
+    load_scenario,
+    parse_scenario,
+)
 
-P = np.array([[0, -0.3815, -2.843], [0, -0.3815, -2.2353], [0, 1.5185, -2.043], [0, 1.5185, -1.343]])
+P = np.array(
+    [[0, -0.3815, -2.843], [0, -0.3815, -2.2353], [0, 1.5185, -2.043], [0, 1.5185, -1.343]]
+)
 
 
 def test_quintic_law_rests_at_both_ends() -> None:

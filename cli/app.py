@@ -1,0 +1,297 @@
+"""The `birm` command line: thin commands over `planner` and `birm_logs`."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from cli.errors import CliError, handle_errors
+from cli.options import Drift, LogPath, LogPaths, OutDir, OutFile, PlannerName, PlannerNames, Seed
+from cli.progress import progress_bar
+
+app = typer.Typer(
+    name="birm",
+    help="Planner and log tools for the BIRM bridge inspection manipulator. "
+    "All quantities are SI: s, m, rad (m for the prismatic joint 3), J.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+scenario_app = typer.Typer(
+    help="Built-in scenarios (bridge, path, limits, Δt) as TOML.", no_args_is_help=True
+)
+app.add_typer(scenario_app, name="scenario")
+
+out = Console()
+
+
+class Mode(StrEnum):
+    closed_loop = "closed-loop"
+    open_loop = "open-loop"
+
+
+# ------------------------------------------------------------------ planning runs
+
+
+@app.command()
+@handle_errors
+def simulate(
+    scenario: Annotated[
+        str, typer.Argument(help="Built-in scenario (bridge-i, bridge-ii) or a TOML file.")
+    ],
+    output: OutFile,
+    planner: PlannerName = "ke-alm",
+    cycles: Annotated[
+        int | None, typer.Option(help="Cycles to run (default: the whole path).", min=1)
+    ] = None,
+    seed: Seed = 0,
+    platform_drift: Drift = None,
+    collision_rows: Annotated[
+        bool,
+        typer.Option(help="Give the collision rows to the QP (off: distances are only measured)."),
+    ] = True,
+    rerun: Annotated[
+        bool, typer.Option("--rerun", help="Stream the run live to a Rerun viewer.")
+    ] = False,
+) -> None:
+    """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
+    from birm_logs.runs import record_simulation
+    from planner.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    n = sc.cycles if cycles is None else cycles
+    live = None
+    if rerun:
+        from birm_logs.rerun_view import RerunLiveSink
+
+        live = RerunLiveSink.for_scenario(sc, planner)
+    with progress_bar(f"{planner} on {sc.name}", n) as update:
+        result = record_simulation(
+            sc,
+            planner,
+            output,
+            cycles=n,
+            seed=seed,
+            platform_drift_m=platform_drift,
+            collision=collision_rows,
+            progress=update,
+            live=live,
+        )
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(result.status_counts.items()))
+    out.print(f"wrote {output} ({result.cycles} cycles: {counts})")
+
+
+@app.command()
+@handle_errors
+def replay(
+    log: LogPath,
+    planner: PlannerNames,
+    output: OutDir,
+    mode: Annotated[
+        Mode,
+        typer.Option(
+            help="closed-loop: re-run the scenario and recorded disturbance; "
+            "open-loop: re-solve each recorded state."
+        ),
+    ] = Mode.closed_loop,
+) -> None:
+    """Re-run a log through other planners; one MCAP per planner in the output directory."""
+    from birm_logs.runs import REPLAY_MODES
+    from planner.planners.base import planner_names
+
+    known = planner_names()
+    for name in planner:
+        if name not in known:
+            from planner.errors import UnknownPlannerError
+
+            raise UnknownPlannerError(name, known)
+    if not log.is_file():
+        raise CliError(f"no such log: {log}")
+    output.mkdir(parents=True, exist_ok=True)
+    for name in planner:
+        target = output / f"{log.stem}.{name}.{mode.value}.mcap"
+        with progress_bar(f"{mode.value} {name}", 1) as update:
+            REPLAY_MODES[mode.value](log, name, target, update)
+        out.print(f"wrote {target}")
+
+
+# ------------------------------------------------------------------ scenarios and planners
+
+
+@scenario_app.command("show")
+@handle_errors
+def scenario_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
+    """Print a built-in scenario as TOML, to copy and edit."""
+    from planner.scenario import builtin_scenario_text
+
+    sys.stdout.write(builtin_scenario_text(name))
+
+
+@scenario_app.command("list")
+@handle_errors
+def scenario_list() -> None:
+    """List the built-in scenarios."""
+    from planner.scenario import builtin_scenario_names, load_scenario
+
+    for name in builtin_scenario_names():
+        out.print(f"{name}\t{load_scenario(name).description}")
+
+
+@app.command()
+@handle_errors
+def planners() -> None:
+    """List the planner names."""
+    from planner.planners.base import planner_specs
+
+    for spec in planner_specs():
+        out.print(f"{spec.name}\t{spec.description}")
+
+
+# ------------------------------------------------------------------ logs
+
+
+@app.command()
+@handle_errors
+def info(log: LogPath) -> None:
+    """Duration, cycles, channels, scenario, planner and integrity of a log."""
+    from birm_logs import log_summary
+
+    summary = log_summary(log)
+    for key, value in summary.items():
+        out.print(f"[bold]{key}[/bold]: {value}")
+
+
+@app.command()
+@handle_errors
+def check(log: LogPath) -> None:
+    """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
+    from birm_logs import check_log
+
+    report = check_log(log)
+    for line in report.lines():
+        out.print(line)
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+@app.command()
+@handle_errors
+def recover(log: LogPath, output: OutFile) -> None:
+    """Salvage every complete cycle of a truncated or damaged log into a valid file."""
+    from birm_logs import recover_log
+
+    report = recover_log(log, output)
+    for line in report.lines():
+        out.print(line)
+
+
+@app.command()
+@handle_errors
+def export(log: LogPath, output: OutFile) -> None:
+    """Write one Parquet row per cycle."""
+    from birm_logs import export_parquet
+
+    rows = export_parquet(log, output)
+    out.print(f"wrote {output} ({rows} rows)")
+
+
+# ------------------------------------------------------------------ analysis
+
+
+@app.command()
+@handle_errors
+def compare(
+    logs: LogPaths,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print a JSON list, one object per log.")
+    ] = False,
+) -> None:
+    """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
+    from birm_logs.analysis import compare_metrics
+
+    rows = []
+    with progress_bar("compare", len(logs)) as update:
+        for i, log in enumerate(logs):
+            rows.append(compare_metrics(log))
+            update(i + 1, len(logs))
+    if as_json:
+        sys.stdout.write(json.dumps(rows, indent=2) + "\n")
+        return
+    table = Table("metric", *[str(r["planner"]) for r in rows])
+    for key in rows[0]:
+        if key in ("planner",):
+            continue
+        table.add_row(key, *[_fmt(r.get(key)) for r in rows])
+    out.print(table)
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+@app.command()
+@handle_errors
+def report(logs: LogPaths, output: OutDir) -> None:
+    """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
+    from birm_logs.report import write_report
+
+    with progress_bar("report", 1) as update:
+        files = write_report(logs, output)
+        update(1, 1)
+    for f in files:
+        out.print(f"wrote {f}")
+
+
+@app.command()
+@handle_errors
+def view(
+    log: LogPath,
+    save: Annotated[
+        Path | None, typer.Option(help="Write an .rrd file instead of opening a viewer.")
+    ] = None,
+) -> None:
+    """Stream a log to a Rerun viewer, or write an .rrd when headless (--save)."""
+    from birm_logs.rerun_view import log_to_rerun
+
+    if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        raise CliError("no display to open a Rerun viewer on; use --save OUT.rrd")
+    log_to_rerun(log, save=save, spawn=save is None)
+    if save is not None:
+        out.print(f"wrote {save}")
+
+
+# ------------------------------------------------------------------ the main job
+
+
+@app.command()
+@handle_errors
+def demo(
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="Directory for every output.")
+    ] = Path("birm-demo"),
+    cycles: Annotated[
+        int | None, typer.Option(help="Cycles per run (default: the whole path).", min=1)
+    ] = None,
+) -> None:
+    """The main job: Bridge-I through all planners, then logs, compare, report and a .rrd."""
+    from cli.demo import run_demo
+
+    run_demo(output, cycles, out)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

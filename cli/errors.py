@@ -1,0 +1,54 @@
+"""One line on stderr and a non-zero exit for every error a user can cause.
+
+PlannerError and LogError (and OS errors on the files named) become
+`birm: error: …` and exit code 1; anything else is a bug, reported in one line
+with exit code 2 (set BIRM_DEBUG=1 to see the traceback).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+
+from birm_logs.errors import LogError
+from planner.errors import PlannerError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class CliError(Exception):
+    """A usage problem the CLI itself detects (e.g. no display for `view`)."""
+
+
+def fail(message: str, code: int = 1) -> typer.Exit:
+    print(f"birm: error: {message}", file=sys.stderr)
+    return typer.Exit(code)
+
+
+def handle_errors(func: F) -> F:
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except (typer.Exit, typer.Abort):
+            raise
+        except (PlannerError, LogError, CliError) as exc:
+            raise fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+        except OSError as exc:
+            where = f" {exc.filename}" if exc.filename else ""
+            raise fail(f"{exc.strerror or exc}:{where}") from None
+        except KeyboardInterrupt:
+            raise fail("interrupted", 130) from None
+        except Exception as exc:
+            if os.environ.get("BIRM_DEBUG"):
+                raise
+            raise fail(
+                f"internal error: {type(exc).__name__}: {exc} (BIRM_DEBUG=1 shows more)", 2
+            ) from None
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,32 @@
+"""Options shared by several commands (one definition, one help text)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+PlannerName = Annotated[
+    str,
+    typer.Option("--planner", "-p", help="Planner name (see `birm planners`).", show_default=True),
+]
+PlannerNames = Annotated[
+    list[str],
+    typer.Option("--planner", "-p", help="Planner name; repeat for several (see `birm planners`)."),
+]
+LogPath = Annotated[Path, typer.Argument(help="An MCAP log written by birm.", show_default=False)]
+LogPaths = Annotated[
+    list[Path], typer.Argument(help="One or more MCAP logs written by birm.", show_default=False)
+]
+OutFile = Annotated[Path, typer.Option("--output", "-o", help="File to write.")]
+OutDir = Annotated[Path, typer.Option("--output", "-o", help="Directory to write into (created).")]
+Seed = Annotated[int, typer.Option(help="Seed of the servo spread and the platform disturbance.")]
+Drift = Annotated[
+    float | None,
+    typer.Option(
+        "--platform-drift",
+        help="Platform disturbance: largest lateral offset in m (default: the scenario's).",
+        min=0.0,
+    ),
+]
