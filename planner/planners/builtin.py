@@ -7,6 +7,8 @@ from typing import Any
 from planner.model import RobotModel
 from planner.planners.base import CycleConstraint, register_planner
 from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.pnn import PDNNPlanner
+from planner.planners.wpinv import WeightedPinvPlanner
 from planner.solvers.base import make_solver
 
 
@@ -17,7 +19,9 @@ def scenario_constraints(scenario: Any, model: RobotModel) -> list[CycleConstrai
     return [CollisionAvoidance.from_scenario(scenario, model)]
 
 
-def _ke(name: str, solver: str, scenario: Any, model: RobotModel | None, **settings: Any) -> KineticEnergyPlanner:
+def _ke(
+    name: str, solver: str, scenario: Any, model: RobotModel | None, **settings: Any
+) -> KineticEnergyPlanner:
     model = model or scenario.model()
     collision = bool(settings.pop("collision", True))
     solver_settings = settings.pop("solver_settings", {})
@@ -46,3 +50,33 @@ def ke_alm(scenario: Any, model: RobotModel | None = None, **settings: Any) -> K
 @register_planner("ke-qp", "the same QP solved by the daqp active-set solver (reference)")
 def ke_qp(scenario: Any, model: RobotModel | None = None, **settings: Any) -> KineticEnergyPlanner:
     return _ke("ke-qp", "daqp", scenario, model, **settings)
+
+
+# -- the paper's baselines (Method 1, Method 2): no collision rows, distances still measured --
+
+
+def _baseline_common(scenario: Any, model: RobotModel, settings: dict[str, Any]) -> dict[str, Any]:
+    c = scenario.controller
+    settings.pop("collision", None)  # the baselines never use collision rows
+    return {
+        "kp": settings.pop("kp", c.kp),
+        "braking_bounds": settings.pop("braking_bounds", c.braking_bounds),
+        "braking_margin_s": settings.pop("braking_margin_s", c.braking_margin_s),
+        "constraints": scenario_constraints(scenario, model),
+    }
+
+
+@register_planner(
+    "wpinv", "Method (1): inertia x WLN joint-limit weighted pseudoinverse, velocity scaling"
+)
+def wpinv(scenario: Any, model: RobotModel | None = None, **settings: Any) -> WeightedPinvPlanner:
+    model = model or scenario.model()
+    common = _baseline_common(scenario, model, settings)
+    return WeightedPinvPlanner(model, scenario.limits, scenario.dt, **common, **settings)
+
+
+@register_planner("pnn", "Method (2): LVI primal-dual neural network, fixed steps per cycle")
+def pnn(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PDNNPlanner:
+    model = model or scenario.model()
+    common = _baseline_common(scenario, model, settings)
+    return PDNNPlanner(model, scenario.limits, scenario.dt, **common, **settings)
