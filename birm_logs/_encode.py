@@ -1,8 +1,8 @@
 """Hand-written protobuf encoder of ``birm.Cycle``: the recorder's hot path.
 
-Produces exactly the bytes ``cycle_pb2.Cycle.SerializeToString()`` gives for the same content
-(fields in number order, packed repeated fields, proto3 defaults omitted), at a fraction of the
-cost of building a message object. ``tests/logs/test_roundtrip.py`` checks the equality.
+Valid protobuf that any parser reads as the same message (``tests/logs`` checks it against
+``cycle_pb2``), laid out for the columnar reader: scalars always present, fixed-size arrays
+first, variable-length arrays last (see ``schemas/birm/cycle.proto``).
 """
 
 from __future__ import annotations
@@ -41,14 +41,16 @@ def _tag(field: int, wire: int) -> bytes:
 
 
 _T_T = _tag(1, 1)
-_T_INDEX = _tag(2, 0)
-_T_ITER = _tag(18, 0)
+_T_INDEX = _tag(2, 1)  # fixed64
+_T_ITER = _tag(18, 5)  # fixed32
 _T_RESID = _tag(19, 1)
 _T_SOLVE = _tag(20, 1)
 _T_STATUS = _tag(21, 0)
 _T_KE = _tag(22, 1)
 _T_MINCL = _tag(24, 1)
 _T_PACKED = {f: _tag(f, 2) for f in range(3, 24)}
+_Q = struct.Struct("<Q")
+_I = struct.Struct("<I")
 
 F64 = np.dtype("<f8")
 
@@ -92,53 +94,58 @@ def _uint32(v: object) -> int:
     return i
 
 
-def _double(tag: bytes, v: float) -> bytes:
-    # proto3 omits a double whose bits are all zero (+0.0), and writes -0.0 and NaN.
-    b = _D.pack(v)
-    return b"" if b == b"\0\0\0\0\0\0\0\0" else tag + b
-
-
-_STATUS_BYTES = {name: (_T_STATUS + varint(v) if v else b"") for name, v in STATUS_VALUES.items()}
+_STATUS_BYTES = {name: _T_STATUS + varint(v) for name, v in STATUS_VALUES.items()}
 
 
 def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
-    """Serialize a CycleRecord-like object as ``birm.Cycle``.
+    """Serialize a CycleRecord as ``birm.Cycle`` in the birm layout (see cycle.proto): every
+    scalar, then the fixed-size arrays, then the variable-length ones.
 
     ``points``/``obstacles`` are the payloads of the packed ``distance_points`` /
     ``distance_obstacles`` fields (the recorder maps names to indexes).
     """
     try:
         status = _STATUS_BYTES[rec.status]
-    except KeyError:
+    except (KeyError, TypeError):
         raise RecordError(f"unknown status {rec.status!r}") from None
     index = int(rec.index)
     iterations = int(rec.iterations)
-    parts = [
-        _double(_T_T, rec.t),
-        (_T_INDEX + varint(index)) if index else b"",
-        packed_doubles(3, rec.q),
-        packed_doubles(4, rec.dq),
-        packed_doubles(5, rec.dq_cmd),
-        packed_doubles(6, rec.lower),
-        packed_doubles(7, rec.upper),
-        packed_doubles(8, rec.x),
-        packed_doubles(9, rec.x_ref),
-        packed_doubles(10, rec.xdot_ref),
-        packed_doubles(11, rec.xdot_task),
-        packed_doubles(12, rec.a_rows),
-        packed_doubles(13, rec.b),
-        packed_doubles(14, rec.distances),
-        packed_uints(15, points),
-        packed_uints(16, obstacles),
-        packed_uints(17, rec.active),
-        (_T_ITER + varint(iterations)) if iterations else b"",
-        _double(_T_RESID, rec.residual),
-        _double(_T_SOLVE, rec.solve_time),
-        status,
-        _double(_T_KE, rec.kinetic_energy),
-        packed_doubles(23, rec.base_pose),
-        _double(_T_MINCL, rec.min_clearance),
-    ]
-    if iterations >= 1 << 32:
+    if not 0 <= index < 1 << 64:
+        raise RecordError(f"index {index} does not fit in uint64")
+    if not 0 <= iterations < 1 << 32:
         raise RecordError(f"iterations {iterations} does not fit in uint32")
-    return b"".join(parts)
+    return b"".join(
+        [
+            _T_T,
+            _D.pack(rec.t),
+            _T_INDEX,
+            _Q.pack(index),
+            packed_doubles(3, rec.q),
+            packed_doubles(4, rec.dq),
+            packed_doubles(5, rec.dq_cmd),
+            packed_doubles(6, rec.lower),
+            packed_doubles(7, rec.upper),
+            packed_doubles(8, rec.x),
+            packed_doubles(9, rec.x_ref),
+            packed_doubles(10, rec.xdot_ref),
+            packed_doubles(11, rec.xdot_task),
+            packed_doubles(23, rec.base_pose),
+            _T_ITER,
+            _I.pack(iterations),
+            _T_RESID,
+            _D.pack(rec.residual),
+            _T_SOLVE,
+            _D.pack(rec.solve_time),
+            status,
+            _T_KE,
+            _D.pack(rec.kinetic_energy),
+            _T_MINCL,
+            _D.pack(rec.min_clearance),
+            packed_doubles(12, rec.a_rows),
+            packed_doubles(13, rec.b),
+            packed_doubles(14, rec.distances),
+            packed_uints(15, points),
+            packed_uints(16, obstacles),
+            packed_uints(17, rec.active),
+        ]
+    )

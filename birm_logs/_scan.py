@@ -1,0 +1,314 @@
+"""Low-level, defensive access to an MCAP file: footer, summary, chunks, records.
+
+Every malformed byte sequence becomes a ``LogError`` subclass; lengths are checked against the
+file size before anything is read or allocated, so a damaged file cannot make the reader
+hang or exhaust memory.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.records import (
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    Footer,
+    MetadataIndex,
+    Schema,
+    Statistics,
+)
+
+from birm_logs.errors import (
+    CorruptChunkError,
+    CorruptLogError,
+    LogError,
+    NotMcapError,
+    TruncatedLogError,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+FOOTER_LEN = 9 + 20
+MAX_CHUNK = 1 << 30
+"""Largest uncompressed chunk accepted (1 GiB): a bigger size is taken as damage."""
+
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 10
+OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 11, 12, 13, 14, 15
+
+_PARSE_ERRORS = (struct.error, UnicodeDecodeError, ValueError, McapError, KeyError, IndexError,
+                 OverflowError, EOFError)
+_U64 = struct.Struct("<Q")
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK_FIXED = struct.Struct("<QQQI")
+
+
+def parse_body(cls: type, body: bytes, path: Path, offset: int) -> object:
+    """``cls.read`` of mcap.records over ``body``; CorruptLogError if it does not parse."""
+    try:
+        return cls.read(ReadDataStream(io.BytesIO(body)))  # type: ignore[attr-defined]
+    except _PARSE_ERRORS as exc:
+        raise CorruptLogError(f"malformed {cls.__name__} record: {exc}", path,
+                              offset=offset) from None
+
+
+def read_string(buf: bytes, p: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, p)
+    end = p + 4 + n
+    if end > len(buf):
+        raise struct.error("string runs past its record")
+    return buf[p + 4:end].decode("utf-8"), end
+
+
+def read_map(buf: bytes, p: int) -> tuple[dict[str, str], int]:
+    (n,) = struct.unpack_from("<I", buf, p)
+    end = p + 4 + n
+    if end > len(buf):
+        raise struct.error("map runs past its record")
+    out: dict[str, str] = {}
+    q = p + 4
+    while q < end:
+        k, q = read_string(buf, q)
+        v, q = read_string(buf, q)
+        out[k] = v
+    if q != end:
+        raise struct.error("map length mismatch")
+    return out, end
+
+
+@dataclass
+class ChunkData:
+    """A decompressed, CRC-checked chunk."""
+
+    offset: int
+    data: bytes
+    message_start_time: int
+    message_end_time: int
+
+
+@dataclass
+class Summary:
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
+    attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
+    metadata_indexes: list[MetadataIndex] = field(default_factory=list)
+
+
+class McapFile:
+    """An open MCAP file. Use as a context manager."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self._f = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        except IsADirectoryError:
+            raise NotMcapError("is a directory, not an MCAP file", path) from None
+        except FileNotFoundError:
+            raise LogError("no such file", path) from None
+        except OSError as exc:
+            raise LogError(f"cannot open: {exc.strerror or exc}", path) from None
+        self.size = os.fstat(self._f.fileno()).st_size
+        head = self.read_at(0, min(self.size, 8))
+        if head != MAGIC:
+            self.close()
+            what = "empty file" if self.size == 0 else "bad magic"
+            raise NotMcapError(f"not an MCAP file ({what})", path)
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> McapFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def read_at(self, offset: int, length: int) -> bytes:
+        if offset < 0 or length < 0 or offset + length > self.size:
+            raise CorruptLogError(f"a length or offset points past the end of the file "
+                                  f"({offset}+{length} > {self.size})", self.path, offset=offset)
+        self._f.seek(offset)
+        data = self._f.read(length)
+        if len(data) != length:
+            raise TruncatedLogError("file shrank while reading", self.path, offset=offset)
+        return data
+
+    # -- footer and summary -----------------------------------------------------------------
+    def footer(self) -> Footer | None:
+        """The footer, or None if the file does not end in one (truncated, still recording)."""
+        if self.size < 8 + FOOTER_LEN + 8:
+            return None
+        tail = self.read_at(self.size - FOOTER_LEN - 8, FOOTER_LEN + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER or _U64.unpack_from(tail, 1)[0] != 20:
+            return None
+        start, offset_start, crc = struct.unpack_from("<QQI", tail, 9)
+        return Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc)
+
+    def summary(self, footer: Footer) -> Summary | None:
+        """The summary section (None if the file has none); CRC-checked."""
+        if footer.summary_start == 0:
+            return None
+        end = self.size - FOOTER_LEN - 8
+        if not 8 <= footer.summary_start <= end:
+            raise CorruptLogError("footer points outside the file", self.path)
+        data = self.read_at(footer.summary_start, end - footer.summary_start)
+        if footer.summary_crc != 0:
+            head = struct.pack("<BQQQ", OP_FOOTER, 20, footer.summary_start,
+                               footer.summary_offset_start)
+            if zlib.crc32(head, zlib.crc32(data)) != footer.summary_crc:
+                raise CorruptLogError("summary section fails its CRC", self.path,
+                                      offset=footer.summary_start)
+        s = Summary()
+        for op, body, off in iter_records(data, 0, len(data), self.path, footer.summary_start):
+            if op == OP_SCHEMA:
+                sc = parse_body(Schema, body, self.path, off)
+                assert isinstance(sc, Schema)
+                s.schemas[sc.id] = sc
+            elif op == OP_CHANNEL:
+                ch = parse_body(Channel, body, self.path, off)
+                assert isinstance(ch, Channel)
+                s.channels[ch.id] = ch
+            elif op == OP_STATISTICS:
+                st = parse_body(Statistics, body, self.path, off)
+                assert isinstance(st, Statistics)
+                s.statistics = st
+            elif op == OP_CHUNK_INDEX:
+                ci = parse_body(ChunkIndex, body, self.path, off)
+                assert isinstance(ci, ChunkIndex)
+                s.chunk_indexes.append(ci)
+            elif op == OP_ATTACHMENT_INDEX:
+                ai = parse_body(AttachmentIndex, body, self.path, off)
+                assert isinstance(ai, AttachmentIndex)
+                s.attachment_indexes.append(ai)
+            elif op == OP_METADATA_INDEX:
+                mi = parse_body(MetadataIndex, body, self.path, off)
+                assert isinstance(mi, MetadataIndex)
+                s.metadata_indexes.append(mi)
+        return s
+
+    # -- chunks -----------------------------------------------------------------------------
+    def read_record(self, offset: int, expect: int, length: int | None = None) -> bytes:
+        """The body of the record at ``offset``, which must have opcode ``expect``."""
+        head = self.read_at(offset, 9)
+        op, ln = _REC.unpack(head)
+        if op != expect or (length is not None and ln != length - 9):
+            raise CorruptLogError(f"expected record opcode {expect} of the index, found {op}",
+                                  self.path, offset=offset)
+        return self.read_at(offset + 9, ln)
+
+    def chunk(self, index: ChunkIndex) -> ChunkData:
+        body = self.read_record(index.chunk_start_offset, OP_CHUNK, index.chunk_length)
+        cd = decode_chunk(body, self.path, index.chunk_start_offset)
+        if (cd.message_start_time != index.message_start_time
+                or cd.message_end_time != index.message_end_time
+                or len(cd.data) != index.uncompressed_size):
+            raise CorruptChunkError("chunk disagrees with its index", self.path,
+                                    offset=index.chunk_start_offset)
+        return cd
+
+    def scan(self, start: int = 8) -> Iterator[tuple[int, bytes, int]]:
+        """Top-level records from ``start`` to the footer: (opcode, body, offset). Raises
+        TruncatedLogError where the file ends early, CorruptLogError on an impossible one."""
+        p = start
+        while True:
+            if p + 9 > self.size:
+                raise TruncatedLogError("file ends inside a record header (no footer)",
+                                        self.path, offset=p)
+            op, ln = _REC.unpack(self.read_at(p, 9))
+            if p + 9 + ln > self.size:
+                raise TruncatedLogError(f"file ends inside a record (opcode {op}, no footer)",
+                                        self.path, offset=p)
+            body = self.read_at(p + 9, ln)
+            yield op, body, p
+            if op == OP_FOOTER:
+                return
+            p += 9 + ln
+
+
+def iter_records(buf: bytes, start: int, end: int, path: Path,
+                 base: int) -> Iterator[tuple[int, bytes, int]]:
+    """Records of ``buf[start:end]``: (opcode, body, offset + base)."""
+    p = start
+    while p < end:
+        if p + 9 > end:
+            raise CorruptLogError("record header runs past its section", path, offset=base + p)
+        op, ln = _REC.unpack_from(buf, p)
+        if p + 9 + ln > end:
+            raise CorruptLogError("record runs past its section", path, offset=base + p)
+        yield op, buf[p + 9:p + 9 + ln], base + p
+        p += 9 + ln
+
+
+def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
+    """Decompress a Chunk record body and check its CRC."""
+    try:
+        start, end, usize, crc = _CHUNK_FIXED.unpack_from(body, 0)
+        compression, p = read_string(body, 28)
+        (clen,) = _U64.unpack_from(body, p)
+        p += 8
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise CorruptChunkError(f"malformed chunk header: {exc}", path, offset=offset) from None
+    if p + clen != len(body):
+        raise CorruptChunkError("chunk data length disagrees with the record", path,
+                                offset=offset)
+    if usize > MAX_CHUNK:
+        raise CorruptChunkError(f"implausible uncompressed chunk size {usize}", path,
+                                offset=offset)
+    comp = body[p:]
+    try:
+        if compression == "zstd":
+            size = zstandard.frame_content_size(comp)
+            if size != usize:
+                raise CorruptChunkError("zstd frame size disagrees with the chunk", path,
+                                        offset=offset)
+            data = zstandard.ZstdDecompressor().decompress(comp, max_output_size=usize)
+        elif compression == "lz4":
+            import lz4.frame  # type: ignore[import-not-found]
+
+            data = lz4.frame.decompress(comp)
+        elif compression == "":
+            data = comp
+        else:
+            raise CorruptChunkError(f"unknown chunk compression {compression!r}", path,
+                                    offset=offset)
+    except CorruptChunkError:
+        raise
+    except (zstandard.ZstdError, RuntimeError, ValueError, MemoryError) as exc:
+        raise CorruptChunkError(f"chunk does not decompress: {exc}", path,
+                                offset=offset) from None
+    except ImportError:
+        raise LogError("lz4 chunks need the lz4 package", path) from None
+    if len(data) != usize:
+        raise CorruptChunkError("chunk decompresses to the wrong size", path, offset=offset)
+    if crc != 0 and zlib.crc32(data) != crc:
+        raise CorruptChunkError("chunk fails its CRC", path, offset=offset)
+    return ChunkData(offset, data, start, end)
+
+
+def chunk_records(cd: ChunkData, path: Path) -> Iterator[tuple[int, int, int]]:
+    """(opcode, body start, body end) of each record of a decompressed chunk."""
+    data = cd.data
+    p = 0
+    end = len(data)
+    unpack = _REC.unpack_from
+    while p < end:
+        if p + 9 > end:
+            raise CorruptChunkError("record header runs past its chunk", path, offset=cd.offset)
+        op, ln = unpack(data, p)
+        q = p + 9 + ln
+        if q > end:
+            raise CorruptChunkError("record runs past its chunk", path, offset=cd.offset)
+        yield op, p + 9, q
+        p = q

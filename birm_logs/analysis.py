@@ -1,0 +1,692 @@
+"""The analysis behind `birm compare` and `birm report`: metrics of one logged run, computed from
+the logged data with the logged model, never from the planner's own claims.
+
+What each metric is (SI units; joint 3 is prismatic, so its rad ↔ m):
+
+- kinetic energy K_k = ½ q̇_kᵀ M(q_k) q̇_k from the *measured* q_k, q̇_k and the URDF the log
+  carries (eq. 7a, Fig. 8b). `kinetic_energy_integral` = ∫K dt (J·s) by the trapezoidal rule
+  over the logged times.
+- mechanical energy ∫ Σ_i |τ_i q̇_i| dt (J), τ = RNEA(q, q̇, q̈) of the logged model (gravity
+  along −z of the robot base), q̈_k = (q̇_{k+1} − q̇_{k−1}) / (t_{k+1} − t_{k−1}) (central
+  differences of the measured q̇; one-sided at the two ends), trapezoidal rule.
+- tracking error e_k = ‖x_ref(t_k) − FK(q_k)‖ in the world frame, FK from the logged model and
+  moved by the logged platform pose (Fig. 8c). A cycle's record holds x_ref(t_{k+1}) (the target
+  of its command), so x_ref(t_k) is the previous record's x_ref: the error of cycle k is the
+  distance between where the arm is at t_k and where the previous cycle asked it to be at t_k.
+  Undefined (NaN, left out of the statistics) for the first cycle and after a gap.
+- clearance: the exact signed distance, recomputed for every cycle (no subsampling), from each
+  URDF collision capsule/sphere (`RobotModel.collision_shapes`) under FK(q_k) and the logged
+  platform pose to each logged obstacle polytope (`planner.distance`, exact H-rep/edge
+  enumeration, vectorised over cycles); `min_clearance` is the minimum over cycles and pairs,
+  `collision_cycles` counts cycles whose clearance is < 0.
+- limit violations, counted per cycle (a cycle counts once however many joints leave the limit)
+  and per joint (`*_violations_j1..j5`), against the *logged* limits: position q ∉ [q_min, q_max];
+  velocity |q̇| > q̇_max (measured q̇); acceleration |q̈| > q̈_max with q̈_k = (q̇_k − q̇_{k−1}) /
+  (t_k − t_{k−1}) (the backward difference of eq. 11c; undefined for the first cycle). Across a
+  gap the difference is the mean acceleration over the gap, which is a lower bound on the peak,
+  so a violation reported there is real. Tolerance: a value counts as outside when it exceeds the
+  limit by more than VIOLATION_ATOL + VIOLATION_RTOL·|limit| (1e-9 absolute + 1e-6 relative:
+  floating-point noise of the finite differences, far below any physical excursion).
+- solver statistics from the logged status, iterations and solve time.
+
+Missing data: a cycle with a non-finite q, q̇, x_ref or platform pose (`nan_cycles`) is left out
+of every per-cycle statistic; an integral interval touching such a cycle is left out (so the
+integrals cover the valid data only). `gaps` counts places where the cycle index jumps by more
+than 1 or the time step is not within 50 % of Δt; `missing_cycles` the cycles the index skips.
+A time step ≤ 0 makes its interval invalid (not integrated, no acceleration).
+
+Cost: one pass; per cycle one `pinocchio.computeKineticEnergy` (which also updates the joint
+placements), one frame update and one RNEA; the rest is numpy over chunks of cycles. Memory:
+O(chunk) plus 8 bytes per cycle for the exact solve-time percentiles.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from planner.distance import ConvexPolytope, PolytopeSet, capsules_polytopes_distance
+from planner.model import JointLimits, RobotModel
+from planner.record import RunInfo
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+N_JOINTS = 5
+VIOLATION_ATOL = 1e-9
+VIOLATION_RTOL = 1e-6
+GAP_TOLERANCE = 0.5
+"""A time step outside (1 ± GAP_TOLERANCE)·Δt, or an index jump ≠ 1, is a gap."""
+DEFAULT_CHUNK_ROWS = 4096
+_DISTANCE_ROWS = 1024
+"""Cycles per vectorised distance call (bounds the (cycles × shapes × polytopes × features)
+intermediates to a few tens of MB)."""
+
+STATUS_CODES = {0: "unspecified", 1: "ok", 2: "relaxed", 3: "infeasible", 4: "error"}
+
+METRIC_KEYS: tuple[str, ...] = (
+    "log",
+    "planner",
+    "cycles",
+    "kinetic_energy_mean",
+    "kinetic_energy_max",
+    "kinetic_energy_integral",
+    "mechanical_energy",
+    "tracking_error_rms",
+    "tracking_error_max",
+    "min_clearance",
+    "collision_cycles",
+    "position_violations",
+    "velocity_violations",
+    "acceleration_violations",
+    "infeasible_cycles",
+    "relaxed_cycles",
+    "solve_time_p50",
+    "solve_time_p99",
+    "iterations_mean",
+    "iterations_max",
+)
+"""The keys DESIGN.md promises for `birm compare --json` (more follow them, see compare_frame)."""
+
+
+def _cols(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}_{i}" for i in range(n)]
+
+
+Q_COLS = _cols("q", N_JOINTS)
+DQ_COLS = _cols("dq", N_JOINTS)
+XREF_COLS = _cols("x_ref", 3)
+POSE_COLS = _cols("base_pose", 7)
+NEEDED_COLUMNS: tuple[str, ...] = (
+    "t",
+    "index",
+    *Q_COLS,
+    *DQ_COLS,
+    *XREF_COLS,
+    *POSE_COLS,
+    "status",
+    "iterations",
+    "solve_time",
+    "min_clearance",
+)
+"""The columns the analysis reads (a reader may load only these)."""
+
+
+# ------------------------------------------------------------------------------ the model
+@dataclass
+class LoggedModel:
+    """What the log carries once, ready for computation: the robot, the limits, the bridge."""
+
+    robot: RobotModel
+    limits: JointLimits
+    obstacles: PolytopeSet | None
+    dt: float
+    info: RunInfo
+    shape_joint: NDArray[np.intp] = field(init=False)
+    shape_a: FloatArray = field(init=False)
+    shape_b: FloatArray = field(init=False)
+    shape_radius: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        shapes = self.robot.collision_shapes
+        self.shape_joint = np.array([s.joint_index for s in shapes], dtype=np.intp)
+        self.shape_a = np.array([s.a for s in shapes], dtype=float).reshape(-1, 3)
+        self.shape_b = np.array([s.b for s in shapes], dtype=float).reshape(-1, 3)
+        self.shape_radius = np.array([s.radius for s in shapes], dtype=float)
+
+    @property
+    def shape_names(self) -> list[str]:
+        return [s.name for s in self.robot.collision_shapes]
+
+
+def logged_model(info: RunInfo) -> LoggedModel:
+    """Build the robot (the log's URDF and end-effector frame), limits and obstacles of a log."""
+    robot = RobotModel(info.urdf, info.ee_frame)
+    limits = JointLimits.from_dict(info.limits)
+    polys = [
+        ConvexPolytope(str(o["name"]), np.asarray(o["vertices"], dtype=float))
+        for o in info.obstacles
+    ]
+    return LoggedModel(robot, limits, PolytopeSet(polys) if polys else None, float(info.dt), info)
+
+
+def quat_to_matrices(qxyzw: FloatArray) -> FloatArray:
+    """(N, 4) quaternions xyzw → (N, 3, 3) rotation matrices (planner.frames.quat_to_matrix)."""
+    x, y, z, w = (qxyzw[:, i] for i in range(4))
+    R = np.empty((qxyzw.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - z * w)
+    R[:, 0, 2] = 2 * (x * z + y * w)
+    R[:, 1, 0] = 2 * (x * y + z * w)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - x * w)
+    R[:, 2, 0] = 2 * (x * z - y * w)
+    R[:, 2, 1] = 2 * (y * z + x * w)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def shape_segments_world(
+    lm: LoggedModel, joint_H: FloatArray, base_pose: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Capsule axis end points (N, S, 3) in the world frame from the joint placements
+    `joint_H` (N, n, 4, 4) in the base frame and the platform poses (N, 7)."""
+    H = joint_H[:, lm.shape_joint]  # (N, S, 4, 4)
+    R, p = H[..., :3, :3], H[..., :3, 3]
+    a = np.einsum("nsij,sj->nsi", R, lm.shape_a) + p
+    b = np.einsum("nsij,sj->nsi", R, lm.shape_b) + p
+    Rb = quat_to_matrices(base_pose[:, 3:7])
+    pb = base_pose[:, None, :3]
+    return np.einsum("nij,nsj->nsi", Rb, a) + pb, np.einsum("nij,nsj->nsi", Rb, b) + pb
+
+
+def clearance_pairs(lm: LoggedModel, joint_H: FloatArray, base_pose: FloatArray) -> FloatArray:
+    """Signed distances (N, S, P) of every robot shape to every obstacle (m)."""
+    n = joint_H.shape[0]
+    S = lm.shape_radius.size
+    if lm.obstacles is None or S == 0:
+        return np.full((n, S, 0), np.inf)
+    P = len(lm.obstacles)
+    out = np.empty((n, S, P))
+    for s in range(0, n, _DISTANCE_ROWS):
+        e = min(n, s + _DISTANCE_ROWS)
+        A, B = shape_segments_world(lm, joint_H[s:e], base_pose[s:e])
+        res = capsules_polytopes_distance(
+            A.reshape(-1, 3), B.reshape(-1, 3), np.tile(lm.shape_radius, e - s), lm.obstacles
+        )
+        out[s:e] = res.distance.reshape(e - s, S, P)
+    return out
+
+
+# ------------------------------------------------------------------------------ one chunk
+@dataclass
+class _Raw:
+    """The needed columns of a run of consecutive cycles, as arrays."""
+
+    t: FloatArray
+    index: NDArray[np.int64]
+    q: FloatArray
+    dq: FloatArray
+    x_ref: FloatArray
+    pose: FloatArray
+    status: NDArray[np.object_]
+    iterations: FloatArray
+    solve_time: FloatArray
+    logged_clearance: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def row(self, i: int) -> _Raw:
+        s = slice(i, i + 1) if i >= 0 else slice(len(self) + i, len(self) + i + 1)
+        return _Raw(*(getattr(self, f)[s] for f in _RAW_FIELDS))
+
+
+_RAW_FIELDS = (
+    "t",
+    "index",
+    "q",
+    "dq",
+    "x_ref",
+    "pose",
+    "status",
+    "iterations",
+    "solve_time",
+    "logged_clearance",
+)
+
+
+def _status_strings(col: pd.Series) -> NDArray[np.object_]:
+    if pd.api.types.is_numeric_dtype(col):
+        return np.array([STATUS_CODES.get(int(v), str(v)) for v in col.to_numpy()], dtype=object)
+    return col.astype(str).to_numpy(dtype=object)
+
+
+def _raw_from_frame(df: pd.DataFrame) -> _Raw:
+    def arr(cols: Sequence[str]) -> FloatArray:
+        return np.ascontiguousarray(df[list(cols)].to_numpy(dtype=float))
+
+    n = len(df)
+    return _Raw(
+        t=df["t"].to_numpy(dtype=float),
+        index=(
+            df["index"].to_numpy(dtype=np.int64) if "index" in df else np.arange(n, dtype=np.int64)
+        ),
+        q=arr(Q_COLS),
+        dq=arr(DQ_COLS),
+        x_ref=arr(XREF_COLS),
+        pose=(
+            arr(POSE_COLS)
+            if all(c in df for c in POSE_COLS)
+            else np.tile([0.0, 0, 0, 0, 0, 0, 1], (n, 1))
+        ),
+        status=_status_strings(df["status"]) if "status" in df else np.full(n, "ok", object),
+        iterations=(
+            df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)
+        ),
+        solve_time=(
+            df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)
+        ),
+        logged_clearance=(
+            df["min_clearance"].to_numpy(dtype=float)
+            if "min_clearance" in df
+            else np.full(n, np.inf)
+        ),
+    )
+
+
+@dataclass
+class ChunkSeries:
+    """Per-cycle results of one chunk (arrays of its length)."""
+
+    t: FloatArray
+    index: NDArray[np.int64]
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    """Backward-difference acceleration (the one checked against the limits); NaN when undefined."""
+    kinetic_energy: FloatArray
+    mechanical_power: FloatArray
+    """Σ|τ_i q̇_i| (W)."""
+    tracking_error: FloatArray
+    x: FloatArray
+    """FK(q) in the world frame (N, 3)."""
+    x_ref_now: FloatArray
+    """x_ref(t_k) (N, 3) (the previous record's target), NaN when undefined."""
+    clearance: FloatArray
+    valid: BoolArray
+    interval_ok: BoolArray
+    """The interval (k−1, k) is usable (both ends valid, Δt > 0)."""
+    dt_back: FloatArray
+    joint_H: FloatArray
+    pose: FloatArray
+
+    def frame(self) -> pd.DataFrame:
+        data: dict[str, Any] = {"index": self.index, "t": self.t}
+        for name, a in (("q", self.q), ("dq", self.dq), ("ddq", self.ddq), ("x", self.x)):
+            for i in range(a.shape[1]):
+                data[f"{name}_{i}"] = a[:, i]
+        for i in range(3):
+            data[f"x_ref_{i}"] = self.x_ref_now[:, i]
+        data["kinetic_energy"] = self.kinetic_energy
+        data["mechanical_power"] = self.mechanical_power
+        data["tracking_error"] = self.tracking_error
+        data["clearance"] = self.clearance
+        return pd.DataFrame(data)
+
+
+def _finite_rows(*arrays: FloatArray) -> BoolArray:
+    ok = np.ones(arrays[0].shape[0], dtype=bool)
+    for a in arrays:
+        ok &= np.isfinite(a).all(axis=1)
+    return ok
+
+
+def _chunk_series(
+    lm: LoggedModel, raw: _Raw, prev: _Raw | None, nxt: _Raw | None
+) -> ChunkSeries:
+    """Everything per cycle for `raw`, with the last row of the previous chunk and the first of
+    the next one as context (None at the ends of the log)."""
+    n = len(raw)
+    dt = lm.dt
+    valid = _finite_rows(raw.q, raw.dq, raw.x_ref, raw.pose) & np.isfinite(raw.t)
+    # the neighbours of each row
+    t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
+    t_next = np.concatenate([raw.t[1:], nxt.t if nxt else [np.nan]])
+    dq_prev = np.vstack([prev.dq if prev else np.full((1, N_JOINTS), np.nan), raw.dq[:-1]])
+    dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, N_JOINTS), np.nan)])
+    valid_prev = np.concatenate(
+        [
+            (_finite_rows(prev.q, prev.dq, prev.x_ref, prev.pose) & np.isfinite(prev.t))
+            if prev
+            else [False],
+            valid[:-1],
+        ]
+    )
+    xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
+    idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
+
+    dt_back = raw.t - t_prev
+    interval_ok = valid & valid_prev & (dt_back > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ddq = np.where(interval_ok[:, None], (raw.dq - dq_prev) / dt_back[:, None], np.nan)
+        # central difference for the inverse dynamics, one-sided where a neighbour is missing
+        has_p = np.isfinite(dq_prev).all(axis=1) & np.isfinite(t_prev) & (raw.t > t_prev)
+        has_n = np.isfinite(dq_next).all(axis=1) & np.isfinite(t_next) & (t_next > raw.t)
+        tp = np.where(has_p, t_prev, raw.t)
+        tn = np.where(has_n, t_next, raw.t)
+        dp = np.where(has_p[:, None], dq_prev, raw.dq)
+        dn = np.where(has_n[:, None], dq_next, raw.dq)
+        span = tn - tp
+        ddq_c = np.where((span > 0)[:, None], (dn - dp) / span[:, None], 0.0)
+
+    model, data = lm.robot.model, lm.robot.data
+    ee = lm.robot.ee_frame_id
+    ke = np.full(n, np.nan)
+    power = np.full(n, np.nan)
+    x_base = np.full((n, 3), np.nan)
+    H = np.tile(np.eye(4), (n, N_JOINTS, 1, 1))
+    H[~valid] = np.nan
+    oMi = data.oMi
+    for i in np.flatnonzero(valid):
+        q = raw.q[i]
+        v = raw.dq[i]
+        ke[i] = pin.computeKineticEnergy(model, data, q, v)  # also forward kinematics
+        pin.updateFramePlacement(model, data, ee)
+        x_base[i] = data.oMf[ee].translation
+        for j in range(N_JOINTS):
+            H[i, j] = oMi[j + 1].homogeneous
+        tau = pin.rnea(model, data, q, v, ddq_c[i])
+        power[i] = np.abs(tau * v).sum()
+    Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
+    x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
+    step_ok = (
+        interval_ok
+        & (raw.index - idx_prev == 1)
+        & (np.abs(dt_back - dt) <= GAP_TOLERANCE * dt)
+    )
+    x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
+    err = np.linalg.norm(x_ref_now - x_world, axis=1)
+    clearance = np.full(n, np.nan)
+    vi = np.flatnonzero(valid)
+    if vi.size:
+        pairs = clearance_pairs(lm, H[vi], raw.pose[vi])
+        clearance[vi] = (
+            pairs.reshape(vi.size, -1).min(axis=1) if pairs.shape[1] * pairs.shape[2] else np.inf
+        )
+    return ChunkSeries(
+        t=raw.t,
+        index=raw.index,
+        q=raw.q,
+        dq=raw.dq,
+        ddq=ddq,
+        kinetic_energy=ke,
+        mechanical_power=power,
+        tracking_error=err,
+        x=x_world,
+        x_ref_now=x_ref_now,
+        clearance=clearance,
+        valid=valid,
+        interval_ok=interval_ok,
+        dt_back=dt_back,
+        joint_H=H,
+        pose=raw.pose,
+    )
+
+
+def _windows(chunks: Iterable[_Raw]) -> Iterator[tuple[_Raw | None, _Raw, _Raw | None]]:
+    """(last row of the previous chunk, chunk, first row of the next chunk)."""
+    prev_row: _Raw | None = None
+    cur: _Raw | None = None
+    for c in chunks:
+        if len(c) == 0:
+            continue
+        if cur is not None:
+            yield prev_row, cur, c.row(0)
+            prev_row = cur.row(-1)
+        cur = c
+    if cur is not None:
+        yield prev_row, cur, None
+
+
+def _raw_chunks_of_frame(df: pd.DataFrame, rows: int) -> Iterator[_Raw]:
+    for s in range(0, len(df), rows):
+        yield _raw_from_frame(df.iloc[s : s + rows])
+
+
+# ------------------------------------------------------------------------------ accumulation
+def _over(x: FloatArray, lo: FloatArray | None, hi: FloatArray) -> BoolArray:
+    """Per joint: x outside [lo, hi] beyond the tolerance (NaN is never outside)."""
+    tol_hi = VIOLATION_ATOL + VIOLATION_RTOL * np.abs(hi)
+    with np.errstate(invalid="ignore"):
+        out = x > hi + tol_hi
+        if lo is not None:
+            out |= x < lo - (VIOLATION_ATOL + VIOLATION_RTOL * np.abs(lo))
+    return np.asarray(out)
+
+
+class MetricsAccumulator:
+    """Folds ChunkSeries of one log, in order, into the compare metrics."""
+
+    def __init__(self, lm: LoggedModel) -> None:
+        self.lm = lm
+        self.cycles = 0
+        self.nan_cycles = 0
+        self.gaps = 0
+        self.missing_cycles = 0
+        self.t_first = math.nan
+        self.t_last = math.nan
+        self.ke_sum = 0.0
+        self.ke_n = 0
+        self.ke_max = -math.inf
+        self.ke_int = 0.0
+        self.mech = 0.0
+        self.err_sq = 0.0
+        self.err_n = 0
+        self.err_max = -math.inf
+        self.clear_min = math.inf
+        self.clear_logged_min = math.inf
+        self.collisions = 0
+        self.viol = {k: 0 for k in ("position", "velocity", "acceleration")}
+        self.viol_joint = {k: np.zeros(N_JOINTS, dtype=np.int64) for k in self.viol}
+        self.ratio_max = {k: 0.0 for k in ("velocity", "acceleration")}
+        self.status: dict[str, int] = {}
+        self.iter_sum = 0.0
+        self.iter_max = 0.0
+        self.solve_times: list[FloatArray] = []
+        self._prev_ke = math.nan
+        self._prev_p = math.nan
+        self._prev_index: int | None = None
+        self._prev_t = math.nan
+
+    def update(self, s: ChunkSeries, raw: _Raw) -> None:
+        n = s.t.size
+        lim = self.lm.limits
+        self.cycles += n
+        self.nan_cycles += int((~s.valid).sum())
+        if n:
+            if math.isnan(self.t_first):
+                self.t_first = float(s.t[0])
+            self.t_last = float(s.t[-1])
+        # gaps
+        idx_prev = np.concatenate(
+            [[self._prev_index] if self._prev_index is not None else [], s.index[:-1]]
+        ).astype(np.int64)
+        idx_cur = s.index[-idx_prev.size :] if idx_prev.size else s.index[:0]
+        t_prev = np.concatenate([[self._prev_t] if self._prev_index is not None else [], s.t[:-1]])
+        t_cur = s.t[-t_prev.size :] if t_prev.size else s.t[:0]
+        jump = idx_cur - idx_prev
+        dtt = t_cur - t_prev
+        with np.errstate(invalid="ignore"):
+            gap = (jump != 1) | ~(np.abs(dtt - self.lm.dt) <= GAP_TOLERANCE * self.lm.dt)
+        self.gaps += int(gap.sum())
+        self.missing_cycles += int(np.clip(jump - 1, 0, None).sum())
+        if n:
+            self._prev_index = int(s.index[-1])
+            self._prev_t = float(s.t[-1])
+        # energy
+        ke = s.kinetic_energy
+        fin = np.isfinite(ke)
+        self.ke_sum += float(ke[fin].sum())
+        self.ke_n += int(fin.sum())
+        if fin.any():
+            self.ke_max = max(self.ke_max, float(ke[fin].max()))
+        ke_prev = np.concatenate([[self._prev_ke], ke[:-1]])
+        p_prev = np.concatenate([[self._prev_p], s.mechanical_power[:-1]])
+        ok = s.interval_ok
+        self.ke_int += float((0.5 * (ke + ke_prev) * s.dt_back)[ok].sum())
+        self.mech += float((0.5 * (s.mechanical_power + p_prev) * s.dt_back)[ok].sum())
+        if n:
+            self._prev_ke = float(ke[-1])
+            self._prev_p = float(s.mechanical_power[-1])
+        # tracking
+        e = s.tracking_error[np.isfinite(s.tracking_error)]
+        self.err_sq += float((e * e).sum())
+        self.err_n += int(e.size)
+        if e.size:
+            self.err_max = max(self.err_max, float(e.max()))
+        # clearance
+        c = s.clearance[np.isfinite(s.clearance) | (s.clearance == np.inf)]
+        if c.size:
+            self.clear_min = min(self.clear_min, float(c.min()))
+        self.collisions += int((s.clearance < 0).sum())
+        lc = raw.logged_clearance[~np.isnan(raw.logged_clearance)]
+        if lc.size:
+            self.clear_logged_min = min(self.clear_logged_min, float(lc.min()))
+        # limits
+        for kind, over in (
+            ("position", _over(s.q, lim.q_min, lim.q_max)),
+            ("velocity", _over(np.abs(s.dq), None, lim.dq_max)),
+            ("acceleration", _over(np.abs(s.ddq), None, lim.ddq_max)),
+        ):
+            self.viol[kind] += int(over.any(axis=1).sum())
+            self.viol_joint[kind] += over.sum(axis=0)
+        for kind, x, cap in (("velocity", s.dq, lim.dq_max), ("acceleration", s.ddq, lim.ddq_max)):
+            r = np.abs(x) / cap
+            r = r[np.isfinite(r)]
+            if r.size:
+                self.ratio_max[kind] = max(self.ratio_max[kind], float(r.max()))
+        # solver
+        for name, count in zip(*np.unique(raw.status.astype(str), return_counts=True), strict=True):
+            self.status[str(name)] = self.status.get(str(name), 0) + int(count)
+        it = raw.iterations[np.isfinite(raw.iterations)]
+        self.iter_sum += float(it.sum())
+        if it.size:
+            self.iter_max = max(self.iter_max, float(it.max()))
+        self.solve_times.append(raw.solve_time[np.isfinite(raw.solve_time)].copy())
+
+    def result(self, log: str) -> dict[str, Any]:
+        info = self.lm.info
+        st = np.concatenate(self.solve_times) if self.solve_times else np.zeros(0)
+
+        def fin(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        out: dict[str, Any] = {
+            "log": log,
+            "planner": info.planner,
+            "solver": info.solver,
+            "scenario": info.scenario,
+            "cycles": self.cycles,
+            "duration": fin(self.t_last - self.t_first + self.lm.dt) if self.cycles else 0.0,
+            "dt": self.lm.dt,
+            "kinetic_energy_mean": fin(self.ke_sum / self.ke_n) if self.ke_n else None,
+            "kinetic_energy_max": fin(self.ke_max),
+            "kinetic_energy_integral": self.ke_int,
+            "mechanical_energy": self.mech,
+            "tracking_error_rms": fin(math.sqrt(self.err_sq / self.err_n)) if self.err_n else None,
+            "tracking_error_max": fin(self.err_max),
+            "min_clearance": fin(self.clear_min),
+            "min_clearance_logged": fin(self.clear_logged_min),
+            "collision_cycles": self.collisions,
+            "position_violations": self.viol["position"],
+            "velocity_violations": self.viol["velocity"],
+            "acceleration_violations": self.viol["acceleration"],
+            "velocity_limit_ratio_max": self.ratio_max["velocity"],
+            "acceleration_limit_ratio_max": self.ratio_max["acceleration"],
+            "ok_cycles": self.status.get("ok", 0),
+            "relaxed_cycles": self.status.get("relaxed", 0),
+            "infeasible_cycles": self.status.get("infeasible", 0),
+            "error_cycles": self.status.get("error", 0),
+            "solve_time_p50": float(np.percentile(st, 50)) if st.size else None,
+            "solve_time_p99": float(np.percentile(st, 99)) if st.size else None,
+            "solve_time_max": float(st.max()) if st.size else None,
+            "iterations_mean": self.iter_sum / self.cycles if self.cycles else None,
+            "iterations_max": int(self.iter_max),
+            "nan_cycles": self.nan_cycles,
+            "gaps": self.gaps,
+            "missing_cycles": self.missing_cycles,
+        }
+        for kind in ("position", "velocity", "acceleration"):
+            for j in range(N_JOINTS):
+                out[f"{kind}_violations_j{j + 1}"] = int(self.viol_joint[kind][j])
+        return out
+
+
+# ------------------------------------------------------------------------------ public API
+def iter_series(
+    lm: LoggedModel, chunks: Iterable[pd.DataFrame]
+) -> Iterator[tuple[ChunkSeries, _Raw]]:
+    """Per-cycle series of consecutive DataFrame chunks of one log (in order)."""
+    for prev, raw, nxt in _windows(_raw_from_frame(c) for c in chunks):
+        yield _chunk_series(lm, raw, prev, nxt), raw
+
+
+def _frame_chunks(df: pd.DataFrame, rows: int) -> Iterator[pd.DataFrame]:
+    for s in range(0, len(df), rows):
+        yield df.iloc[s : s + rows]
+
+
+def compare_frame(
+    df: pd.DataFrame, info: RunInfo, log: str = "", *, chunk_rows: int = DEFAULT_CHUNK_ROWS
+) -> dict[str, Any]:
+    """The compare metrics of an already-read log (columns as `birm_logs.read_cycles`).
+
+    Keys: METRIC_KEYS first, then `solver`, `scenario`, `duration`, `dt`,
+    `min_clearance_logged` (the planner's own claim, for cross-checking), `*_limit_ratio_max`,
+    `ok_cycles`, `error_cycles`, `solve_time_max`, `nan_cycles`, `gaps`, `missing_cycles` and
+    `{position,velocity,acceleration}_violations_j1..j5`. Undefined values are None (JSON null).
+    """
+    return compare_chunks(_frame_chunks(df, chunk_rows), info, log)
+
+
+def compare_chunks(chunks: Iterable[pd.DataFrame], info: RunInfo, log: str = "") -> dict[str, Any]:
+    """The compare metrics from consecutive DataFrame chunks of one log (bounded memory)."""
+    lm = logged_model(info)
+    acc = MetricsAccumulator(lm)
+    for s, raw in iter_series(lm, chunks):
+        acc.update(s, raw)
+    return acc.result(log)
+
+
+def cycle_series(df: pd.DataFrame, info: RunInfo, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> pd.DataFrame:
+    """Per-cycle series for the figures: index, t, q_i, dq_i, ddq_i (backward difference),
+    x_0..2 (FK in the world frame), x_ref_0..2 (x_ref(t_k)), kinetic_energy (J),
+    mechanical_power (W), tracking_error (m), clearance (m)."""
+    lm = logged_model(info)
+    parts = [s.frame() for s, _ in iter_series(lm, _frame_chunks(df, chunk_rows))]
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+# ------------------------------------------------------------------------------ from a file
+def read_run(path: str | Path) -> RunInfo:
+    """The run description of a log (through the birm_logs reader)."""
+    import birm_logs
+
+    for name in ("read_run_info", "read_run", "run_info"):
+        fn = getattr(birm_logs, name, None)
+        if callable(fn):
+            return fn(path)  # type: ignore[no-any-return]
+    raise RuntimeError("birm_logs has no run-description reader")  # pragma: no cover
+
+
+def iter_log_chunks(
+    path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS
+) -> Iterator[pd.DataFrame]:
+    """Consecutive DataFrame chunks of a log's cycles, only the NEEDED_COLUMNS when the reader
+    streams; otherwise the whole table read once and cut into chunks."""
+    import birm_logs
+
+    it = getattr(birm_logs, "iter_cycles", None)
+    if callable(it):
+        try:
+            yield from it(path, columns=list(NEEDED_COLUMNS), chunk_rows=chunk_rows)
+            return
+        except TypeError:
+            pass
+    df = birm_logs.read_cycles(path)  # type: ignore[attr-defined]
+    yield from _frame_chunks(df[[c for c in NEEDED_COLUMNS if c in df.columns]], chunk_rows)
+
+
+def compare_metrics(path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> dict[str, Any]:
+    """`birm compare` for one log: see compare_frame for the keys."""
+    info = read_run(path)
+    return compare_chunks(iter_log_chunks(path, chunk_rows=chunk_rows), info, str(path))
