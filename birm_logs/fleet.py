@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 from birm_logs.errors import LogError
 
 if TYPE_CHECKING:
-    import pandas as pd
+    import pyarrow as pa
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -144,7 +144,7 @@ def replay_task(task: ReplayTask) -> ReplayResult:
     from birm_logs.runs import REPLAY_MODES
 
     t0 = time.perf_counter()
-    result = REPLAY_MODES[task.mode](task.log, task.planner, task.out, None)
+    result: Any = REPLAY_MODES[task.mode](task.log, task.planner, task.out, None)
     seconds = time.perf_counter() - t0
     if isinstance(result, int):  # open loop returns the cycle count
         cycles, counts = result, {}
@@ -276,7 +276,7 @@ def map_tasks(
     if scheduler is not None:
         outcomes = _run_dask(fn, items, scheduler, progress, label)
     else:
-        n = (os.cpu_count() or 1) if not workers else workers
+        n = workers or (os.cpu_count() or 1)
         n = min(n, max(len(items), 1))
         if n <= 1:
             outcomes = _run_serial(fn, items, progress)
@@ -287,12 +287,15 @@ def map_tasks(
     if failures:
         head = "; ".join(f"{item}: {err}" for item, err in failures[:3])
         more = f" (and {len(failures) - 3} more)" if len(failures) > 3 else ""
-        raise FleetError(f"{len(failures)} of {len(items)} tasks failed: {head}{more}",
-                         failures, results)
+        raise FleetError(
+            f"{len(failures)} of {len(items)} tasks failed: {head}{more}", failures, results
+        )
     return results  # type: ignore[return-value]
 
 
-def _run_serial(fn: Callable[[T], R], items: list[T], progress: Progress | None) -> list[_Outcome[R]]:
+def _run_serial(
+    fn: Callable[[T], R], items: list[T], progress: Progress | None
+) -> list[_Outcome[R]]:
     outcomes = []
     for i, item in enumerate(items):
         outcomes.append(_call(fn, item))
@@ -385,39 +388,45 @@ def _run_dask(
 
 
 def cycle_differences(
-    a: Path | pd.DataFrame,
-    b: Path | pd.DataFrame,
+    a: Path | pa.Table,
+    b: Path | pa.Table,
     ignore: Sequence[str] = NONDETERMINISTIC_COLUMNS,
 ) -> list[str]:
     """The columns in which two logs' decoded cycles differ (empty: the same run), ignoring the
     measured columns ``ignore``. Values are compared exactly (NaN equals NaN)."""
-    import numpy as np
+    from birm_logs import read_cycles_arrow
 
-    from birm_logs import read_cycles
-
-    fa = read_cycles(a) if isinstance(a, str | Path) else a
-    fb = read_cycles(b) if isinstance(b, str | Path) else b
-    if len(fa) != len(fb):
-        return [f"<rows: {len(fa)} != {len(fb)}>"]
-    diffs = sorted(set(fa.columns) ^ set(fb.columns))
-    for col in fa.columns:
-        if col in ignore or col not in fb.columns:
+    ta = read_cycles_arrow(a) if isinstance(a, str | Path) else a
+    tb = read_cycles_arrow(b) if isinstance(b, str | Path) else b
+    if ta.num_rows != tb.num_rows:
+        return [f"<rows: {ta.num_rows} != {tb.num_rows}>"]
+    diffs = sorted(set(ta.column_names) ^ set(tb.column_names))
+    for name in ta.column_names:
+        if name in ignore or name not in tb.column_names:
             continue
-        x, y = fa[col].to_numpy(), fb[col].to_numpy()
-        if x.dtype.kind in "fc" and y.dtype.kind in "fc":
-            same = np.array_equal(x, y, equal_nan=True)
-        else:
-            same = all(_same_value(u, v) for u, v in zip(x, y, strict=True))
-        if not same:
-            diffs.append(col)
+        if not _same_array(ta[name].combine_chunks(), tb[name].combine_chunks()):
+            diffs.append(name)
     return diffs
 
 
-def _same_value(u: Any, v: Any) -> bool:
+def _same_array(x: pa.Array, y: pa.Array) -> bool:
     import numpy as np
+    import pyarrow as pa
 
-    if isinstance(u, np.ndarray | list) or isinstance(v, np.ndarray | list):
-        return bool(np.array_equal(np.asarray(u), np.asarray(v), equal_nan=True))
-    if isinstance(u, float) and isinstance(v, float) and u != u and v != v:
-        return True
-    return bool(u == v)
+    if x.type != y.type or len(x) != len(y):
+        return False
+    if pa.types.is_dictionary(x.type):
+        return _same_array(x.dictionary_decode(), y.dictionary_decode())
+    if pa.types.is_list(x.type) or pa.types.is_large_list(x.type):
+        if not x.is_null().equals(y.is_null()):
+            return False
+        lx = x.value_lengths().fill_null(0)
+        return lx.equals(y.value_lengths().fill_null(0)) and _same_array(x.flatten(), y.flatten())
+    if pa.types.is_floating(x.type):
+        return bool(
+            x.is_null().equals(y.is_null())
+            and np.array_equal(
+                x.to_numpy(zero_copy_only=False), y.to_numpy(zero_copy_only=False), equal_nan=True
+            )
+        )
+    return bool(x.equals(y))
