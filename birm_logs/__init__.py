@@ -1,5 +1,74 @@
-"""birm_logs: MCAP recording and reading of birm runs."""
+"""birm_logs: MCAP recording and reading of birm runs.
+
+Public API::
+
+    Recorder(path, run_info, *, flush_interval_s=1.0, ...)   # the planner's CycleSink
+    read_cycles(path) -> pandas.DataFrame
+    read_cycles_arrow(path) -> pyarrow.Table
+    iter_cycles(path) -> Iterator[CycleRecord]
+    read_run(path) -> RunInfo
+    read_events(path) -> pandas.DataFrame
+    export_parquet(path, out) -> Path
+    check(path) -> CheckReport
+    recover(path, out) -> RecoverReport
+"""
 
 from __future__ import annotations
 
 __version__ = "0.1.0"
+
+from birm_logs.errors import (  # noqa: E402
+    CorruptChunkError,
+    CorruptLogError,
+    LogError,
+    MissingChannelError,
+    NotBirmLogError,
+    NotMcapError,
+    RecordError,
+    RecorderClosedError,
+    SchemaVersionError,
+    TruncatedLogError,
+)
+from birm_logs.integrity import (  # noqa: E402
+    CheckReport,
+    Problem,
+    RecoverReport,
+    check,
+    recover,
+)
+from birm_logs.reader import (  # noqa: E402
+    export_parquet,
+    iter_cycles,
+    read_cycles,
+    read_cycles_arrow,
+    read_events,
+    read_run,
+)
+from birm_logs.recorder import Recorder  # noqa: E402
+from birm_logs.well_known import SCHEMA_VERSION  # noqa: E402
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "CheckReport",
+    "Problem",
+    "RecoverReport",
+    "check",
+    "recover",
+    "CorruptChunkError",
+    "CorruptLogError",
+    "LogError",
+    "MissingChannelError",
+    "NotBirmLogError",
+    "NotMcapError",
+    "RecordError",
+    "Recorder",
+    "RecorderClosedError",
+    "SchemaVersionError",
+    "TruncatedLogError",
+    "export_parquet",
+    "iter_cycles",
+    "read_cycles",
+    "read_cycles_arrow",
+    "read_events",
+    "read_run",
+]
