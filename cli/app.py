@@ -141,8 +141,10 @@ def scenario_list() -> None:
     """List the built-in scenarios."""
     from planner.scenario import builtin_scenario_names, load_scenario
 
-    for name in builtin_scenario_names():
-        out.print(f"{name}\t{load_scenario(name).description}")
+    names = builtin_scenario_names()
+    width = max(len(n) for n in names)
+    for name in names:
+        typer.echo(f"{name:<{width}}  {load_scenario(name).description}")
 
 
 @app.command()
@@ -151,8 +153,10 @@ def planners() -> None:
     """List the planner names."""
     from planner.planners.base import planner_specs
 
-    for spec in planner_specs():
-        out.print(f"{spec.name}\t{spec.description}")
+    specs = planner_specs()
+    width = max(len(s.name) for s in specs)
+    for spec in specs:
+        typer.echo(f"{spec.name:<{width}}  {spec.description}")
 
 
 # ------------------------------------------------------------------ logs
