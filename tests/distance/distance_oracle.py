@@ -10,8 +10,10 @@ from planner.distance import ConvexPolytope
 
 FloatArray = NDArray[np.float64]
 
-# Tightened from coal's defaults (1e-6): with these, GJK/EPA agree with the exact path to ~1e-14.
-GJK_TOL = 1e-14
+# Tightened from coal's defaults (1e-6): with these, GJK/EPA agree with the exact path to ~1e-12.
+# Not tighter for GJK: with gjk_tolerance = 1e-14 coal reports false contact (distance 0) for
+# 29 of 2000 outside points near prism (bridge-member) facets; 1e-12 gives none.
+GJK_TOL = 1e-12
 EPA_TOL = 1e-14
 
 

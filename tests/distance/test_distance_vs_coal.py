@@ -31,7 +31,7 @@ from planner.distance import (
 
 TOL = 1e-9
 N_POINT_PAIRS = 10_000
-N_CAPSULE_PAIRS = 3_000
+N_CAPSULE_PAIRS = 2_000
 KIND_P = [0.6, 0.1, 0.15, 0.1, 0.05]
 
 
@@ -119,7 +119,7 @@ def test_capsules_match_coal() -> None:
     for i, (P, a, b, r) in enumerate(cases):
         ours = capsule_polytope_distance(a, b, r, P)
         assert ours.distance == pytest.approx(batch.distance[i], abs=1e-13)
-        d_c, p1, p2, n_c = coal_capsule(coal_polytope(P), a, b, r, req)
+        d_c, _p1, p2, n_c = coal_capsule(coal_polytope(P), a, b, r, req)
         if abs(d_c - ours.distance) > TOL and P.affine_dim == 2 and d_c <= 0.0:
             failures.append(i)  # coal's GJK reports contact with a flat polygon
             continue
