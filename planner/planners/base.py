@@ -75,6 +75,9 @@ class VelocitySolution:
     residual: float = 0.0
     active: list[int] = field(default_factory=list)
     kinetic_energy: float | None = None
+    lower: FloatArray | None = None
+    upper: FloatArray | None = None
+    """The bounds the solved QP used when they differ from Ω± (a fallback dropped a limit)."""
 
 
 class CycleConstraint(Protocol):
@@ -210,8 +213,8 @@ class VelocityPlannerBase:
             q=ctx.kin.q,
             dq=np.asarray(inp.dq, dtype=float),
             dq_cmd=dq_cmd,
-            lower=ctx.bounds.lower,
-            upper=ctx.bounds.upper,
+            lower=ctx.bounds.lower if sol.lower is None else sol.lower,
+            upper=ctx.bounds.upper if sol.upper is None else sol.upper,
             x=ctx.base_R @ ctx.kin.x + ctx.base_p,
             x_ref=np.asarray(inp.x_ref, dtype=float),
             xdot_ref=np.asarray(inp.xdot_ref, dtype=float),

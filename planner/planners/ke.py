@@ -119,11 +119,14 @@ class KineticEnergyPlanner(VelocityPlannerBase):
             return self._solution(self.solver.solve(relaxed), "relaxed", relaxed)
         except InfeasibleQPError:
             pass
-        safe = self._relaxed(qp, ctx.bounds.safe_lower, ctx.bounds.safe_upper)
+        lo, hi = ctx.bounds.safe_lower, ctx.bounds.safe_upper
+        safe = self._relaxed(qp, lo, hi)
         try:
-            return self._solution(self.solver.solve(safe), "relaxed", safe)
+            sol = self._solution(self.solver.solve(safe), "relaxed", safe)
         except SolverError as exc:
             best = getattr(exc.result, "dq", None)
             guess = np.zeros(qp.n) if best is None else np.nan_to_num(np.asarray(best, float))
-            dq = np.clip(guess, ctx.bounds.safe_lower, ctx.bounds.safe_upper)
-            return VelocitySolution(dq, "infeasible", 0, safe.inequality_violation(dq), [])
+            dq = np.clip(guess, lo, hi)
+            sol = VelocitySolution(dq, "infeasible", 0, safe.inequality_violation(dq), [])
+        sol.lower, sol.upper = lo, hi
+        return sol
