@@ -30,14 +30,16 @@ command, as on a controller with a fixed time budget.
 
 Choices where the papers are silent (documented here, tested in tests/baselines/):
 * Problem scaling before the network (`precondition`, default on): the
-  network is run on the equivalent QP in z = D⁻¹q̇ with D = diag(M)^(−1/2)
-  (Jacobi scaling; M's eigenvalues span ~10⁻³…10³ kg·m² on the BIRM, which
-  would make the plain network's slowest mode ~10⁶ times slower than its
-  fastest), W = D M D / max diag, and each task row of J D (and of ẋ) scaled
-  to unit norm (row equilibration). The optimum in q̇ is unchanged; only the
-  network's time scales change. Even so the BIRM's scaled problem keeps a slow
-  mode (the cheap joint 5 dominates both remaining task rows), which is why
-  the network needs hundreds of steps per cycle: tests/baselines/ measure it.
+  network runs on the equivalent QP in z = D⁻¹q̇ with task rows T J D z = T ẋ.
+  D (and a row scaling R) come from Ruiz's symmetric equilibration of the KKT
+  matrix (10 sweeps, `ruiz_iterations`); T = Σ⁻¹Uᵀ R from the SVD
+  R J D = U Σ Vᵀ of the 3×5 task matrix makes the scaled task rows
+  orthonormal. M's eigenvalues span ~10⁻³…10³ kg·m² on the BIRM and, once the
+  turret (joint 1) leaves 0, the heavy joint 1 alone carries one task
+  direction: unscaled, or with diagonal scaling alone, the network's slowest
+  mode is 10³–10⁶ times slower than its fastest and it needs 10⁴–10⁵ steps
+  from a cold start. Neither scaling inverts M; the optimum in q̇ is
+  unchanged, only the network's time scales change.
 * ϖ (`dual_bound`, in the scaled units) bounds the equality multiplier as in
   the LVI-PDNN's "sufficiently large" constant; it keeps the state finite on
   cycles where Ω± leaves the task infeasible (then the network settles at a
@@ -47,11 +49,13 @@ Choices where the papers are silent (documented here, tested in tests/baselines/
   bounds; with `clip_output=False` the raw state is commanded.
 * γ h (`gamma` × `step`) = 0.25 by default (γ = 2.5·10⁴ s⁻¹, h = 10 µs of
   network time per step): explicit Euler of the linear pieces is stable for
-  γh < 2/ρ(H + HᵀH) ≈ 0.45 on the scaled BIRM problems; the per-cycle lag of
+  |1 − γhλ| < 1 for the eigenvalues λ of (I + Hᵀ)H, i.e. γh ≲ 0.35 on the scaled
+  BIRM problems (tests/baselines/ check the margin); the per-cycle lag of
   the warm-started network falls as 1/(γh · network_steps).
-* `network_steps` = 200 by default: on Bridge-I the tracking error it leaves is
-  ~10⁻³ m against ~10⁻⁴ m for the exact QP (tests/baselines/ and the
-  comparison script show both).
+* `network_steps` = 100 by default (~0.5 ms per cycle in numpy, ~10× the
+  active-set QP): warm-started on Bridge-I it tracks as well as the exact QP
+  (end-effector error ~10⁻⁴ m) at ~1 % more kinetic energy; from a cold start
+  it needs ~10³ steps to reach 10⁻⁸ of the optimum (tests/baselines/).
 """
 
 from __future__ import annotations
@@ -72,6 +76,36 @@ from planner.qp import VelocityQP
 from planner.record import Status
 
 FloatArray = NDArray[np.float64]
+
+
+def ruiz_equilibration(
+    M: FloatArray, J: FloatArray, iterations: int = 10
+) -> tuple[FloatArray, FloatArray]:
+    """Diagonal scalings (d, r) with which the KKT matrix [[DMD, (RJD)ᵀ], [RJD, 0]] has
+    rows of ∞-norm ≈ 1 (Ruiz's symmetric equilibration, as used by OSQP). The QP in
+    z = D⁻¹q̇ with the task rows scaled by R has the same optimum q̇ = D z*."""
+    d = np.ones(M.shape[0])
+    r = np.ones(J.shape[0])
+    for _ in range(int(iterations)):
+        Ws = d[:, None] * M * d[None, :]
+        Js = r[:, None] * J * d[None, :]
+        col = np.maximum(np.abs(Ws).max(axis=0), np.abs(Js).max(axis=0))
+        row = np.abs(Js).max(axis=1)
+        d /= np.sqrt(np.maximum(col, 1e-12))
+        r /= np.sqrt(np.maximum(row, 1e-12))
+    return d, r
+
+
+def scale_problem(
+    M: FloatArray, J: FloatArray, ruiz_iterations: int = 10
+) -> tuple[FloatArray, FloatArray]:
+    """(d, T): the network solves the equivalent QP in z = D⁻¹q̇ with task rows T J D z = T ẋ.
+    D, R from Ruiz; then T = Σ⁻¹Uᵀ R with R J D = U Σ Vᵀ, so the task rows T J D = Vᵀ are
+    orthonormal. Multipliers map as u = Tᵀ u'."""
+    d, r = ruiz_equilibration(M, J, ruiz_iterations)
+    U, S, _ = np.linalg.svd(r[:, None] * J * d[None, :], full_matrices=False)
+    S = np.maximum(S, 1e-9 * max(float(S[0]), 1e-300))
+    return d, (U.T / S[:, None]) * r[None, :]
 
 
 class PDNNState:
@@ -128,11 +162,12 @@ class PDNNPlanner(VelocityPlannerBase):
         dt: float,
         name: str = "pnn",
         kp: float = 2.0,
-        network_steps: int = 200,
+        network_steps: int = 100,
         gamma: float = 2.5e4,
         step: float = 1.0e-5,
         dual_bound: float = 1.0e3,
         precondition: bool = True,
+        ruiz_iterations: int = 10,
         clip_output: bool = True,
         warm_start: bool = True,
         constraints: list[CycleConstraint] | None = None,
@@ -157,6 +192,7 @@ class PDNNPlanner(VelocityPlannerBase):
         self.step_s = float(step)
         self.dual_bound = float(dual_bound)
         self.precondition = bool(precondition)
+        self.ruiz_iterations = int(ruiz_iterations)
         self.clip_output = bool(clip_output)
         self.warm_start = bool(warm_start)
         self.state = PDNNState(model.n, 3)
@@ -173,6 +209,7 @@ class PDNNPlanner(VelocityPlannerBase):
             step=self.step_s,
             dual_bound=self.dual_bound,
             precondition=self.precondition,
+            ruiz_iterations=self.ruiz_iterations,
             clip_output=self.clip_output,
             warm_start=self.warm_start,
         )
@@ -182,32 +219,32 @@ class PDNNPlanner(VelocityPlannerBase):
         M, J, xdot = ctx.kin.M, ctx.kin.J, ctx.xdot_task
         lower, upper = ctx.bounds.lower, ctx.bounds.upper
         n = self.model.n
-        dscale = 1.0 / np.sqrt(np.diag(M)) if self.precondition else np.ones(n)
+        m = J.shape[0]
+        if self.precondition:
+            dscale, T = scale_problem(M, J, self.ruiz_iterations)
+        else:
+            dscale, T = np.ones(n), np.eye(m)
         Ws = dscale[:, None] * M * dscale[None, :]
-        sw = float(np.max(np.diag(Ws)))
-        Js = J * dscale[None, :]
-        rscale = 1.0 / np.maximum(np.linalg.norm(Js, axis=1), 1e-12)
-        Js *= rscale[:, None]
-        Ws /= sw
+        Js = T @ (J * dscale[None, :])
         if self.warm_start:
             x0, u0 = self.state.x, self.state.u
         else:
-            x0, u0 = np.zeros(n), np.zeros(J.shape[0])
+            x0, u0 = np.zeros(n), np.zeros(m)
         z, us = lvi_pdnn(
             Ws,
             Js,
-            xdot * rscale,
+            T @ xdot,
             lower / dscale,
             upper / dscale,
             self.network_steps,
             self.gamma * self.step_s,
             x0 / dscale,
-            u0 / (rscale * sw),
+            np.linalg.solve(T.T, u0),  # u' = T⁻ᵀ u
             self.dual_bound,
         )
         x = dscale * z
         self.state.x = x
-        self.state.u = us * rscale * sw
+        self.state.u = T.T @ us
         dq = np.clip(x, lower, upper) if self.clip_output else x
         qp = VelocityQP(H=M, J=J, xdot=xdot, lower=lower, upper=upper)
         status: Status = "relaxed" if ctx.bounds.relaxed else "ok"
