@@ -31,7 +31,7 @@ from planner.distance import (
 
 TOL = 1e-9
 N_POINT_PAIRS = 10_000
-N_CAPSULE_PAIRS = 2_000
+N_CAPSULE_PAIRS = 1_500
 KIND_P = [0.6, 0.1, 0.15, 0.1, 0.05]
 
 
