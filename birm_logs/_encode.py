@@ -14,7 +14,7 @@ import numpy as np
 
 from birm_logs.errors import RecordError
 from planner.record import CycleRecord
-from birm_logs.well_known import STATUS_VALUES
+from birm_logs.well_known import N_JOINTS, STATUS_VALUES
 
 _D = struct.Struct("<d")
 _VARINT1 = [bytes([i]) for i in range(128)]
@@ -114,6 +114,9 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
         raise RecordError(f"index {index} does not fit in uint64")
     if not 0 <= iterations < 1 << 32:
         raise RecordError(f"iterations {iterations} does not fit in uint32")
+    a_rows = rec.a_rows
+    if np.size(a_rows) % N_JOINTS:
+        raise RecordError(f"a_rows has {np.size(a_rows)} entries, not {N_JOINTS} per row")
     return b"".join(
         [
             _T_T,
@@ -141,7 +144,7 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
             _D.pack(rec.kinetic_energy),
             _T_MINCL,
             _D.pack(rec.min_clearance),
-            packed_doubles(12, rec.a_rows),
+            packed_doubles(12, a_rows),
             packed_doubles(13, rec.b),
             packed_doubles(14, rec.distances),
             packed_uints(15, points),

@@ -363,6 +363,7 @@ def _run_dask(
     else:
         client = scheduler
     run = uuid.uuid4().hex[:8]
+    futures = []
     try:
         futures = [
             client.submit(_call, fn, item, key=f"{label}-{run}-{i}", pure=False)
@@ -370,7 +371,7 @@ def _run_dask(
         ]
         index = {f.key: i for i, f in enumerate(futures)}
         outcomes: dict[int, _Outcome[R]] = {}
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             i = index[fut.key]
             try:
                 outcomes[i] = fut.result()
@@ -379,6 +380,10 @@ def _run_dask(
             if progress is not None:
                 progress(len(outcomes), len(items))
         return [outcomes[i] for i in range(len(items))]
+    except BaseException:
+        if futures and not own:
+            client.cancel(futures)
+        raise
     finally:
         if own:
             client.close()

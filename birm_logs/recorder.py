@@ -14,6 +14,7 @@ name table, so every complete chunk of a truncated file is readable on its own a
 from __future__ import annotations
 
 import math
+import struct
 import threading
 import time
 from collections.abc import Sequence
@@ -144,7 +145,7 @@ class Recorder:
                 data = encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
             except RecordError:
                 raise
-            except (TypeError, ValueError, OverflowError, AttributeError) as exc:
+            except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
                 raise RecordError(f"cycle {record.index!r} cannot be encoded: {exc}",
                                   self.path) from exc
             t_ns = self._log_time(record.t)

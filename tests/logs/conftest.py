@@ -1,0 +1,25 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import birm_logs
+from birm_logs.testing import synthetic_cycles, synthetic_run_info
+
+
+def write_log(path: Path, n: int = 300, *, chunk_size: int = 1 << 20, seed: int = 0,
+              **kw: object) -> list:  # type: ignore[type-arg]
+    records = list(synthetic_cycles(n, seed=seed))
+    with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=chunk_size,
+                            **kw) as rec:  # type: ignore[arg-type]
+        for r in records:
+            rec.write(r)
+    return records
+
+
+@pytest.fixture(scope="session")
+def sample_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:  # type: ignore[type-arg]
+    path = tmp_path_factory.mktemp("logs") / "sample.mcap"
+    records = write_log(path, 400, chunk_size=16 << 10)
+    return path, records
