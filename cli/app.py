@@ -104,6 +104,7 @@ def replay(
     ] = Mode.closed_loop,
 ) -> None:
     """Re-run a log through other planners; one MCAP per planner in the output directory."""
+    require_log(log)
     from birm_logs.runs import REPLAY_MODES
     from planner.planners.base import planner_names
 
@@ -113,8 +114,6 @@ def replay(
             from planner.errors import UnknownPlannerError
 
             raise UnknownPlannerError(name, known)
-    if not log.is_file():
-        raise CliError(f"no such log: {log}")
     output.mkdir(parents=True, exist_ok=True)
     for name in planner:
         target = output / f"{log.stem}.{name}.{mode.value}.mcap"
@@ -166,22 +165,72 @@ def planners() -> None:
 @handle_errors
 def info(log: LogPath) -> None:
     """Duration, cycles, channels, scenario, planner and integrity of a log."""
-    from birm_logs import log_summary
+    require_log(log)
+    from birm_logs import read_run
+    from birm_logs.integrity import check as check_log
 
-    summary = log_summary(log)
-    for key, value in summary.items():
-        out.print(f"[bold]{key}[/bold]: {value}")
+    report = check_log(log)
+    run = read_run(log)
+    rows = [
+        ("log", str(log)),
+        ("duration", f"{report.duration_s:.3f} s"),
+        ("cycles", str(report.cycles)),
+        ("scenario", run.scenario),
+        ("planner", f"{run.planner} (solver {run.solver})"),
+        ("dt", f"{run.dt} s"),
+        ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
+    ]
+    rows += [(f"channel {topic}", f"{count} messages") for topic, count in _channel_counts(log)]
+    rows.append(("integrity", "clean" if report.ok else f"{len(report.problems)} problem(s)"))
+    for problem in report.problems[:10]:
+        rows.append(("", str(problem)))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        typer.echo(f"{key:<{width}}  {value}")
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def require_log(path: Path) -> Path:
+    """The log exists and starts like MCAP; otherwise one clear error."""
+    from birm_logs.errors import NotMcapError
+
+    if not path.exists():
+        raise CliError(f"no such log: {path}")
+    if not path.is_file():
+        raise CliError(f"not a file: {path}")
+    with path.open("rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        raise NotMcapError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+    return path
+
+
+def _channel_counts(log: Path) -> list[tuple[str, int]]:
+    """Messages per channel from the file's summary (empty when the summary is missing)."""
+    from mcap.reader import make_reader
+
+    try:
+        with log.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # a damaged summary is reported by `integrity`, not here
+        return []
+    if summary is None or summary.statistics is None:
+        return []
+    counts = summary.statistics.channel_message_counts
+    return [(ch.topic, counts.get(cid, 0)) for cid, ch in sorted(summary.channels.items())]
 
 
 @app.command()
 @handle_errors
 def check(log: LogPath) -> None:
     """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
-    from birm_logs import check_log
+    require_log(log)
+    from birm_logs.integrity import check as check_log
 
     report = check_log(log)
-    for line in report.lines():
-        out.print(line)
+    typer.echo(report.summary())
     if not report.ok:
         raise typer.Exit(1)
 
@@ -190,21 +239,21 @@ def check(log: LogPath) -> None:
 @handle_errors
 def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
-    from birm_logs import recover_log
+    require_log(log)
+    from birm_logs.integrity import recover as recover_log
 
-    report = recover_log(log, output)
-    for line in report.lines():
-        out.print(line)
+    typer.echo(recover_log(log, output).summary())
 
 
 @app.command()
 @handle_errors
 def export(log: LogPath, output: OutFile) -> None:
     """Write one Parquet row per cycle."""
+    require_log(log)
     from birm_logs import export_parquet
 
-    rows = export_parquet(log, output)
-    out.print(f"wrote {output} ({rows} rows)")
+    export_parquet(log, output)
+    out.print(f"wrote {output}")
 
 
 # ------------------------------------------------------------------ analysis
@@ -219,6 +268,8 @@ def compare(
     ] = False,
 ) -> None:
     """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
+    for log in logs:
+        require_log(log)
     from birm_logs.analysis import compare_metrics
 
     rows = []
@@ -247,6 +298,8 @@ def _fmt(value: object) -> str:
 @handle_errors
 def report(logs: LogPaths, output: OutDir) -> None:
     """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
+    for log in logs:
+        require_log(log)
     from birm_logs.report import write_report
 
     with progress_bar("report", 1) as update:
@@ -265,6 +318,7 @@ def view(
     ] = None,
 ) -> None:
     """Stream a log to a Rerun viewer, or write an .rrd when headless (--save)."""
+    require_log(log)
     from birm_logs.rerun_view import log_to_rerun
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):

@@ -38,7 +38,18 @@ def test_replay_open_and_closed_loop(runner: CliRunner, short_log: Path, tmp_pat
     for mode in ["open-loop", "closed-loop"]:
         result = runner.invoke(
             app,
-            ["replay", str(short_log), "-p", "ke-alm", "-p", "wpinv", "--mode", mode, "-o", str(tmp_path)],
+            [
+                "replay",
+                str(short_log),
+                "-p",
+                "ke-alm",
+                "-p",
+                "wpinv",
+                "--mode",
+                mode,
+                "-o",
+                str(tmp_path),
+            ],
         )
         assert result.exit_code == 0, result.output
         for name in ["ke-alm", "wpinv"]:
@@ -94,9 +105,14 @@ def test_info_and_check_on_a_clean_log(runner: CliRunner, short_log: Path) -> No
 
 
 def test_check_fails_and_recover_salvages_a_truncated_log(
-    runner: CliRunner, short_log: Path, tmp_path: Path
+    runner: CliRunner, tmp_path: Path
 ) -> None:
-    data = short_log.read_bytes()
+    log = tmp_path / "long.mcap"
+    result = runner.invoke(
+        app, ["simulate", "bridge-i", "-p", "ke-qp", "-o", str(log), "--cycles", "3000"]
+    )
+    assert result.exit_code == 0, result.output
+    data = log.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
     result = runner.invoke(app, ["check", str(cut)])
@@ -105,7 +121,8 @@ def test_check_fails_and_recover_salvages_a_truncated_log(
     result = runner.invoke(app, ["recover", str(cut), "-o", str(fixed)])
     assert result.exit_code == 0, result.output
     frame = birm_logs.read_cycles(fixed)
-    assert 0 < len(frame) < 300
+    assert 0 < len(frame) < 3000
+    assert list(frame["index"]) == list(range(len(frame)))
     assert runner.invoke(app, ["check", str(fixed)]).exit_code == 0
 
 

@@ -60,7 +60,9 @@ def test_missing_file(runner: CliRunner, tmp_path: Path, cmd: list[str]) -> None
 
 
 @pytest.mark.parametrize("cmd", LOG_COMMANDS, ids=lambda c: c[0])
-def test_not_an_mcap_file(runner: CliRunner, tmp_path: Path, not_mcap: Path, cmd: list[str]) -> None:
+def test_not_an_mcap_file(
+    runner: CliRunner, tmp_path: Path, not_mcap: Path, cmd: list[str]
+) -> None:
     args = [cmd[0], str(not_mcap), *[a.format(tmp=tmp_path) for a in cmd[1:]]]
     _assert_one_line_error(runner.invoke(app, args))
 
