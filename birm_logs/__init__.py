@@ -17,26 +17,26 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from birm_logs.errors import (  # noqa: E402
+from birm_logs.errors import (
     CorruptChunkError,
     CorruptLogError,
     LogError,
     MissingChannelError,
     NotBirmLogError,
     NotMcapError,
-    RecordError,
     RecorderClosedError,
+    RecordError,
     SchemaVersionError,
     TruncatedLogError,
 )
-from birm_logs.integrity import (  # noqa: E402
+from birm_logs.integrity import (
     CheckReport,
     Problem,
     RecoverReport,
     check,
     recover,
 )
-from birm_logs.reader import (  # noqa: E402
+from birm_logs.reader import (
     export_parquet,
     iter_cycles,
     read_cycles,
@@ -44,31 +44,31 @@ from birm_logs.reader import (  # noqa: E402
     read_events,
     read_run,
 )
-from birm_logs.recorder import Recorder  # noqa: E402
-from birm_logs.well_known import SCHEMA_VERSION  # noqa: E402
+from birm_logs.recorder import Recorder
+from birm_logs.well_known import SCHEMA_VERSION
 
 __all__ = [
     "SCHEMA_VERSION",
     "CheckReport",
-    "Problem",
-    "RecoverReport",
-    "check",
-    "recover",
     "CorruptChunkError",
     "CorruptLogError",
     "LogError",
     "MissingChannelError",
     "NotBirmLogError",
     "NotMcapError",
+    "Problem",
     "RecordError",
     "Recorder",
     "RecorderClosedError",
+    "RecoverReport",
     "SchemaVersionError",
     "TruncatedLogError",
+    "check",
     "export_parquet",
     "iter_cycles",
     "read_cycles",
     "read_cycles_arrow",
     "read_events",
     "read_run",
+    "recover",
 ]

@@ -31,14 +31,31 @@ from birm_logs.proto import cycle_pb2
 
 I64 = NDArray[np.int64]
 
-DOUBLE_SCALARS = {1: "t", 19: "residual", 20: "solve_time", 22: "kinetic_energy",
-                  24: "min_clearance"}
+DOUBLE_SCALARS = {
+    1: "t",
+    19: "residual",
+    20: "solve_time",
+    22: "kinetic_energy",
+    24: "min_clearance",
+}
 FIXED64_SCALARS = {2: "index"}
 FIXED32_SCALARS = {18: "iterations"}
 VARINT_SCALARS = {21: "status"}
-DOUBLE_LISTS = {3: "q", 4: "dq", 5: "dq_cmd", 6: "lower", 7: "upper", 8: "x", 9: "x_ref",
-                10: "xdot_ref", 11: "xdot_task", 12: "a_rows", 13: "b", 14: "distances",
-                23: "base_pose"}
+DOUBLE_LISTS = {
+    3: "q",
+    4: "dq",
+    5: "dq_cmd",
+    6: "lower",
+    7: "upper",
+    8: "x",
+    9: "x_ref",
+    10: "xdot_ref",
+    11: "xdot_task",
+    12: "a_rows",
+    13: "b",
+    14: "distances",
+    23: "base_pose",
+}
 UINT_LISTS = {15: "distance_points", 16: "distance_obstacles", 17: "active"}
 PAD = 16  # zero bytes after the data so that bounded over-reads stay in the buffer
 
@@ -63,8 +80,10 @@ class Columns:
                 o = p.lists[name][0]
                 offs.append(o[1:] + base)
                 base += o[-1]
-            out.lists[name] = (np.concatenate(offs),
-                               np.concatenate([p.lists[name][1] for p in parts]))
+            out.lists[name] = (
+                np.concatenate(offs),
+                np.concatenate([p.lists[name][1] for p in parts]),
+            )
         return out
 
 
@@ -101,8 +120,7 @@ def decode_reference(payloads: list[bytes]) -> Columns:
             counts = np.array([len(s) for s in seqs], dtype=np.int64)
             offsets = np.zeros(n + 1, np.int64)
             np.cumsum(counts, out=offsets[1:])
-            values = np.fromiter((v for s in seqs for v in s), dtype=dtype,
-                                 count=int(offsets[-1]))
+            values = np.fromiter((v for s in seqs for v in s), dtype=dtype, count=int(offsets[-1]))
             c.lists[name] = (offsets, values)
     return c
 
@@ -113,11 +131,40 @@ class _Malformed(Exception):
     pass
 
 
-WIRE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 2, 6: 2, 7: 2, 8: 2, 9: 2, 10: 2, 11: 2, 12: 2, 13: 2, 14: 2,
-        15: 2, 16: 2, 17: 2, 18: 5, 19: 1, 20: 1, 21: 0, 22: 1, 23: 2, 24: 1}
+WIRE = {
+    1: 1,
+    2: 1,
+    3: 2,
+    4: 2,
+    5: 2,
+    6: 2,
+    7: 2,
+    8: 2,
+    9: 2,
+    10: 2,
+    11: 2,
+    12: 2,
+    13: 2,
+    14: 2,
+    15: 2,
+    16: 2,
+    17: 2,
+    18: 5,
+    19: 1,
+    20: 1,
+    21: 0,
+    22: 1,
+    23: 2,
+    24: 1,
+}
 """Wire type of each field in the canonical (packed) encoding."""
-PREFIX_FIELDS = frozenset(DOUBLE_SCALARS) | frozenset(FIXED64_SCALARS) | frozenset(
-    FIXED32_SCALARS) | frozenset(VARINT_SCALARS) | frozenset({3, 4, 5, 6, 7, 8, 9, 10, 11, 23})
+PREFIX_FIELDS = (
+    frozenset(DOUBLE_SCALARS)
+    | frozenset(FIXED64_SCALARS)
+    | frozenset(FIXED32_SCALARS)
+    | frozenset(VARINT_SCALARS)
+    | frozenset({3, 4, 5, 6, 7, 8, 9, 10, 11, 23})
+)
 
 
 def _varint(buf: np.ndarray, pos: I64) -> tuple[np.ndarray, I64]:
@@ -215,8 +262,13 @@ def _template(buf: np.ndarray, start: int, end: int) -> _Template | None:
         p = q + ln
     if not fields:
         return None
-    return _Template(p - start, fields, np.array(pos, np.int64), np.array(val, np.uint8),
-                     np.array(mask, np.uint8))
+    return _Template(
+        p - start,
+        fields,
+        np.array(pos, np.int64),
+        np.array(val, np.uint8),
+        np.array(mask, np.uint8),
+    )
 
 
 def _decode_prefixed(buf: np.ndarray, starts: I64, ends: I64, tpl: _Template) -> Columns | None:
@@ -233,7 +285,7 @@ def _decode_prefixed(buf: np.ndarray, starts: I64, ends: I64, tpl: _Template) ->
         return None  # a prefix field occurs again in the tail: use the general path
     out = _assemble(n, buf, occ)
     for f, off, ln in tpl.fields:
-        raw = np.ascontiguousarray(P[:, off:off + ln])
+        raw = np.ascontiguousarray(P[:, off : off + ln])
         if f in DOUBLE_SCALARS:
             out.scalars[DOUBLE_SCALARS[f]] = raw.view("<f8")[:, 0].astype(np.float64)
         elif f in FIXED64_SCALARS:
@@ -244,14 +296,17 @@ def _decode_prefixed(buf: np.ndarray, starts: I64, ends: I64, tpl: _Template) ->
             v = np.zeros(n, np.uint64)
             for k in range(ln):
                 v |= (raw[:, k] & 0x7F).astype(np.uint64) << np.uint64(7 * k)
-            out.scalars[VARINT_SCALARS[f]] = (v & np.uint64(0xFFFFFFFF)).astype(
-                np.uint32).view(np.int32)
+            out.scalars[VARINT_SCALARS[f]] = (
+                (v & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
+            )
         else:
             if ln % 8:
                 raise _Malformed
             c = ln // 8
-            out.lists[DOUBLE_LISTS[f]] = (np.arange(n + 1, dtype=np.int64) * c,
-                                          raw.view("<f8").astype(np.float64).reshape(n * c))
+            out.lists[DOUBLE_LISTS[f]] = (
+                np.arange(n + 1, dtype=np.int64) * c,
+                raw.view("<f8").astype(np.float64).reshape(n * c),
+            )
     return out
 
 
@@ -312,12 +367,17 @@ def _walk(buf: np.ndarray, starts: I64, ends: I64, ids: I64) -> Occ:
         return z, z, z, z, z
     M = np.concatenate(msg_l)
     order = np.argsort(M, kind="stable")
-    return (M[order], np.concatenate(fno_l)[order], np.concatenate(wt_l)[order],
-            np.concatenate(off_l)[order], np.concatenate(len_l)[order])
+    return (
+        M[order],
+        np.concatenate(fno_l)[order],
+        np.concatenate(wt_l)[order],
+        np.concatenate(off_l)[order],
+        np.concatenate(len_l)[order],
+    )
 
 
 def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
-    M, F, W, O, L = occ
+    M, F, W, Off, Ln = occ
     nbytes = buf.shape[0] - 8
     f64 = np.frombuffer(buf.data, dtype="<f8", count=nbytes // 8)
     f64v = as_strided(f64, shape=(8, nbytes // 8 - 1), strides=(1, 8), writeable=False)
@@ -341,14 +401,14 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
     by_field = np.argsort(F, kind="stable")
     bounds = np.searchsorted(F[by_field], np.arange(26))
     for f in range(1, 25):
-        sel = by_field[bounds[f]:bounds[f + 1]]
+        sel = by_field[bounds[f] : bounds[f + 1]]
         if sel.size == 0:
             continue
         w = W[sel]
         if f in DOUBLE_SCALARS or f in FIXED64_SCALARS:
             if (w != 1).any():
                 raise _Malformed
-            vals = gather(O[sel])
+            vals = gather(Off[sel])
             if f in DOUBLE_SCALARS:
                 out.scalars[DOUBLE_SCALARS[f]][M[sel]] = vals  # repeated: the last one wins
             else:
@@ -356,24 +416,26 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
         elif f in FIXED32_SCALARS:
             if (w != 5).any():
                 raise _Malformed
-            o = O[sel]
+            o = Off[sel]
             raw = buf[o[:, None] + np.arange(4, dtype=np.int64)]
             out.scalars["iterations"][M[sel]] = np.ascontiguousarray(raw).view("<u4")[:, 0]
         elif f in VARINT_SCALARS:
             if (w != 0).any():
                 raise _Malformed
-            u = O[sel].view(np.uint64)
-            out.scalars["status"][M[sel]] = (u & np.uint64(0xFFFFFFFF)).astype(
-                np.uint32).view(np.int32)
+            u = Off[sel].view(np.uint64)
+            out.scalars["status"][M[sel]] = (
+                (u & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
+            )
         elif f in DOUBLE_LISTS:
-            out.lists[DOUBLE_LISTS[f]] = _double_list(n, buf, M[sel], w, O[sel], L[sel], gather)
+            out.lists[DOUBLE_LISTS[f]] = _double_list(n, buf, M[sel], w, Off[sel], Ln[sel], gather)
         elif f in UINT_LISTS:
-            out.lists[UINT_LISTS[f]] = _uint_list(n, buf, M[sel], w, O[sel], L[sel])
+            out.lists[UINT_LISTS[f]] = _uint_list(n, buf, M[sel], w, Off[sel], Ln[sel])
     return out
 
 
-def _double_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64, ln: I64,
-                 gather: Callable[[I64], np.ndarray]) -> tuple[I64, np.ndarray]:
+def _double_list(
+    n: int, buf: np.ndarray, m: I64, w: I64, o: I64, ln: I64, gather: Callable[[I64], np.ndarray]
+) -> tuple[I64, np.ndarray]:
     offsets = np.zeros(n + 1, np.int64)
     if m.size == 0:
         return offsets, np.zeros(0)
@@ -395,8 +457,7 @@ def _double_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64, ln: I64,
     return offsets, gather(idx)
 
 
-def _uint_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64,
-               ln: I64) -> tuple[I64, np.ndarray]:
+def _uint_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64, ln: I64) -> tuple[I64, np.ndarray]:
     offsets = np.zeros(n + 1, np.int64)
     if m.size == 0:
         return offsets, np.zeros(0, np.uint32)
@@ -432,8 +493,9 @@ def _uint_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64,
                 shift = (np.arange(total, dtype=np.int64) - np.repeat(vstart, width)) * 7
                 contrib = (b & 0x7F).astype(np.uint64) << shift.astype(np.uint64)
                 vals = np.add.reduceat(contrib, vstart)
-            occ_counts[pk] = np.bincount(np.searchsorted(bstart, t_idx, side="right") - 1,
-                                         minlength=pk.size)
+            occ_counts[pk] = np.bincount(
+                np.searchsorted(bstart, t_idx, side="right") - 1, minlength=pk.size
+            )
         else:
             occ_counts[pk] = 0
     if pk.size == m.size:
@@ -446,7 +508,8 @@ def _uint_list(n: int, buf: np.ndarray, m: I64, w: I64, o: I64,
         allvals[first[up]] = o[up].view(np.uint64)
         if vals.size:
             within = np.arange(vals.size) - np.repeat(
-                np.cumsum(occ_counts[pk]) - occ_counts[pk], occ_counts[pk])
+                np.cumsum(occ_counts[pk]) - occ_counts[pk], occ_counts[pk]
+            )
             allvals[np.repeat(first[pk], occ_counts[pk]) + within] = vals
     per_msg = np.bincount(m, weights=occ_counts, minlength=n).astype(np.int64)
     np.cumsum(per_msg, out=offsets[1:])

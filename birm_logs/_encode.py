@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from birm_logs.errors import RecordError
-from planner.record import CycleRecord
 from birm_logs.well_known import N_JOINTS, STATUS_VALUES
+from planner.record import CycleRecord
 
 _D = struct.Struct("<d")
 _VARINT1 = [bytes([i]) for i in range(128)]

@@ -107,8 +107,7 @@ class McapFileWriter:
         self._thread: threading.Thread | None = None
         if background:
             self._queue = queue.Queue(maxsize=max_pending_chunks)
-            self._thread = threading.Thread(target=self._io_loop, name="birm-mcap-io",
-                                            daemon=True)
+            self._thread = threading.Thread(target=self._io_loop, name="birm-mcap-io", daemon=True)
             self._thread.start()
         self._submit("raw", MAGIC + record_bytes(Header(profile=profile, library=library)))
 
@@ -168,8 +167,9 @@ class McapFileWriter:
         self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
 
-    def _write_chunk(self, data: bytes, index: dict[int, array[int]], c_start: int,
-                     c_end: int) -> None:
+    def _write_chunk(
+        self, data: bytes, index: dict[int, array[int]], c_start: int, c_end: int
+    ) -> None:
         crc = zlib.crc32(data)
         comp = self._cctx.compress(data)
         body_len = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(comp)
@@ -188,8 +188,10 @@ class McapFileWriter:
         at = chunk_start + len(chunk)
         for cid in sorted(index):
             entries = np.frombuffer(index[cid], dtype=np.uint64).astype("<u8").tobytes()
-            rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), cid,
-                              len(entries)) + entries
+            rec = (
+                struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), cid, len(entries))
+                + entries
+            )
             offsets[cid] = at
             at += len(rec)
             pieces.append(rec)
@@ -214,25 +216,43 @@ class McapFileWriter:
             )
         )
 
-    def _write_attachment(self, name: str, media_type: str, data: bytes, log_time: int,
-                          create_time: int) -> None:
-        rec = record_bytes(Attachment(create_time=create_time, log_time=log_time, name=name,
-                                      media_type=media_type, data=data))
+    def _write_attachment(
+        self, name: str, media_type: str, data: bytes, log_time: int, create_time: int
+    ) -> None:
+        rec = record_bytes(
+            Attachment(
+                create_time=create_time,
+                log_time=log_time,
+                name=name,
+                media_type=media_type,
+                data=data,
+            )
+        )
         self._attachment_indexes.append(
-            AttachmentIndex(offset=self._pos, length=len(rec), log_time=log_time,
-                            create_time=create_time, data_size=len(data), name=name,
-                            media_type=media_type)
+            AttachmentIndex(
+                offset=self._pos,
+                length=len(rec),
+                log_time=log_time,
+                create_time=create_time,
+                data_size=len(data),
+                name=name,
+                media_type=media_type,
+            )
         )
         self._write(rec)
 
     def _write_metadata(self, name: str, data: dict[str, str]) -> None:
         rec = record_bytes(Metadata(name=name, metadata=dict(data)))
-        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(rec),
-                                                    name=name))
+        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(rec), name=name))
         self._write(rec)
 
-    def _write_summary(self, schemas: list[Schema], channels: list[Channel],
-                       counts: dict[int, int], message_count: int) -> None:
+    def _write_summary(
+        self,
+        schemas: list[Schema],
+        channels: list[Channel],
+        counts: dict[int, int],
+        message_count: int,
+    ) -> None:
         self._write(record_bytes(DataEnd(data_section_crc=self._crc)))
         summary_start = self._pos
         stats = Statistics(
@@ -258,17 +278,23 @@ class McapFileWriter:
         offsets = []
         for opcode, blob in groups:
             if blob:
-                offsets.append(SummaryOffset(group_opcode=opcode,
-                                             group_start=summary_start + len(summary),
-                                             group_length=len(blob)))
+                offsets.append(
+                    SummaryOffset(
+                        group_opcode=opcode,
+                        group_start=summary_start + len(summary),
+                        group_length=len(blob),
+                    )
+                )
                 summary += blob
         summary_offset_start = summary_start + len(summary)
         summary += record_bytes(*offsets)
-        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start,
-                                  summary_offset_start)
+        footer_head = struct.pack(
+            "<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start
+        )
         crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
-        footer = Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-                        summary_crc=crc)
+        footer = Footer(
+            summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
+        )
         self._write(bytes(summary) + record_bytes(footer) + MAGIC)
         if self._fsync:
             os.fsync(self._file.fileno())
@@ -315,8 +341,9 @@ class McapFileWriter:
         if not self._parts:
             self._begin_chunk(log_time)
         parts = self._parts
-        parts.append(_MSG.pack(5, _MSG_FIXED + len(data), channel_id, sequence, log_time,
-                               publish_time))
+        parts.append(
+            _MSG.pack(5, _MSG_FIXED + len(data), channel_id, sequence, log_time, publish_time)
+        )
         parts.append(data)
         idx = self._index.get(channel_id)
         if idx is None:
@@ -351,8 +378,9 @@ class McapFileWriter:
         self._index = {}
         self._submit("chunk", job)
 
-    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int,
-                       create_time: int) -> None:
+    def add_attachment(
+        self, name: str, media_type: str, data: bytes, log_time: int, create_time: int
+    ) -> None:
         self.close_chunk()
         self._submit("attachment", (name, media_type, data, log_time, create_time))
 
@@ -381,10 +409,15 @@ class McapFileWriter:
                 job = (b"".join(self._parts), self._index, self._c_start, self._c_end)
                 self._parts = []
                 self._enqueue("chunk", job)
-            self._enqueue("finish", {"schemas": list(self._schemas.values()),
-                                     "channels": list(self._channels.values()),
-                                     "counts": dict(self._counts),
-                                     "message_count": self._message_count})
+            self._enqueue(
+                "finish",
+                {
+                    "schemas": list(self._schemas.values()),
+                    "channels": list(self._channels.values()),
+                    "counts": dict(self._counts),
+                    "message_count": self._message_count,
+                },
+            )
         except BaseException:
             if self._queue is None:
                 self._file.close()

@@ -45,8 +45,16 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 10
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 11, 12, 13, 14, 15
 
-_PARSE_ERRORS = (struct.error, UnicodeDecodeError, ValueError, McapError, KeyError, IndexError,
-                 OverflowError, EOFError)
+_PARSE_ERRORS = (
+    struct.error,
+    UnicodeDecodeError,
+    ValueError,
+    McapError,
+    KeyError,
+    IndexError,
+    OverflowError,
+    EOFError,
+)
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
@@ -58,8 +66,9 @@ def parse_body(cls: type, body: bytes, path: Path, offset: int) -> object:
     try:
         return cls.read(ReadDataStream(io.BytesIO(body)))  # type: ignore[attr-defined]
     except _PARSE_ERRORS as exc:
-        raise CorruptLogError(f"malformed {cls.__name__} record: {exc}", path,
-                              offset=offset) from None
+        raise CorruptLogError(
+            f"malformed {cls.__name__} record: {exc}", path, offset=offset
+        ) from None
 
 
 def read_string(buf: bytes, p: int) -> tuple[str, int]:
@@ -67,7 +76,7 @@ def read_string(buf: bytes, p: int) -> tuple[str, int]:
     end = p + 4 + n
     if end > len(buf):
         raise struct.error("string runs past its record")
-    return buf[p + 4:end].decode("utf-8"), end
+    return buf[p + 4 : end].decode("utf-8"), end
 
 
 def read_map(buf: bytes, p: int) -> tuple[dict[str, str], int]:
@@ -137,8 +146,12 @@ class McapFile:
 
     def read_at(self, offset: int, length: int) -> bytes:
         if offset < 0 or length < 0 or offset + length > self.size:
-            raise CorruptLogError(f"a length or offset points past the end of the file "
-                                  f"({offset}+{length} > {self.size})", self.path, offset=offset)
+            raise CorruptLogError(
+                f"a length or offset points past the end of the file "
+                f"({offset}+{length} > {self.size})",
+                self.path,
+                offset=offset,
+            )
         self._f.seek(offset)
         data = self._f.read(length)
         if len(data) != length:
@@ -165,11 +178,13 @@ class McapFile:
             raise CorruptLogError("footer points outside the file", self.path)
         data = self.read_at(footer.summary_start, end - footer.summary_start)
         if footer.summary_crc != 0:
-            head = struct.pack("<BQQQ", OP_FOOTER, 20, footer.summary_start,
-                               footer.summary_offset_start)
+            head = struct.pack(
+                "<BQQQ", OP_FOOTER, 20, footer.summary_start, footer.summary_offset_start
+            )
             if zlib.crc32(head, zlib.crc32(data)) != footer.summary_crc:
-                raise CorruptLogError("summary section fails its CRC", self.path,
-                                      offset=footer.summary_start)
+                raise CorruptLogError(
+                    "summary section fails its CRC", self.path, offset=footer.summary_start
+                )
         s = Summary()
         for op, body, off in iter_records(data, 0, len(data), self.path, footer.summary_start):
             if op == OP_SCHEMA:
@@ -204,18 +219,24 @@ class McapFile:
         head = self.read_at(offset, 9)
         op, ln = _REC.unpack(head)
         if op != expect or (length is not None and ln != length - 9):
-            raise CorruptLogError(f"expected record opcode {expect} of the index, found {op}",
-                                  self.path, offset=offset)
+            raise CorruptLogError(
+                f"expected record opcode {expect} of the index, found {op}",
+                self.path,
+                offset=offset,
+            )
         return self.read_at(offset + 9, ln)
 
     def chunk(self, index: ChunkIndex) -> ChunkData:
         body = self.read_record(index.chunk_start_offset, OP_CHUNK, index.chunk_length)
         cd = decode_chunk(body, self.path, index.chunk_start_offset)
-        if (cd.message_start_time != index.message_start_time
-                or cd.message_end_time != index.message_end_time
-                or len(cd.data) != index.uncompressed_size):
-            raise CorruptChunkError("chunk disagrees with its index", self.path,
-                                    offset=index.chunk_start_offset)
+        if (
+            cd.message_start_time != index.message_start_time
+            or cd.message_end_time != index.message_end_time
+            or len(cd.data) != index.uncompressed_size
+        ):
+            raise CorruptChunkError(
+                "chunk disagrees with its index", self.path, offset=index.chunk_start_offset
+            )
         return cd
 
     def scan(self, start: int = 8) -> Iterator[tuple[int, bytes, int]]:
@@ -224,12 +245,14 @@ class McapFile:
         p = start
         while True:
             if p + 9 > self.size:
-                raise TruncatedLogError("file ends inside a record header (no footer)",
-                                        self.path, offset=p)
+                raise TruncatedLogError(
+                    "file ends inside a record header (no footer)", self.path, offset=p
+                )
             op, ln = _REC.unpack(self.read_at(p, 9))
             if p + 9 + ln > self.size:
-                raise TruncatedLogError(f"file ends inside a record (opcode {op}, no footer)",
-                                        self.path, offset=p)
+                raise TruncatedLogError(
+                    f"file ends inside a record (opcode {op}, no footer)", self.path, offset=p
+                )
             body = self.read_at(p + 9, ln)
             yield op, body, p
             if op == OP_FOOTER:
@@ -237,8 +260,9 @@ class McapFile:
             p += 9 + ln
 
 
-def iter_records(buf: bytes, start: int, end: int, path: Path,
-                 base: int) -> Iterator[tuple[int, bytes, int]]:
+def iter_records(
+    buf: bytes, start: int, end: int, path: Path, base: int
+) -> Iterator[tuple[int, bytes, int]]:
     """Records of ``buf[start:end]``: (opcode, body, offset + base)."""
     p = start
     while p < end:
@@ -247,7 +271,7 @@ def iter_records(buf: bytes, start: int, end: int, path: Path,
         op, ln = _REC.unpack_from(buf, p)
         if p + 9 + ln > end:
             raise CorruptLogError("record runs past its section", path, offset=base + p)
-        yield op, buf[p + 9:p + 9 + ln], base + p
+        yield op, buf[p + 9 : p + 9 + ln], base + p
         p += 9 + ln
 
 
@@ -261,18 +285,17 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
     except (struct.error, UnicodeDecodeError) as exc:
         raise CorruptChunkError(f"malformed chunk header: {exc}", path, offset=offset) from None
     if p + clen != len(body):
-        raise CorruptChunkError("chunk data length disagrees with the record", path,
-                                offset=offset)
+        raise CorruptChunkError("chunk data length disagrees with the record", path, offset=offset)
     if usize > MAX_CHUNK:
-        raise CorruptChunkError(f"implausible uncompressed chunk size {usize}", path,
-                                offset=offset)
+        raise CorruptChunkError(f"implausible uncompressed chunk size {usize}", path, offset=offset)
     comp = body[p:]
     try:
         if compression == "zstd":
             size = zstandard.frame_content_size(comp)
             if size != usize:
-                raise CorruptChunkError("zstd frame size disagrees with the chunk", path,
-                                        offset=offset)
+                raise CorruptChunkError(
+                    "zstd frame size disagrees with the chunk", path, offset=offset
+                )
             data = zstandard.ZstdDecompressor().decompress(comp, max_output_size=usize)
         elif compression == "lz4":
             import lz4.frame  # type: ignore[import-not-found]
@@ -281,13 +304,13 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
         elif compression == "":
             data = comp
         else:
-            raise CorruptChunkError(f"unknown chunk compression {compression!r}", path,
-                                    offset=offset)
+            raise CorruptChunkError(
+                f"unknown chunk compression {compression!r}", path, offset=offset
+            )
     except CorruptChunkError:
         raise
     except (zstandard.ZstdError, RuntimeError, ValueError, MemoryError) as exc:
-        raise CorruptChunkError(f"chunk does not decompress: {exc}", path,
-                                offset=offset) from None
+        raise CorruptChunkError(f"chunk does not decompress: {exc}", path, offset=offset) from None
     except ImportError:
         raise LogError("lz4 chunks need the lz4 package", path) from None
     if len(data) != usize:

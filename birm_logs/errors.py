@@ -29,8 +29,9 @@ class NotBirmLogError(LogError):
 class SchemaVersionError(LogError):
     """The log's schema version is missing, malformed or newer than this reader supports."""
 
-    def __init__(self, message: str, path: str | Path | None = None, *, found: str = "",
-                 supported: int = 0) -> None:
+    def __init__(
+        self, message: str, path: str | Path | None = None, *, found: str = "", supported: int = 0
+    ) -> None:
         self.found = found
         self.supported = supported
         super().__init__(message, path)
@@ -47,8 +48,9 @@ class MissingChannelError(NotBirmLogError):
 class CorruptLogError(LogError):
     """The file is damaged: a CRC mismatch, an impossible record, undecodable data."""
 
-    def __init__(self, message: str, path: str | Path | None = None, *,
-                 offset: int | None = None) -> None:
+    def __init__(
+        self, message: str, path: str | Path | None = None, *, offset: int | None = None
+    ) -> None:
         self.offset = offset
         super().__init__(message if offset is None else f"{message} (at byte {offset})", path)
 

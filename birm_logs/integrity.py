@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.records import Channel, Schema
 
 from birm_logs import __version__
 from birm_logs._mcap_writer import McapFileWriter
@@ -39,6 +40,7 @@ from birm_logs.reader import (
 )
 from birm_logs.well_known import Metadata, Topic
 
+
 # ---------------------------------------------------------------------------------------------
 @dataclass
 class Problem:
@@ -67,8 +69,10 @@ class CheckReport:
         return not self.problems
 
     def summary(self) -> str:
-        head = (f"{self.path}: {self.cycles} cycles, {self.chunks} chunks, "
-                f"{self.duration_s:.3f} s, schema v{self.schema_version}")
+        head = (
+            f"{self.path}: {self.cycles} cycles, {self.chunks} chunks, "
+            f"{self.duration_s:.3f} s, schema v{self.schema_version}"
+        )
         if self.ok:
             return head + ", clean"
         return head + "".join(f"\n  {p}" for p in self.problems)
@@ -91,9 +95,13 @@ def check(path: str | Path) -> CheckReport:
 
 
 def _kind(exc: LogError) -> str:
-    return {"SchemaVersionError": "schema", "TruncatedLogError": "truncated",
-            "NotMcapError": "format", "NotBirmLogError": "format",
-            "MissingChannelError": "format"}.get(type(exc).__name__, "corrupt")
+    return {
+        "SchemaVersionError": "schema",
+        "TruncatedLogError": "truncated",
+        "NotMcapError": "format",
+        "NotBirmLogError": "format",
+        "MissingChannelError": "format",
+    }.get(type(exc).__name__, "corrupt")
 
 
 def _check(rep: CheckReport) -> None:
@@ -124,8 +132,11 @@ def _check(rep: CheckReport) -> None:
     if stats is not None:
         counted = stats.channel_message_counts.get(log.cycle_channel)
         if counted is not None and counted != rep.cycles:
-            rep.problems.append(Problem("corrupt", f"statistics count {counted} cycles, "
-                                                   f"the chunks hold {rep.cycles}"))
+            rep.problems.append(
+                Problem(
+                    "corrupt", f"statistics count {counted} cycles, the chunks hold {rep.cycles}"
+                )
+            )
     try:
         run = read_run(rep.path)
         dt = run.dt
@@ -138,24 +149,42 @@ def _check(rep: CheckReport) -> None:
         dtt = np.diff(t)
         bad = np.flatnonzero(~(dtt > 0))
         if bad.size:
-            rep.problems.append(Problem("order", f"t not strictly increasing at {bad.size} "
-                                                 f"cycles, first at row {int(bad[0]) + 1}"))
+            rep.problems.append(
+                Problem(
+                    "order",
+                    f"t not strictly increasing at {bad.size} "
+                    f"cycles, first at row {int(bad[0]) + 1}",
+                )
+            )
         dk = np.diff(k.astype(np.int64))
         back = np.flatnonzero(dk <= 0)
         if back.size:
-            rep.problems.append(Problem("order", f"index not increasing at {back.size} "
-                                                 f"cycles, first at row {int(back[0]) + 1}"))
+            rep.problems.append(
+                Problem(
+                    "order",
+                    f"index not increasing at {back.size} cycles, first at row {int(back[0]) + 1}",
+                )
+            )
         gaps = np.flatnonzero(dk > 1)
         if gaps.size:
-            listed = ", ".join(f"{int(k[g]) + 1}..{int(k[g + 1]) - 1}"
-                               for g in gaps[:_MAX_LISTED])
-            rep.problems.append(Problem("gap", f"{int((dk[gaps] - 1).sum())} missing cycle "
-                                               f"indexes in {gaps.size} gaps: {listed}"))
+            listed = ", ".join(f"{int(k[g]) + 1}..{int(k[g + 1]) - 1}" for g in gaps[:_MAX_LISTED])
+            rep.problems.append(
+                Problem(
+                    "gap",
+                    f"{int((dk[gaps] - 1).sum())} missing cycle "
+                    f"indexes in {gaps.size} gaps: {listed}",
+                )
+            )
         if dt == dt and dt > 0:
             tg = np.flatnonzero(dtt > 1.5 * dt)
             if tg.size:
-                rep.problems.append(Problem("gap", f"{tg.size} time steps longer than 1.5 dt "
-                                                   f"(first at t={float(t[tg[0]]):.6f})"))
+                rep.problems.append(
+                    Problem(
+                        "gap",
+                        f"{tg.size} time steps longer than 1.5 dt "
+                        f"(first at t={float(t[tg[0]]):.6f})",
+                    )
+                )
     for name, c in nan_counts.items():
         if c:
             rep.problems.append(Problem("nan", f"{c} non-finite values in {name}"))
@@ -211,8 +240,10 @@ class RecoverReport:
         return not (self.chunks_lost or self.missing_indexes or self.lost_run_records)
 
     def summary(self) -> str:
-        lines = [f"{self.source} -> {self.out}: {self.cycles} cycles in "
-                 f"{self.chunks_recovered} chunks (indexes {self.first_index}..{self.last_index})"]
+        lines = [
+            f"{self.source} -> {self.out}: {self.cycles} cycles in "
+            f"{self.chunks_recovered} chunks (indexes {self.first_index}..{self.last_index})"
+        ]
         if self.had_summary:
             lines.append("  the source had a valid summary")
         if self.chunks_lost:
@@ -221,8 +252,10 @@ class RecoverReport:
             total = sum(b - a for a, b in self.bytes_lost)
             lines.append(f"  {total} bytes in {len(self.bytes_lost)} range(s) unreadable")
         if self.missing_indexes:
-            lines.append("  missing cycle indexes: " + ", ".join(
-                f"{a}..{b}" for a, b in self.missing_indexes[:_MAX_LISTED]))
+            lines.append(
+                "  missing cycle indexes: "
+                + ", ".join(f"{a}..{b}" for a, b in self.missing_indexes[:_MAX_LISTED])
+            )
         for name in self.lost_run_records:
             lines.append(f"  lost: {name}")
         return "\n".join(lines)
@@ -301,7 +334,7 @@ def _scan_chunks(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
             sv.lost_chunks += 1  # cut mid-chunk
             continue
         try:
-            cd = decode_chunk(bytes(mm[start + 9:start + 9 + ln]), f.path, start)
+            cd = decode_chunk(bytes(mm[start + 9 : start + 9 + ln]), f.path, start)
         except LogError:
             sv.lost_chunks += 1
             continue
@@ -326,7 +359,7 @@ def _scan_run_records(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
         if start >= 8 and mm[start] == OP_METADATA:
             (ln,) = struct.unpack_from("<Q", mm, start + 1)
             if start + 9 + ln <= f.size:
-                body = bytes(mm[start + 9:start + 9 + ln])
+                body = bytes(mm[start + 9 : start + 9 + ln])
                 try:
                     got, q = read_string(body, 0)
                     items, q = read_map(body, q)
@@ -346,7 +379,7 @@ def _scan_run_records(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
             if start >= 8 and mm[start] == OP_ATTACHMENT:
                 (ln,) = struct.unpack_from("<Q", mm, start + 1)
                 if start + 9 + ln <= f.size:
-                    body = bytes(mm[start + 9:start + 9 + ln])
+                    body = bytes(mm[start + 9 : start + 9 + ln])
                     try:
                         got, data = _parse_attachment(body, f.path, start)
                         lt, ct = struct.unpack_from("<QQ", body, 0)
@@ -375,24 +408,23 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
         for cd in sv.chunks:
             local_schema: dict[int, int] = {}
             local_channel: dict[int, int] = {}
-            got_cycles = False
             for op, a, b in chunk_records(cd, src):
                 body = cd.data[a:b]
                 if op == OP_SCHEMA:
-                    sc = parse_body(_Schema, body, src, cd.offset)
-                    key = (sc.name, sc.encoding, sc.data)  # type: ignore[attr-defined]
+                    sc = parse_body(Schema, body, src, cd.offset)
+                    assert isinstance(sc, Schema)
+                    key = (sc.name, sc.encoding, sc.data)
                     if key not in schema_ids:
                         schema_ids[key] = w.register_schema(*key)
-                    local_schema[sc.id] = schema_ids[key]  # type: ignore[attr-defined]
+                    local_schema[sc.id] = schema_ids[key]
                 elif op == OP_CHANNEL:
-                    ch = parse_body(_Channel, body, src, cd.offset)
-                    sid = local_schema.get(ch.schema_id, 0)  # type: ignore[attr-defined]
-                    ckey = (ch.topic, ch.message_encoding, sid,  # type: ignore[attr-defined]
-                            tuple(sorted(ch.metadata.items())))  # type: ignore[attr-defined]
+                    ch = parse_body(Channel, body, src, cd.offset)
+                    assert isinstance(ch, Channel)
+                    sid = local_schema.get(ch.schema_id, 0)
+                    ckey = (ch.topic, ch.message_encoding, sid, tuple(sorted(ch.metadata.items())))
                     if ckey not in channel_ids:
-                        channel_ids[ckey] = w.register_channel(ckey[0], ckey[1], sid,
-                                                               dict(ckey[3]))
-                    local_channel[ch.id] = channel_ids[ckey]  # type: ignore[attr-defined]
+                        channel_ids[ckey] = w.register_channel(ckey[0], ckey[1], sid, dict(ckey[3]))
+                    local_channel[ch.id] = channel_ids[ckey]
                     if ckey[0] == Topic.NAMES:
                         names_new = channel_ids[ckey]
                     if ckey[0] == Topic.CYCLE:
@@ -409,9 +441,7 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
                             w.add_message(new, lt, pt, payload, seq)
                         continue
                     w.add_message(new, lt, pt, payload, seq)
-                    got_cycles = got_cycles or new == cycle_new
             rep.chunks_recovered += 1
-            _ = got_cycles
         w.finish()
     except BaseException:
         w.abort()
@@ -428,19 +458,18 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
                 for cols in _iter_columns(log, names):
                     indexes.extend(cols.scalars["index"].tolist())
         except LogError as exc:  # pragma: no cover - the file was just written
-            raise CorruptLogError(f"recovered file does not read back: {exc.message}",
-                                  dst) from exc
+            raise CorruptLogError(f"recovered file does not read back: {exc.message}", dst) from exc
     rep.cycles = len(indexes)
     if indexes:
         k = np.array(indexes, np.int64)
         rep.first_index, rep.last_index = int(k[0]), int(k[-1])
         d = np.diff(k)
-        rep.missing_indexes = [(int(k[g]) + 1, int(k[g + 1]) - 1)
-                               for g in np.flatnonzero(d > 1)]
+        rep.missing_indexes = [(int(k[g]) + 1, int(k[g + 1]) - 1) for g in np.flatnonzero(d > 1)]
 
 
-def _gaps(covered: list[tuple[int, int]], size: int,
-          summary_start: int | None) -> list[tuple[int, int]]:
+def _gaps(
+    covered: list[tuple[int, int]], size: int, summary_start: int | None
+) -> list[tuple[int, int]]:
     """Byte ranges of the data section outside every salvaged record (the header, and the
     summary that is rebuilt anyway, do not count)."""
     spans = sorted(covered)
@@ -455,7 +484,3 @@ def _gaps(covered: list[tuple[int, int]], size: int,
     if end - prev > 13:  # a DataEnd record is 13 bytes
         gaps.append((prev, end))
     return gaps
-
-
-from mcap.records import Channel as _Channel  # noqa: E402
-from mcap.records import Schema as _Schema  # noqa: E402

@@ -63,12 +63,27 @@ from birm_logs.well_known import (
 from planner.record import CycleRecord, RunInfo
 
 _MSG = struct.Struct("<HIQQ")
-VECTOR_WIDTHS = {"q": N_JOINTS, "dq": N_JOINTS, "dq_cmd": N_JOINTS, "lower": N_JOINTS,
-                 "upper": N_JOINTS, "x": 3, "x_ref": 3, "xdot_ref": 3, "xdot_task": 3}
+VECTOR_WIDTHS = {
+    "q": N_JOINTS,
+    "dq": N_JOINTS,
+    "dq_cmd": N_JOINTS,
+    "lower": N_JOINTS,
+    "upper": N_JOINTS,
+    "x": 3,
+    "x_ref": 3,
+    "xdot_ref": 3,
+    "xdot_task": 3,
+}
 POSE_WIDTH = 7
 LIST_FIELDS = ("a_rows", "b", "distances", "distance_points", "distance_obstacles", "active")
-SCALARS_AFTER = ("iterations", "residual", "solve_time", "status", "kinetic_energy",
-                 "min_clearance")
+SCALARS_AFTER = (
+    "iterations",
+    "residual",
+    "solve_time",
+    "status",
+    "kinetic_energy",
+    "min_clearance",
+)
 STATUS_CATEGORIES = [*STATUS_NAMES.values(), "unknown"]
 BATCH_BYTES = 4 << 20
 
@@ -93,7 +108,9 @@ class _Log:
             if footer is None:
                 raise TruncatedLogError(
                     "the file ends without a footer (a crashed or unfinished recording); "
-                    "`birm recover` salvages its complete cycles", path)
+                    "`birm recover` salvages its complete cycles",
+                    path,
+                )
             self.summary: Summary | None = self.f.summary(footer)
             self.schemas: dict[int, Schema] = {}
             self.channels: dict[int, Channel] = {}
@@ -153,16 +170,21 @@ class _Log:
     def _find_channel(self, topic: str, schema_name: str) -> int:
         found = [c for c in self.channels.values() if c.topic == topic]
         if not found:
-            raise MissingChannelError(f"no {topic} channel: not a birm log, or no cycles",
-                                      self.path, topic=topic)
+            raise MissingChannelError(
+                f"no {topic} channel: not a birm log, or no cycles", self.path, topic=topic
+            )
         ch = found[0]
         sc = self.schemas.get(ch.schema_id)
-        if (sc is None or sc.name != schema_name or sc.encoding != SCHEMA_ENCODING
-                or ch.message_encoding != MESSAGE_ENCODING):
-            raise NotBirmLogError(f"channel {topic} is not {schema_name} in protobuf",
-                                  self.path)
+        if (
+            sc is None
+            or sc.name != schema_name
+            or sc.encoding != SCHEMA_ENCODING
+            or ch.message_encoding != MESSAGE_ENCODING
+        ):
+            raise NotBirmLogError(f"channel {topic} is not {schema_name} in protobuf", self.path)
         self.schema_version = check_schema_version(
-            ch.metadata.get(CHANNEL_SCHEMA_VERSION_KEY), self.path)
+            ch.metadata.get(CHANNEL_SCHEMA_VERSION_KEY), self.path
+        )
         _check_descriptor(sc.data, self.path)
         return ch.id
 
@@ -185,8 +207,9 @@ class _Log:
             if parts:
                 cc = _ChunkContent(b"")
                 for body in parts:
-                    cc2 = self._split(ChunkData(0, b"\x05" + struct.pack("<Q", len(body)) + body,
-                                                0, 0))
+                    cc2 = self._split(
+                        ChunkData(0, b"\x05" + struct.pack("<Q", len(body)) + body, 0, 0)
+                    )
                     cc.names += cc2.names
                     cc.events += cc2.events
                     if cc2.starts:
@@ -210,19 +233,19 @@ class _Log:
         for op, a, b in chunk_records(cd, self.path):
             if op == OP_MESSAGE:
                 if b - a < 22:
-                    raise CorruptChunkError("message record too short", self.path,
-                                            offset=cd.offset)
+                    raise CorruptChunkError("message record too short", self.path, offset=cd.offset)
                 ch = unpack(data, a)[0]
                 if ch == cyc:
                     cc.starts.append(a + 22)
                     cc.ends.append(b)
                 elif ch == names:
-                    cc.names.append(data[a + 22:b])
+                    cc.names.append(data[a + 22 : b])
                 elif ch == events:
-                    cc.events.append(data[a + 22:b])
+                    cc.events.append(data[a + 22 : b])
                 elif ch not in self.channels:
-                    raise CorruptChunkError(f"message on unknown channel {ch}", self.path,
-                                            offset=cd.offset)
+                    raise CorruptChunkError(
+                        f"message on unknown channel {ch}", self.path, offset=cd.offset
+                    )
             elif op in (OP_SCHEMA, OP_CHANNEL) and self._linear is None:
                 pass  # per-chunk copies of the summary's definitions
         return cc
@@ -232,8 +255,9 @@ class _Log:
         """The birm.run metadata and the attachments (CRC-checked)."""
         meta: dict[str, str] | None = None
         atts: dict[str, bytes] = {}
-        if self.summary is not None and (self.summary.metadata_indexes
-                                         or self.summary.attachment_indexes):
+        if self.summary is not None and (
+            self.summary.metadata_indexes or self.summary.attachment_indexes
+        ):
             for mi in self.summary.metadata_indexes:
                 if mi.name == Metadata.RUN:
                     body = self.f.read_record(mi.offset, OP_METADATA, mi.length)
@@ -271,7 +295,7 @@ def _parse_attachment(body: bytes, path: Path, off: int) -> tuple[str, bytes]:
         p += 8
         if p + n + 4 != len(body):
             raise struct.error("attachment length mismatch")
-        data = body[p:p + n]
+        data = body[p : p + n]
         (crc,) = struct.unpack_from("<I", body, p + n)
     except (struct.error, UnicodeDecodeError) as exc:
         raise CorruptLogError(f"malformed attachment: {exc}", path, offset=off) from None
@@ -307,11 +331,10 @@ def _check_descriptor(data: bytes, path: Path) -> None:
                 got = (fld.number, fld.type, fld.label)
                 if want is not None and want != got:
                     raise SchemaVersionError(
-                        f"birm.Cycle field {fld.name!r} is {got} in the log, {want} here",
-                        path)
+                        f"birm.Cycle field {fld.name!r} is {got} in the log, {want} here", path
+                    )
             return
     raise NotBirmLogError("the schema data does not define birm.Cycle", path)
-
 
 
 # --------------------------------------------------------------------------------------------
@@ -326,8 +349,10 @@ class _NameTable:
                 t = cycle_pb2.NameTable.FromString(p)
             except DecodeError:
                 raise CorruptLogError("a birm.NameTable does not parse", path) from None
-            for mine, theirs in ((self.points, list(t.robot_points)),
-                                 (self.obstacles, list(t.obstacles))):
+            for mine, theirs in (
+                (self.points, list(t.robot_points)),
+                (self.obstacles, list(t.obstacles)),
+            ):
                 k = min(len(mine), len(theirs))
                 if mine[:k] != theirs[:k]:
                     raise CorruptLogError("birm.NameTable messages disagree", path)
@@ -337,10 +362,12 @@ class _NameTable:
 def _decode_batch(batch: list[_ChunkContent], path: Path) -> Columns:
     datas = [c.data for c in batch]
     base = np.cumsum([0] + [len(d) for d in datas[:-1]])
-    starts = np.concatenate([np.asarray(c.starts, np.int64) + b for c, b in zip(batch, base,
-                                                                               strict=True)])
-    ends = np.concatenate([np.asarray(c.ends, np.int64) + b for c, b in zip(batch, base,
-                                                                           strict=True)])
+    starts = np.concatenate(
+        [np.asarray(c.starts, np.int64) + b for c, b in zip(batch, base, strict=True)]
+    )
+    ends = np.concatenate(
+        [np.asarray(c.ends, np.int64) + b for c, b in zip(batch, base, strict=True)]
+    )
     buf = np.frombuffer(b"".join([*datas, bytes(PAD)]), np.uint8)
     cols = decode_fast(buf, starts, ends)
     if cols is None:
@@ -352,8 +379,9 @@ def _decode_batch(batch: list[_ChunkContent], path: Path) -> Columns:
     return cols
 
 
-def _iter_columns(log: _Log, names: _NameTable,
-                  events: list[bytes] | None = None) -> Iterator[Columns]:
+def _iter_columns(
+    log: _Log, names: _NameTable, events: list[bytes] | None = None
+) -> Iterator[Columns]:
     batch: list[_ChunkContent] = []
     size = 0
     for cc in log.chunk_contents():
@@ -380,14 +408,14 @@ def _read_columns(path: str | Path) -> tuple[Columns, _NameTable, int]:
 
 
 # --------------------------------------------------------------------------------------------
-def _fixed_columns(name: str, offsets: np.ndarray, values: np.ndarray, n: int,
-                   nominal: int) -> list[tuple[str, pa.Array]]:
+def _fixed_columns(
+    name: str, offsets: np.ndarray, values: np.ndarray, n: int, nominal: int
+) -> list[tuple[str, pa.Array]]:
     counts = np.diff(offsets)
     width = max(nominal, int(counts.max()) if n else 0)
     if n and (counts == width).all():
         mat = values.reshape(n, width)
-        return [(f"{name}_{i}", pa.array(np.ascontiguousarray(mat[:, i]))) for i in
-                range(width)]
+        return [(f"{name}_{i}", pa.array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
     mat = np.full((n, width), np.nan)
     mask = np.ones((n, width), bool)
     rows = np.repeat(np.arange(n), counts)
@@ -409,11 +437,12 @@ def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa
     return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
 
 
-def columns_to_arrow(cols: Columns, names: _NameTable, path: Path,
-                     schema_version: int) -> pa.Table:
+def columns_to_arrow(cols: Columns, names: _NameTable, path: Path, schema_version: int) -> pa.Table:
     n = cols.n
-    out: list[tuple[str, pa.Array]] = [("t", pa.array(cols.scalars["t"])),
-                                       ("index", pa.array(cols.scalars["index"]))]
+    out: list[tuple[str, pa.Array]] = [
+        ("t", pa.array(cols.scalars["t"])),
+        ("index", pa.array(cols.scalars["index"])),
+    ]
     for name, width in VECTOR_WIDTHS.items():
         out += _fixed_columns(name, *cols.lists[name], n, width)
     for name in LIST_FIELDS:
@@ -426,18 +455,21 @@ def columns_to_arrow(cols: Columns, names: _NameTable, path: Path,
             arr = pa.array(values)
         out.append((name, _list_array(offsets, arr)))
     status = cols.scalars["status"]
-    codes = np.where((status >= 0) & (status < len(STATUS_NAMES)), status,
-                     len(STATUS_NAMES)).astype(np.int8)
+    codes = np.where(
+        (status >= 0) & (status < len(STATUS_NAMES)), status, len(STATUS_NAMES)
+    ).astype(np.int8)
     for name in SCALARS_AFTER:
         if name == "status":
-            out.append((name, pa.DictionaryArray.from_arrays(pa.array(codes),
-                                                             pa.array(STATUS_CATEGORIES))))
+            out.append(
+                (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
+            )
         else:
             out.append((name, pa.array(cols.scalars[name])))
     out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
     table = pa.table(dict(out))
-    return table.replace_schema_metadata({"birm.schema_version": str(schema_version),
-                                          "birm.source": str(path)})
+    return table.replace_schema_metadata(
+        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
+    )
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
@@ -466,33 +498,54 @@ def _records(cols: Columns, names: _NameTable, path: Path) -> Iterator[CycleReco
     s = cols.scalars
     lists = {k: (o.tolist(), v) for k, (o, v) in cols.lists.items()}
     t, index, it = s["t"].tolist(), s["index"].tolist(), s["iterations"].tolist()
-    res, st, ke, mc = (s["residual"].tolist(), s["solve_time"].tolist(),
-                       s["kinetic_energy"].tolist(), s["min_clearance"].tolist())
+    res, st, ke, mc = (
+        s["residual"].tolist(),
+        s["solve_time"].tolist(),
+        s["kinetic_energy"].tolist(),
+        s["min_clearance"].tolist(),
+    )
     status = s["status"].tolist()
     for i in range(cols.n):
+
         def arr(name: str, i: int = i) -> np.ndarray:
             o, v = lists[name]
-            return v[o[i]:o[i + 1]].copy()
+            return v[o[i] : o[i + 1]].copy()
 
         a = arr("a_rows")
         if a.size % N_JOINTS:
-            raise CorruptLogError(f"cycle {index[i]}: a_rows has {a.size} entries, not a "
-                                  f"multiple of {N_JOINTS}", path)
+            raise CorruptLogError(
+                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {N_JOINTS}", path
+            )
         try:
             dp = [names.points[j] for j in arr("distance_points").tolist()]
             do = [names.obstacles[j] for j in arr("distance_obstacles").tolist()]
         except IndexError:
-            raise CorruptLogError("a distance name index is outside the name table",
-                                  path) from None
+            raise CorruptLogError("a distance name index is outside the name table", path) from None
         yield CycleRecord(
-            t=t[i], index=index[i], q=arr("q"), dq=arr("dq"), dq_cmd=arr("dq_cmd"),
-            lower=arr("lower"), upper=arr("upper"), x=arr("x"), x_ref=arr("x_ref"),
-            xdot_ref=arr("xdot_ref"), xdot_task=arr("xdot_task"),
-            a_rows=a.reshape(-1, N_JOINTS), b=arr("b"), distances=arr("distances"),
-            distance_points=dp, distance_obstacles=do,
-            active=arr("active").astype(int).tolist(), iterations=it[i], residual=res[i],
-            solve_time=st[i], status=STATUS_NAMES.get(status[i], "unknown"),  # type: ignore[arg-type]
-            kinetic_energy=ke[i], base_pose=arr("base_pose"), min_clearance=mc[i],
+            t=t[i],
+            index=index[i],
+            q=arr("q"),
+            dq=arr("dq"),
+            dq_cmd=arr("dq_cmd"),
+            lower=arr("lower"),
+            upper=arr("upper"),
+            x=arr("x"),
+            x_ref=arr("x_ref"),
+            xdot_ref=arr("xdot_ref"),
+            xdot_task=arr("xdot_task"),
+            a_rows=a.reshape(-1, N_JOINTS),
+            b=arr("b"),
+            distances=arr("distances"),
+            distance_points=dp,
+            distance_obstacles=do,
+            active=arr("active").astype(int).tolist(),
+            iterations=it[i],
+            residual=res[i],
+            solve_time=st[i],
+            status=STATUS_NAMES.get(status[i], "unknown"),  # type: ignore[arg-type]
+            kinetic_energy=ke[i],
+            base_pose=arr("base_pose"),
+            min_clearance=mc[i],
         )
 
 
@@ -523,15 +576,18 @@ def read_events(path: str | Path) -> pd.DataFrame:
             names.update(cc.names, log.path)
             events.extend(cc.events)
     rows = []
-    levels = {v.number: v.name.removeprefix("LEVEL_").lower()
-              for v in cycle_pb2.Event.Level.DESCRIPTOR.values}
+    levels = {
+        v.number: v.name.removeprefix("LEVEL_").lower()
+        for v in cycle_pb2.Event.Level.DESCRIPTOR.values
+    }
     for p in events:
         try:
             e = cycle_pb2.Event.FromString(p)
         except DecodeError:
             raise CorruptLogError("a birm.Event does not parse", path) from None
-        rows.append({"t": e.t, "index": e.index, "level": levels.get(e.level, "unknown"),
-                     "text": e.text})
+        rows.append(
+            {"t": e.t, "index": e.index, "level": levels.get(e.level, "unknown"), "text": e.text}
+        )
     return pd.DataFrame(rows, columns=["t", "index", "level", "text"])
 
 

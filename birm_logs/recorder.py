@@ -24,7 +24,7 @@ from types import TracebackType
 from birm_logs import __version__
 from birm_logs._encode import encode_cycle, uint_bytes
 from birm_logs._mcap_writer import McapFileWriter
-from birm_logs.errors import LogError, RecordError, RecorderClosedError
+from birm_logs.errors import LogError, RecorderClosedError, RecordError
 from birm_logs.proto import cycle_pb2
 from birm_logs.run import run_metadata
 from birm_logs.schema import file_descriptor_set
@@ -86,28 +86,45 @@ class Recorder:
         self._last_log_time = self._t0_ns
         self._chunk_born = math.inf  # monotonic time the open chunk got its first cycle
         try:
-            self._w = McapFileWriter(self.path, library=LIBRARY, profile=PROFILE,
-                                     chunk_size=chunk_size, compression_level=compression_level,
-                                     fsync=fsync, background=background)
+            self._w = McapFileWriter(
+                self.path,
+                library=LIBRARY,
+                profile=PROFILE,
+                chunk_size=chunk_size,
+                compression_level=compression_level,
+                fsync=fsync,
+                background=background,
+            )
         except OSError as exc:
             raise LogError(f"cannot create the log: {exc.strerror or exc}", path) from exc
         w = self._w
         now = self._t0_ns
-        w.add_attachment(Attachment.URDF, Attachment.URDF_MEDIA_TYPE,
-                         run_info.urdf.encode(), now, now)
-        w.add_attachment(Attachment.SCENARIO, Attachment.SCENARIO_MEDIA_TYPE,
-                         run_info.scenario_toml.encode(), now, now)
+        w.add_attachment(
+            Attachment.URDF, Attachment.URDF_MEDIA_TYPE, run_info.urdf.encode(), now, now
+        )
+        w.add_attachment(
+            Attachment.SCENARIO,
+            Attachment.SCENARIO_MEDIA_TYPE,
+            run_info.scenario_toml.encode(),
+            now,
+            now,
+        )
         w.add_metadata(Metadata.RUN, run_metadata(run_info, self._t0_ns))
         fds = file_descriptor_set()
         meta = {CHANNEL_SCHEMA_VERSION_KEY: str(SCHEMA_VERSION)}
-        sid = {name: w.register_schema(name, SCHEMA_ENCODING, fds)
-               for name in (SchemaName.CYCLE, SchemaName.NAMES, SchemaName.EVENT)}
-        self._ch_cycle = w.register_channel(Topic.CYCLE, MESSAGE_ENCODING,
-                                            sid[SchemaName.CYCLE], meta)
-        self._ch_names = w.register_channel(Topic.NAMES, MESSAGE_ENCODING,
-                                            sid[SchemaName.NAMES], meta)
-        self._ch_event = w.register_channel(Topic.EVENT, MESSAGE_ENCODING,
-                                            sid[SchemaName.EVENT], meta)
+        sid = {
+            name: w.register_schema(name, SCHEMA_ENCODING, fds)
+            for name in (SchemaName.CYCLE, SchemaName.NAMES, SchemaName.EVENT)
+        }
+        self._ch_cycle = w.register_channel(
+            Topic.CYCLE, MESSAGE_ENCODING, sid[SchemaName.CYCLE], meta
+        )
+        self._ch_names = w.register_channel(
+            Topic.NAMES, MESSAGE_ENCODING, sid[SchemaName.NAMES], meta
+        )
+        self._ch_event = w.register_channel(
+            Topic.EVENT, MESSAGE_ENCODING, sid[SchemaName.EVENT], meta
+        )
         self._points: dict[str, int] = {}
         self._obstacles: dict[str, int] = {}
         self._last_dp: list[str] = []
@@ -123,8 +140,9 @@ class Recorder:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if watchdog and math.isfinite(self.flush_interval_s):
-            self._thread = threading.Thread(target=self._watch, name="birm-recorder-flush",
-                                            daemon=True)
+            self._thread = threading.Thread(
+                target=self._watch, name="birm-recorder-flush", daemon=True
+            )
             self._thread.start()
 
     # -- the sink ---------------------------------------------------------------------------
@@ -146,8 +164,9 @@ class Recorder:
             except RecordError:
                 raise
             except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
-                raise RecordError(f"cycle {record.index!r} cannot be encoded: {exc}",
-                                  self.path) from exc
+                raise RecordError(
+                    f"cycle {record.index!r} cannot be encoded: {exc}", self.path
+                ) from exc
             t_ns = self._log_time(record.t)
             if self._names_changed:
                 self._write_names(t_ns)
@@ -159,8 +178,9 @@ class Recorder:
             if now - self._chunk_born >= self._max_age:
                 self._flush_locked()
 
-    def event(self, text: str, level: str = "info", *, t: float | None = None,
-              index: int | None = None) -> None:
+    def event(
+        self, text: str, level: str = "info", *, t: float | None = None, index: int | None = None
+    ) -> None:
         """Record a free-form event on /birm/event (at the last cycle's time by default)."""
         if level not in _LEVELS:
             raise ValueError(f"level must be one of {sorted(_LEVELS)}")
@@ -199,8 +219,12 @@ class Recorder:
     def __enter__(self) -> Recorder:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     @property
@@ -240,8 +264,9 @@ class Recorder:
         return uint_bytes(ids)
 
     def _write_names(self, t_ns: int) -> None:
-        data = cycle_pb2.NameTable(robot_points=list(self._points),
-                                   obstacles=list(self._obstacles)).SerializeToString()
+        data = cycle_pb2.NameTable(
+            robot_points=list(self._points), obstacles=list(self._obstacles)
+        ).SerializeToString()
         self._w.set_prologue(self._ch_names, data)
         if self._w.chunk_open:  # a new chunk starts with the prologue anyway
             self._w.add_message(self._ch_names, t_ns, time.time_ns(), data)
@@ -261,4 +286,3 @@ class Recorder:
                     return
                 if time.monotonic() - self._chunk_born >= self._max_age:
                     self._flush_locked()
-

@@ -46,17 +46,24 @@ def run_metadata(info: RunInfo, start_time_ns: int) -> dict[str, str]:
 def check_schema_version(value: str | None, path: Any = None) -> int:
     """The schema version in ``value``; SchemaVersionError if missing, bad or too new."""
     if value is None:
-        raise SchemaVersionError("no schema_version in the birm.run metadata", path,
-                                 supported=SCHEMA_VERSION)
+        raise SchemaVersionError(
+            "no schema_version in the birm.run metadata", path, supported=SCHEMA_VERSION
+        )
     try:
         version = int(value)
     except ValueError:
-        raise SchemaVersionError(f"schema_version {value!r} is not an integer", path,
-                                 found=value, supported=SCHEMA_VERSION) from None
+        raise SchemaVersionError(
+            f"schema_version {value!r} is not an integer",
+            path,
+            found=value,
+            supported=SCHEMA_VERSION,
+        ) from None
     if version > SCHEMA_VERSION or version < 1:
         raise SchemaVersionError(
             f"schema version {version} is not supported (this birm_logs reads 1..{SCHEMA_VERSION});"
-            " upgrade birm" if version > SCHEMA_VERSION else f"invalid schema version {version}",
+            " upgrade birm"
+            if version > SCHEMA_VERSION
+            else f"invalid schema version {version}",
             path,
             found=value,
             supported=SCHEMA_VERSION,

@@ -25,8 +25,10 @@ def synthetic_run_info(planner: str = "ke-alm") -> RunInfo:
             "ddq_max": [0.25, 0.25, 0.1, 0.25, 0.5],
         },
         obstacles=[
-            {"name": n, "vertices": [[0.0, 0.0, float(i)], [1.0, 0.0, float(i)],
-                                     [0.0, 1.0, float(i)]]}
+            {
+                "name": n,
+                "vertices": [[0.0, 0.0, float(i)], [1.0, 0.0, float(i)], [0.0, 1.0, float(i)]],
+            }
             for i, n in enumerate(OBSTACLES)
         ],
         d_s=0.05,
@@ -39,8 +41,9 @@ def synthetic_run_info(planner: str = "ke-alm") -> RunInfo:
     )
 
 
-def synthetic_cycles(n: int, *, seed: int = 0, dt: float = 0.001,
-                     pairs: int = 8) -> Iterator[CycleRecord]:
+def synthetic_cycles(
+    n: int, *, seed: int = 0, dt: float = 0.001, pairs: int = 8
+) -> Iterator[CycleRecord]:
     """``n`` plausible cycles of a 5-joint arm with ``pairs`` distance pairs each."""
     rng = np.random.default_rng(seed)
     q = rng.uniform(-1, 1, 5)

@@ -54,7 +54,9 @@ class RunKey:
     SOLVER: Final = "solver"
     EE_FRAME: Final = "ee_frame"
     DT: Final = "dt"
-    LIMITS: Final = "limits"  # JSON {"q_min": [...], "q_max": [...], "dq_max": [...], "ddq_max": [...]}
+    LIMITS: Final = (
+        "limits"  # JSON {"q_min": [...], "q_max": [...], "dq_max": [...], "ddq_max": [...]}
+    )
     OBSTACLES: Final = "obstacles"  # JSON [{"name": str, "vertices": [[x, y, z], ...]}, ...]
     D_S: Final = "d_s"
     DELTA: Final = "delta"

@@ -36,7 +36,7 @@ _NOTE = (
 
 def _postprocess(text: str) -> str:
     text = text.replace(_HEADER, _NOTE)
-    text, n = _CHECK.subn("", text)
+    text, _n = _CHECK.subn("", text)
     if "_runtime_version" in text:
         raise RuntimeError("protoc output changed shape: runtime version check not removed")
     return text

@@ -8,11 +8,11 @@ import birm_logs
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
 
-def write_log(path: Path, n: int = 300, *, chunk_size: int = 1 << 20, seed: int = 0,
-              **kw: object) -> list:  # type: ignore[type-arg]
+def write_log(
+    path: Path, n: int = 300, *, chunk_size: int = 1 << 20, seed: int = 0, **kw: object
+) -> list:  # type: ignore[type-arg]
     records = list(synthetic_cycles(n, seed=seed))
-    with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=chunk_size,
-                            **kw) as rec:  # type: ignore[arg-type]
+    with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=chunk_size, **kw) as rec:  # type: ignore[arg-type]
         for r in records:
             rec.write(r)
     return records

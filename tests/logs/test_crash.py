@@ -40,9 +40,11 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     interval = 0.3
     path = tmp_path / "killed.mcap"
     root = str(Path(birm_logs.__file__).resolve().parents[1])
-    proc = subprocess.Popen([sys.executable, "-c", CHILD.format(root=root, path=str(path),
-                                                                interval=interval)],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD.format(root=root, path=str(path), interval=interval)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert proc.stdout is not None
     written: list[tuple[int, float]] = []
     deadline = time.monotonic() + 30
@@ -75,5 +77,4 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     assert not missing, f"{len(missing)} cycles older than {interval} s lost: {missing[:5]}"
     assert list(df["index"]) == list(range(len(df)))  # a prefix, in order
     assert report.cycles == len(df)
-    assert birm_logs.read_run(tmp_path / "recovered.mcap") == \
-        birm_logs.testing.synthetic_run_info()
+    assert birm_logs.read_run(tmp_path / "recovered.mcap") == birm_logs.testing.synthetic_run_info()

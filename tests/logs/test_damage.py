@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import random
 import time
 from pathlib import Path
@@ -32,7 +33,7 @@ def _variants(data: bytes, n: int, seed: int = 5) -> list[tuple[str, bytes]]:
             pos = rng.randrange(0, size)
             ln = rng.choice([1, 8, 64, 512, 4096])
             b = bytearray(data)
-            b[pos:pos + ln] = bytes(len(b[pos:pos + ln]))
+            b[pos : pos + ln] = bytes(len(b[pos : pos + ln]))
             out.append((f"zero@{pos}+{ln}", bytes(b)))
         else:  # several flips, sometimes in the tail (summary, footer)
             b = bytearray(data)
@@ -63,10 +64,8 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
         else:
             pd.testing.assert_frame_equal(df, good, obj=what)
             outcomes["correct"] += 1
-        try:
+        with contextlib.suppress(LogError):
             assert birm_logs.read_run(p) == run, what
-        except LogError:
-            pass
         rep = birm_logs.check(p)  # never raises
         assert rep.ok or rep.problems
         try:
@@ -89,8 +88,9 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
 
 
 def test_recover_cut_mid_chunk_keeps_every_complete_chunk(
-        sample_log: tuple[Path, list], tmp_path: Path) -> None:  # type: ignore[type-arg]
-    path, records = sample_log
+    sample_log: tuple[Path, list], tmp_path: Path
+) -> None:  # type: ignore[type-arg]
+    path, _records = sample_log
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
@@ -105,11 +105,12 @@ def test_recover_cut_mid_chunk_keeps_every_complete_chunk(
 
 
 def test_recover_corrupt_middle_chunk_reports_the_gap(
-        sample_log: tuple[Path, list], tmp_path: Path) -> None:  # type: ignore[type-arg]
+    sample_log: tuple[Path, list], tmp_path: Path
+) -> None:  # type: ignore[type-arg]
     path, records = sample_log
     b = bytearray(path.read_bytes())
     mid = len(b) // 2
-    b[mid:mid + 50] = bytes(50)
+    b[mid : mid + 50] = bytes(50)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(b))
     with pytest.raises(birm_logs.CorruptLogError):

@@ -20,8 +20,13 @@ from birm_logs import (
 from birm_logs.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
-READERS = [birm_logs.read_cycles, birm_logs.read_cycles_arrow, birm_logs.read_run,
-           lambda p: list(birm_logs.iter_cycles(p)), birm_logs.read_events]
+READERS = [
+    birm_logs.read_cycles,
+    birm_logs.read_cycles_arrow,
+    birm_logs.read_run,
+    lambda p: list(birm_logs.iter_cycles(p)),
+    birm_logs.read_events,
+]
 
 
 @pytest.mark.parametrize("reader", READERS)
@@ -42,8 +47,7 @@ def test_not_mcap(tmp_path: Path, reader) -> None:  # type: ignore[no-untyped-de
 def test_missing_channel(tmp_path: Path) -> None:
     p = tmp_path / "other.mcap"
     with open(p, "wb") as f, PbWriter(f) as w:
-        w.write_message("/something/else", cycle_pb2.Event(text="x"), log_time=1,
-                        publish_time=1)
+        w.write_message("/something/else", cycle_pb2.Event(text="x"), log_time=1, publish_time=1)
     with pytest.raises(MissingChannelError, match="/birm/cycle"):
         birm_logs.read_cycles(p)
     assert not birm_logs.check(p).ok
@@ -62,8 +66,7 @@ def test_newer_schema_version(tmp_path: Path) -> None:
 
     q = tmp_path / "v9.mcap"
     w = McapFileWriter(q, library="test", background=False)
-    sid = w.register_schema("birm.Cycle", "protobuf",
-                            birm_logs.schema.file_descriptor_set())
+    sid = w.register_schema("birm.Cycle", "protobuf", birm_logs.schema.file_descriptor_set())
     cid = w.register_channel("/birm/cycle", "protobuf", sid, {"schema_version": "9"})
     w.add_message(cid, 1, 1, b"")
     w.finish()
@@ -104,8 +107,14 @@ def test_truncated_is_reported(tmp_path: Path) -> None:
 def test_recorder_rejects_bad_records(tmp_path: Path) -> None:
     with birm_logs.Recorder(tmp_path / "r.mcap", synthetic_run_info()) as rec:
         r = next(synthetic_cycles(1))
-        for bad in ({"index": -1}, {"status": "fine"}, {"iterations": 2**33},
-                    {"active": [-3]}, {"q": np.array(["a"])}, {"t": "now"}):
+        for bad in (
+            {"index": -1},
+            {"status": "fine"},
+            {"iterations": 2**33},
+            {"active": [-3]},
+            {"q": np.array(["a"])},
+            {"t": "now"},
+        ):
             rr = next(synthetic_cycles(1))
             for k, v in bad.items():
                 setattr(rr, k, v)

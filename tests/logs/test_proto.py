@@ -20,7 +20,8 @@ def test_generated_modules_match_schemas(tmp_path: Path) -> None:
     assert fresh == ["cycle_pb2.py", "cycle_pb2.pyi"]
     for name in fresh:
         assert (tmp_path / name).read_text() == (committed / name).read_text(), (
-            f"{name} is stale: run `python -m birm_logs.proto.generate`")
+            f"{name} is stale: run `python -m birm_logs.proto.generate`"
+        )
 
 
 def test_generated_module_has_no_runtime_version_pin() -> None:
@@ -46,6 +47,11 @@ def test_cycle_fields_named_as_the_issue() -> None:
 
 def test_import_in_fresh_interpreter() -> None:
     code = "from birm_logs.proto import cycle_pb2; print(cycle_pb2.Cycle(t=1.0).t)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=Path(generate.ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(generate.ROOT),
+    )
     assert out.stdout.strip() == "1.0"

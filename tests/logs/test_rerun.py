@@ -17,8 +17,7 @@ rr_chunk = pytest.importorskip("rerun.chunk")
 
 def test_rerun_mcap_reader_decodes_birm_cycle(sample_log: tuple[Path, list]) -> None:  # type: ignore[type-arg]
     path, records = sample_log
-    reader = rr_chunk.McapReader(path, decoders=["protobuf"],
-                                 include_topic_regex=["^/birm/cycle$"])
+    reader = rr_chunk.McapReader(path, decoders=["protobuf"], include_topic_regex=["^/birm/cycle$"])
     info = reader.info()
     cyc = [c for c in info.channels if c.topic == "/birm/cycle"]
     assert cyc and cyc[0].schema is not None and cyc[0].schema.name == "birm.Cycle"

@@ -18,8 +18,9 @@ from birm_logs.testing import synthetic_cycles, synthetic_run_info
 from birm_logs.well_known import STATUS_VALUES
 from planner.record import STATUSES, CycleRecord
 
-floats = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64) | \
-    st.sampled_from([0.0, -0.0, 5e-324, -1.7976931348623157e308, float("nan"), float("inf")])
+floats = st.floats(
+    allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64
+) | st.sampled_from([0.0, -0.0, 5e-324, -1.7976931348623157e308, float("nan"), float("inf")])
 
 
 def arrays(max_size: int = 9) -> st.SearchStrategy[np.ndarray]:
@@ -37,18 +38,29 @@ def records(draw: st.DrawFn) -> CycleRecord:
     return CycleRecord(
         t=draw(floats),
         index=draw(st.integers(0, 2**64 - 1)),
-        q=draw(arrays()), dq=draw(arrays()), dq_cmd=draw(arrays()), lower=draw(arrays()),
-        upper=draw(arrays()), x=draw(arrays(4)), x_ref=draw(arrays(4)),
-        xdot_ref=draw(arrays(4)), xdot_task=draw(arrays(4)),
-        a_rows=np.array(draw(st.lists(floats, min_size=5 * j, max_size=5 * j)),
-                        dtype=np.float64).reshape(j, 5),
-        b=draw(arrays(j)), distances=draw(arrays(j)),
-        distance_points=dist_names, distance_obstacles=obs_names,
+        q=draw(arrays()),
+        dq=draw(arrays()),
+        dq_cmd=draw(arrays()),
+        lower=draw(arrays()),
+        upper=draw(arrays()),
+        x=draw(arrays(4)),
+        x_ref=draw(arrays(4)),
+        xdot_ref=draw(arrays(4)),
+        xdot_task=draw(arrays(4)),
+        a_rows=np.array(
+            draw(st.lists(floats, min_size=5 * j, max_size=5 * j)), dtype=np.float64
+        ).reshape(j, 5),
+        b=draw(arrays(j)),
+        distances=draw(arrays(j)),
+        distance_points=dist_names,
+        distance_obstacles=obs_names,
         active=draw(st.lists(st.integers(0, 2**32 - 1), max_size=6)),
         iterations=draw(st.integers(0, 2**32 - 1)),
-        residual=draw(floats), solve_time=draw(floats),
+        residual=draw(floats),
+        solve_time=draw(floats),
         status=draw(st.sampled_from(STATUSES)),
-        kinetic_energy=draw(floats), base_pose=draw(arrays(8)),
+        kinetic_energy=draw(floats),
+        base_pose=draw(arrays(8)),
         min_clearance=draw(floats),
     )
 
@@ -60,9 +72,26 @@ def same(a: object, b: object) -> bool:
 
 
 def assert_record_equal(got: CycleRecord, want: CycleRecord) -> None:
-    for name in ("t", "q", "dq", "dq_cmd", "lower", "upper", "x", "x_ref", "xdot_ref",
-                 "xdot_task", "a_rows", "b", "distances", "residual", "solve_time",
-                 "kinetic_energy", "base_pose", "min_clearance"):
+    for name in (
+        "t",
+        "q",
+        "dq",
+        "dq_cmd",
+        "lower",
+        "upper",
+        "x",
+        "x_ref",
+        "xdot_ref",
+        "xdot_task",
+        "a_rows",
+        "b",
+        "distances",
+        "residual",
+        "solve_time",
+        "kinetic_energy",
+        "base_pose",
+        "min_clearance",
+    ):
         assert same(getattr(got, name), getattr(want, name)), name
     assert got.index == want.index
     assert got.iterations == want.iterations
@@ -77,8 +106,7 @@ def assert_record_equal(got: CycleRecord, want: CycleRecord) -> None:
 def test_round_trip_every_field(recs: list[CycleRecord], flush_every: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "r.mcap"
-        with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=2048,
-                                watchdog=False) as rec:
+        with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=2048, watchdog=False) as rec:
             for i, r in enumerate(recs):
                 rec.write(r)
                 if i % flush_every == 0:
@@ -93,14 +121,27 @@ def test_round_trip_every_field(recs: list[CycleRecord], flush_every: int) -> No
             assert same(table["t"][row].as_py(), want.t)
             assert table["index"][row].as_py() == want.index
             assert table["status"][row].as_py() == want.status
-            for name in ("q", "dq", "dq_cmd", "lower", "upper", "x", "x_ref", "xdot_ref",
-                         "xdot_task", "base_pose"):
-                cols = [c for c in table.column_names if c.rsplit("_", 1)[0] == name
-                        and c.rsplit("_", 1)[1].isdigit()]
+            for name in (
+                "q",
+                "dq",
+                "dq_cmd",
+                "lower",
+                "upper",
+                "x",
+                "x_ref",
+                "xdot_ref",
+                "xdot_task",
+                "base_pose",
+            ):
+                cols = [
+                    c
+                    for c in table.column_names
+                    if c.rsplit("_", 1)[0] == name and c.rsplit("_", 1)[1].isdigit()
+                ]
                 vals = [table[c][row].as_py() for c in cols]
                 present = [v for v in vals if v is not None]
                 assert same(present, getattr(want, name)), name
-                assert all(v is None for v in vals[len(present):]), name
+                assert all(v is None for v in vals[len(present) :]), name
             assert same(table["a_rows"][row].as_py(), want.a_rows.ravel())
             assert table["distance_points"][row].as_py() == want.distance_points
             assert table["active"][row].as_py() == list(want.active)
@@ -125,12 +166,31 @@ def _buffer(payloads: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _canonical(r: CycleRecord) -> bytes:
     m = cycle_pb2.Cycle()
-    for name in ("t", "index", "iterations", "residual", "solve_time", "kinetic_energy",
-                 "min_clearance"):
+    for name in (
+        "t",
+        "index",
+        "iterations",
+        "residual",
+        "solve_time",
+        "kinetic_energy",
+        "min_clearance",
+    ):
         setattr(m, name, getattr(r, name))
     m.status = STATUS_VALUES[r.status]  # type: ignore[assignment]
-    for name in ("q", "dq", "dq_cmd", "lower", "upper", "x", "x_ref", "xdot_ref", "xdot_task",
-                 "b", "distances", "base_pose"):
+    for name in (
+        "q",
+        "dq",
+        "dq_cmd",
+        "lower",
+        "upper",
+        "x",
+        "x_ref",
+        "xdot_ref",
+        "xdot_task",
+        "b",
+        "distances",
+        "base_pose",
+    ):
         getattr(m, name).extend(getattr(r, name))
     m.a_rows.extend(r.a_rows.ravel())
     m.active.extend(r.active)
@@ -142,7 +202,7 @@ def _canonical(r: CycleRecord) -> bytes:
 @given(st.lists(records(), min_size=1, max_size=8))
 def test_fast_decoder_equals_protobuf_runtime(recs: list[CycleRecord]) -> None:
     ours = [encode_cycle(r, uint_bytes(range(len(r.distance_points))), b"") for r in recs]
-    for payloads in (ours, [_canonical(r) for r in recs], ours[::-1] + [_canonical(recs[0])]):
+    for payloads in (ours, [_canonical(r) for r in recs], [*ours[::-1], _canonical(recs[0])]):
         buf, s, e = _buffer(payloads)
         fast = decode_fast(buf, s, e)
         ref = decode_reference(payloads)
@@ -154,9 +214,17 @@ def test_unpacked_and_split_repeated_fields() -> None:
     # field 3 (q) unpacked (wire type 1) twice, then packed; field 17 (active) unpacked
     import struct
 
-    payload = (b"\x19" + struct.pack("<d", 1.5) + b"\x19" + struct.pack("<d", -2.0)
-               + b"\x1a\x08" + struct.pack("<d", 3.0) + b"\x88\x01\x07" + b"\x8a\x01\x02\x01\x02"
-               + b"\xf8\x07\x05")  # unknown field 127, varint
+    payload = (
+        b"\x19"
+        + struct.pack("<d", 1.5)
+        + b"\x19"
+        + struct.pack("<d", -2.0)
+        + b"\x1a\x08"
+        + struct.pack("<d", 3.0)
+        + b"\x88\x01\x07"
+        + b"\x8a\x01\x02\x01\x02"
+        + b"\xf8\x07\x05"
+    )  # unknown field 127, varint
     buf, s, e = _buffer([payload, payload])
     fast = decode_fast(buf, s, e)
     ref = decode_reference([payload, payload])
@@ -169,8 +237,7 @@ def test_encoder_output_is_the_same_message_as_protobuf() -> None:
     for r in synthetic_cycles(20, pairs=3):
         ids = uint_bytes([0, 1, 2])
         ours = cycle_pb2.Cycle.FromString(encode_cycle(r, ids, ids))
-        assert ours == cycle_pb2.Cycle.FromString(
-            _canonical_full(r))
+        assert ours == cycle_pb2.Cycle.FromString(_canonical_full(r))
 
 
 def _canonical_full(r: CycleRecord) -> bytes:
@@ -187,14 +254,40 @@ def test_dataframe_columns() -> None:
             for r in recs:
                 rec.write(r)
         df = birm_logs.read_cycles(path)
-        expected = ["t", "index", *[f"q_{i}" for i in range(5)], *[f"dq_{i}" for i in range(5)],
-                    *[f"dq_cmd_{i}" for i in range(5)], *[f"lower_{i}" for i in range(5)],
-                    *[f"upper_{i}" for i in range(5)], "x_0", "x_1", "x_2", "x_ref_0",
-                    "x_ref_1", "x_ref_2", "xdot_ref_0", "xdot_ref_1", "xdot_ref_2",
-                    "xdot_task_0", "xdot_task_1", "xdot_task_2", "a_rows", "b", "distances",
-                    "distance_points", "distance_obstacles", "active", "iterations",
-                    "residual", "solve_time", "status", "kinetic_energy", "min_clearance",
-                    *[f"base_pose_{i}" for i in range(7)]]
+        expected = [
+            "t",
+            "index",
+            *[f"q_{i}" for i in range(5)],
+            *[f"dq_{i}" for i in range(5)],
+            *[f"dq_cmd_{i}" for i in range(5)],
+            *[f"lower_{i}" for i in range(5)],
+            *[f"upper_{i}" for i in range(5)],
+            "x_0",
+            "x_1",
+            "x_2",
+            "x_ref_0",
+            "x_ref_1",
+            "x_ref_2",
+            "xdot_ref_0",
+            "xdot_ref_1",
+            "xdot_ref_2",
+            "xdot_task_0",
+            "xdot_task_1",
+            "xdot_task_2",
+            "a_rows",
+            "b",
+            "distances",
+            "distance_points",
+            "distance_obstacles",
+            "active",
+            "iterations",
+            "residual",
+            "solve_time",
+            "status",
+            "kinetic_energy",
+            "min_clearance",
+            *[f"base_pose_{i}" for i in range(7)],
+        ]
         assert list(df.columns) == expected
         assert len(df) == 50
         assert np.array_equal(df["q_3"].to_numpy(), [r.q[3] for r in recs])
