@@ -239,7 +239,7 @@ class PDNNPlanner(VelocityPlannerBase):
             self.network_steps,
             self.gamma * self.step_s,
             x0 / dscale,
-            np.linalg.solve(T.T, u0),  # u' = T⁻ᵀ u
+            np.asarray(np.linalg.solve(T.T, u0), dtype=np.float64),  # u' = T⁻ᵀ u
             self.dual_bound,
         )
         x = dscale * z
