@@ -1,0 +1,599 @@
+"""Collision avoidance: the velocity dampers (17)–(20) of section III.C as rows of the QP.
+
+Every cycle, for each robot collision shape (the URDF's capsules and spheres, `RobotModel.
+collision_shapes`) and each bridge member (a convex polytope, moved into the robot-base frame by
+the measured platform pose — a rigid transform of the cached V/H-representation, no new hull), the
+exact signed distance d, the unit normal (from the obstacle to the robot) and the witness points
+come from `planner.distance`. For the pairs with d < `influence` the damper
+
+    −ḋ = −normalᵀ (J_p(q) q̇ − v_obs) ≤ δ (d − d_s)                                   (17)–(19)
+
+becomes the row
+
+    G = −normalᵀ J_p(q),      h = δ (d − d_s) − normalᵀ v_obs
+
+where J_p is the point Jacobian of the robot witness point (eq. 18) and v_obs the velocity, in the
+base frame, of the obstacle witness point caused by the platform's motion (the bridge is a moving
+obstacle in the base frame). Sign: the paper's collision vector n points from the robot to the
+obstacle, so its nᵀṖ is the approach speed −ḋ; `normal` here is −n/‖n‖ (obstacle → robot), hence
+the minus in G. Below d_s the row demands separation at δ (d_s − d).
+
+v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
+faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
+v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
+
+Record: the rows come one per (shape, member) pair, in a fixed order (shapes × members), so that
+`distances`, `points`, `obstacles` hold *every* pair's distance with its names, aligned with the
+rows as the log schema wants. A pair beyond `influence` gets the all-zero row 0 ≤ δ (d − d_s)
+(> 0), which never binds and never enters the active set; set `record_all_pairs=False` to give the
+solver only the rows within influence (then the record holds only those pairs' distances, and
+`min_clearance` still covers every pair).
+
+Guarantee and its slack (documented for the tests). In continuous time the damper keeps
+d(t) − d_s ≥ (d(0) − d_s) e^{−δ t} ≥ 0. The controller is discrete: the command is held for Δt,
+the servos lag it, and the obstacle velocity is an estimate, so the clearance measured at the next
+cycle can fall below d_s by a second-order amount. The documented floor is
+
+    d ≥ d_s − Δt · v_rel,max,         v_rel,max = SLACK_SPEED_M_S (0.5 m/s)
+
+(v_rel,max bounds the relative speed of any robot point to the bridge at which the arm moves near
+an obstacle: joint speed limits × lever arms plus the platform's drift speed); the tests check
+every cycle against it and, separately, that no cycle has d < 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.bridge import BridgeMember
+from planner.distance import (
+    ConvexPolytope,
+    GeometryError,
+    PolytopeSet,
+    capsule_polytope_distance,
+    capsules_polytopes_distance,
+    point_polytope_distance,
+)
+from planner.errors import ScenarioError
+from planner.frames import pose_rotation_translation
+from planner.model import CollisionShape, Kinematics, RobotModel
+from planner.planners.base import ConstraintRows
+
+FloatArray = NDArray[np.float64]
+
+SLACK_SPEED_M_S = 0.5
+"""Relative speed (m/s) whose Δt multiple is the documented clearance slack below d_s."""
+
+DEFAULT_MAX_PLATFORM_SPEED = 1.0
+"""m/s (and rad/s): a platform pose change faster than this is a new run, not motion."""
+
+
+def clearance_floor(d_s: float, dt: float) -> float:
+    """The smallest clearance the damper guarantees at a measured cycle (m): d_s − Δt·v_rel,max."""
+    return d_s - dt * SLACK_SPEED_M_S
+
+
+@dataclass(frozen=True)
+class PairDistances:
+    """Every (shape, member) pair of one cycle, robot-base frame, pairs in row-major order
+    (shape i, member j) ↦ i · n_members + j."""
+
+    shape_names: tuple[str, ...]
+    member_names: tuple[str, ...]
+    distance: FloatArray
+    """(S, P) signed distance (m), radius subtracted; < 0 is penetration."""
+    normal: FloatArray
+    """(S, P, 3) unit normal from the member to the shape."""
+    robot_point: FloatArray
+    """(S, P, 3) robot-side witness on the shape's axis (segment point)."""
+    obstacle_point: FloatArray
+    """(S, P, 3) member-side witness."""
+
+    @property
+    def min_clearance(self) -> float:
+        return float(self.distance.min()) if self.distance.size else float("inf")
+
+    def closest_pair(self) -> tuple[str, str, float]:
+        i, j = np.unravel_index(int(np.argmin(self.distance)), self.distance.shape)
+        return self.shape_names[i], self.member_names[j], float(self.distance[i, j])
+
+
+# ---------------------------------------------------------------------- 2-D prism path
+
+
+@dataclass(frozen=True)
+class PrismTable:
+    """Cross-sections of prism members (along world x), padded to K vertices for batching.
+
+    A polygon with k < K vertices repeats its first vertex; the padding edges have zero length,
+    their normal and offset copy edge 0, so no minimum or maximum changes.
+    """
+
+    names: tuple[str, ...]
+    V: FloatArray
+    """(P, K, 2) vertices (y, z), counter-clockwise."""
+    E: FloatArray
+    """(P, K, 2) edge vectors V[k+1] − V[k]."""
+    inv_ee: FloatArray
+    """(P, K) 1/‖E‖² (0 for padding edges)."""
+    N: FloatArray
+    """(P, K, 2) outward unit edge normals."""
+    c: FloatArray
+    """(P, K) offsets: inside ⇔ N·y ≤ c for every k."""
+    x_min: FloatArray
+    x_max: FloatArray
+
+    @classmethod
+    def from_sections(
+        cls,
+        names: Sequence[str],
+        sections: Sequence[FloatArray],
+        x_min: Sequence[float],
+        x_max: Sequence[float],
+    ) -> PrismTable:
+        K = max(len(s) for s in sections)
+        P = len(sections)
+        V = np.zeros((P, K, 2))
+        E = np.zeros((P, K, 2))
+        N = np.zeros((P, K, 2))
+        for i, s in enumerate(sections):
+            k = len(s)
+            V[i, :k] = s
+            V[i, k:] = s[0]
+            e = np.roll(s, -1, axis=0) - s
+            nrm = np.column_stack([e[:, 1], -e[:, 0]])
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+            E[i, :k] = e
+            N[i, :k] = nrm
+            N[i, k:] = nrm[0]
+        ee = np.einsum("pkj,pkj->pk", E, E)
+        inv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0.0)
+        c = np.einsum("pkj,pkj->pk", N, V)
+        for i, s in enumerate(sections):
+            c[i, len(s) :] = c[i, 0]
+        return cls(
+            tuple(names), V, E, inv, N, c, np.asarray(x_min, float), np.asarray(x_max, float)
+        )
+
+
+@dataclass(frozen=True)
+class PrismDistances:
+    """Capsule × prism results (S, P), world frame."""
+
+    distance: FloatArray
+    normal: FloatArray
+    """(S, P, 3) unit, from the prism to the capsule (x component 0)."""
+    segment_point: FloatArray
+    polytope_point: FloatArray
+    inside: NDArray[np.bool_]
+    in_range: NDArray[np.bool_]
+    """(S, P) both capsule end points lie within the prism's x-range (the 2-D result is exact)."""
+
+
+def prism_capsule_distances(
+    A: FloatArray, B: FloatArray, radius: FloatArray, T: PrismTable
+) -> PrismDistances:
+    """Exact signed distance of capsules (axis A→B (S, 3), world frame) to prisms along x,
+    computed in the (y, z) cross-section: the nearest prism point of any point within the prism's
+    x-range has the same x, so the capsule–prism problem is the 2-D segment–polygon one (exact
+    where `in_range`).
+
+    Separated: the nearest pair of a segment and a convex polygon in 2-D always involves an end
+    point of one of them, so d = min(d(a0, edges), d(a1, edges), d(vertices, segment)), done as
+    one batch of 3K point–segment distances per pair. Separation is decided by the separating
+    axes (the polygon's edge normals, the segment's normal). Penetrating: the depth is the 2-D
+    minimum translation over the same axes. Written for few numpy calls (tiny arrays: the call
+    overhead, not the arithmetic, is the cost).
+    """
+    S = A.shape[0]
+    P, K = T.c.shape
+    a0, a1 = A[:, 1:], B[:, 1:]
+    u = a1 - a0  # (S, 2)
+    uu = np.einsum("sj,sj->s", u, u)
+    uinv = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 0.0)
+    # one batch of point–segment problems, (S, P, 3K): [a0 vs edges | a1 vs edges | V vs segment]
+    shp = (S, P, K, 2)
+    Vb = np.broadcast_to(T.V, shp)
+    a0b = np.broadcast_to(a0[:, None, None, :], shp)
+    X = np.concatenate([a0b, np.broadcast_to(a1[:, None, None, :], shp), Vb], axis=2)
+    Org = np.concatenate([Vb, Vb, a0b], axis=2)
+    D = np.concatenate(
+        [
+            np.broadcast_to(T.E, shp),
+            np.broadcast_to(T.E, shp),
+            np.broadcast_to(u[:, None, None, :], shp),
+        ],
+        axis=2,
+    )
+    inv = np.concatenate(
+        [np.broadcast_to(T.inv_ee, (S, P, K))] * 2
+        + [np.broadcast_to(uinv[:, None, None], (S, P, K))],
+        axis=2,
+    )
+    W = X - Org
+    t = np.clip(np.einsum("spkj,spkj->spk", W, D) * inv, 0.0, 1.0)
+    R = W - t[..., None] * D  # point − its nearest point on the segment
+    d2 = np.einsum("spkj,spkj->spk", R, R).reshape(S * P, 3 * K)
+    kc = np.argmin(d2, axis=1)
+    rows = np.arange(S * P)
+    d_out = np.sqrt(d2[rows, kc]).reshape(S, P)
+    Rk = R.reshape(S * P, 3 * K, 2)[rows, kc]
+    tk = t.reshape(S * P, 3 * K)[rows, kc]
+    cls = kc // K  # 0: a0 is the robot witness, 1: a1, 2: a polygon vertex vs the segment
+    robot_is_point = (cls < 2)[:, None]
+    gap = np.where(robot_is_point, Rk, -Rk).reshape(S, P, 2)  # robot witness − polygon witness
+    s_out = np.where(cls == 0, 0.0, np.where(cls == 1, 1.0, tk)).reshape(S, P)
+    # separating axes: facet values of both end points, (2S, P, K)
+    h = np.einsum("pkj,qj->qpk", T.N, np.concatenate([a0, a1])) - T.c
+    hmin = np.minimum(h[:S], h[S:])
+    sep = np.any(hmin > 0.0, axis=-1)
+    un = np.sqrt(uu)
+    has_m = un > 0
+    m = np.column_stack([-u[:, 1], u[:, 0]]) / np.where(has_m, un, 1.0)[:, None]
+    proj = np.einsum("pkj,sj->spk", T.V, m) - np.einsum("sj,sj->s", a0, m)[:, None, None]
+    pmax, pmin = proj.max(axis=-1), proj.min(axis=-1)
+    sep |= has_m[:, None] & ((pmin > 0.0) | (pmax < 0.0))
+    # outside normal: along the gap; on the boundary (gap ≈ 0) the most violated facet's normal
+    ng = np.sqrt(np.einsum("spj,spj->sp", gap, gap))
+    kmax = np.argmax(np.where(s_out[..., None] < 0.5, h[:S], h[S:]), axis=-1)
+    n_face = T.N[np.arange(P)[None, :], kmax]
+    ok = ng > 1e-12
+    n2 = np.where(ok[..., None], gap / np.where(ok, ng, 1.0)[..., None], n_face)
+    dist2 = d_out
+    s = s_out
+    ys = a0[:, None, :] + s[..., None] * u[:, None, :]
+    yp = ys - gap
+    inside = ~sep
+    if inside.any():
+        # minimum translation over the separating-axis candidates
+        t_edge = -hmin
+        ke = np.argmin(t_edge, axis=-1)
+        de = t_edge.min(axis=-1)
+        t_plus = np.where(has_m[:, None], pmax, np.inf)
+        t_minus = np.where(has_m[:, None], -pmin, np.inf)
+        tm = np.minimum(t_plus, t_minus)
+        depth = np.minimum(de, tm)
+        Ne = T.N[np.arange(P)[None, :], ke]
+        use_e = de <= tm
+        mm = np.where((t_plus <= t_minus)[..., None], m[:, None, :], -m[:, None, :])
+        n_in = np.where(use_e[..., None], Ne, mm)
+        g = np.take_along_axis(h, np.concatenate([ke, ke])[..., None], axis=-1)[..., 0]
+        g0, g1 = g[:S], g[S:]
+        s_e = np.where(np.abs(g0 - g1) <= 1e-12, 0.5, np.where(g0 < g1, 0.0, 1.0))
+        # along ±m the whole segment is equally deep: the point nearest the deepest vertex
+        kd = np.where(t_plus <= t_minus, np.argmax(proj, axis=-1), np.argmin(proj, axis=-1))
+        tv = t.reshape(S * P, 3 * K)[:, 2 * K :].reshape(S, P, K)
+        sd = np.take_along_axis(tv, kd[..., None], axis=-1)[..., 0]
+        s_in = np.where(use_e, s_e, sd)
+        y_in = a0[:, None, :] + s_in[..., None] * u[:, None, :]
+        ins = inside[..., None]
+        dist2 = np.where(inside, -depth, d_out)
+        s = np.where(inside, s_in, s_out)
+        n2 = np.where(ins, n_in, n2)
+        ys = np.where(ins, y_in, ys)
+        yp = np.where(ins, y_in + depth[..., None] * n_in, yp)
+    x = A[:, None, 0] + s * (B[:, None, 0] - A[:, None, 0])
+    normal = np.empty((S, P, 3))
+    normal[..., 0] = 0.0
+    normal[..., 1:] = n2
+    seg_pt = np.empty((S, P, 3))
+    seg_pt[..., 0] = x
+    seg_pt[..., 1:] = ys
+    poly_pt = np.empty((S, P, 3))
+    poly_pt[..., 0] = x
+    poly_pt[..., 1:] = yp
+    lo = np.minimum(A[:, 0], B[:, 0])[:, None]
+    hi = np.maximum(A[:, 0], B[:, 0])[:, None]
+    in_range = (lo >= T.x_min) & (hi <= T.x_max)
+    return PrismDistances(dist2 - radius[:, None], normal, seg_pt, poly_pt, inside, in_range)
+
+
+class CollisionAvoidance:
+    """The damper rows (17)–(20) for one robot and one bridge (a `CycleConstraint`)."""
+
+    def __init__(
+        self,
+        shapes: Sequence[CollisionShape],
+        members: Sequence[BridgeMember] | Sequence[ConvexPolytope],
+        d_s: float,
+        delta: float,
+        influence: float,
+        dt: float,
+        *,
+        platform_feedforward: bool = True,
+        record_all_pairs: bool = True,
+        max_platform_speed: float = DEFAULT_MAX_PLATFORM_SPEED,
+        method: str = "auto",
+    ) -> None:
+        if not shapes:
+            raise ValueError("CollisionAvoidance needs at least one robot collision shape")
+        if not members:
+            raise ValueError("CollisionAvoidance needs at least one obstacle")
+        if d_s < 0 or delta <= 0 or influence <= d_s or dt <= 0:
+            raise ValueError(
+                "need d_s ≥ 0, δ > 0, influence > d_s, Δt > 0;"
+                f" got {d_s}, {delta}, {influence}, {dt}"
+            )
+        if method not in ("auto", "polytope-3d"):
+            raise ValueError(f"method must be 'auto' or 'polytope-3d', got {method!r}")
+        polys = [
+            m if isinstance(m, ConvexPolytope) else ConvexPolytope(m.name, m.vertices)
+            for m in members
+        ]
+        self.shapes = list(shapes)
+        self.polytopes = PolytopeSet(polys)
+        self.member_names = tuple(p.name for p in polys)
+        self.d_s = float(d_s)
+        self.delta = float(delta)
+        self.influence = float(influence)
+        self.dt = float(dt)
+        self.platform_feedforward = platform_feedforward
+        self.record_all_pairs = record_all_pairs
+        self.max_platform_speed = float(max_platform_speed)
+        self.method = method
+        # members that are prisms along world x take the 2-D path (the paper's reduction)
+        prism_cols = [
+            i
+            for i, m in enumerate(members)
+            if method == "auto" and isinstance(m, BridgeMember) and m.section is not None
+        ]
+        self._prism_cols = np.array(prism_cols, dtype=int)
+        self._general_cols = np.array(
+            [i for i in range(len(polys)) if i not in set(prism_cols)], dtype=int
+        )
+        self._prisms: PrismTable | None = None
+        if prism_cols:
+            ms = [members[i] for i in prism_cols]
+            self._prisms = PrismTable.from_sections(
+                [m.name for m in ms],  # type: ignore[union-attr]
+                [m.section for m in ms],  # type: ignore[union-attr,misc]
+                [m.x_min for m in ms],  # type: ignore[union-attr]
+                [m.x_max for m in ms],  # type: ignore[union-attr]
+            )
+        self._general = (
+            PolytopeSet([polys[i] for i in self._general_cols]) if self._general_cols.size else None
+        )
+        self._polys = polys
+        self._a = np.array([s.a for s in self.shapes], dtype=float)
+        self._b = np.array([s.b for s in self.shapes], dtype=float)
+        self._radius = np.array([s.radius for s in self.shapes], dtype=float)
+        self._joint = np.array([s.joint_index for s in self.shapes], dtype=int)
+        self._names_pts = [s.name for s in self.shapes for _ in polys]
+        self._names_obs = [p.name for _ in self.shapes for p in polys]
+        self._prev_pose: tuple[FloatArray, FloatArray] | None = None
+        self.last: PairDistances | None = None
+        self.queries = 0
+        """Pair distance queries made so far (shapes × members per cycle)."""
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_scenario(cls, scenario: Any, model: RobotModel) -> CollisionAvoidance:
+        """From a `planner.scenario.Scenario`: its bridge, `[safety]` settings and Δt.
+
+        Optional `[safety]` keys read here: `platform_feedforward` (bool, default true),
+        `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0).
+        Validates the scenario's geometry (`check_scenario_geometry`).
+        """
+        raw = scenario.raw.get("safety", {}) if isinstance(scenario.raw, Mapping) else {}
+        check_scenario_geometry(scenario, model)
+        return cls(
+            model.collision_shapes,
+            scenario.bridge,
+            scenario.safety.d_s,
+            scenario.safety.delta,
+            scenario.safety.influence,
+            scenario.dt,
+            platform_feedforward=_flag(raw, "platform_feedforward", True),
+            record_all_pairs=_flag(raw, "record_all_pairs", True),
+            max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
+        )
+
+    def reset(self) -> None:
+        """Forget the previous platform pose (a new run)."""
+        self._prev_pose = None
+        self.last = None
+
+    # ------------------------------------------------------------------ measuring
+    def shape_segments(self, model: RobotModel) -> tuple[FloatArray, FloatArray]:
+        """Capsule axis end points (S, 3) each in the base frame, after `model.kinematics(q)`."""
+        A = np.empty_like(self._a)
+        B = np.empty_like(self._b)
+        for i, j in enumerate(self._joint):
+            R, p = model.current_joint_placement(int(j))
+            A[i] = R @ self._a[i] + p
+            B[i] = R @ self._b[i] + p
+        return A, B
+
+    def measure(self, model: RobotModel, base_pose: FloatArray) -> PairDistances:
+        """All pair distances for the configuration of the last `model.kinematics(q)` call,
+        in the robot-base frame.
+
+        Prism members: the capsules are moved into the world frame (2 points each, the inverse of
+        moving the bridge into the base frame) and measured in the bridge's cross-section; the
+        results come back to the base frame by the same rigid transform. General members: the
+        cached polytopes are moved into the base frame (`PolytopeSet.transformed_features_only`,
+        no new hull) and measured by planner.distance.
+        """
+        R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
+        A, B = self.shape_segments(model)
+        S, P = A.shape[0], len(self._polys)
+        dist = np.empty((S, P))
+        normal = np.empty((S, P, 3))
+        rpt = np.empty((S, P, 3))
+        opt = np.empty((S, P, 3))
+        if self._prisms is not None:
+            Aw, Bw = A @ R.T + p, B @ R.T + p
+            r = prism_capsule_distances(Aw, Bw, self._radius, self._prisms)
+            cols = self._prism_cols
+            dist[:, cols] = r.distance
+            normal[:, cols] = r.normal @ R
+            rpt[:, cols] = (r.segment_point - p) @ R
+            opt[:, cols] = (r.polytope_point - p) @ R
+            if not r.in_range.all():  # a capsule reaches past a prism's end: exact 3-D instead
+                for i, jj in zip(*np.nonzero(~r.in_range), strict=True):
+                    j = int(cols[jj])
+                    poly = self._polys[j].transformed(R.T, -(R.T @ p))
+                    c = capsule_polytope_distance(A[i], B[i], float(self._radius[i]), poly)
+                    dist[i, j] = c.distance
+                    normal[i, j] = c.normal
+                    rpt[i, j] = c.segment_point
+                    opt[i, j] = c.polytope_point
+        if self._general is not None:
+            polys = self._general.transformed_features_only(R.T, -(R.T @ p))
+            g = capsules_polytopes_distance(A, B, self._radius, polys)
+            cols = self._general_cols
+            dist[:, cols] = g.distance
+            normal[:, cols] = g.normal
+            rpt[:, cols] = g.segment_point
+            opt[:, cols] = g.polytope_point
+        self.queries += S * P
+        return PairDistances(
+            tuple(s.name for s in self.shapes), self.member_names, dist, normal, rpt, opt
+        )
+
+    def _obstacle_velocity(self, R: FloatArray, p: FloatArray, points: FloatArray) -> FloatArray:
+        """Base-frame velocity (…, 3) of base-frame points fixed in the world, by a backward
+        difference of the platform pose; zero on the first cycle or after a jump."""
+        prev = self._prev_pose
+        self._prev_pose = (R.copy(), p.copy())
+        if prev is None or not self.platform_feedforward:
+            return np.zeros_like(points)
+        R0, p0 = prev
+        lin = float(np.linalg.norm(p - p0)) / self.dt
+        ang = float(np.arccos(np.clip(0.5 * (np.trace(R0.T @ R) - 1.0), -1.0, 1.0))) / self.dt
+        if lin > self.max_platform_speed or ang > self.max_platform_speed:
+            return np.zeros_like(points)
+        world = points @ R.T + p
+        before = (world - p0) @ R0  # R0ᵀ (x − p0), row-wise
+        return np.asarray((points - before) / self.dt)
+
+    # ------------------------------------------------------------------ the rows
+    def rows(self, model: RobotModel, kin: Kinematics, base_pose: FloatArray) -> ConstraintRows:
+        """Damper rows for the state of `kin` (the model was just evaluated at kin.q)."""
+        del kin  # the joint placements and Jacobians are read from the model's data
+        pairs = self.measure(model, base_pose)
+        self.last = pairs
+        R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
+        S, P = pairs.distance.shape
+        d = pairs.distance.reshape(-1)
+        nrm = pairs.normal.reshape(-1, 3)
+        rp = pairs.robot_point.reshape(-1, 3)
+        v_obs = self._obstacle_velocity(R, p, pairs.obstacle_point.reshape(-1, 3))
+        near = d < self.influence
+        n = model.n
+        G = np.zeros((S * P, n))
+        h = self.delta * (d - self.d_s)
+        for k in np.flatnonzero(near):
+            Jp = model.point_jacobian_current(int(self._joint[k // P]), rp[k])
+            G[k] = -(nrm[k] @ Jp)
+            h[k] -= float(nrm[k] @ v_obs[k])
+        idx = np.arange(S * P) if self.record_all_pairs else np.flatnonzero(near)
+        return ConstraintRows(
+            G[idx],
+            h[idx],
+            d[idx].copy(),
+            [self._names_pts[i] for i in idx],
+            [self._names_obs[i] for i in idx],
+            pairs.min_clearance,
+        )
+
+
+# ---------------------------------------------------------------------- scenario checks
+
+
+def _flag(raw: Mapping[str, Any], key: str, default: bool) -> bool:
+    if key not in raw:
+        return default
+    value = raw[key]
+    if not isinstance(value, bool):
+        raise ScenarioError(f"safety.{key}", f"must be true or false, got {value!r}")
+    return value
+
+
+def _positive(raw: Mapping[str, Any], key: str, default: float) -> float:
+    if key not in raw:
+        return default
+    value = raw[key]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ScenarioError(f"safety.{key}", f"must be a number > 0, got {value!r}")
+    return float(value)
+
+
+def _ee_radius(model: RobotModel) -> float:
+    """Radius of the robot shape that holds the end effector (0 when none does)."""
+    x_home = model.fk(np.zeros(model.n))
+    best = 0.0
+    for s in model.collision_shapes:
+        R, p = model.joint_placements(np.zeros(model.n))[s.joint_index]
+        a, b = R @ s.a + p, R @ s.b + p
+        u = b - a
+        t = 0.0 if not u.any() else float(np.clip((x_home - a) @ u / (u @ u), 0.0, 1.0))
+        if np.linalg.norm(a + t * u - x_home) <= s.radius:
+            best = max(best, s.radius)
+    return best
+
+
+def check_scenario_geometry(scenario: Any, model: RobotModel | None = None) -> None:
+    """Raise ScenarioError naming the key when the bridge or the path cannot be made safe:
+    a degenerate member (`bridge.<name>`), the platform-pose-free path passing within d_s
+    (plus the end-effector shape's radius) of a member (`path.waypoints[i]` for a waypoint,
+    `path.segment[i]` for the straight segment after it), or an initial configuration within
+    d_s of the bridge (`robot.q0`)."""
+    model = model or scenario.model()
+    d_s = float(scenario.safety.d_s)
+    polys = []
+    for m in scenario.bridge:
+        try:
+            poly = ConvexPolytope(m.name, m.vertices)
+            poly.validate_solid()
+        except GeometryError as exc:
+            raise ScenarioError(f"bridge.{m.name}", exc.problem) from exc
+        polys.append(poly)
+    if not polys:
+        return
+    need = d_s + _ee_radius(model)
+    W = np.asarray(scenario.path.waypoints, dtype=float)
+    for i, w in enumerate(W):
+        for poly in polys:
+            d = point_polytope_distance(w, poly).distance
+            if d < need:
+                where = "inside" if d < 0 else f"{d:.3f} m from"
+                raise ScenarioError(
+                    f"path.waypoints[{i}]",
+                    f"{w.tolist()} lies {where} bridge member '{poly.name}'"
+                    f" (needs ≥ d_s + end-effector radius = {need:.3f} m)",
+                )
+    pset = PolytopeSet(polys)
+    if len(W) > 1:
+        res = capsules_polytopes_distance(W[:-1], W[1:], 0.0, pset)
+        si, sj = np.unravel_index(int(np.argmin(res.distance)), res.distance.shape)
+        i, j = int(si), int(sj)
+        if res.distance[i, j] < need:
+            raise ScenarioError(
+                f"path.segment[{i}]",
+                f"the straight path from waypoint {i} to {i + 1} passes"
+                f" {res.distance[i, j]:.3f} m from bridge member '{pset.names[j]}'"
+                f" (needs ≥ {need:.3f} m)",
+            )
+    model.kinematics(np.asarray(scenario.q0, dtype=float))
+    ca = CollisionAvoidance(
+        model.collision_shapes,
+        polys,
+        d_s,
+        scenario.safety.delta,
+        scenario.safety.influence,
+        scenario.dt,
+    )
+    pairs = ca.measure(model, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]))
+    shape, member, dist = pairs.closest_pair()
+    if dist < d_s:
+        raise ScenarioError(
+            "robot.q0",
+            f"initial configuration puts '{shape}' {dist:.3f} m from bridge member '{member}'"
+            f" (needs ≥ d_s = {d_s} m)",
+        )
