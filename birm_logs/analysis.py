@@ -4,11 +4,13 @@ the logged data with the logged model, never from the planner's own claims.
 What each metric is (SI units; joint 3 is prismatic, so its rad ↔ m):
 
 - kinetic energy K_k = ½ q̇_kᵀ M(q_k) q̇_k from the *measured* q_k, q̇_k and the URDF the log
-  carries (eq. 7a, Fig. 8b). `kinetic_energy_integral` = ∫K dt (J·s) by the trapezoidal rule
-  over the logged times.
-- mechanical energy ∫ Σ_i |τ_i q̇_i| dt (J), τ = RNEA(q, q̇, q̈) of the logged model (gravity
-  along −z of the robot base), q̈_k = (q̇_{k+1} − q̇_{k−1}) / (t_{k+1} − t_{k−1}) (central
-  differences of the measured q̇; one-sided at the two ends), trapezoidal rule.
+  carries (eq. 7a, Fig. 8b). `kinetic_energy_integral` = Σ_k K_k Δt (J·s).
+- mechanical energy Σ_k Σ_i |τ_ik q̇_ik| Δt (J), τ_k = RNEA(q_k, q̇_k, q̈_k) of the logged model
+  (gravity along −z of the robot base), q̈_k = (q̇_{k+1} − q̇_k) / (t_{k+1} − t_k) (forward
+  differences of the measured q̇, the quantity eq. 11c bounds; the last cycle has none).
+  Integrals use the rectangle rule over the log's Δt (each cycle's value holds for its period, as
+  the commands do) — the conventions of `planner.metrics`, whose `kinetic_energy_series` this
+  module calls, so `birm compare` and the baseline comparison agree.
 - tracking error e_k = ‖x_ref(t_k) − FK(q_k)‖ in the world frame, FK from the logged model and
   moved by the logged platform pose (Fig. 8c). A cycle's record holds x_ref(t_{k+1}) (the target
   of its command), so x_ref(t_k) is the previous record's x_ref: the error of cycle k is the
@@ -21,12 +23,12 @@ What each metric is (SI units; joint 3 is prismatic, so its rad ↔ m):
   `collision_cycles` counts cycles whose clearance is < 0.
 - limit violations, counted per cycle (a cycle counts once however many joints leave the limit)
   and per joint (`*_violations_j1..j5`), against the *logged* limits: position q ∉ [q_min, q_max];
-  velocity |q̇| > q̇_max (measured q̇); acceleration |q̈| > q̈_max with q̈_k = (q̇_k − q̇_{k−1}) /
-  (t_k − t_{k−1}) (the backward difference of eq. 11c; undefined for the first cycle). Across a
-  gap the difference is the mean acceleration over the gap, which is a lower bound on the peak,
-  so a violation reported there is real. Tolerance: a value counts as outside when it exceeds the
-  limit by more than VIOLATION_ATOL + VIOLATION_RTOL·|limit| (1e-9 absolute + 1e-6 relative:
-  floating-point noise of the finite differences, far below any physical excursion).
+  velocity |q̇| > q̇_max (measured q̇); acceleration |q̈_k| > q̈_max with the forward difference
+  above (counted at cycle k; undefined for the last cycle). Across a gap the difference is the
+  mean acceleration over the gap, a lower bound on the peak, so a violation reported there is
+  real. Tolerance: a value counts as outside when it passes the limit by more than
+  VIOLATION_RTOL·max(|lo|, |hi|) + VIOLATION_ATOL = 1e-6 of the limit + 1e-12 (round-off at an
+  active bound; the convention of `planner.metrics.limit_violations`).
 - solver statistics from the logged status, iterations and solve time.
 
 Missing data: a cycle with a non-finite q, q̇, x_ref or platform pose (`nan_cycles`) is left out
@@ -35,8 +37,8 @@ integrals cover the valid data only). `gaps` counts places where the cycle index
 than 1 or the time step is not within 50 % of Δt; `missing_cycles` the cycles the index skips.
 A time step ≤ 0 makes its interval invalid (not integrated, no acceleration).
 
-Cost: one pass; per cycle one `pinocchio.computeKineticEnergy` (which also updates the joint
-placements), one frame update and one RNEA; the rest is numpy over chunks of cycles. Memory:
+Cost: one pass; per cycle one pinocchio forward kinematics (+ the end-effector frame), one CRBA
+(M) and one RNEA (τ); the rest is numpy over chunks of cycles. Memory:
 O(chunk) plus 8 bytes per cycle for the exact solve-time percentiles.
 """
 
@@ -53,6 +55,7 @@ import pandas as pd
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from planner import metrics
 from planner.distance import ConvexPolytope, PolytopeSet, capsules_polytopes_distance
 from planner.model import JointLimits, RobotModel
 from planner.record import RunInfo
@@ -61,7 +64,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 N_JOINTS = 5
-VIOLATION_ATOL = 1e-9
+VIOLATION_ATOL = 1e-12
 VIOLATION_RTOL = 1e-6
 GAP_TOLERANCE = 0.5
 """A time step outside (1 ± GAP_TOLERANCE)·Δt, or an index jump ≠ 1, is a gap."""
@@ -269,12 +272,8 @@ def _raw_from_frame(df: pd.DataFrame) -> _Raw:
             else np.tile([0.0, 0, 0, 0, 0, 0, 1], (n, 1))
         ),
         status=_status_strings(df["status"]) if "status" in df else np.full(n, "ok", object),
-        iterations=(
-            df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)
-        ),
-        solve_time=(
-            df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)
-        ),
+        iterations=(df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)),
+        solve_time=(df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)),
         logged_clearance=(
             df["min_clearance"].to_numpy(dtype=float)
             if "min_clearance" in df
@@ -292,7 +291,7 @@ class ChunkSeries:
     q: FloatArray
     dq: FloatArray
     ddq: FloatArray
-    """Backward-difference acceleration (the one checked against the limits); NaN when undefined."""
+    """q̈_k = (q̇_{k+1} − q̇_k)/(t_{k+1} − t_k), the quantity of eq. (11c); NaN when undefined."""
     kinetic_energy: FloatArray
     mechanical_power: FloatArray
     """Σ|τ_i q̇_i| (W)."""
@@ -304,8 +303,7 @@ class ChunkSeries:
     clearance: FloatArray
     valid: BoolArray
     interval_ok: BoolArray
-    """The interval (k−1, k) is usable (both ends valid, Δt > 0)."""
-    dt_back: FloatArray
+    """The interval (k, k+1) is usable (both ends valid, Δt > 0): q̈_k and τ_k are defined."""
     joint_H: FloatArray
     pose: FloatArray
 
@@ -330,9 +328,7 @@ def _finite_rows(*arrays: FloatArray) -> BoolArray:
     return ok
 
 
-def _chunk_series(
-    lm: LoggedModel, raw: _Raw, prev: _Raw | None, nxt: _Raw | None
-) -> ChunkSeries:
+def _chunk_series(lm: LoggedModel, raw: _Raw, prev: _Raw | None, nxt: _Raw | None) -> ChunkSeries:
     """Everything per cycle for `raw`, with the last row of the previous chunk and the first of
     the next one as context (None at the ends of the log)."""
     n = len(raw)
@@ -341,7 +337,6 @@ def _chunk_series(
     # the neighbours of each row
     t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
     t_next = np.concatenate([raw.t[1:], nxt.t if nxt else [np.nan]])
-    dq_prev = np.vstack([prev.dq if prev else np.full((1, N_JOINTS), np.nan), raw.dq[:-1]])
     dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, N_JOINTS), np.nan)])
     valid_prev = np.concatenate(
         [
@@ -355,41 +350,44 @@ def _chunk_series(
     idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
 
     dt_back = raw.t - t_prev
-    interval_ok = valid & valid_prev & (dt_back > 0)
+    dt_fwd = t_next - raw.t
+    valid_next = np.concatenate(
+        [
+            valid[1:],
+            (_finite_rows(nxt.q, nxt.dq, nxt.x_ref, nxt.pose) & np.isfinite(nxt.t))
+            if nxt
+            else [False],
+        ]
+    )
+    interval_ok = valid & valid_next & (dt_fwd > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ddq = np.where(interval_ok[:, None], (raw.dq - dq_prev) / dt_back[:, None], np.nan)
-        # central difference for the inverse dynamics, one-sided where a neighbour is missing
-        has_p = np.isfinite(dq_prev).all(axis=1) & np.isfinite(t_prev) & (raw.t > t_prev)
-        has_n = np.isfinite(dq_next).all(axis=1) & np.isfinite(t_next) & (t_next > raw.t)
-        tp = np.where(has_p, t_prev, raw.t)
-        tn = np.where(has_n, t_next, raw.t)
-        dp = np.where(has_p[:, None], dq_prev, raw.dq)
-        dn = np.where(has_n[:, None], dq_next, raw.dq)
-        span = tn - tp
-        ddq_c = np.where((span > 0)[:, None], (dn - dp) / span[:, None], 0.0)
+        ddq = np.where(interval_ok[:, None], (dq_next - raw.dq) / dt_fwd[:, None], np.nan)
 
     model, data = lm.robot.model, lm.robot.data
     ee = lm.robot.ee_frame_id
-    ke = np.full(n, np.nan)
+    M = np.full((n, N_JOINTS, N_JOINTS), np.nan)
     power = np.full(n, np.nan)
     x_base = np.full((n, 3), np.nan)
-    H = np.tile(np.eye(4), (n, N_JOINTS, 1, 1))
-    H[~valid] = np.nan
+    H = np.full((n, N_JOINTS, 4, 4), np.nan)
     oMi = data.oMi
     for i in np.flatnonzero(valid):
         q = raw.q[i]
-        v = raw.dq[i]
-        ke[i] = pin.computeKineticEnergy(model, data, q, v)  # also forward kinematics
+        pin.forwardKinematics(model, data, q)
         pin.updateFramePlacement(model, data, ee)
         x_base[i] = data.oMf[ee].translation
         for j in range(N_JOINTS):
             H[i, j] = oMi[j + 1].homogeneous
-        tau = pin.rnea(model, data, q, v, ddq_c[i])
-        power[i] = np.abs(tau * v).sum()
+        Mi = pin.crba(model, data, q)
+        M[i] = np.triu(Mi) + np.triu(Mi, 1).T
+        if interval_ok[i]:
+            tau = pin.rnea(model, data, q, raw.dq[i], ddq[i])
+            power[i] = np.abs(tau * raw.dq[i]).sum()
+    ke = metrics.kinetic_energy_series(M, raw.dq)
     Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
     x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
     step_ok = (
-        interval_ok
+        valid
+        & valid_prev
         & (raw.index - idx_prev == 1)
         & (np.abs(dt_back - dt) <= GAP_TOLERANCE * dt)
     )
@@ -416,7 +414,6 @@ def _chunk_series(
         clearance=clearance,
         valid=valid,
         interval_ok=interval_ok,
-        dt_back=dt_back,
         joint_H=H,
         pose=raw.pose,
     )
@@ -443,14 +440,12 @@ def _raw_chunks_of_frame(df: pd.DataFrame, rows: int) -> Iterator[_Raw]:
 
 
 # ------------------------------------------------------------------------------ accumulation
-def _over(x: FloatArray, lo: FloatArray | None, hi: FloatArray) -> BoolArray:
-    """Per joint: x outside [lo, hi] beyond the tolerance (NaN is never outside)."""
-    tol_hi = VIOLATION_ATOL + VIOLATION_RTOL * np.abs(hi)
+def _over(x: FloatArray, lo: FloatArray, hi: FloatArray) -> BoolArray:
+    """Per joint: x outside [lo, hi] by more than VIOLATION_RTOL·max(|lo|, |hi|) + VIOLATION_ATOL
+    (the convention of planner.metrics); NaN is never outside."""
+    tol = VIOLATION_RTOL * np.maximum(np.abs(lo), np.abs(hi)) + VIOLATION_ATOL
     with np.errstate(invalid="ignore"):
-        out = x > hi + tol_hi
-        if lo is not None:
-            out |= x < lo - (VIOLATION_ATOL + VIOLATION_RTOL * np.abs(lo))
-    return np.asarray(out)
+        return np.asarray((x < lo - tol) | (x > hi + tol))
 
 
 class MetricsAccumulator:
@@ -482,8 +477,6 @@ class MetricsAccumulator:
         self.iter_sum = 0.0
         self.iter_max = 0.0
         self.solve_times: list[FloatArray] = []
-        self._prev_ke = math.nan
-        self._prev_p = math.nan
         self._prev_index: int | None = None
         self._prev_t = math.nan
 
@@ -519,14 +512,9 @@ class MetricsAccumulator:
         self.ke_n += int(fin.sum())
         if fin.any():
             self.ke_max = max(self.ke_max, float(ke[fin].max()))
-        ke_prev = np.concatenate([[self._prev_ke], ke[:-1]])
-        p_prev = np.concatenate([[self._prev_p], s.mechanical_power[:-1]])
-        ok = s.interval_ok
-        self.ke_int += float((0.5 * (ke + ke_prev) * s.dt_back)[ok].sum())
-        self.mech += float((0.5 * (s.mechanical_power + p_prev) * s.dt_back)[ok].sum())
-        if n:
-            self._prev_ke = float(ke[-1])
-            self._prev_p = float(s.mechanical_power[-1])
+        # rectangle rule: each cycle's value holds for its period Δt (planner.metrics)
+        self.ke_int += float(ke[fin].sum()) * self.lm.dt
+        self.mech += float(s.mechanical_power[s.interval_ok].sum()) * self.lm.dt
         # tracking
         e = s.tracking_error[np.isfinite(s.tracking_error)]
         self.err_sq += float((e * e).sum())
@@ -544,8 +532,8 @@ class MetricsAccumulator:
         # limits
         for kind, over in (
             ("position", _over(s.q, lim.q_min, lim.q_max)),
-            ("velocity", _over(np.abs(s.dq), None, lim.dq_max)),
-            ("acceleration", _over(np.abs(s.ddq), None, lim.ddq_max)),
+            ("velocity", _over(s.dq, -lim.dq_max, lim.dq_max)),
+            ("acceleration", _over(s.ddq, -lim.ddq_max, lim.ddq_max)),
         ):
             self.viol[kind] += int(over.any(axis=1).sum())
             self.viol_joint[kind] += over.sum(axis=0)
@@ -647,8 +635,10 @@ def compare_chunks(chunks: Iterable[pd.DataFrame], info: RunInfo, log: str = "")
     return acc.result(log)
 
 
-def cycle_series(df: pd.DataFrame, info: RunInfo, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> pd.DataFrame:
-    """Per-cycle series for the figures: index, t, q_i, dq_i, ddq_i (backward difference),
+def cycle_series(
+    df: pd.DataFrame, info: RunInfo, *, chunk_rows: int = DEFAULT_CHUNK_ROWS
+) -> pd.DataFrame:
+    """Per-cycle series for the figures: index, t, q_i, dq_i, ddq_i (forward difference),
     x_0..2 (FK in the world frame), x_ref_0..2 (x_ref(t_k)), kinetic_energy (J),
     mechanical_power (W), tracking_error (m), clearance (m)."""
     lm = logged_model(info)
@@ -658,32 +648,38 @@ def cycle_series(df: pd.DataFrame, info: RunInfo, *, chunk_rows: int = DEFAULT_C
 
 # ------------------------------------------------------------------------------ from a file
 def read_run(path: str | Path) -> RunInfo:
-    """The run description of a log (through the birm_logs reader)."""
-    import birm_logs
+    """The run description of a log (`birm_logs.read_run`)."""
+    from birm_logs import read_run as _read_run
 
-    for name in ("read_run_info", "read_run", "run_info"):
-        fn = getattr(birm_logs, name, None)
-        if callable(fn):
-            return fn(path)  # type: ignore[no-any-return]
-    raise RuntimeError("birm_logs has no run-description reader")  # pragma: no cover
+    return _read_run(path)
 
 
 def iter_log_chunks(
     path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS
 ) -> Iterator[pd.DataFrame]:
-    """Consecutive DataFrame chunks of a log's cycles, only the NEEDED_COLUMNS when the reader
-    streams; otherwise the whole table read once and cut into chunks."""
-    import birm_logs
+    """Consecutive DataFrame chunks (≤ chunk_rows rows, only NEEDED_COLUMNS) of a log's cycles.
 
-    it = getattr(birm_logs, "iter_cycles", None)
-    if callable(it):
-        try:
-            yield from it(path, columns=list(NEEDED_COLUMNS), chunk_rows=chunk_rows)
-            return
-        except TypeError:
-            pass
-    df = birm_logs.read_cycles(path)  # type: ignore[attr-defined]
-    yield from _frame_chunks(df[[c for c in NEEDED_COLUMNS if c in df.columns]], chunk_rows)
+    Streams the reader's decoded batches (a few MB of messages each) so memory stays bounded;
+    `birm_logs` has no public chunked-frame reader yet, so this uses its batch iterator and falls
+    back to `read_cycles` (whole table) if those internals change.
+    """
+    try:
+        from birm_logs import reader as _r
+
+        log_cls, names_cls = _r._Log, _r._NameTable
+        iter_columns, to_arrow = _r._iter_columns, _r.columns_to_arrow
+    except (ImportError, AttributeError):  # pragma: no cover - reader internals moved
+        from birm_logs import read_cycles
+
+        df = read_cycles(path)
+        yield from _frame_chunks(df[[c for c in NEEDED_COLUMNS if c in df.columns]], chunk_rows)
+        return
+    names = names_cls()
+    with log_cls(path) as log:
+        for cols in iter_columns(log, names):
+            table = to_arrow(cols, names, log.path, log.schema_version)
+            keep = [c for c in NEEDED_COLUMNS if c in table.column_names]
+            yield from _frame_chunks(table.select(keep).to_pandas(), chunk_rows)
 
 
 def compare_metrics(path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> dict[str, Any]:
