@@ -215,18 +215,25 @@ def compare_logs(
 
 
 def remove_partials(outputs: Iterable[Path]) -> list[Path]:
-    """Delete the temporary files `atomic_output` left beside ``outputs`` (killed workers).
+    """Delete the temporary files that killed workers left beside ``outputs``.
 
-    Call it only when no task writing these outputs is still running."""
+    `atomic_output` removes its temporary file on any exception, so only a killed process leaves
+    one (``.<name>.partial-<pid>``). One is removed when the final output exists and was
+    completed after the temporary file was last written: the task was rerun elsewhere, and the
+    file is an abandoned attempt (a writer still running would keep its file newer).
+    """
     removed = []
     for out in outputs:
         out = Path(out)
-        if not out.parent.is_dir():
+        try:
+            done = out.stat().st_mtime_ns
+        except FileNotFoundError:
             continue
         for tmp in out.parent.glob(f".{out.name}.partial-*"):
             try:
-                tmp.unlink()
-                removed.append(tmp)
+                if tmp.stat().st_mtime_ns <= done:
+                    tmp.unlink()
+                    removed.append(tmp)
             except FileNotFoundError:
                 pass
     return removed
