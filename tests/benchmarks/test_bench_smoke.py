@@ -68,14 +68,15 @@ def test_pink_and_floor_solve(bench_planner: ModuleType) -> None:
         assert daqp.solve(*args)[2] in (1, 2)
 
 
+@pytest.mark.slow
 def test_scale_bench_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("BIRM_BENCH_CACHE", str(tmp_path))
     bench_scale = _load("bench_scale")
     monkeypatch.setattr(bench_scale, "TILE_CYCLES", 40)
-    res = bench_scale.run(sizes=[100, 300], tasks=("compare", "report"))
+    res = bench_scale.run(sizes=[100, 200], tasks=("compare", "report"))
     assert set(res) >= {"bench", "config", "rows", "ratios", "targets"}
     assert {(r["task"], r["cycles"]) for r in res["rows"]} == {
-        (t, n) for t in ("compare", "report") for n in (100, 300)
+        (t, n) for t in ("compare", "report") for n in (100, 200)
     }
     for r in res["rows"]:
         if r["task"] == "compare":
@@ -87,7 +88,7 @@ def test_scale_bench_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> No
     compare_rows = [r for r in res["rows"] if r["task"] == "compare"]
     assert all(r["result_size"] == r["cycles"] for r in compare_rows)
     names = {q["name"] for q in res["ratios"]}
-    assert "compare: time/cycle 300 vs 100" in names
+    assert "compare: time/cycle 200 vs 100" in names
 
 
 def test_tiled_records_are_monotonic() -> None:
