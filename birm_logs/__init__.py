@@ -6,6 +6,7 @@ Public API::
     read_cycles(path) -> pandas.DataFrame
     read_cycles_arrow(path) -> pyarrow.Table
     iter_cycles(path) -> Iterator[CycleRecord]
+    iter_cycles_arrow(path) -> Iterator[pyarrow.Table]   # bounded-memory pieces
     read_run(path) -> RunInfo
     read_events(path) -> pandas.DataFrame
     export_parquet(path, out) -> Path
@@ -39,6 +40,7 @@ from birm_logs.integrity import (
 from birm_logs.reader import (
     export_parquet,
     iter_cycles,
+    iter_cycles_arrow,
     read_cycles,
     read_cycles_arrow,
     read_events,
@@ -66,6 +68,7 @@ __all__ = [
     "check",
     "export_parquet",
     "iter_cycles",
+    "iter_cycles_arrow",
     "read_cycles",
     "read_cycles_arrow",
     "read_events",

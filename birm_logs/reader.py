@@ -485,6 +485,16 @@ def read_cycles(path: str | Path) -> pd.DataFrame:
     return read_cycles_arrow(path).to_pandas()
 
 
+def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
+    """Stream the cycles table in consecutive pieces (one per few MB of chunks, bounded
+    memory), each with the columns of ``read_cycles_arrow``; concatenated, they equal it
+    (except that a ragged vector field may be wider in some pieces than in others)."""
+    names = _NameTable()
+    with _Log(path) as log:
+        for cols in _iter_columns(log, names):
+            yield columns_to_arrow(cols, names, log.path, log.schema_version)
+
+
 def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
     """Stream the cycles as ``CycleRecord`` a batch of chunks at a time (bounded memory).
     Damage is raised when the stream reaches it, after the cycles before it."""

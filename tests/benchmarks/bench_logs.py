@@ -200,6 +200,23 @@ def main() -> None:
     t = time.perf_counter() - t0
     assert k == n
     print(f"  {'iter_cycles (CycleRecord)':32s}: {n / t:12,.0f} rows/s  ({n / t / base:5.1f}x)")
+    try:  # an option measured, not used: rerun-sdk's Rust MCAP reader decoding to Arrow
+        from rerun.chunk import McapReader
+
+        t0 = time.perf_counter()
+        reader = McapReader(path, decoders=["protobuf"], include_topic_regex=["^/birm/cycle$"])
+        k = 0
+        for chunk in reader.stream().to_chunks():
+            rb = chunk.to_record_batch()
+            if "birm.Cycle:message" in rb.schema.names:
+                k += rb.num_rows
+        t = time.perf_counter() - t0
+        print(
+            f"  {'rerun McapReader (Arrow chunks)':32s}: {k / t:12,.0f} rows/s  "
+            f"({k / t / base:5.1f}x)"
+        )
+    except ImportError:
+        pass
     pq = tmp / "r.parquet"
     birm_logs.export_parquet(path, pq)
     import pyarrow.parquet as papq

@@ -308,3 +308,20 @@ def test_empty_log_has_the_columns(tmp_path: Path) -> None:
         pass
     df = birm_logs.read_cycles(path)
     assert len(df) == 0 and "q_4" in df.columns and "base_pose_6" in df.columns
+
+
+def test_iter_cycles_arrow_pieces_concatenate_to_the_table(tmp_path: Path) -> None:
+    import birm_logs.reader as reader
+
+    path = tmp_path / "big.mcap"
+    with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=8 << 10) as rec:
+        for r in synthetic_cycles(600):
+            rec.write(r)
+    old = reader.BATCH_BYTES
+    reader.BATCH_BYTES = 20 << 10  # several pieces
+    try:
+        pieces = list(birm_logs.iter_cycles_arrow(path))
+    finally:
+        reader.BATCH_BYTES = old
+    assert len(pieces) > 3
+    assert pa.concat_tables(pieces).equals(birm_logs.read_cycles_arrow(path))
