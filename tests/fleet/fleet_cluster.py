@@ -105,6 +105,7 @@ class DaskCluster:
     _count: int = 0
 
     def start(self, n_workers: int) -> None:
+        self.directory.mkdir(parents=True, exist_ok=True)
         sched_file = self.directory / "scheduler.json"
         self.scheduler = self._spawn(
             "scheduler",
