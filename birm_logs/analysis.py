@@ -56,7 +56,11 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner import metrics
-from planner.distance import ConvexPolytope, PolytopeSet, capsules_polytopes_distance
+from planner.distance import (
+    ConvexPolytope,
+    PolytopeSet,
+    capsules_polytopes_distance,
+)
 from planner.model import JointLimits, RobotModel
 from planner.record import RunInfo
 
@@ -206,6 +210,79 @@ def clearance_pairs(lm: LoggedModel, joint_H: FloatArray, base_pose: FloatArray)
             A.reshape(-1, 3), B.reshape(-1, 3), np.tile(lm.shape_radius, e - s), lm.obstacles
         )
         out[s:e] = res.distance.reshape(e - s, S, P)
+    return out
+
+
+def _lower_bounds(A: FloatArray, B: FloatArray, r: FloatArray, poly: ConvexPolytope) -> FloatArray:
+    """A cheap lower bound (Q,) on the signed capsule–polytope distance: the largest, over the
+    facet planes nᵀx ≤ b, of the smaller end-point value of nᵀx − b (a linear function's minimum
+    over a segment is at an end point), minus the radius. It also bounds a penetration from
+    below, since the exact depth is at most the support in a facet direction."""
+    N, off = poly.facet_normals, poly.facet_offsets
+    if not N.shape[0]:
+        return np.full(A.shape[0], -np.inf)
+    return np.asarray(np.minimum(A @ N.T - off, B @ N.T - off).max(axis=1) - r)
+
+
+_PRUNE_SLACK = 1e-9
+"""m: a pair is computed exactly unless its lower bound exceeds the cycle's best upper bound by
+more than this (round-off guard; the pruning never changes the result)."""
+
+
+def _exact_pairs(
+    A: FloatArray,
+    B: FloatArray,
+    r: FloatArray,
+    polys: Sequence[ConvexPolytope],
+    todo: BoolArray,
+    exact: FloatArray,
+) -> None:
+    """Fill exact[c, s·P + j] for the marked (cycle c, shape s, polytope j) pairs."""
+    m, SP = todo.shape
+    P = len(polys)
+    S = SP // P
+    t3 = todo.reshape(m, S, P)
+    e3 = exact.reshape(m, S, P)
+    for j, poly in enumerate(polys):
+        c, sh = np.nonzero(t3[:, :, j])
+        if c.size:
+            k = c * S + sh
+            res = capsules_polytopes_distance(A[k], B[k], r[k], [poly])
+            e3[c, sh, j] = res.distance[:, 0]
+
+
+def min_clearance(lm: LoggedModel, joint_H: FloatArray, base_pose: FloatArray) -> FloatArray:
+    """Exact per-cycle minimum (N,) over all shape × obstacle pairs of the signed distance (m).
+
+    Equal to the minimum of `clearance_pairs`, computed faster: pairs whose cheap lower bound
+    (facet planes) exceeds the exact distance of the cycle's most promising pair cannot be the
+    minimum and are skipped; the others get the exact `planner.distance` capsule computation.
+    inf when nothing can be measured.
+    """
+    n = joint_H.shape[0]
+    S = lm.shape_radius.size
+    if lm.obstacles is None or S == 0 or n == 0:
+        return np.full(n, np.inf)
+    polys = lm.obstacles.polytopes
+    out = np.empty(n)
+    for s0 in range(0, n, _DISTANCE_ROWS):
+        e0 = min(n, s0 + _DISTANCE_ROWS)
+        m = e0 - s0
+        A, B = shape_segments_world(lm, joint_H[s0:e0], base_pose[s0:e0])
+        A, B = A.reshape(-1, 3), B.reshape(-1, 3)
+        r = np.tile(lm.shape_radius, m)
+        P = len(polys)
+        lb = np.stack([_lower_bounds(A, B, r, poly) for poly in polys], axis=1).reshape(m, S * P)
+        exact = np.full((m, S * P), np.inf)
+        # the pair with the smallest lower bound, computed exactly, bounds the minimum from above
+        first = np.argmin(lb, axis=1)
+        todo = np.zeros((m, S * P), dtype=bool)
+        todo[np.arange(m), first] = True
+        _exact_pairs(A, B, r, polys, todo, exact)
+        best = exact.min(axis=1)
+        todo = (lb <= (best + _PRUNE_SLACK)[:, None]) & ~np.isfinite(exact)
+        _exact_pairs(A, B, r, polys, todo, exact)
+        out[s0:e0] = exact.reshape(m, -1).min(axis=1)
     return out
 
 
@@ -396,10 +473,7 @@ def _chunk_series(lm: LoggedModel, raw: _Raw, prev: _Raw | None, nxt: _Raw | Non
     clearance = np.full(n, np.nan)
     vi = np.flatnonzero(valid)
     if vi.size:
-        pairs = clearance_pairs(lm, H[vi], raw.pose[vi])
-        clearance[vi] = (
-            pairs.reshape(vi.size, -1).min(axis=1) if pairs.shape[1] * pairs.shape[2] else np.inf
-        )
+        clearance[vi] = min_clearance(lm, H[vi], raw.pose[vi])
     return ChunkSeries(
         t=raw.t,
         index=raw.index,
