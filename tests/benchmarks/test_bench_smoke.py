@@ -165,3 +165,11 @@ def test_run_all_tables_and_options(run_all: ModuleType, tmp_path: Path) -> None
     m = run_all.machine()
     assert set(m) >= {"cpu", "cores", "python", "packages"}
     assert "numpy" in m["packages"]
+
+
+def test_run_all_keeps_notes(run_all: ModuleType, tmp_path: Path) -> None:
+    p = tmp_path / "RESULTS.md"
+    assert run_all.kept_notes(p) == ""
+    p.write_text(f"# old table\n\n{run_all.NOTES_MARKER}\n\nwhy it is slow\n")
+    assert run_all.kept_notes(p).strip().endswith("why it is slow")
+    assert "old table" not in run_all.kept_notes(p)
