@@ -223,7 +223,18 @@ class Outcome:
     targets: list[Row]
 
 
-def run_bench(b: Bench, quick: bool) -> Outcome | None:
+@dataclass
+class Started:
+    """A benchmark subprocess in flight."""
+
+    bench: Bench
+    command: list[str]
+    proc: subprocess.Popen[str]
+    json_path: Path | None
+    t0: float
+
+
+def start_bench(b: Bench, quick: bool) -> Started | None:
     script = HERE / b.script
     if not script.exists():
         return None
@@ -237,30 +248,46 @@ def run_bench(b: Bench, quick: bool) -> Outcome | None:
         args += ["--json", str(json_path)]
     cmd = [sys.executable, str(script.relative_to(ROOT)), *args]
     print(f"\n=== {b.key}: {shlex.join(cmd[1:])}", flush=True)
-    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    return Started(b, cmd, proc, json_path, time.perf_counter())
+
+
+def finish_bench(st: Started) -> Outcome:
+    b = st.bench
     try:
-        p = subprocess.run(
-            cmd, cwd=ROOT, capture_output=True, text=True, timeout=b.timeout_s, check=False
+        out, err = st.proc.communicate(
+            timeout=max(1.0, b.timeout_s - (time.perf_counter() - st.t0))
         )
-        rc, out, err = p.returncode, p.stdout, p.stderr
-    except subprocess.TimeoutExpired as exc:
-        rc, out, err = -9, str(exc.stdout or ""), f"timeout after {b.timeout_s:.0f} s"
-    seconds = time.perf_counter() - t0
-    print(out, end="", flush=True)
+        rc = st.proc.returncode
+    except subprocess.TimeoutExpired:
+        st.proc.kill()
+        out, err = st.proc.communicate()
+        rc, err = -9, f"timeout after {b.timeout_s:.0f} s"
+    seconds = time.perf_counter() - st.t0
+    print(f"\n--- {b.key} ({seconds:.0f} s)\n{out}", end="", flush=True)
     if rc != 0:
         print(f"[{b.key}] exit {rc}: {(err.strip().splitlines() or [''])[-1]}", flush=True)
     data = None
-    if json_path is not None and json_path.exists() and json_path.stat().st_size:
+    jp = st.json_path
+    if jp is not None and jp.exists() and jp.stat().st_size:
         try:
-            data = json.loads(json_path.read_text(encoding="utf-8"))
+            data = json.loads(jp.read_text(encoding="utf-8"))
         except json.JSONDecodeError:
             data = None
-        json_path.unlink()
+    if jp is not None and jp.exists():
+        jp.unlink()
     if data is not None:
         ratios, targets = list(data.get("ratios", [])), list(data.get("targets", []))
     else:
         ratios, targets = PARSERS.get(b.key, parse_generic)(out), []
-    return Outcome(b, cmd, seconds, rc, out, err, data, ratios, targets)
+    return Outcome(b, st.command, seconds, rc, out, err, data, ratios, targets)
+
+
+def run_bench(b: Bench, quick: bool) -> Outcome | None:
+    st = start_bench(b, quick)
+    return None if st is None else finish_bench(st)
 
 
 # ---------------------------------------------------------------------------- machine
@@ -523,15 +550,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="Markdown output (default: tests/benchmarks/RESULTS.md; --quick: a temporary file)",
     )
+    ap.add_argument(
+        "--overlap-scale",
+        action="store_true",
+        help="start the scale benchmark (memory and growth ratios, long at 1M "
+        "cycles) first and run the others meanwhile: about half the wall time on "
+        "2 cores, at the price of sharing them",
+    )
     args = ap.parse_args(argv)
     only = {s for s in args.only.split(",") if s}
     skip = {s for s in args.skip.split(",") if s}
     t0 = time.perf_counter()
+    chosen = [b for b in BENCHES if not ((only and b.key not in only) or b.key in skip)]
+    early: dict[str, Started | None] = {}
+    if args.overlap_scale:
+        early = {b.key: start_bench(b, args.quick) for b in chosen if b.key == "scale"}
     outcomes = []
-    for b in BENCHES:
-        if (only and b.key not in only) or b.key in skip:
-            continue
-        o = run_bench(b, args.quick)
+    for b in chosen:
+        o = (
+            finish_bench(st)
+            if (st := early.get(b.key))
+            else (None if b.key in early else run_bench(b, args.quick))
+        )
         if o is None:
             print(f"\n=== {b.key}: {b.script} not present, skipped")
             continue
