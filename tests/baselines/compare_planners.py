@@ -15,6 +15,7 @@ functions of planner/metrics.py.
 from __future__ import annotations
 
 import argparse
+import ast
 import sys
 import time
 from dataclasses import dataclass
@@ -33,6 +34,24 @@ from planner.scenario import Scenario, builtin_scenario_names, load_scenario
 from planner.simulator import simulate
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
+# Controls that isolate a cause (a planner spec is NAME or NAME:key=value,...):
+# the proposed QP without its collision rows (the like-for-like KE comparison with the
+# baselines, which have none), and Method (2) with a short, unprojected network.
+VARIANTS = ("ke-qp:collision=False", "pnn:network_steps=30,clip_output=False")
+NOCOL = "ke-qp:collision=False"
+RAWPNN = "pnn:network_steps=30,clip_output=False"
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """`NAME` or `NAME:key=value,...` (values: Python literals) → (name, settings)."""
+    name, _, rest = spec.partition(":")
+    settings: dict[str, Any] = {}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        settings[key.strip()] = ast.literal_eval(value.strip())
+    return name, settings
+
+
 SCENARIOS = ("bridge-i", "bridge-ii")
 DRIFTS = (0.0, 0.2)
 
@@ -162,6 +181,13 @@ def claims(runs: list[Run]) -> str:
             f"({k['acc_viol'][1]}). Largest ratio over all joints: wpinv "
             f"{w['acc_ratio'].max():.2f} (joint {int(np.argmax(w['acc_ratio'])) + 1}), pnn "
             f"{p['acc_ratio'].max():.2f}, ke-alm {k['acc_ratio'].max():.2f}."
+            + (
+                f" Control `{RAWPNN}`: max q̈₂ ratio {by[sc, d, RAWPNN]['acc_ratio'][1]:.2f}, "
+                f"over all joints {by[sc, d, RAWPNN]['acc_ratio'].max():.2f} "
+                f"({by[sc, d, RAWPNN]['acc_cycles']} cycles over)."
+                if (sc, d, RAWPNN) in by
+                else ""
+            )
         )
     # 2. They fail where obstacles matter
     out.append("2. *Method (1) and (2) fail where obstacles matter (no collision constraint).*")
@@ -169,7 +195,7 @@ def claims(runs: list[Run]) -> str:
         parts = [
             f"{n}: {by[sc, d, n]['collisions']} collision cycles, min clearance "
             f"{_fmt_clear(by[sc, d, n]['min_clear'])} m"
-            for n in ("ke-alm", "ke-qp", "wpinv", "pnn")
+            for n in ("ke-alm", "ke-qp", "wpinv", "pnn", NOCOL)
             if (sc, d, n) in by
         ]
         out.append(f"   - {sc}, drift {d:g} m: " + "; ".join(parts) + ".")
@@ -187,6 +213,15 @@ def claims(runs: list[Run]) -> str:
             f"{by[sc, d, 'pnn']['ke_int']:.4g} ({100 * rel['pnn']:+.1f} %); mechanical energy "
             f"ke-alm {k['mech']:.2f} J, wpinv {by[sc, d, 'wpinv']['mech']:.2f} J, pnn "
             f"{by[sc, d, 'pnn']['mech']:.2f} J."
+            + (
+                f" Like for like (`{NOCOL}`, no collision rows): ∫KE "
+                f"{by[sc, d, NOCOL]['ke_int']:.4g} J·s → wpinv "
+                f"{100 * (by[sc, d, 'wpinv']['ke_int'] / by[sc, d, NOCOL]['ke_int'] - 1):+.1f} %, "
+                f"pnn {100 * (by[sc, d, 'pnn']['ke_int'] / by[sc, d, NOCOL]['ke_int'] - 1):+.1f} %;"
+                f" mechanical {by[sc, d, NOCOL]['mech']:.2f} J."
+                if (sc, d, NOCOL) in by
+                else ""
+            )
         )
     # 4. The proposed planner moves the low-inertia joints 3-5
     out.append("4. *The proposed planner tends to move the low-inertia joints 3–5.*")
@@ -216,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, default=None, help="cycles per run (default: whole path)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--planners", nargs="+", default=list(PLANNERS))
+    ap.add_argument("--planners", nargs="+", default=[*PLANNERS, *VARIANTS])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--drifts", nargs="+", type=float, default=list(DRIFTS))
     args = ap.parse_args(argv)
@@ -230,7 +265,8 @@ def main(argv: list[str] | None = None) -> int:
         sc = load_scenario(sc_name)
         for drift in args.drifts:
             for name in args.planners:
-                planner = make_planner(name, sc)
+                base, settings = parse_spec(name)
+                planner = make_planner(base, sc, **settings)
                 sink = ListSink()
                 t0 = time.perf_counter()
                 error = ""
