@@ -729,9 +729,12 @@ def read_run(path: str | Path) -> RunInfo:
 
 
 def iter_log_chunks(
-    path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS
+    path: str | Path,
+    *,
+    chunk_rows: int = DEFAULT_CHUNK_ROWS,
+    columns: Sequence[str] = NEEDED_COLUMNS,
 ) -> Iterator[pd.DataFrame]:
-    """Consecutive DataFrame chunks (≤ chunk_rows rows, only NEEDED_COLUMNS) of a log's cycles.
+    """Consecutive DataFrame chunks (≤ chunk_rows rows, only `columns`) of a log's cycles.
 
     Streams the reader's decoded batches (a few MB of messages each) so memory stays bounded;
     `birm_logs` has no public chunked-frame reader yet, so this uses its batch iterator and falls
@@ -746,13 +749,13 @@ def iter_log_chunks(
         from birm_logs import read_cycles
 
         df = read_cycles(path)
-        yield from _frame_chunks(df[[c for c in NEEDED_COLUMNS if c in df.columns]], chunk_rows)
+        yield from _frame_chunks(df[[c for c in columns if c in df.columns]], chunk_rows)
         return
     names = names_cls()
     with log_cls(path) as log:
         for cols in iter_columns(log, names):
             table = to_arrow(cols, names, log.path, log.schema_version)
-            keep = [c for c in NEEDED_COLUMNS if c in table.column_names]
+            keep = [c for c in columns if c in table.column_names]
             yield from _frame_chunks(table.select(keep).to_pandas(), chunk_rows)
 
 
