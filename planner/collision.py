@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.bridge import BridgeMember
@@ -65,6 +66,8 @@ from planner.model import CollisionShape, Kinematics, RobotModel
 from planner.planners.base import ConstraintRows
 
 FloatArray = NDArray[np.float64]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 SLACK_SPEED_M_S = 0.5
 """Relative speed (m/s) whose Δt multiple is the documented clearance slack below d_s."""
@@ -488,10 +491,26 @@ class CollisionAvoidance:
         n = model.n
         G = np.zeros((S * P, n))
         h = self.delta * (d - self.d_s)
+        jac: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
         for k in np.flatnonzero(near):
-            Jp = model.point_jacobian_current(int(self._joint[k // P]), rp[k])
-            G[k] = -(nrm[k] @ Jp)
-            h[k] -= float(nrm[k] @ v_obs[k])
+            j = int(self._joint[k // P])
+            if j not in jac:
+                # joint Jacobian (LOCAL_WORLD_ALIGNED) and origin, as model.point_jacobian_current
+                Jj = pin.getJointJacobian(model.model, model.data, j + 1, _LWA)
+                jac[j] = (Jj[:3], Jj[3:], model.data.oMi[j + 1].translation)
+            Jv, Jw, o = jac[j]
+            # nᵀ J_p with J_p = J_v − [r]× J_ω, r = p − o:  nᵀ(ω × r) = ωᵀ(r × n)
+            r = rp[k] - o
+            nk = nrm[k]
+            rxn = np.array(
+                [
+                    r[1] * nk[2] - r[2] * nk[1],
+                    r[2] * nk[0] - r[0] * nk[2],
+                    r[0] * nk[1] - r[1] * nk[0],
+                ]
+            )
+            G[k] = -(nk @ Jv + rxn @ Jw)
+            h[k] -= float(nk @ v_obs[k])
         idx = np.arange(S * P) if self.record_all_pairs else np.flatnonzero(near)
         return ConstraintRows(
             G[idx],

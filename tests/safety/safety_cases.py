@@ -1,0 +1,172 @@
+"""The closed-loop safety cases of issue 3, shared by the test suite (a reduced set) and the
+full-length script (`python -m tests.safety.safety_cases`, ≥ 20 seeds × drift {0, 0.1, 0.2, 0.3} m
+× both scenarios, ke-alm with and without collision rows).
+
+Every check is made from the simulated states, not from the planner's claims:
+- clearance: every cycle's min_clearance (all shape × member pairs) against d_s − Δt·v_rel,max
+  (`planner.collision.clearance_floor`) and against 0 (collision);
+- positions vs q_min/q_max, measured velocities vs dq_max, accelerations as finite differences of
+  the measured velocity vs ddq_max (a small relative tolerance for rounding);
+- the cycles the planner flagged `relaxed` (tracking given up, or a bound pinned) and `infeasible`.
+
+Drift level M: lateral offset of magnitude M (m) and heading of magnitude HEADING_PER_M · M (rad)
+— ASSUMPTION: a platform that wanders 0.3 m sideways also yaws by up to 0.015 rad (0.86°).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from planner.collision import clearance_floor
+from planner.drift import make_disturbance
+from planner.planners.base import make_planner
+from planner.record import ListSink
+from planner.scenario import Scenario, load_scenario
+from planner.simulator import simulate
+
+HEADING_PER_M = 0.05
+"""rad of heading drift per metre of lateral drift (ASSUMPTION, see the module docstring)."""
+ACC_TOL = 1e-6
+"""Relative tolerance on the acceleration check (finite differences of the measured velocity)."""
+
+
+@dataclass
+class CaseResult:
+    scenario: str
+    rows: bool
+    drift_m: float
+    seed: int
+    cycles: int
+    min_clearance: float
+    collision_cycles: int
+    below_floor_cycles: int
+    below_ds_cycles: int
+    relaxed_cycles: int
+    infeasible_cycles: int
+    position_violations: int
+    velocity_violations: int
+    acceleration_violations: int
+    tracking_error_max: float
+    worst_pair: str
+    seconds: float
+
+
+def run_case(
+    scenario: str | Scenario,
+    drift_m: float,
+    seed: int,
+    rows: bool = True,
+    planner: str = "ke-alm",
+    cycles: int | None = None,
+) -> CaseResult:
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    p = make_planner(planner, sc, collision=rows)
+    dist = make_disturbance(
+        seed,
+        sc.path.duration,
+        drift_m,
+        HEADING_PER_M * drift_m,
+        0.0,
+        sc.drift.period_s,
+    )
+    sink = ListSink()
+    t0 = time.perf_counter()
+    simulate(sc, p, sink, cycles=cycles, seed=seed, base_poses=lambda _k, t: dist.pose(t))
+    seconds = time.perf_counter() - t0
+    recs = sink.records
+    lim = sc.limits
+    q = np.array([r.q for r in recs])
+    dq = np.array([r.dq for r in recs])
+    acc = np.abs(np.diff(dq, axis=0)) / sc.dt
+    mc = np.array([r.min_clearance for r in recs])
+    err = np.array([np.linalg.norm(r.x - r.x_ref) for r in recs])
+    status = [r.status for r in recs]
+    k = int(np.argmin(mc))
+    i = int(np.argmin(recs[k].distances))
+    floor = clearance_floor(sc.safety.d_s, sc.dt)
+    return CaseResult(
+        scenario=sc.name,
+        rows=rows,
+        drift_m=drift_m,
+        seed=seed,
+        cycles=len(recs),
+        min_clearance=float(mc.min()),
+        collision_cycles=int((mc < 0).sum()),
+        below_floor_cycles=int((mc < floor).sum()),
+        below_ds_cycles=int((mc < sc.safety.d_s - 1e-9).sum()),
+        relaxed_cycles=status.count("relaxed"),
+        infeasible_cycles=status.count("infeasible") + status.count("error"),
+        position_violations=int(
+            np.any((q < lim.q_min - 1e-9) | (q > lim.q_max + 1e-9), axis=1).sum()
+        ),
+        velocity_violations=int(np.any(np.abs(dq) > lim.dq_max * (1 + ACC_TOL), axis=1).sum()),
+        acceleration_violations=int(np.any(acc > lim.ddq_max * (1 + ACC_TOL), axis=1).sum()),
+        tracking_error_max=float(err.max()),
+        worst_pair=f"{recs[k].distance_points[i]}/{recs[k].distance_obstacles[i]}@t={recs[k].t:.1f}",
+        seconds=seconds,
+    )
+
+
+def _run(args: tuple[str, float, int, bool]) -> CaseResult:
+    return run_case(args[0], args[1], args[2], args[3])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--drifts", type=float, nargs="+", default=[0.0, 0.1, 0.2, 0.3])
+    ap.add_argument("--scenarios", nargs="+", default=["bridge-i", "bridge-ii"])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", default=None, help="write every case's result here")
+    ns = ap.parse_args(argv)
+    jobs = [
+        (s, d, seed, rows)
+        for s in ns.scenarios
+        for d in ns.drifts
+        for rows in (True, False)
+        for seed in range(ns.seeds)  # the servo's time constants are seeded too (drift 0)
+    ]
+    results: list[CaseResult] = []
+    with ProcessPoolExecutor(ns.workers) as ex:
+        for r in ex.map(_run, jobs):
+            results.append(r)
+            print(json.dumps(asdict(r)), flush=True)
+    if ns.json:
+        with open(ns.json, "w", encoding="utf-8") as f:
+            json.dump([asdict(r) for r in results], f, indent=1)
+    print("\nscenario  drift rows seeds collide(min clr)  below-floor  relaxed  pos/vel/acc viol")
+    for s in ns.scenarios:
+        for d in ns.drifts:
+            for rows in (True, False):
+                g = [r for r in results if r.scenario == s and r.drift_m == d and r.rows == rows]
+                if not g:
+                    continue
+                clr = min(r.min_clearance for r in g)
+                hit = sum(r.collision_cycles > 0 for r in g)
+                viol = "/".join(
+                    str(sum(getattr(r, f) for r in g))
+                    for f in (
+                        "position_violations",
+                        "velocity_violations",
+                        "acceleration_violations",
+                    )
+                )
+                print(
+                    f"{s:9s} {d:4.1f}  {'on ' if rows else 'off'}  {len(g):3d}"
+                    f"  {hit:3d} ({clr:+.3f})"
+                    f"  {sum(r.below_floor_cycles for r in g):6d}"
+                    f"  {sum(r.relaxed_cycles for r in g):7d}  {viol}"
+                    f"  err max {max(r.tracking_error_max for r in g):.3f}"
+                )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
