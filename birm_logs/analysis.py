@@ -670,7 +670,8 @@ class MetricsAccumulator:
         for kind in ("position", "velocity", "acceleration"):
             for j in range(N_JOINTS):
                 out[f"{kind}_violations_j{j + 1}"] = int(self.viol_joint[kind][j])
-        return out
+        first = {k: out[k] for k in METRIC_KEYS}
+        return first | {k: v for k, v in out.items() if k not in first}
 
 
 # ------------------------------------------------------------------------------ public API

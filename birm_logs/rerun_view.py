@@ -274,7 +274,8 @@ def log_to_rerun(
     recording: rr.RecordingStream | None = None,
 ) -> rr.RecordingStream:
     """Send a log to Rerun: to an .rrd file (`save`, works headless), to a spawned viewer
-    (`spawn`), or to the given `recording`. Returns the recording stream (flushed)."""
+    (`spawn`), or to the given `recording`. Returns the recording stream (flushed; after `save`
+    it is disconnected, the file complete)."""
     info = read_run(path)
     lm = logged_model(info)
     rec = recording or rr.RecordingStream(APPLICATION_ID, recording_id=str(Path(path).name))
@@ -323,6 +324,8 @@ def log_to_rerun(
         static=True,
     )
     rec.flush()
+    if save is not None:
+        rec.disconnect()  # finishes the .rrd (footer and manifest) now, not at interpreter exit
     return rec
 
 
@@ -345,6 +348,7 @@ class RerunLiveSink:
     ) -> None:
         self.lm = logged_model(info)
         self.rec = recording or rr.RecordingStream(APPLICATION_ID)
+        self._save = save is not None
         if save is not None:
             self.rec.save(save, default_blueprint=blueprint())
         elif spawn:
@@ -410,3 +414,5 @@ class RerunLiveSink:
         if self._path:
             self.rec.log("/world/ee/actual", rr.LineStrips3D([np.array(self._path)], radii=[0.01]))
         self.rec.flush()
+        if self._save:
+            self.rec.disconnect()  # finishes the .rrd file
