@@ -247,9 +247,9 @@ def export_dataset(
 ) -> list[ExportedRun]:
     """Export ``logs`` into the dataset ``out_dir`` (created; existing runs of other logs are
     left untouched). One task per log on the backend of `birm_logs.fleet.map_tasks`
-    (``workers``/``scheduler``); ``progress(done, total)`` per log. Raises LogError for two logs
-    with the same content (the same run id), FleetError when some logs failed (after the
-    others were written)."""
+    (``workers``/``scheduler``); ``progress(done, total)`` per log. Raises FleetError when some
+    logs failed (after the others were written). Copies of one log have one run id: they are
+    one run, and the runs row names the copy exported last."""
     from birm_logs.fleet import map_tasks
 
     out_dir = Path(out_dir).absolute()

@@ -12,6 +12,9 @@ backends, and returns the results in the order of the items:
   version) and see the logs and the output directory at the same absolute paths (a shared
   file system), since tasks carry paths, not file contents.
 
+The local pool starts its workers from the main module like any ``multiprocessing`` code: a
+script that calls these functions must do so under ``if __name__ == "__main__":``.
+
 Results are the same on every backend: each task is a pure function of its log (the planners are
 deterministic; only the measured ``solve_time`` of a cycle and the wall-clock stamps of the MCAP
 container differ from one run to the next, see `NONDETERMINISTIC_COLUMNS`).
@@ -29,6 +32,8 @@ removed when the run finishes.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import multiprocessing
 import os
 import socket
@@ -203,8 +208,9 @@ def compare_logs(
     scheduler: Any = None,
     progress: Progress | None = None,
 ) -> list[dict[str, Any]]:
-    """`compare_metrics` of every log, in the order of ``logs``."""
-    return map_tasks(
+    """`compare_metrics` of every log, in the order of ``logs`` (``log`` as given: the tasks
+    themselves get absolute paths)."""
+    rows = map_tasks(
         compare_task,
         [Path(p).absolute() for p in logs],
         workers=workers,
@@ -212,6 +218,10 @@ def compare_logs(
         progress=progress,
         label="birm-compare",
     )
+    for row, log in zip(rows, logs, strict=True):
+        if "log" in row:
+            row["log"] = str(log)
+    return rows
 
 
 def remove_partials(outputs: Iterable[Path]) -> list[Path]:
@@ -247,15 +257,36 @@ class _Outcome(Generic[R]):
     ok: bool
     value: R | None = None
     error: str = ""
+    code: str = ""
 
 
 def _call(fn: Callable[[T], R], item: T) -> _Outcome[R]:
     """Run ``fn(item)`` and carry an exception back as text (custom exception classes need not
     unpickle on the client, and an error is not worth a retry: it would fail again)."""
     try:
-        return _Outcome(True, fn(item))
+        return _Outcome(True, fn(item), code=code_fingerprint())
     except Exception as exc:
-        return _Outcome(False, error=f"{type(exc).__name__}: {exc}")
+        return _Outcome(False, error=f"{type(exc).__name__}: {exc}", code=code_fingerprint())
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 (16 hex digits) of the source and data files of `planner` and `birm_logs` as this
+    process found them when first asked (close to what it imported).
+
+    Every task reports its worker's; `map_tasks` refuses results computed by other code than
+    the caller's (a worker with another birm installed, or a tree edited between the start of
+    the caller and of a worker), since those need not be the same results.
+    """
+    import planner
+
+    h = hashlib.sha256()
+    for pkg in (Path(planner.__file__).parent, Path(__file__).parent):
+        for f in sorted(pkg.rglob("*")):
+            if f.suffix in (".py", ".urdf", ".toml") and "__pycache__" not in f.parts:
+                h.update(f"{pkg.name}/{f.relative_to(pkg)}\0".encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def map_tasks(
@@ -278,6 +309,7 @@ def map_tasks(
         raise ValueError("give either workers (local processes) or scheduler (Dask), not both")
     if workers is not None and workers < 0:
         raise ValueError(f"workers must be >= 0 (0: one per CPU), not {workers}")
+    mine = code_fingerprint()  # before any worker starts (close to what this process imported)
     if progress is not None:
         progress(0, len(items))
     if scheduler is not None:
@@ -291,6 +323,19 @@ def map_tasks(
             outcomes = _run_pool(fn, items, n, progress, restarts)
     failures = [(item, o.error) for item, o in zip(items, outcomes, strict=True) if not o.ok]
     results = [o.value for o in outcomes]
+    if any(o.ok and o.code != mine for o in outcomes):
+        theirs = sorted({o.code for o in outcomes if o.ok and o.code != mine})
+        raise FleetError(
+            f"workers ran other birm code (planner + birm_logs files {', '.join(theirs)}) than "
+            f"this process ({mine}); install the same birm on every worker (or restart the "
+            "workers after editing the tree)",
+            [
+                (item, "other code")
+                for item, o in zip(items, outcomes, strict=True)
+                if o.code != mine
+            ],
+            results,
+        )
     if failures:
         head = "; ".join(f"{item}: {err}" for item, err in failures[:3])
         more = f" (and {len(failures) - 3} more)" if len(failures) > 3 else ""
@@ -347,7 +392,11 @@ def _run_pool(
             broken += 1
             if broken > restarts:
                 for i in pending:
-                    outcomes[i] = _Outcome(False, error="a worker process died on every attempt")
+                    outcomes[i] = _Outcome(
+                        False,
+                        error="a worker process died on every attempt",
+                        code=code_fingerprint(),
+                    )
                 break
     return [outcomes[i] for i in range(len(items))]
 
@@ -383,7 +432,9 @@ def _run_dask(
             try:
                 outcomes[i] = fut.result()
             except Exception as exc:  # KilledWorker: the task killed too many workers
-                outcomes[i] = _Outcome(False, error=f"{type(exc).__name__}: {exc}")
+                outcomes[i] = _Outcome(
+                    False, error=f"{type(exc).__name__}: {exc}", code=code_fingerprint()
+                )
             if progress is not None:
                 progress(len(outcomes), len(items))
         return [outcomes[i] for i in range(len(items))]

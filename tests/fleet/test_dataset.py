@@ -36,6 +36,12 @@ GROUP BY ALL ORDER BY ALL
 """
 
 
+def _sql(query: str) -> duckdb.DuckDBPyRelation:
+    rel = duckdb.sql(query)
+    assert rel is not None
+    return rel
+
+
 def _files(root: Path) -> dict[Path, tuple[int, int]]:
     """Every file of the dataset with its (inode, mtime_ns)."""
     return {
@@ -76,7 +82,7 @@ def test_layout_and_plain_types(dataset: Path, fleet_logs: list[Path]) -> None:
 def test_duckdb_mean_kinetic_energy_per_planner_and_bridge(
     dataset: Path, fleet_logs: list[Path]
 ) -> None:
-    got = duckdb.sql(KE_QUERY.format(root=dataset)).df()
+    got = _sql(KE_QUERY.format(root=dataset)).df()
     frames = [read_cycles(p).assign(scenario=read_run(p).scenario) for p in fleet_logs[:2]]
     want = pd.concat(frames).groupby("scenario").kinetic_energy.agg(["mean", "size"])
     assert list(got.planner) == ["ke-alm"] * len(want)
@@ -86,7 +92,7 @@ def test_duckdb_mean_kinetic_energy_per_planner_and_bridge(
 
 
 def test_runs_table_holds_metrics_and_description(dataset: Path, fleet_logs: list[Path]) -> None:
-    runs = duckdb.sql(f"SELECT * FROM read_parquet('{dataset}/runs/*.parquet') ORDER BY log").df()
+    runs = _sql(f"SELECT * FROM read_parquet('{dataset}/runs/*.parquet') ORDER BY log").df()
     assert len(runs) == 2
     for log, row in zip(sorted(fleet_logs[:2]), runs.itertuples(), strict=True):
         metrics = compare_metrics(log.absolute())
@@ -97,7 +103,7 @@ def test_runs_table_holds_metrics_and_description(dataset: Path, fleet_logs: lis
         assert row.software_version == read_run(log).software_version
         assert json.loads(row.metrics_json)["tracking_error_rms"] == metrics["tracking_error_rms"]
         assert row.start_time.year >= 2024
-    joined = duckdb.sql(
+    joined = _sql(
         f"""SELECT r.log_name, count(*) AS n
         FROM read_parquet('{dataset}/cycles/**/*.parquet', hive_partitioning = true) c
         JOIN read_parquet('{dataset}/runs/*.parquet') r USING (run)
@@ -151,7 +157,7 @@ def test_append_touches_no_existing_file(fleet_logs: list[Path], tmp_path: Path)
     after = _files(root)
     assert {k: after[k] for k in before} == before  # same inode and mtime: not rewritten
     assert len(after) == len(before) + 2
-    assert duckdb.sql(f"SELECT count(*) FROM '{root}/runs/*.parquet'").fetchall() == [(3,)]
+    assert _sql(f"SELECT count(*) FROM '{root}/runs/*.parquet'").fetchall() == [(3,)]
 
     # re-exporting one log replaces its two files (new inodes), and only those
     export_dataset(fleet_logs[:1], root)
@@ -181,4 +187,4 @@ def test_bad_log_fails_alone(fleet_logs: list[Path], tmp_path: Path) -> None:
     bad.write_bytes(b"\x89MCAP0\r\n garbage")
     with pytest.raises(FleetError, match="1 of 2 tasks failed"):
         export_dataset([bad, fleet_logs[0]], tmp_path / "ds")
-    assert duckdb.sql(f"SELECT count(*) FROM '{tmp_path}/ds/runs/*.parquet'").fetchall() == [(1,)]
+    assert _sql(f"SELECT count(*) FROM '{tmp_path}/ds/runs/*.parquet'").fetchall() == [(1,)]
