@@ -14,7 +14,7 @@ minus a constant). Its gradient is ∇L = Hq̇ + f + Cᵀ max(y + ρ g(q̇), low
 
 Outer loop (multiplier method): minimise L_ρ(·; y), then y ← max(y + ρ g(q̇), low), i.e.
 λ ← λ + ρ(Jq̇ − ẋ), μ ← max(0, μ + ρ g(q̇)). Progress measure V = ‖y⁺ − y‖∞ / ρ (zero iff q̇ is
-feasible and complementary with y); ρ ← γρ when V fails to drop by the factor τ.
+feasible and complementary with y); ρ ← γρ when viol fails to drop by the factor τ.
 
 Inner minimisation, two options:
 
@@ -43,6 +43,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
+from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from planner.errors import InfeasibleQPError, SolverError
 from planner.qp import VelocityQP
@@ -55,7 +56,7 @@ _BIG = 1e20  # stands in for an infinite bound (row then never active)
 class _Problem:
     """The stacked data of one QP (built once per solve)."""
 
-    __slots__ = ("C", "CT", "H", "d", "f", "low", "m", "n", "p", "qp")
+    __slots__ = ("C", "CT", "H", "L", "d", "f", "low", "m", "n", "p", "qp", "row_norm")
 
     def __init__(
         self,
@@ -78,6 +79,8 @@ class _Problem:
         self.m = m
         self.n = n
         self.p = p
+        self.L: FloatArray | None = None  # Cholesky factor of J Jᵀ when the task rows are scaled
+        self.row_norm: FloatArray | None = None  # norms of the rows of A when scaled
 
 
 @register_solver("alm")
@@ -89,14 +92,17 @@ class ALMSolver:
     dual_tol     termination on ‖∇L‖∞ for the L-BFGS inner loop
     rho0         initial penalty (the paper: 1)
     rho_growth   γ, factor applied to ρ when progress stalls
-    rho_tau      τ, stall = V > τ·V_previous
-    rho_max      cap on ρ; stalling at the cap means infeasible
+    rho_tau      τ, stall = viol > τ·viol_previous
+    rho_max      normal cap on ρ
+    rho_stall_max  when viol stalls at rho_max, ρ keeps growing up to this; stalling there ends
+                 the solve: infeasible (viol > infeasible_tol) or failed
     warm         keep multipliers, ρ and q̇ between calls
     max_outer    outer iterations before giving up (SolverError)
     newton_max   pieces visited in one inner loop before damped steps may stop on ‖∇L‖∞
     max_inner    total inner iterations before giving up (SolverError)
     lbfgs_memory, lbfgs_max_iter
-    infeasible_tol  V at the ρ cap above which the QP is declared infeasible (else SolverError)
+    infeasible_tol  viol at the ρ cap above which the QP is declared infeasible (else SolverError)
+    scale        orthonormalise the task rows and normalise the rows of A (equivalent QP)
     """
 
     def __init__(
@@ -106,9 +112,9 @@ class ALMSolver:
         tol: float = 1e-10,
         dual_tol: float = 1e-9,
         rho0: float = 1.0,
-        rho_growth: float = 10.0,
-        rho_tau: float = 0.1,
-        rho_max: float = 1e9,
+        rho_growth: float = 100.0,
+        rho_tau: float = 1e-3,
+        rho_max: float = 1e8,
         warm: bool = True,
         max_outer: int = 100,
         newton_max: int = 10,
@@ -116,6 +122,8 @@ class ALMSolver:
         lbfgs_memory: int = 8,
         lbfgs_max_iter: int = 200,
         infeasible_tol: float = 1e-7,
+        scale: bool = True,
+        rho_stall_max: float = 1e12,
     ) -> None:
         if inner not in ("newton", "lbfgs"):
             raise ValueError(f"inner must be 'newton' or 'lbfgs', not {inner!r}")
@@ -134,6 +142,8 @@ class ALMSolver:
         self.lbfgs_memory = lbfgs_memory
         self.lbfgs_max_iter = lbfgs_max_iter
         self.infeasible_tol = infeasible_tol
+        self.scale = scale
+        self.rho_stall_max = max(rho_stall_max, rho_max)
         self._eye: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._low: dict[tuple[int, int], FloatArray] = {}
         self.reset()
@@ -196,7 +206,35 @@ class ALMSolver:
         # one reduction checks every number at once; the slow path says which one is bad
         if not math.isfinite(float(H.sum()) + float(C.sum()) + float(f.sum()) + float(d.sum())):
             d = self._check_finite(qp, H, C, f, d, m, n)
-        return _Problem(qp, C, d, f, low, m, n, p)
+        P = _Problem(qp, C, d, f, low, m, n, p)
+        if self.scale:
+            self._scale_rows(P)
+        return P
+
+    @staticmethod
+    def _scale_rows(P: _Problem) -> None:
+        """Replace J q̇ = ẋ by the equivalent L⁻¹J q̇ = L⁻¹ẋ with J Jᵀ = L Lᵀ (orthonormal rows),
+        and each row of A by its unit-norm multiple. Same feasible set and optimum; the ALM's
+        dual is then well conditioned even for a near-singular J (without this, the PHR
+        iteration contracts by 1/(1 + ρσ_min²/‖H‖) along the weak task direction and stalls)."""
+        C, d, m, n = P.C, P.d, P.m, P.n
+        if m:
+            Jr = C[:m]
+            L, info = _potrf(Jr @ Jr.T, lower=1)
+            if info == 0:
+                sol, info = _trtrs(L, np.concatenate((Jr, d[:m, None]), axis=1), lower=1)
+                if info == 0 and math.isfinite(float(sol.sum())):
+                    C[:m] = sol[:, :n]
+                    d[:m] = sol[:, n]
+                    P.L = L
+        if P.p:
+            k = m + 2 * n
+            Ar = C[k:]
+            nrm = np.sqrt(np.einsum("ij,ij->i", Ar, Ar))
+            if float(nrm.min()) > 0.0:
+                C[k:] = Ar / nrm[:, None]
+                d[k:] = d[k:] / nrm
+                P.row_norm = nrm
 
     @staticmethod
     def _check_finite(
@@ -240,9 +278,9 @@ class ALMSolver:
             x = np.zeros(n)
         try:
             if self.inner == "newton":
-                x, y, rho, outer, inner, status, V = self._run_newton(P, x, y, rho)
+                x, y, rho, outer, inner, status, viol = self._run_newton(P, x, y, rho)
             else:
-                x, y, rho, outer, inner, status, V = self._run_lbfgs(P, x, y, rho)
+                x, y, rho, outer, inner, status, viol = self._run_lbfgs(P, x, y, rho)
         except np.linalg.LinAlgError as exc:
             self.reset()
             raise SolverError(
@@ -250,7 +288,7 @@ class ALMSolver:
                 problem=qp,
                 result=_fallback_result(qp, "failed"),
             ) from None
-        return self._finish(P, x, y, rho, outer, inner, status, V, lower, upper, t0)
+        return self._finish(P, x, y, rho, outer, inner, status, viol, lower, upper, t0)
 
     def _crossed(self, qp: VelocityQP, P: _Problem) -> tuple[FloatArray, FloatArray]:
         """Bounds with lower > upper: within 1e-12 they pin the joint at the midpoint (rounding);
@@ -274,13 +312,31 @@ class ALMSolver:
         P.d[m + n : m + 2 * n] = upper
         return lower, upper
 
+    def _raise_rho(
+        self, rho: float, stall: int, viol: float, viol_prev: float
+    ) -> tuple[float, int, Status | None]:
+        """Progress stalled (viol > τ·viol_prev): grow ρ. At rho_max a real stall
+        (viol > 0.9·viol_prev) pushes ρ on up to rho_stall_max (degenerate vertices with many
+        active rows need it); three real stalls there end the solve: infeasible if
+        viol > infeasible_tol, else failed."""
+        if rho < self.rho_max:
+            return min(rho * self.rho_growth, self.rho_max), stall, None
+        if viol <= 0.9 * viol_prev:
+            return rho, stall, None
+        if rho < self.rho_stall_max:
+            return min(rho * self.rho_growth, self.rho_stall_max), 0, None
+        stall += 1
+        if stall >= 3:
+            return rho, stall, "infeasible" if viol > self.infeasible_tol else "failed"
+        return rho, stall, None
+
     # -- exact inner: semismooth Newton on the piecewise quadratic L_ρ
 
     def _run_newton(
         self, P: _Problem, x: FloatArray, y: FloatArray, rho: float
     ) -> tuple[FloatArray, FloatArray, float, int, int, Status, float]:
         H, C, CT, d, f, low = P.H, P.C, P.CT, P.d, P.f, P.low
-        tol, tau, gamma, rho_max = self.tol, self.rho_tau, self.rho_growth, self.rho_max
+        tol, tau = self.tol, self.rho_tau
         maximum = np.maximum
         r = C @ x - d
         Kkey: bytes | None = None
@@ -291,8 +347,8 @@ class ALMSolver:
         seen: set[bytes] = set()  # pieces visited in this inner loop (cycle detection)
         damped = False
         outer = inner = stall = 0
-        V_prev = _INF
-        V = _INF
+        viol_prev = _INF
+        viol = _INF
         status: Status = "failed"
         while outer < self.max_outer:
             t = y + rho * r
@@ -301,23 +357,20 @@ class ALMSolver:
             yt = maximum(t, low)
             if fresh and (akey == xkey or xkey is None):
                 # x minimises L_ρ(·; y): multiplier update λ += ρ(Jq̇−ẋ), μ = max(0, μ + ρg)
-                V = float(np.abs(yt - y).max()) / rho
+                viol = float(np.abs(yt - y).max()) / rho
                 y = yt
                 outer += 1
                 fresh = damped = False
                 seen.clear()
-                if tol >= V:
+                if tol >= viol:
                     status = "ok"
                     break
-                if tau * V_prev < V:
-                    if rho < rho_max:
-                        rho = min(rho * gamma, rho_max)
-                    elif 0.9 * V_prev < V:
-                        stall += 1
-                        if stall >= 3:
-                            status = "infeasible" if self.infeasible_tol < V else "failed"
-                            break
-                V_prev = V
+                if tau * viol_prev < viol:
+                    rho, stall, verdict = self._raise_rho(rho, stall, viol, viol_prev)
+                    if verdict is not None:
+                        status = verdict
+                        break
+                viol_prev = viol
                 continue
             if akey != Kkey or rho != Krho:
                 Ca = C[act]
@@ -351,7 +404,7 @@ class ALMSolver:
                 r = C @ x - d
             if inner > self.max_inner:
                 break
-        return x, y, rho, outer, inner, status, V
+        return x, y, rho, outer, inner, status, viol
 
     # -- the paper's inner: L-BFGS
 
@@ -359,17 +412,17 @@ class ALMSolver:
         self, P: _Problem, x: FloatArray, y: FloatArray, rho: float
     ) -> tuple[FloatArray, FloatArray, float, int, int, Status, float]:
         H, C, CT, d, f, low = P.H, P.C, P.CT, P.d, P.f, P.low
-        tol, tau, gamma, rho_max = self.tol, self.rho_tau, self.rho_growth, self.rho_max
+        tol, tau = self.tol, self.rho_tau
         mem = self.lbfgs_memory
         outer = inner = stall = 0
-        V_prev = _INF
-        V = _INF
+        viol_prev = _INF
+        viol = _INF
         status: Status = "failed"
         r = C @ x - d
         while outer < self.max_outer:
             g = H @ x + f + CT @ np.maximum(y + rho * r, low)
             # tolerance of the inner minimisation: loose early, dual_tol at the end
-            gtol = max(self.dual_tol, min(1e-3, 0.1 * V_prev))
+            gtol = max(self.dual_tol, min(1e-3, 0.1 * viol_prev))
             S: list[FloatArray] = []
             Y: list[FloatArray] = []
             R: list[float] = []
@@ -410,22 +463,19 @@ class ALMSolver:
                 g = g_new
             t = y + rho * r
             yt = np.maximum(t, low)
-            V = float(np.abs(yt - y).max()) / rho
+            viol = float(np.abs(yt - y).max()) / rho
             y = yt
             outer += 1
-            if tol >= V and gtol <= self.dual_tol:
+            if tol >= viol and gtol <= self.dual_tol:
                 status = "ok"
                 break
-            if tau * V_prev < V:
-                if rho < rho_max:
-                    rho = min(rho * gamma, rho_max)
-                elif 0.9 * V_prev < V:
-                    stall += 1
-                    if stall >= 3:
-                        status = "infeasible" if self.infeasible_tol < V else "failed"
-                        break
-            V_prev = V
-        return x, y, rho, outer, inner, status, V
+            if tau * viol_prev < viol:
+                rho, stall, verdict = self._raise_rho(rho, stall, viol, viol_prev)
+                if verdict is not None:
+                    status = verdict
+                    break
+            viol_prev = viol
+        return x, y, rho, outer, inner, status, viol
 
     # ------------------------------------------------------------------ result
 
@@ -438,7 +488,7 @@ class ALMSolver:
         outer: int,
         inner: int,
         status: Status,
-        V: float,
+        viol: float,
         lower: FloatArray,
         upper: FloatArray,
         t0: float,
@@ -452,9 +502,18 @@ class ALMSolver:
         if status == "ok":
             x = np.minimum(np.maximum(x, lower), upper)
         r = C @ x - d
-        eq = float(np.abs(r[:m]).max()) if m else 0.0
-        bnd = max(0.0, float(r[m : m + 2 * n].max()))
-        ineq = max(0.0, float(r[m + 2 * n :].max())) if p else 0.0
+        k = m + 2 * n
+        eq = float(np.abs(qp.J @ x - qp.xdot).max()) if m else 0.0
+        bnd = max(0.0, float(r[m:k].max()))
+        mu = y[m:]
+        lam = y[:m]
+        if P.row_norm is not None:
+            r[k:] *= P.row_norm
+            mu = mu.copy()
+            mu[2 * n :] /= P.row_norm
+        if P.L is not None:
+            lam = _trtrs(P.L, lam, lower=1, trans=1)[0]
+        ineq = max(0.0, float(r[k:].max())) if p else 0.0
         active = np.flatnonzero(r[m:] >= -1e-7).tolist()
         dual = float(np.abs(P.H @ x + P.f + P.CT @ y).max())
         res = SolveResult(
@@ -467,8 +526,8 @@ class ALMSolver:
             ineq_violation=ineq,
             solve_time=time.perf_counter() - t0,
             active=active,
-            multipliers=y[m:],
-            eq_multipliers=y[:m],
+            multipliers=mu,
+            eq_multipliers=lam,
             inner_iterations=inner,
             solver=self.name,
             dual_residual=dual,
@@ -483,14 +542,14 @@ class ALMSolver:
         self.reset()  # diverged multipliers must not seed the next cycle
         if status == "infeasible":
             raise InfeasibleQPError(
-                f"QP infeasible: ALM residual stalls at {V:.3g} with ρ at its cap {rho:.3g} "
+                f"QP infeasible: ALM residual stalls at {viol:.3g} with ρ at its cap {rho:.3g} "
                 f"(eq {eq:.3g}, bounds {bnd:.3g}, rows {ineq:.3g})",
                 problem=qp,
                 result=res,
             )
         raise SolverError(
             f"ALM did not converge in {outer} outer / {inner} inner iterations "
-            f"(V = {V:.3g}, tol {self.tol:.3g})",
+            f"(viol = {viol:.3g}, tol {self.tol:.3g})",
             problem=qp,
             result=res,
         )

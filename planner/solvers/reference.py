@@ -5,6 +5,9 @@
   blower = bupper = ẋ, the damper rows A q̇ ≤ b as one-sided inequalities (blower = −1e30).
   Exit flags: 1 / 2 → ok, −1 → InfeasibleQPError, anything else → SolverError.
 * ``proxsuite`` (BSD, test dependency): proxqp dense, with box constraints for the bounds.
+  Measured: its direct call reports ~5 % of feasible random QPs with degenerate vertices
+  (zero-slack rows, pinned joints) as primal infeasible (eps_primal_inf is not reachable through
+  `dense.solve`); use it as a second opinion, not as the only oracle.
 
 DAQP's stationarity is H x + f + Aᵀ lam = 0 with lam > 0 on an active upper side and < 0 on an
 active lower side; it is mapped to this package's μ ≥ 0 convention (see base.py).
@@ -36,13 +39,24 @@ _DAQP_FLAGS = {
 
 
 def _check_finite(qp: VelocityQP) -> None:
-    parts = [qp.H, qp.J, qp.A, qp.xdot, qp.b, qp.linear]
+    """NaN anywhere or inf in H, J, A, ẋ, f → SolverError; ±inf bounds and b = +inf mean "no
+    constraint"; b = −inf or lower = +inf / upper = −inf → InfeasibleQPError."""
+    parts = [qp.H, qp.J, qp.A, qp.xdot, qp.linear]
     if not math.isfinite(sum(float(a.sum()) for a in parts)):
-        for name, a in zip(("H", "J", "A", "xdot", "b", "f"), parts, strict=True):
+        for name, a in zip(("H", "J", "A", "xdot", "f"), parts, strict=True):
             if not np.all(np.isfinite(a)):
                 raise SolverError(f"QP data '{name}' contain NaN or inf", problem=qp)
-    if np.any(np.isnan(qp.lower)) or np.any(np.isnan(qp.upper)):
-        raise SolverError("QP bounds contain NaN", problem=qp)
+    for name, a in (("lower", qp.lower), ("upper", qp.upper), ("b", qp.b)):
+        if np.any(np.isnan(a)):
+            raise SolverError(f"QP data '{name}' contain NaN", problem=qp)
+    if np.any(qp.b == -np.inf) or np.any(qp.lower == np.inf) or np.any(qp.upper == -np.inf):
+        raise InfeasibleQPError(
+            "a bound or row of b is infinite on its feasible side",
+            problem=qp,
+            result=result_from_point(
+                qp, np.zeros(qp.n), status="infeasible", iterations=0, solve_time=0.0, solver=""
+            ),
+        )
 
 
 def _mu_from_signed(lam_bounds: FloatArray, lam_rows: FloatArray) -> FloatArray:
