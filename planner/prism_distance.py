@@ -235,20 +235,18 @@ class PrismSet:
         seg: FloatArray,
         poly: FloatArray,
     ) -> CapsuleDistances:
-        rr = np.repeat(rad, P)
-        d = r.distance
-        inside = d < 0.0
+        d = r.distance.reshape(S, P)
         nrm = normal.reshape(S, P, 3)
         sp = seg.reshape(S, P, 3)
         return CapsuleDistances(
-            distance=(d - rr).reshape(S, P),
+            distance=d - rad[:, None],
             normal=nrm,
             s=r.s.reshape(S, P),
             segment_point=sp,
             witness_point=sp - rad[:, None, None] * nrm,
             polytope_point=poly.reshape(S, P, 3),
-            inside=inside.reshape(S, P),
-            penetration_depth=np.where(inside, -d, 0.0).reshape(S, P),
+            inside=d < 0.0,
+            penetration_depth=np.maximum(-d, 0.0),
             names=self.names,
         )
 
