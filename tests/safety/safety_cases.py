@@ -51,6 +51,8 @@ class CaseResult:
     relaxed_cycles: int
     infeasible_cycles: int
     position_violations: int
+    position_overshoot_max: float
+    """Largest excursion past q_min/q_max over all joints and cycles (rad or m), 0 if none."""
     velocity_violations: int
     acceleration_violations: int
     tracking_error_max: float
@@ -106,6 +108,7 @@ def run_case(
         position_violations=int(
             np.any((q < lim.q_min - 1e-9) | (q > lim.q_max + 1e-9), axis=1).sum()
         ),
+        position_overshoot_max=float(max(0.0, np.max(np.maximum(lim.q_min - q, q - lim.q_max)))),
         velocity_violations=int(np.any(np.abs(dq) > lim.dq_max * (1 + ACC_TOL), axis=1).sum()),
         acceleration_violations=int(np.any(acc > lim.ddq_max * (1 + ACC_TOL), axis=1).sum()),
         tracking_error_max=float(err.max()),

@@ -33,9 +33,10 @@ def test_with_rows_no_collision_no_clearance_below_the_floor_no_limit_violation(
     assert r.velocity_violations == 0
     assert r.acceleration_violations == 0
     assert r.infeasible_cycles == 0
-    # position limit: see the closing note (joint 5 overshoots its -pi limit by the servo's lag,
-    # with and without rows: the braking bound's lead time, not the collision rows)
-    assert r.position_violations <= 10
+    # Position: joint 5 can pass its -pi limit by < 1e-6 rad for a few cycles (the servo's lag
+    # behind the braking bound, with and without rows — planner/bounds.py, not the collision
+    # rows); counted in r.position_violations, bounded here.
+    assert r.position_overshoot_max <= 1e-5
 
 
 @pytest.mark.slow
