@@ -447,18 +447,20 @@ def _chunk_series(lm: LoggedModel, raw: _Raw, prev: _Raw | None, nxt: _Raw | Non
     x_base = np.full((n, 3), np.nan)
     H = np.full((n, N_JOINTS, 4, 4), np.nan)
     oMi = data.oMi
+    frames = range(1, N_JOINTS + 1)
+    fk, upd, crba, rnea = pin.forwardKinematics, pin.updateFramePlacement, pin.crba, pin.rnea
     for i in np.flatnonzero(valid):
         q = raw.q[i]
-        pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacement(model, data, ee)
+        fk(model, data, q)
+        upd(model, data, ee)
         x_base[i] = data.oMf[ee].translation
-        for j in range(N_JOINTS):
-            H[i, j] = oMi[j + 1].homogeneous
-        Mi = pin.crba(model, data, q)
-        M[i] = np.triu(Mi) + np.triu(Mi, 1).T
+        H[i] = [oMi[j].homogeneous for j in frames]
+        M[i] = crba(model, data, q)  # upper triangle filled (pinocchio), mirrored below
         if interval_ok[i]:
-            tau = pin.rnea(model, data, q, raw.dq[i], ddq[i])
+            tau = rnea(model, data, q, raw.dq[i], ddq[i])
             power[i] = np.abs(tau * raw.dq[i]).sum()
+    iu, ju = np.triu_indices(N_JOINTS, 1)
+    M[:, ju, iu] = M[:, iu, ju]
     ke = metrics.kinetic_energy_series(M, raw.dq)
     Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
     x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
