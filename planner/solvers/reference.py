@@ -113,15 +113,27 @@ class DaqpSolver:
         x = np.asarray(x, dtype=np.float64)
         finite = bool(np.all(np.isfinite(x)))
         if flag in _DAQP_OK and finite:
-            res = result_from_point(
-                qp,
-                x,
+            # residuals with few numpy calls (the VelocityQP methods cost ~4× more)
+            g = np.concatenate((qp.lower - x, x - qp.upper, qp.A @ x - qp.b))
+            eq = float(np.abs(qp.J @ x - qp.xdot).max()) if m else 0.0
+            bnd = max(0.0, float(g[: 2 * n].max()))
+            ineq = max(0.0, float(g[2 * n :].max())) if p else 0.0
+            lam_b = lam[:n]
+            res = SolveResult(
+                dq=x,
                 status="ok",
                 iterations=int(info["iterations"]),
-                solve_time=elapsed,
-                solver=self.name,
-                multipliers=_mu_from_signed(lam[:n], lam[n + m :]),
+                residual=max(eq, bnd, ineq),
+                eq_residual=eq,
+                bound_violation=bnd,
+                ineq_violation=ineq,
+                solve_time=time.perf_counter() - t0,
+                active=np.flatnonzero(g >= -1e-7).tolist(),
+                multipliers=np.concatenate(
+                    (np.maximum(-lam_b, 0.0), np.maximum(lam_b, 0.0), np.maximum(lam[n + m :], 0.0))
+                ),
                 eq_multipliers=lam[n : n + m],
+                solver=self.name,
             )
             if res.residual <= self.check_tol:
                 return res
