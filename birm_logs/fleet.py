@@ -272,7 +272,8 @@ def _call(fn: Callable[[T], R], item: T) -> _Outcome[R]:
 @functools.cache
 def code_fingerprint() -> str:
     """SHA-256 (16 hex digits) of the source and data files of `planner` and `birm_logs` as this
-    process found them when first asked (close to what it imported).
+    process found them when first asked: at the import of this module, close to when the
+    process imported the rest of birm.
 
     Every task reports its worker's; `map_tasks` refuses results computed by other code than
     the caller's (a worker with another birm installed, or a tree edited between the start of
@@ -493,3 +494,6 @@ def _same_array(x: pa.Array, y: pa.Array) -> bool:
             )
         )
     return bool(x.equals(y))
+
+
+code_fingerprint()  # now, while the files are (close to) those this process imported

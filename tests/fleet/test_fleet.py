@@ -216,18 +216,8 @@ def test_dask_survives_a_killed_worker(
     assert int(redone.worker.rsplit(":", 1)[1]) in survivor
 
 
-def _pretend_other_code() -> None:
-    import birm_logs.fleet as f
-
-    f.code_fingerprint = lambda: "0123456789abcdef"  # type: ignore[assignment]
-
-
-def _restore_code() -> None:
-    import importlib
-
-    import birm_logs.fleet as f
-
-    importlib.reload(f)
+PRETEND = "import birm_logs.fleet as f; f.code_fingerprint = lambda: '0123456789abcdef'"
+RESTORE = "import importlib, birm_logs.fleet as f; importlib.reload(f)"
 
 
 def test_results_of_other_code_are_refused(
@@ -237,10 +227,10 @@ def test_results_of_other_code_are_refused(
     from distributed import Client
 
     with Client(dask_cluster.address, set_as_default=False) as client:
-        client.run(_pretend_other_code)
+        client.run(exec, PRETEND)
         try:
             with pytest.raises(FleetError, match="workers ran other birm code"):
                 compare_logs(fleet_logs[:2], scheduler=client)
         finally:
-            client.run(_restore_code)
+            client.run(exec, RESTORE)
         assert compare_logs(fleet_logs[:1], scheduler=client)[0]["cycles"] == 250
