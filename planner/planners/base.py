@@ -112,8 +112,8 @@ def _check_vector(name: str, value: FloatArray, n: int) -> FloatArray:
 class VelocityPlannerBase:
     """The common cycle. Subclasses implement `solve_velocity(ctx)`.
 
-    `kp` (1/s) is the task-space position feedback: ẋ_task = ẋ_ref + kp (x_ref − x)
-    in the base frame. `constraints` add rows A q̇ ≤ B; `measure_only` constraints
+    `kp` (1/s) is the task-space position feedback, in the base frame:
+    ẋ_task = ẋ_ref + kp (x_ref(t_k) − x_k) with x_ref(t_k) ≈ x_ref(t_{k+1}) − ẋ_ref Δt. `constraints` add rows A q̇ ≤ B; `measure_only` constraints
     are evaluated for the record (distances) but their rows are not given to the
     solver (the baselines, which ignore obstacles, still log their clearance).
     """
@@ -163,7 +163,10 @@ class VelocityPlannerBase:
         kin = self.model.kinematics(q)
         R, p = pose_rotation_translation(pose)
         x_ref_base = R.T @ (x_ref - p)
-        xdot_task = R.T @ xdot_ref + self.kp * (x_ref_base - kin.x)
+        xdot_ref_base = R.T @ xdot_ref
+        # x_ref is the target at t_{k+1}; the feedback compares the arm with the reference at
+        # t_k (x_ref(t_{k+1}) − ẋ_ref Δt, first order), so the arm neither leads nor lags by a cycle
+        xdot_task = xdot_ref_base + self.kp * (x_ref_base - xdot_ref_base * self.dt - kin.x)
         bounds = velocity_bounds(
             q, dq, self.limits, self.dt, self.braking_bounds, self.braking_margin_s
         )
