@@ -39,7 +39,9 @@ class DriftSignal:
         return self.scale * raw * ramp
 
 
-def _signal(rng: np.random.Generator, magnitude: float, period: float, duration: float) -> DriftSignal:
+def _signal(
+    rng: np.random.Generator, magnitude: float, period: float, duration: float
+) -> DriftSignal:
     amps = rng.uniform(0.5, 1.0, 4)
     periods = period * np.exp(rng.uniform(math.log(0.5), math.log(2.0), 4))
     phases = rng.uniform(0, 2 * math.pi, 4)
