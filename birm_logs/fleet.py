@@ -40,9 +40,10 @@ import socket
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
@@ -363,7 +364,32 @@ def _mp_context() -> Any:
     return multiprocessing.get_context("spawn")
 
 
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """Worker processes started inside get one BLAS thread unless the caller chose otherwise
+    (as the CLI does for itself, see cli/__init__.py: on 5x5 matrices BLAS threads only cost;
+    N processes with N threads each also oversubscribe the cores)."""
+    added = [v for v in BLAS_THREAD_VARS if v not in os.environ]
+    for v in added:
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
+
+
 def _run_pool(
+    fn: Callable[[T], R], items: list[T], n: int, progress: Progress | None, restarts: int
+) -> list[_Outcome[R]]:
+    with _one_blas_thread():
+        return _run_pool_in(fn, items, n, progress, restarts)
+
+
+def _run_pool_in(
     fn: Callable[[T], R], items: list[T], n: int, progress: Progress | None, restarts: int
 ) -> list[_Outcome[R]]:
     outcomes: dict[int, _Outcome[R]] = {}

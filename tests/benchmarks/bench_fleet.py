@@ -24,6 +24,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # as the CLI does (cli/__init__.py), before numpy loads
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "fleet"))  # fleet_cluster: the test suite's Dask launcher
 

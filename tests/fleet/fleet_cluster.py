@@ -69,6 +69,8 @@ def _dask_command(*args: str) -> list[str]:
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")  # as a Dask nanny does for its workers
     env.update(
         {
             "DASK_DISTRIBUTED__WORKER__DAEMON": "False",
