@@ -113,9 +113,10 @@ class VelocityPlannerBase:
     """The common cycle. Subclasses implement `solve_velocity(ctx)`.
 
     `kp` (1/s) is the task-space position feedback, in the base frame:
-    ẋ_task = ẋ_ref + kp (x_ref(t_k) − x_k) with x_ref(t_k) ≈ x_ref(t_{k+1}) − ẋ_ref Δt. `constraints` add rows A q̇ ≤ B; `measure_only` constraints
-    are evaluated for the record (distances) but their rows are not given to the
-    solver (the baselines, which ignore obstacles, still log their clearance).
+    ẋ_task = ẋ_ref + kp (x_ref(t_k) − x_k) with x_ref(t_k) ≈ x_ref(t_{k+1}) − ẋ_ref Δt.
+    `constraints` add rows A q̇ ≤ B; with `use_constraint_rows=False` they are still
+    evaluated for the record (distances) but their rows are not given to the solver
+    (the baselines, which ignore obstacles, still log their clearance).
     """
 
     name = "base"
@@ -142,7 +143,11 @@ class VelocityPlannerBase:
         self.use_constraint_rows = use_constraint_rows
 
     def reset(self) -> None:
-        """Forget warm-start state (a new run)."""
+        """Forget warm-start state and the constraints' memory (a new run)."""
+        for c in self.constraints:
+            reset = getattr(c, "reset", None)
+            if callable(reset):
+                reset()
 
     def settings(self) -> dict[str, Any]:
         return {
