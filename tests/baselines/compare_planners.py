@@ -16,22 +16,28 @@ from __future__ import annotations
 
 import argparse
 import ast
+import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+# One BLAS thread, as the CLI and the test suite run (threaded BLAS on 5×5 problems costs
+# milliseconds per call); set before numpy is imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from planner import metrics
-from planner.errors import PlannerError
-from planner.planners.base import make_planner
-from planner.record import CycleRecord, ListSink
-from planner.scenario import Scenario, builtin_scenario_names, load_scenario
-from planner.simulator import simulate
+from planner import metrics  # noqa: E402
+from planner.errors import PlannerError  # noqa: E402
+from planner.planners.base import make_planner  # noqa: E402
+from planner.record import CycleRecord, ListSink  # noqa: E402
+from planner.scenario import Scenario, builtin_scenario_names, load_scenario  # noqa: E402
+from planner.simulator import simulate  # noqa: E402
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
 # Controls that isolate a cause (a planner spec is NAME or NAME:key=value,...):
