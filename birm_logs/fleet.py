@@ -106,6 +106,8 @@ class ReplayResult:
     worker: str
     """``host:pid`` of the process that ran it (the last attempt, after a retry)."""
     status_counts: dict[str, int] = field(default_factory=dict)
+    cpu_seconds: float = 0.0
+    """CPU time of the task's process during the task (``seconds`` minus waiting for a core)."""
 
 
 def replay_output_name(log: Path, planner: str, mode: str) -> str:
@@ -149,15 +151,15 @@ def replay_task(task: ReplayTask) -> ReplayResult:
     """Run one replay (on whichever process the backend chose)."""
     from birm_logs.runs import REPLAY_MODES
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result: Any = REPLAY_MODES[task.mode](task.log, task.planner, task.out, None)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     if isinstance(result, int):  # open loop returns the cycle count
         cycles, counts = result, {}
     else:
         cycles = int(result.cycles)
         counts = {str(k): int(v) for k, v in dict(getattr(result, "status_counts", {})).items()}
-    return ReplayResult(task, cycles, seconds, _worker_id(), counts)
+    return ReplayResult(task, cycles, seconds, _worker_id(), counts, cpu)
 
 
 def compare_task(log: Path) -> dict[str, Any]:

@@ -48,6 +48,7 @@ def _time(label: str, fn: Any, cycles: int) -> dict[str, Any]:
         "seconds": seconds,
         "cycles_per_s": cycles / seconds,
         "task_seconds_mean": sum(r.seconds for r in results) / len(results),
+        "task_cpu_seconds_mean": sum(r.cpu_seconds for r in results) / len(results),
         "workers_used": len({r.worker for r in results}),
         "load_before": load0,
         "results": results,
@@ -118,13 +119,20 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"\n{n_logs} logs x {n_cycles} cycles, closed-loop replay through {PLANNER}; ")
     print(f"{os.cpu_count()} CPUs, load average now {os.getloadavg()[0]:.2f}\n")
-    print(f"{'backend':44s} {'s':>7s} {'cycles/s':>9s} {'x serial':>8s} {'task s':>7s} same")
+    print(
+        f"{'backend':44s} {'s':>7s} {'cycles/s':>9s} {'x serial':>8s} {'task s':>7s}"
+        f" {'task cpu':>8s} same"
+    )
     for r in rows:
         print(
             f"{r['backend']:44s} {r['seconds']:7.2f} {r['cycles_per_s']:9.0f} "
             f"{r['ratio_vs_serial']:8.2f} {r['task_seconds_mean']:7.3f} "
-            f"{'yes' if r['identical_to_serial'] else 'NO'}"
+            f"{r['task_cpu_seconds_mean']:8.3f} {'yes' if r['identical_to_serial'] else 'NO'}"
         )
+    print(
+        "\ntask s: wall clock per replay on its worker; task cpu: CPU time of that process"
+        " meanwhile (task s > task cpu: the worker waited for a core)"
+    )
     if args.json is not None:
         ratios = [
             {
