@@ -22,8 +22,10 @@ from planner.solvers.base import make_solver
 
 
 def _step(planner: WeightedPinvPlanner, model: RobotModel, q: np.ndarray, xdot: np.ndarray):
-    """One cycle at rest with x_ref = FK(q), so the task is exactly J q̇ = xdot."""
-    return planner.step(CycleInput(0.0, 0, q, np.zeros(model.n), model.fk(q), xdot))
+    """One cycle at rest with the reference at the arm, so the task is J q̇ ≈ xdot (the
+    record's `xdot_task` is the exact right-hand side that was solved)."""
+    x_ref = model.fk(q) + xdot * planner.dt  # x_ref(t_{k+1}) one cycle ahead of x_k
+    return planner.step(CycleInput(0.0, 0, q, np.zeros(model.n), x_ref, xdot))
 
 
 def test_registered_beside_the_paper_planner() -> None:
@@ -37,6 +39,7 @@ def test_equals_m_weighted_pseudoinverse_at_mid_range(
     planner = make_planner("wpinv", scenario, model=model)
     xdot = np.array([0.0, 0.004, -0.003])
     rec = _step(planner, model, q_mid, xdot)
+    xdot = rec.xdot_task
     kin = model.kinematics(q_mid)
     Minv = np.linalg.inv(kin.M)
     expected = Minv @ kin.J.T @ np.linalg.solve(kin.J @ Minv @ kin.J.T, xdot)
@@ -58,7 +61,7 @@ def test_close_to_m_weighted_pseudoinverse_when_no_limit_is_near(
     xdot = np.array([0.001, 0.004, -0.003])
     rec = _step(planner, model, q, xdot)
     kin = model.kinematics(q)
-    plain = weighted_pinv_velocity(kin.M, kin.J, xdot)
+    plain = weighted_pinv_velocity(kin.M, kin.J, rec.xdot_task)
     assert np.max(planner.last_weights) < 1.01
     np.testing.assert_allclose(rec.dq_cmd, plain, rtol=0.03, atol=1e-6)
     unweighted = make_planner("wpinv", scenario, model=model, joint_limit_weighting=False)
@@ -164,6 +167,7 @@ def test_velocity_scaling_keeps_every_joint_within_its_limit(
     planner = make_planner("wpinv", scenario, model=model)
     xdot = np.array([0.3, 1.5, -2.0])  # far faster than the joints allow
     rec = _step(planner, model, q_mid, xdot)
+    xdot = rec.xdot_task
     dq_max = scenario.limits.dq_max
     assert np.all(np.abs(rec.dq_cmd) <= dq_max * (1 + 1e-12))
     assert np.max(np.abs(rec.dq_cmd) / dq_max) == pytest.approx(1.0)  # as fast as allowed
