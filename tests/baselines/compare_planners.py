@@ -80,9 +80,11 @@ def run_metrics(sc: Scenario, records: list[CycleRecord]) -> dict[str, Any]:
     dq = np.array([r.dq for r in records])
     K = metrics.kinetic_energy_series(metrics.mass_matrices(model, q), dq)
     ke = metrics.energy_stats(K, dt)
-    track = metrics.tracking_error(
-        np.array([r.x_ref for r in records]), np.array([r.x for r in records])
-    )
+    # a record's x_ref is x_ref(t_{k+1}) (the cycle's target) and x is x(t_k): compare the arm
+    # at t_k with the reference at t_k, i.e. x of record k with x_ref of record k − 1
+    x_ref = np.array([r.x_ref for r in records])
+    x = np.array([r.x for r in records])
+    track = metrics.tracking_error(x_ref[:-1], x[1:])
     viol = metrics.limit_violations(q, dq, sc.limits, dt)
     clear = metrics.clearance_stats(np.array([r.min_clearance for r in records]))
     p50, p99 = metrics.percentiles(np.array([r.solve_time for r in records]))
