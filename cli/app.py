@@ -14,7 +14,18 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import CliError, handle_errors
-from cli.options import Drift, LogPath, LogPaths, OutDir, OutFile, PlannerName, PlannerNames, Seed
+from cli.options import (
+    Drift,
+    LogPath,
+    LogPaths,
+    OutDir,
+    OutFile,
+    PlannerName,
+    PlannerNames,
+    Scheduler,
+    Seed,
+    Workers,
+)
 from cli.progress import progress_bar
 
 app = typer.Typer(
@@ -92,7 +103,7 @@ def simulate(
 @app.command()
 @handle_errors
 def replay(
-    log: LogPath,
+    logs: LogPaths,
     planner: PlannerNames,
     output: OutDir,
     mode: Annotated[
@@ -102,24 +113,32 @@ def replay(
             "open-loop: re-solve each recorded state."
         ),
     ] = Mode.closed_loop,
+    workers: Workers = 1,
+    scheduler: Scheduler = None,
 ) -> None:
-    """Re-run a log through other planners; one MCAP per planner in the output directory."""
-    require_log(log)
-    from birm_logs.runs import REPLAY_MODES
+    """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
+    for log in logs:
+        require_log(log)
+    from birm_logs.fleet import plan_replays, run_replays
+    from planner.errors import UnknownPlannerError
     from planner.planners.base import planner_names
 
+    _one_backend(workers, scheduler)
     known = planner_names()
     for name in planner:
         if name not in known:
-            from planner.errors import UnknownPlannerError
-
             raise UnknownPlannerError(name, known)
     output.mkdir(parents=True, exist_ok=True)
-    for name in planner:
-        target = output / f"{log.stem}.{name}.{mode.value}.mcap"
-        with progress_bar(f"{mode.value} {name}", 1) as update:
-            REPLAY_MODES[mode.value](log, name, target, update)
-        out.print(f"wrote {target}")
+    tasks = plan_replays(logs, planner, output, mode.value)
+    with progress_bar(f"{mode.value} replay", len(tasks)) as update:
+        results = run_replays(tasks, workers=workers, scheduler=scheduler, progress=update)
+    for r in results:
+        out.print(f"wrote {r.task.out} ({r.cycles} cycles)")
+
+
+def _one_backend(workers: int, scheduler: str | None) -> None:
+    if scheduler is not None and workers != 1:
+        raise CliError("--workers and --scheduler exclude each other")
 
 
 # ------------------------------------------------------------------ scenarios and planners
@@ -247,13 +266,44 @@ def recover(log: LogPath, output: OutFile) -> None:
 
 @app.command()
 @handle_errors
-def export(log: LogPath, output: OutFile) -> None:
-    """Write one Parquet row per cycle."""
-    require_log(log)
-    from birm_logs import export_parquet
+def export(
+    logs: LogPaths,
+    output: Annotated[
+        Path,
+        typer.Option(
+            "--output",
+            "-o",
+            help="Parquet file; with --dataset the dataset directory (created or appended to).",
+        ),
+    ],
+    dataset: Annotated[
+        bool,
+        typer.Option(
+            "--dataset",
+            help="Hive-partitioned dataset (cycles/scenario=…/run=…/planner=…, runs/); "
+            "adds new logs, leaves existing files untouched.",
+        ),
+    ] = False,
+    workers: Workers = 1,
+    scheduler: Scheduler = None,
+) -> None:
+    """One Parquet row per cycle: a file for one log, or a dataset of many (--dataset)."""
+    for log in logs:
+        require_log(log)
+    _one_backend(workers, scheduler)
+    if not dataset:
+        if len(logs) != 1:
+            raise CliError("several logs need --dataset (a Parquet file holds one log)")
+        from birm_logs import export_parquet
 
-    export_parquet(log, output)
-    out.print(f"wrote {output}")
+        export_parquet(logs[0], output)
+        out.print(f"wrote {output}")
+        return
+    from birm_logs.dataset import export_dataset
+
+    with progress_bar("export", len(logs)) as update:
+        runs = export_dataset(logs, output, workers=workers, scheduler=scheduler, progress=update)
+    out.print(f"wrote {len(runs)} run(s) into the dataset {output}")
 
 
 # ------------------------------------------------------------------ analysis
@@ -266,17 +316,17 @@ def compare(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print a JSON list, one object per log.")
     ] = False,
+    workers: Workers = 1,
+    scheduler: Scheduler = None,
 ) -> None:
     """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
     for log in logs:
         require_log(log)
-    from birm_logs.analysis import compare_metrics
+    _one_backend(workers, scheduler)
+    from birm_logs.fleet import compare_logs
 
-    rows = []
     with progress_bar("compare", len(logs)) as update:
-        for i, log in enumerate(logs):
-            rows.append(compare_metrics(log))
-            update(i + 1, len(logs))
+        rows = compare_logs(logs, workers=workers, scheduler=scheduler, progress=update)
     if as_json:
         sys.stdout.write(json.dumps(rows, indent=2) + "\n")
         return

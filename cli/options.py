@@ -30,3 +30,21 @@ Drift = Annotated[
         min=0.0,
     ),
 ]
+Workers = Annotated[
+    int,
+    typer.Option(
+        "--workers",
+        "-j",
+        min=0,
+        help="Local worker processes (1: in this process; 0: one per CPU).",
+    ),
+]
+Scheduler = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        show_default=False,
+        help="Dask scheduler tcp://HOST:PORT (pip install 'birm[fleet]'); every worker needs the "
+        "same birm and sees the same paths.",
+    ),
+]
