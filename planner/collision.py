@@ -56,7 +56,6 @@ from planner.distance import (
     ConvexPolytope,
     GeometryError,
     PolytopeSet,
-    capsule_polytope_distance,
     capsules_polytopes_distance,
     point_polytope_distance,
 )
@@ -64,6 +63,7 @@ from planner.errors import ScenarioError
 from planner.frames import pose_rotation_translation
 from planner.model import CollisionShape, Kinematics, RobotModel
 from planner.planners.base import ConstraintRows
+from planner.prism_distance import PrismSet
 
 FloatArray = NDArray[np.float64]
 
@@ -104,196 +104,6 @@ class PairDistances:
     def closest_pair(self) -> tuple[str, str, float]:
         i, j = np.unravel_index(int(np.argmin(self.distance)), self.distance.shape)
         return self.shape_names[i], self.member_names[j], float(self.distance[i, j])
-
-
-# ---------------------------------------------------------------------- 2-D prism path
-
-
-@dataclass(frozen=True)
-class PrismTable:
-    """Cross-sections of prism members (along world x), padded to K vertices for batching.
-
-    A polygon with k < K vertices repeats its first vertex; the padding edges have zero length,
-    their normal and offset copy edge 0, so no minimum or maximum changes.
-    """
-
-    names: tuple[str, ...]
-    V: FloatArray
-    """(P, K, 2) vertices (y, z), counter-clockwise."""
-    E: FloatArray
-    """(P, K, 2) edge vectors V[k+1] − V[k]."""
-    inv_ee: FloatArray
-    """(P, K) 1/‖E‖² (0 for padding edges)."""
-    N: FloatArray
-    """(P, K, 2) outward unit edge normals."""
-    c: FloatArray
-    """(P, K) offsets: inside ⇔ N·y ≤ c for every k."""
-    x_min: FloatArray
-    x_max: FloatArray
-
-    @classmethod
-    def from_sections(
-        cls,
-        names: Sequence[str],
-        sections: Sequence[FloatArray],
-        x_min: Sequence[float],
-        x_max: Sequence[float],
-    ) -> PrismTable:
-        K = max(len(s) for s in sections)
-        P = len(sections)
-        V = np.zeros((P, K, 2))
-        E = np.zeros((P, K, 2))
-        N = np.zeros((P, K, 2))
-        for i, s in enumerate(sections):
-            k = len(s)
-            V[i, :k] = s
-            V[i, k:] = s[0]
-            e = np.roll(s, -1, axis=0) - s
-            nrm = np.column_stack([e[:, 1], -e[:, 0]])
-            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-            E[i, :k] = e
-            N[i, :k] = nrm
-            N[i, k:] = nrm[0]
-        ee = np.einsum("pkj,pkj->pk", E, E)
-        inv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0.0)
-        c = np.einsum("pkj,pkj->pk", N, V)
-        for i, s in enumerate(sections):
-            c[i, len(s) :] = c[i, 0]
-        return cls(
-            tuple(names), V, E, inv, N, c, np.asarray(x_min, float), np.asarray(x_max, float)
-        )
-
-
-@dataclass(frozen=True)
-class PrismDistances:
-    """Capsule × prism results (S, P), world frame."""
-
-    distance: FloatArray
-    normal: FloatArray
-    """(S, P, 3) unit, from the prism to the capsule (x component 0)."""
-    segment_point: FloatArray
-    polytope_point: FloatArray
-    inside: NDArray[np.bool_]
-    in_range: NDArray[np.bool_]
-    """(S, P) both capsule end points lie within the prism's x-range (the 2-D result is exact)."""
-
-
-def prism_capsule_distances(
-    A: FloatArray, B: FloatArray, radius: FloatArray, T: PrismTable
-) -> PrismDistances:
-    """Exact signed distance of capsules (axis A→B (S, 3), world frame) to prisms along x,
-    computed in the (y, z) cross-section: the nearest prism point of any point within the prism's
-    x-range has the same x, so the capsule–prism problem is the 2-D segment–polygon one (exact
-    where `in_range`).
-
-    Separated: the nearest pair of a segment and a convex polygon in 2-D always involves an end
-    point of one of them, so d = min(d(a0, edges), d(a1, edges), d(vertices, segment)), done as
-    one batch of 3K point–segment distances per pair. Separation is decided by the separating
-    axes (the polygon's edge normals, the segment's normal). Penetrating: the depth is the 2-D
-    minimum translation over the same axes. Written for few numpy calls (tiny arrays: the call
-    overhead, not the arithmetic, is the cost).
-    """
-    S = A.shape[0]
-    P, K = T.c.shape
-    a0, a1 = A[:, 1:], B[:, 1:]
-    u = a1 - a0  # (S, 2)
-    uu = np.einsum("sj,sj->s", u, u)
-    uinv = np.divide(1.0, uu, out=np.zeros_like(uu), where=uu > 0.0)
-    # one batch of point–segment problems, (S, P, 3K): [a0 vs edges | a1 vs edges | V vs segment]
-    shp = (S, P, K, 2)
-    Vb = np.broadcast_to(T.V, shp)
-    a0b = np.broadcast_to(a0[:, None, None, :], shp)
-    X = np.concatenate([a0b, np.broadcast_to(a1[:, None, None, :], shp), Vb], axis=2)
-    Org = np.concatenate([Vb, Vb, a0b], axis=2)
-    D = np.concatenate(
-        [
-            np.broadcast_to(T.E, shp),
-            np.broadcast_to(T.E, shp),
-            np.broadcast_to(u[:, None, None, :], shp),
-        ],
-        axis=2,
-    )
-    inv = np.concatenate(
-        [np.broadcast_to(T.inv_ee, (S, P, K))] * 2
-        + [np.broadcast_to(uinv[:, None, None], (S, P, K))],
-        axis=2,
-    )
-    W = X - Org
-    t = np.clip(np.einsum("spkj,spkj->spk", W, D) * inv, 0.0, 1.0)
-    R = W - t[..., None] * D  # point − its nearest point on the segment
-    d2 = np.einsum("spkj,spkj->spk", R, R).reshape(S * P, 3 * K)
-    kc = np.argmin(d2, axis=1)
-    rows = np.arange(S * P)
-    d_out = np.sqrt(d2[rows, kc]).reshape(S, P)
-    Rk = R.reshape(S * P, 3 * K, 2)[rows, kc]
-    tk = t.reshape(S * P, 3 * K)[rows, kc]
-    cls = kc // K  # 0: a0 is the robot witness, 1: a1, 2: a polygon vertex vs the segment
-    robot_is_point = (cls < 2)[:, None]
-    gap = np.where(robot_is_point, Rk, -Rk).reshape(S, P, 2)  # robot witness − polygon witness
-    s_out = np.where(cls == 0, 0.0, np.where(cls == 1, 1.0, tk)).reshape(S, P)
-    # separating axes: facet values of both end points, (2S, P, K)
-    h = np.einsum("pkj,qj->qpk", T.N, np.concatenate([a0, a1])) - T.c
-    hmin = np.minimum(h[:S], h[S:])
-    sep = np.any(hmin > 0.0, axis=-1)
-    un = np.sqrt(uu)
-    has_m = un > 0
-    m = np.column_stack([-u[:, 1], u[:, 0]]) / np.where(has_m, un, 1.0)[:, None]
-    proj = np.einsum("pkj,sj->spk", T.V, m) - np.einsum("sj,sj->s", a0, m)[:, None, None]
-    pmax, pmin = proj.max(axis=-1), proj.min(axis=-1)
-    sep |= has_m[:, None] & ((pmin > 0.0) | (pmax < 0.0))
-    # outside normal: along the gap; on the boundary (gap ≈ 0) the most violated facet's normal
-    ng = np.sqrt(np.einsum("spj,spj->sp", gap, gap))
-    kmax = np.argmax(np.where(s_out[..., None] < 0.5, h[:S], h[S:]), axis=-1)
-    n_face = T.N[np.arange(P)[None, :], kmax]
-    ok = ng > 1e-12
-    n2 = np.where(ok[..., None], gap / np.where(ok, ng, 1.0)[..., None], n_face)
-    dist2 = d_out
-    s = s_out
-    ys = a0[:, None, :] + s[..., None] * u[:, None, :]
-    yp = ys - gap
-    inside = ~sep
-    if inside.any():
-        # minimum translation over the separating-axis candidates
-        t_edge = -hmin
-        ke = np.argmin(t_edge, axis=-1)
-        de = t_edge.min(axis=-1)
-        t_plus = np.where(has_m[:, None], pmax, np.inf)
-        t_minus = np.where(has_m[:, None], -pmin, np.inf)
-        tm = np.minimum(t_plus, t_minus)
-        depth = np.minimum(de, tm)
-        Ne = T.N[np.arange(P)[None, :], ke]
-        use_e = de <= tm
-        mm = np.where((t_plus <= t_minus)[..., None], m[:, None, :], -m[:, None, :])
-        n_in = np.where(use_e[..., None], Ne, mm)
-        g = np.take_along_axis(h, np.concatenate([ke, ke])[..., None], axis=-1)[..., 0]
-        g0, g1 = g[:S], g[S:]
-        s_e = np.where(np.abs(g0 - g1) <= 1e-12, 0.5, np.where(g0 < g1, 0.0, 1.0))
-        # along ±m the whole segment is equally deep: the point nearest the deepest vertex
-        kd = np.where(t_plus <= t_minus, np.argmax(proj, axis=-1), np.argmin(proj, axis=-1))
-        tv = t.reshape(S * P, 3 * K)[:, 2 * K :].reshape(S, P, K)
-        sd = np.take_along_axis(tv, kd[..., None], axis=-1)[..., 0]
-        s_in = np.where(use_e, s_e, sd)
-        y_in = a0[:, None, :] + s_in[..., None] * u[:, None, :]
-        ins = inside[..., None]
-        dist2 = np.where(inside, -depth, d_out)
-        s = np.where(inside, s_in, s_out)
-        n2 = np.where(ins, n_in, n2)
-        ys = np.where(ins, y_in, ys)
-        yp = np.where(ins, y_in + depth[..., None] * n_in, yp)
-    x = A[:, None, 0] + s * (B[:, None, 0] - A[:, None, 0])
-    normal = np.empty((S, P, 3))
-    normal[..., 0] = 0.0
-    normal[..., 1:] = n2
-    seg_pt = np.empty((S, P, 3))
-    seg_pt[..., 0] = x
-    seg_pt[..., 1:] = ys
-    poly_pt = np.empty((S, P, 3))
-    poly_pt[..., 0] = x
-    poly_pt[..., 1:] = yp
-    lo = np.minimum(A[:, 0], B[:, 0])[:, None]
-    hi = np.maximum(A[:, 0], B[:, 0])[:, None]
-    in_range = (lo >= T.x_min) & (hi <= T.x_max)
-    return PrismDistances(dist2 - radius[:, None], normal, seg_pt, poly_pt, inside, in_range)
 
 
 class CollisionAvoidance:
@@ -349,15 +159,10 @@ class CollisionAvoidance:
         self._general_cols = np.array(
             [i for i in range(len(polys)) if i not in set(prism_cols)], dtype=int
         )
-        self._prisms: PrismTable | None = None
+        self._prisms: PrismSet | None = None
         if prism_cols:
-            ms = [members[i] for i in prism_cols]
-            self._prisms = PrismTable.from_sections(
-                [m.name for m in ms],  # type: ignore[union-attr]
-                [m.section for m in ms],  # type: ignore[union-attr,misc]
-                [m.x_min for m in ms],  # type: ignore[union-attr]
-                [m.x_max for m in ms],  # type: ignore[union-attr]
-            )
+            ms = [m for i in prism_cols if isinstance(m := members[i], BridgeMember)]
+            self._prisms = PrismSet.from_members(ms)
         self._general = (
             PolytopeSet([polys[i] for i in self._general_cols]) if self._general_cols.size else None
         )
@@ -430,22 +235,12 @@ class CollisionAvoidance:
         rpt = np.empty((S, P, 3))
         opt = np.empty((S, P, 3))
         if self._prisms is not None:
-            Aw, Bw = A @ R.T + p, B @ R.T + p
-            r = prism_capsule_distances(Aw, Bw, self._radius, self._prisms)
+            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p)
             cols = self._prism_cols
             dist[:, cols] = r.distance
-            normal[:, cols] = r.normal @ R
-            rpt[:, cols] = (r.segment_point - p) @ R
-            opt[:, cols] = (r.polytope_point - p) @ R
-            if not r.in_range.all():  # a capsule reaches past a prism's end: exact 3-D instead
-                for i, jj in zip(*np.nonzero(~r.in_range), strict=True):
-                    j = int(cols[jj])
-                    poly = self._polys[j].transformed(R.T, -(R.T @ p))
-                    c = capsule_polytope_distance(A[i], B[i], float(self._radius[i]), poly)
-                    dist[i, j] = c.distance
-                    normal[i, j] = c.normal
-                    rpt[i, j] = c.segment_point
-                    opt[i, j] = c.polytope_point
+            normal[:, cols] = r.normal
+            rpt[:, cols] = r.segment_point
+            opt[:, cols] = r.polytope_point
         if self._general is not None:
             polys = self._general.transformed_features_only(R.T, -(R.T @ p))
             g = capsules_polytopes_distance(A, B, self._radius, polys)

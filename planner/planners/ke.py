@@ -62,6 +62,7 @@ class KineticEnergyPlanner(VelocityPlannerBase):
         self.relax_weight = float(relax_weight)
 
     def reset(self) -> None:
+        super().reset()
         reset = getattr(self.solver, "reset", None)
         if callable(reset):
             reset()
