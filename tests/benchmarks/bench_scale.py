@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import itertools
 import json
 import os
 import subprocess
@@ -168,7 +169,7 @@ def run(
     trace_memory: bool = False,
 ) -> dict[str, Any]:
     """{'bench', 'config', 'rows', 'ratios', 'targets'}; rows: one per (task, size)."""
-    sizes = list(sizes or (QUICK_SIZES if quick else DEFAULT_SIZES))
+    sizes = sorted(sizes or (QUICK_SIZES if quick else DEFAULT_SIZES))
     logs: dict[int, dict[str, Any]] = {}
     for n in sizes:
         path, write_s = make_log(n, fresh)
@@ -189,17 +190,20 @@ def run(
     lo, hi = min(sizes), max(sizes)
     for task in tasks:
         ok = {r["cycles"]: r for r in rows if r["task"] == task and r["ok"]}
+        pairs = [(lo, hi)] + [(a, b) for a, b in itertools.pairwise(sizes) if (a, b) != (lo, hi)]
+        for a, b in pairs:
+            if a in ok and b in ok and b > a:
+                g = ok[b]["us_per_cycle"] / ok[a]["us_per_cycle"]
+                ratios.append(
+                    {
+                        "name": f"{task}: time/cycle {b:,} vs {a:,}",
+                        "value": g,
+                        "baseline": f"{task} at {a:,} cycles",
+                        "goal": "~1 (linear; <= 1.5)",
+                        "met": bool(g <= 1.5),
+                    }
+                )
         if lo in ok and hi in ok and hi > lo:
-            g = ok[hi]["us_per_cycle"] / ok[lo]["us_per_cycle"]
-            ratios.append(
-                {
-                    "name": f"{task}: time/cycle {hi:,} vs {lo:,}",
-                    "value": g,
-                    "baseline": f"{task} at {lo:,} cycles",
-                    "goal": "~1 (linear; <= 1.5)",
-                    "met": bool(g <= 1.5),
-                }
-            )
             m = ok[hi]["peak_rss_mb"] - ok[hi]["base_rss_mb"]
             m_lo = ok[lo]["peak_rss_mb"] - ok[lo]["base_rss_mb"]
             ratios.append(

@@ -367,6 +367,18 @@ def summary_rows(outcomes: Sequence[Outcome]) -> list[list[str]]:
                 ]
             )
         for t in o.targets:
+            if isinstance(t.get("limit"), bool):
+                rows.append(
+                    [
+                        o.bench.key,
+                        t["name"],
+                        str(t["value"]),
+                        "check",
+                        f"== {t['limit']}",
+                        _status(t.get("met")),
+                    ]
+                )
+                continue
             rows.append(
                 [
                     o.bench.key,
