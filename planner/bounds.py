@@ -14,7 +14,10 @@ With `braking=True` (the default; the paper's exact form is `braking=False`)
 the position term is tightened to the speed from which the joint can still
 stop inside its range: v (Δt + t_m) + v²/(2 q̈_max) ≤ q_max − q_k, i.e.
 v ≤ q̈_max (−T + √(T² + 2 (q_max − q_k)/q̈_max)) with T = Δt + t_m, which implies
-(11a). t_m (`margin_s`) is a lead time for the servo's lag.
+(11a). t_m (`margin_s`) is a lead time for the servo's lag; the distance the
+lagging joint still travels at its measured speed, |q̇_k| t_m, is taken off
+the remaining range first (without it joint 5 overshot its limit by up to
+5e-7 rad in the closed loop).
 
 When the bounds still cross for a joint (a joint already past its limit, a
 measured velocity outside the acceleration band after a disturbance), the
@@ -80,6 +83,10 @@ def velocity_bounds(
     to_upper = limits.q_max - q
     to_lower = q - limits.q_min
     if braking:
+        # a lagging servo keeps moving at its measured speed for about the lead time after the
+        # command changes: that travel is spent before braking starts
+        to_upper = to_upper - np.maximum(dq, 0.0) * margin_s
+        to_lower = to_lower - np.maximum(-dq, 0.0) * margin_s
         pos_hi = np.where(
             to_upper >= 0.0,
             position_speed_limit(to_upper, limits.ddq_max, dt, margin_s),
