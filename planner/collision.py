@@ -254,18 +254,23 @@ class CollisionAvoidance:
             tuple(s.name for s in self.shapes), self.member_names, dist, normal, rpt, opt
         )
 
-    def _obstacle_velocity(self, R: FloatArray, p: FloatArray, points: FloatArray) -> FloatArray:
+    def _obstacle_velocity(
+        self, R: FloatArray, p: FloatArray, points: FloatArray
+    ) -> FloatArray | None:
         """Base-frame velocity (…, 3) of base-frame points fixed in the world, by a backward
-        difference of the platform pose; zero on the first cycle or after a jump."""
+        difference of the platform pose; None (zero) on the first cycle, when the platform
+        did not move, or after a jump."""
         prev = self._prev_pose
         self._prev_pose = (R.copy(), p.copy())
         if prev is None or not self.platform_feedforward:
-            return np.zeros_like(points)
+            return None
         R0, p0 = prev
+        if np.array_equal(p, p0) and np.array_equal(R, R0):
+            return None
         lin = float(np.linalg.norm(p - p0)) / self.dt
         ang = float(np.arccos(np.clip(0.5 * (np.trace(R0.T @ R) - 1.0), -1.0, 1.0))) / self.dt
         if lin > self.max_platform_speed or ang > self.max_platform_speed:
-            return np.zeros_like(points)
+            return None
         world = points @ R.T + p
         before = (world - p0) @ R0  # R0ᵀ (x − p0), row-wise
         return np.asarray((points - before) / self.dt)
@@ -278,38 +283,44 @@ class CollisionAvoidance:
         self.last = pairs
         R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
         S, P = pairs.distance.shape
-        d = pairs.distance.reshape(-1)
-        nrm = pairs.normal.reshape(-1, 3)
-        rp = pairs.robot_point.reshape(-1, 3)
-        v_obs = self._obstacle_velocity(R, p, pairs.obstacle_point.reshape(-1, 3))
-        near = d < self.influence
+        dist = pairs.distance
+        near = dist < self.influence
         n = model.n
-        G = np.zeros((S * P, n))
-        h = self.delta * (d - self.d_s)
-        jac: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
-        for k in np.flatnonzero(near):
-            j = int(self._joint[k // P])
-            if j not in jac:
-                # joint Jacobian (LOCAL_WORLD_ALIGNED) and origin, as model.point_jacobian_current
-                Jj = pin.getJointJacobian(model.model, model.data, j + 1, _LWA)
-                jac[j] = (Jj[:3], Jj[3:], model.data.oMi[j + 1].translation)
-            Jv, Jw, o = jac[j]
+        G = np.zeros((S, P, n))
+        h = self.delta * (dist - self.d_s)
+        v_obs = self._obstacle_velocity(R, p, pairs.obstacle_point)
+        if near.any():
+            # joint Jacobians (LOCAL_WORLD_ALIGNED) and origins of each shape's joint
+            J6 = np.empty((S, 6, n))
+            origin = np.empty((S, 1, 3))
+            for i, j in enumerate(self._joint):
+                J6[i] = pin.getJointJacobian(model.model, model.data, int(j) + 1, _LWA)
+                origin[i, 0] = model.data.oMi[int(j) + 1].translation
+            nrm = pairs.normal
+            r = pairs.robot_point - origin
             # nᵀ J_p with J_p = J_v − [r]× J_ω, r = p − o:  nᵀ(ω × r) = ωᵀ(r × n)
-            r = rp[k] - o
-            nk = nrm[k]
-            rxn = np.array(
-                [
-                    r[1] * nk[2] - r[2] * nk[1],
-                    r[2] * nk[0] - r[0] * nk[2],
-                    r[0] * nk[1] - r[1] * nk[0],
-                ]
+            rxn = np.empty_like(r)
+            rxn[..., 0] = r[..., 1] * nrm[..., 2] - r[..., 2] * nrm[..., 1]
+            rxn[..., 1] = r[..., 2] * nrm[..., 0] - r[..., 0] * nrm[..., 2]
+            rxn[..., 2] = r[..., 0] * nrm[..., 1] - r[..., 1] * nrm[..., 0]
+            G = -(
+                np.einsum("spk,skn->spn", nrm, J6[:, :3])
+                + np.einsum("spk,skn->spn", rxn, J6[:, 3:])
             )
-            G[k] = -(nk @ Jv + rxn @ Jw)
-            h[k] -= float(nk @ v_obs[k])
-        idx = np.arange(S * P) if self.record_all_pairs else np.flatnonzero(near)
+            G[~near] = 0.0
+        if v_obs is not None:
+            h -= np.where(near, np.einsum("spk,spk->sp", pairs.normal, v_obs), 0.0)
+        G2 = G.reshape(S * P, n)
+        h2 = h.reshape(-1)
+        d = dist.reshape(-1)
+        if self.record_all_pairs:
+            return ConstraintRows(
+                G2, h2, d.copy(), list(self._names_pts), list(self._names_obs), pairs.min_clearance
+            )
+        idx = np.flatnonzero(near.reshape(-1))
         return ConstraintRows(
-            G[idx],
-            h[idx],
+            G2[idx],
+            h2[idx],
             d[idx].copy(),
             [self._names_pts[i] for i in idx],
             [self._names_obs[i] for i in idx],

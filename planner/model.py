@@ -201,8 +201,7 @@ class RobotModel:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, self.ee_frame_id)
         J6 = pin.getFrameJacobian(model, data, self.ee_frame_id, self._LWA)
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(model, data, q).copy()  # pinocchio ≥ 3 returns the full symmetric matrix
         return Kinematics(q, data.oMf[self.ee_frame_id].translation.copy(), J6[:3].copy(), M)
 
     def fk(self, q: FloatArray) -> FloatArray:
