@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import VelocityBounds, velocity_bounds
-from planner.errors import InvalidStateError, UnknownPlannerError
+from planner.errors import InvalidStateError, SolverError, UnknownPlannerError
 from planner.frames import IDENTITY_POSE, pose_rotation_translation
 from planner.model import JointLimits, Kinematics, RobotModel
 from planner.record import CycleRecord, Status
@@ -199,7 +199,12 @@ class VelocityPlannerBase:
     def step(self, inp: CycleInput) -> CycleRecord:
         ctx = self.prepare(inp)
         t0 = time.perf_counter()
-        sol = self.solve_velocity(ctx)
+        try:
+            sol = self.solve_velocity(ctx)
+        except SolverError:
+            # a solver failure the planner could not recover from: the cycle is logged as
+            # `error` with the braking command below, and the loop goes on
+            sol = VelocitySolution(np.full(self.model.n, np.nan), "error")
         solve_time = time.perf_counter() - t0
         dq_cmd = sol.dq
         status = sol.status

@@ -60,6 +60,9 @@ class KineticEnergyPlanner(VelocityPlannerBase):
         self.name = name
         self.solver_name = solver.name
         self.relax_weight = float(relax_weight)
+        self.accept_residual = 1e-6
+        """A solver that stops short of its tolerance still gives the command when its point
+        meets the constraints to within this (rad/s, m/s); the residual is logged."""
 
     def reset(self) -> None:
         super().reset()
@@ -115,10 +118,21 @@ class KineticEnergyPlanner(VelocityPlannerBase):
             return self._solution(res, base_status, qp)
         except InfeasibleQPError:
             pass
+        except SolverError as exc:
+            # non-convergence: keep the solver's last point if it is feasible to within
+            # `accept_residual` (the residual is logged); otherwise treat the cycle as infeasible
+            best = exc.result
+            if best is not None and np.all(np.isfinite(best.dq)):
+                dq = np.clip(best.dq, qp.lower, qp.upper)
+                residual = max(qp.equality_residual(dq), qp.inequality_violation(dq))
+                if residual <= self.accept_residual:
+                    return VelocitySolution(
+                        dq, base_status, best.iterations, residual, qp.active_set(dq)
+                    )
         relaxed = self._relaxed(qp, qp.lower, qp.upper)
         try:
             return self._solution(self.solver.solve(relaxed), "relaxed", relaxed)
-        except InfeasibleQPError:
+        except SolverError:
             pass
         lo, hi = ctx.bounds.safe_lower, ctx.bounds.safe_upper
         safe = self._relaxed(qp, lo, hi)
