@@ -198,6 +198,7 @@ class PDNNPlanner(VelocityPlannerBase):
         self.state = PDNNState(model.n, 3)
 
     def reset(self) -> None:
+        super().reset()
         self.state = PDNNState(self.model.n, 3)
 
     def settings(self) -> dict[str, Any]:

@@ -140,6 +140,7 @@ class WeightedPinvPlanner(VelocityPlannerBase):
         self.last_scale: float = 1.0
 
     def reset(self) -> None:
+        super().reset()
         self._prev_grad = None
         self.last_weights = np.ones(self.model.n)
         self.last_scale = 1.0
