@@ -103,6 +103,8 @@ class ALMSolver:
     lbfgs_memory, lbfgs_max_iter
     infeasible_tol  viol at the ρ cap above which the QP is declared infeasible (else SolverError)
     scale        orthonormalise the task rows and normalise the rows of A (equivalent QP)
+    polish       finish with one exact KKT solve on the active set found (kept only when it is
+                 feasible to 1e-12 with multipliers of the right sign)
     """
 
     def __init__(
@@ -124,6 +126,7 @@ class ALMSolver:
         infeasible_tol: float = 1e-7,
         scale: bool = True,
         rho_stall_max: float = 1e12,
+        polish: bool = True,
     ) -> None:
         if inner not in ("newton", "lbfgs"):
             raise ValueError(f"inner must be 'newton' or 'lbfgs', not {inner!r}")
@@ -144,6 +147,7 @@ class ALMSolver:
         self.infeasible_tol = infeasible_tol
         self.scale = scale
         self.rho_stall_max = max(rho_stall_max, rho_max)
+        self.polish = polish
         self._eye: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._low: dict[tuple[int, int], FloatArray] = {}
         self.reset()
@@ -501,6 +505,9 @@ class ALMSolver:
             )
         if status == "ok":
             x = np.minimum(np.maximum(x, lower), upper)
+            x_alm = x
+            if self.polish:
+                x = _polish(P, x, y, lower, upper)
         r = C @ x - d
         k = m + 2 * n
         eq = float(np.abs(qp.J @ x - qp.xdot).max()) if m else 0.0
@@ -537,7 +544,7 @@ class ALMSolver:
                 self._shape = (m, n, p)
                 self._y = y
                 self._rho = rho
-                self._x = x
+                self._x = x_alm  # the ALM's own iterate warm-starts the next cycle
             return res
         self.reset()  # diverged multipliers must not seed the next cycle
         if status == "infeasible":
@@ -553,6 +560,47 @@ class ALMSolver:
             problem=qp,
             result=res,
         )
+
+
+def _polish(
+    P: _Problem, x: FloatArray, y: FloatArray, lower: FloatArray, upper: FloatArray
+) -> FloatArray:
+    """One exact KKT solve on the active set the ALM found (equalities plus the inequalities
+    with a positive multiplier or no slack). The ALM stops at a residual of `tol`, which on a
+    degenerate point (more active constraints than free joints) leaves the kinetic energy up to a
+    few 1e-6 off, relatively; the polished point is kept only when it is feasible to 1e-12 and
+    its multipliers have the right sign, so a wrong active set never makes things worse."""
+    m, n = P.m, P.n
+    C, d = P.C, P.d
+    slack = d[m:] - C[m:] @ x
+    take = (y[m:] > 1e-12) | (slack <= 1e-9)
+    # a pinned joint (lower = upper) is one equality: keep its upper row only, sign-free
+    pinned = np.flatnonzero(lower >= upper)
+    take[pinned] = False
+    take[n + pinned] = True
+    ineq = np.flatnonzero(take)
+    signed = ~np.isin(ineq, n + pinned)
+    rows = np.concatenate((np.arange(m), m + ineq))
+    Ca = C[rows]
+    k = rows.size
+    K = np.zeros((n + k, n + k))
+    K[:n, :n] = P.H
+    K[:n, n:] = Ca.T
+    K[n:, :n] = Ca
+    rhs = np.concatenate((-P.f, d[rows]))
+    try:
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return x
+    xp = sol[:n]
+    if not np.all(np.isfinite(xp)) or np.any(sol[n + m :][signed] < -1e-9):
+        return x
+    viol = C @ xp - d
+    if m and float(np.abs(viol[:m]).max()) > 1e-12:
+        return x
+    if float(viol[m:].max(initial=-_INF)) > 1e-12:
+        return x
+    return np.minimum(np.maximum(xp, lower), upper)
 
 
 def _exact_step(
