@@ -15,7 +15,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-MACHINE_DEPENDENT_KEYS = ("log", "solve_time_p50", "solve_time_p99")
+MACHINE_DEPENDENT_KEYS = ("log", "solve_time_p50", "solve_time_p99", "solve_time_max")
 """Keys of `compare --json` that depend on the machine or the path, not on the run."""
 
 
@@ -57,7 +57,9 @@ def generate(out: Path, only: list[str] | None = None) -> list[Path]:
         if only and s.name not in only:
             continue
         path = out / f"{s.name}.mcap"
-        record_simulation(load_scenario(s.scenario), s.planner, path, seed=s.seed, platform_drift_m=s.drift_m)
+        record_simulation(
+            load_scenario(s.scenario), s.planner, path, seed=s.seed, platform_drift_m=s.drift_m
+        )
         if s.truncate_fraction is not None:
             data = path.read_bytes()
             path.write_bytes(data[: int(len(data) * s.truncate_fraction)])
@@ -67,7 +69,9 @@ def generate(out: Path, only: list[str] | None = None) -> list[Path]:
             recovered.unlink()
         else:
             row = expected_compare(path)
-        (out / f"{s.name}.compare.json").write_text(json.dumps(row, indent=2, sort_keys=True) + "\n")
+        (out / f"{s.name}.compare.json").write_text(
+            json.dumps(row, indent=2, sort_keys=True) + "\n"
+        )
         written.append(path)
     return written
 
