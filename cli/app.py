@@ -41,7 +41,7 @@ scenario_app = typer.Typer(
 )
 app.add_typer(scenario_app, name="scenario")
 
-out = Console()
+out = Console(soft_wrap=True)
 
 
 class Mode(StrEnum):
