@@ -109,10 +109,12 @@ def _birm() -> list[str]:
 )
 def test_installed_script_errors_are_one_line(args: list[str]) -> None:
     proc = subprocess.run([*_birm(), *args], capture_output=True, text=True, timeout=120)
-    _assert_one_line_error(proc_result(proc))
+    _assert_one_line_error(ProcResult(proc))
 
 
-class proc_result:  # noqa: N801 - adapts CompletedProcess to the CliRunner result shape
+class ProcResult:
+    """Adapts a CompletedProcess to the CliRunner result shape."""
+
     def __init__(self, proc: subprocess.CompletedProcess[str]) -> None:
         self.exit_code = proc.returncode
         self.stderr = proc.stderr
