@@ -14,7 +14,6 @@ def run_demo(output: Path, cycles: int | None, console: Console) -> None:
     from birm_logs.analysis import compare_metrics
     from birm_logs.report import write_report
     from birm_logs.rerun_view import log_to_rerun
-
     from birm_logs.runs import record_simulation
     from planner.planners.base import planner_names
     from planner.scenario import load_scenario
