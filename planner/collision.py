@@ -167,6 +167,8 @@ class CollisionAvoidance:
             PolytopeSet([polys[i] for i in self._general_cols]) if self._general_cols.size else None
         )
         self._polys = polys
+        self._prisms_in_order = bool(np.array_equal(self._prism_cols, np.arange(len(polys))))
+        self._shape_names = tuple(s.name for s in self.shapes)
         self._a = np.array([s.a for s in self.shapes], dtype=float)
         self._b = np.array([s.b for s in self.shapes], dtype=float)
         self._radius = np.array([s.radius for s in self.shapes], dtype=float)
@@ -209,12 +211,11 @@ class CollisionAvoidance:
     # ------------------------------------------------------------------ measuring
     def shape_segments(self, model: RobotModel) -> tuple[FloatArray, FloatArray]:
         """Capsule axis end points (S, 3) each in the base frame, after `model.kinematics(q)`."""
-        A = np.empty_like(self._a)
-        B = np.empty_like(self._b)
-        for i, j in enumerate(self._joint):
-            R, p = model.current_joint_placement(int(j))
-            A[i] = R @ self._a[i] + p
-            B[i] = R @ self._b[i] + p
+        oMi = model.data.oMi
+        R = np.array([oMi[int(j) + 1].rotation for j in self._joint])
+        p = np.array([oMi[int(j) + 1].translation for j in self._joint])
+        A = np.einsum("sij,sj->si", R, self._a) + p
+        B = np.einsum("sij,sj->si", R, self._b) + p
         return A, B
 
     def measure(self, model: RobotModel, base_pose: FloatArray) -> PairDistances:
@@ -230,6 +231,17 @@ class CollisionAvoidance:
         R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
         A, B = self.shape_segments(model)
         S, P = A.shape[0], len(self._polys)
+        self.queries += S * P
+        if self._prisms is not None and self._general is None and self._prisms_in_order:
+            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p)
+            return PairDistances(
+                self._shape_names,
+                self.member_names,
+                r.distance,
+                r.normal,
+                r.segment_point,
+                r.polytope_point,
+            )
         dist = np.empty((S, P))
         normal = np.empty((S, P, 3))
         rpt = np.empty((S, P, 3))
@@ -249,10 +261,7 @@ class CollisionAvoidance:
             normal[:, cols] = g.normal
             rpt[:, cols] = g.segment_point
             opt[:, cols] = g.polytope_point
-        self.queries += S * P
-        return PairDistances(
-            tuple(s.name for s in self.shapes), self.member_names, dist, normal, rpt, opt
-        )
+        return PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
 
     def _obstacle_velocity(
         self, R: FloatArray, p: FloatArray, points: FloatArray

@@ -5,6 +5,7 @@ velocity solve → record) that concrete planners specialise.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -104,9 +105,25 @@ def _check_vector(name: str, value: FloatArray, n: int) -> FloatArray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise InvalidStateError(name, f"expected shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidStateError(name, f"contains NaN or inf: {arr.tolist()}")
     return arr
+
+
+def _check_inputs(inp: CycleInput, n: int) -> tuple[FloatArray, ...]:
+    """q, q̇, x_ref, ẋ_ref, base pose as float arrays; one finiteness test for all (the
+    per-field message only on the failure path)."""
+    fields = [
+        ("q", inp.q, n),
+        ("dq", inp.dq, n),
+        ("x_ref", inp.x_ref, 3),
+        ("xdot_ref", inp.xdot_ref, 3),
+        ("base_pose", inp.base_pose, 7),
+    ]
+    arrays = tuple(_check_vector(name, value, size) for name, value, size in fields)
+    if not math.isfinite(sum(float(a.sum()) for a in arrays)):
+        for (name, _, _), arr in zip(fields, arrays, strict=True):
+            if not np.all(np.isfinite(arr)):
+                raise InvalidStateError(name, f"contains NaN or inf: {arr.tolist()}")
+    return arrays
 
 
 class VelocityPlannerBase:
@@ -159,16 +176,14 @@ class VelocityPlannerBase:
 
     # -- the cycle ---------------------------------------------------------------
     def prepare(self, inp: CycleInput) -> CycleContext:
-        n = self.model.n
-        q = _check_vector("q", inp.q, n)
-        dq = _check_vector("dq", inp.dq, n)
-        x_ref = _check_vector("x_ref", inp.x_ref, 3)
-        xdot_ref = _check_vector("xdot_ref", inp.xdot_ref, 3)
-        pose = _check_vector("base_pose", inp.base_pose, 7)
+        q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, self.model.n)
         kin = self.model.kinematics(q)
         R, p = pose_rotation_translation(pose)
-        x_ref_base = R.T @ (x_ref - p)
-        xdot_ref_base = R.T @ xdot_ref
+        if np.array_equal(pose, IDENTITY_POSE):  # the platform on its nominal pose
+            x_ref_base, xdot_ref_base = x_ref, xdot_ref
+        else:
+            x_ref_base = R.T @ (x_ref - p)
+            xdot_ref_base = R.T @ xdot_ref
         # x_ref is the target at t_{k+1}; the feedback compares the arm with the reference at
         # t_k (x_ref(t_{k+1}) − ẋ_ref Δt, first order), so the arm neither leads nor lags by a cycle
         xdot_task = xdot_ref_base + self.kp * (x_ref_base - xdot_ref_base * self.dt - kin.x)

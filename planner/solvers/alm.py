@@ -589,9 +589,12 @@ def _polish(
     K[n:, :n] = Ca
     rhs = np.concatenate((-P.f, d[rows]))
     try:
-        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-    except np.linalg.LinAlgError:
-        return x
+        sol = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError:  # dependent active rows: the minimum-norm multipliers
+        try:
+            sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return x
     xp = sol[:n]
     if not np.all(np.isfinite(xp)) or np.any(sol[n + m :][signed] < -1e-9):
         return x
