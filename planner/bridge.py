@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from planner.errors import ScenarioError
+from planner.values import toml_number
 
 FloatArray = NDArray[np.float64]
 
@@ -143,14 +144,7 @@ def polytope_member(name: str, vertices: FloatArray, key: str) -> BridgeMember:
 def _num(
     params: Mapping[str, Any], key: str, positive: bool = False, where: str = "bridge"
 ) -> float:
-    if key not in params:
-        raise ScenarioError(f"{where}.{key}", "is missing")
-    value = params[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ScenarioError(f"{where}.{key}", f"must be a number, got {value!r}")
-    if positive and value <= 0:
-        raise ScenarioError(f"{where}.{key}", f"must be > 0 (m), got {value}")
-    return float(value)
+    return toml_number(params, key, f"{where}.{key}", positive, " (m)")
 
 
 def _opt(params: Mapping[str, Any], key: str, default: float, positive: bool = False) -> float:

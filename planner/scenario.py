@@ -23,6 +23,7 @@ from planner.bridge import BridgeMember, build_bridge
 from planner.errors import ScenarioError
 from planner.model import JointLimits, RobotModel, default_urdf_text
 from planner.path import WaypointPath
+from planner.values import toml_number
 
 FloatArray = NDArray[np.float64]
 
@@ -112,14 +113,7 @@ def _table(data: Mapping[str, Any], key: str) -> Mapping[str, Any]:
 
 
 def _number(data: Mapping[str, Any], key: str, where: str, positive: bool = False) -> float:
-    if key not in data:
-        raise ScenarioError(f"{where}{key}", "is missing")
-    value = data[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ScenarioError(f"{where}{key}", f"must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ScenarioError(f"{where}{key}", f"must be > 0, got {value}")
-    return float(value)
+    return toml_number(data, key, f"{where}{key}", positive)
 
 
 def _vector(data: Mapping[str, Any], key: str, where: str, n: int) -> FloatArray:
