@@ -83,6 +83,7 @@ def test_regenerated_samples_have_the_committed_cycles(tmp_path: Path) -> None:
                 continue
             a, b = old[col].to_numpy(), new[col].to_numpy()
             if a.dtype.kind == "f":
-                assert np.array_equal(a, b, equal_nan=True), (name, col)
+                # round-off may differ between BLAS builds; behaviour changes are far larger
+                assert np.allclose(a, b, rtol=1e-6, atol=1e-9, equal_nan=True), (name, col)
             else:
                 assert [repr(x) for x in a] == [repr(x) for x in b], (name, col)
