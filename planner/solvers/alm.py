@@ -565,11 +565,12 @@ class ALMSolver:
 def _polish(
     P: _Problem, x: FloatArray, y: FloatArray, lower: FloatArray, upper: FloatArray
 ) -> FloatArray:
-    """One exact KKT solve on the active set the ALM found (equalities plus the inequalities
-    with a positive multiplier or no slack). The ALM stops at a residual of `tol`, which on a
-    degenerate point (more active constraints than free joints) leaves the kinetic energy up to a
-    few 1e-6 off, relatively; the polished point is kept only when it is feasible to 1e-12 and
-    its multipliers have the right sign, so a wrong active set never makes things worse."""
+    """Exact KKT solves on the active set the ALM found (equalities plus the inequalities with a
+    positive multiplier or no slack), refined by a few primal active-set steps (add the most
+    violated row, drop the most negative multiplier). The ALM stops at a residual of `tol`,
+    which on a degenerate point (more active constraints than free joints, multipliers ~1e4)
+    leaves the kinetic energy a few 1e-6 off, relatively; the polished point is kept only when
+    it is feasible to 1e-12 with right-signed multipliers, so a wrong set never makes it worse."""
     m, n = P.m, P.n
     C, d = P.C, P.d
     slack = d[m:] - C[m:] @ x
@@ -578,32 +579,47 @@ def _polish(
     pinned = np.flatnonzero(lower >= upper)
     take[pinned] = False
     take[n + pinned] = True
-    ineq = np.flatnonzero(take)
-    signed = ~np.isin(ineq, n + pinned)
-    rows = np.concatenate((np.arange(m), m + ineq))
-    Ca = C[rows]
-    k = rows.size
-    K = np.zeros((n + k, n + k))
-    K[:n, :n] = P.H
-    K[:n, n:] = Ca.T
-    K[n:, :n] = Ca
-    rhs = np.concatenate((-P.f, d[rows]))
-    try:
-        sol = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:  # dependent active rows: the minimum-norm multipliers
+    sign_free = np.zeros(take.size, dtype=bool)
+    sign_free[n + pinned] = True
+    for _ in range(_POLISH_STEPS):
+        ineq = np.flatnonzero(take)
+        rows = np.concatenate((np.arange(m), m + ineq))
+        Ca = C[rows]
+        k = rows.size
+        K = np.zeros((n + k, n + k))
+        K[:n, :n] = P.H
+        K[:n, n:] = Ca.T
+        K[n:, :n] = Ca
+        rhs = np.concatenate((-P.f, d[rows]))
         try:
-            sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-        except np.linalg.LinAlgError:
+            sol = np.linalg.solve(K, rhs)
+        except np.linalg.LinAlgError:  # dependent active rows: the minimum-norm multipliers
+            try:
+                sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                return x
+        xp = sol[:n]
+        if not np.all(np.isfinite(xp)):
             return x
-    xp = sol[:n]
-    if not np.all(np.isfinite(xp)) or np.any(sol[n + m :][signed] < -1e-9):
-        return x
-    viol = C @ xp - d
-    if m and float(np.abs(viol[:m]).max()) > 1e-12:
-        return x
-    if float(viol[m:].max(initial=-_INF)) > 1e-12:
-        return x
-    return np.minimum(np.maximum(xp, lower), upper)
+        viol = C @ xp - d
+        if m and float(np.abs(viol[:m]).max()) > 1e-12:
+            return x
+        worst = int(np.argmax(viol[m:])) if viol.size > m else -1
+        if worst >= 0 and viol[m + worst] > 1e-12:  # infeasible: add the most violated row
+            if take[worst]:
+                return x
+            take[worst] = True
+            continue
+        mult = np.where(sign_free[ineq], 0.0, sol[n + m :])
+        if mult.size and float(mult.min()) < -1e-9:  # feasible, not optimal: drop one
+            take[ineq[int(np.argmin(mult))]] = False
+            continue
+        return np.minimum(np.maximum(xp, lower), upper)
+    return x
+
+
+_POLISH_STEPS = 6
+"""KKT solves the polish may take (each adds or drops one constraint)."""
 
 
 def _exact_step(

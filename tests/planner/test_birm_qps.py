@@ -70,9 +70,9 @@ def test_alm_reaches_the_reference_optimum_on_10k_birm_qps() -> None:
         f"worst relative KE gap {worst_gap:.2e} ({over} of {N_QPS} above 1e-6), "
         f"eq {worst_eq:.2e}, bound {worst_bound:.2e}, rows {worst_ineq:.2e}"
     )
-    # Measured: 2 of 10,000 above 1e-6 (1.5e-6, 2.9e-6). Both are near-infeasible cycles whose
-    # multipliers reach 3e4, where the ALM's 6e-10 equality residual is worth ~2e-5 J; the
-    # ALM's energy is the lower one. The 1e-6 holds for the other 99.98 %.
+    # Measured: 1 of 10,000 above 1e-6 (1.47e-6): a near-infeasible cycle (a pinned joint,
+    # multipliers ~4e3) where the ALM's 3.6e-10 residual is worth more than 1e-6 relative and
+    # the polish's active-set steps do not find daqp's set; the ALM's energy is the lower one.
     assert over <= 5
     assert worst_gap <= 1e-5
     assert worst_eq <= 1e-8
