@@ -126,6 +126,25 @@ def _check_inputs(inp: CycleInput, n: int) -> tuple[FloatArray, ...]:
     return arrays
 
 
+@dataclass(frozen=True)
+class CycleSettings:
+    """The settings every planner's common cycle shares (see VelocityPlannerBase)."""
+
+    kp: float = 2.0
+    braking_bounds: bool = True
+    braking_margin_s: float = 0.0
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, overrides: dict[str, Any]) -> CycleSettings:
+        """The scenario's `[controller]` values; keys in `overrides` win and are removed."""
+        c = scenario.controller
+        return cls(
+            kp=overrides.pop("kp", c.kp),
+            braking_bounds=overrides.pop("braking_bounds", c.braking_bounds),
+            braking_margin_s=overrides.pop("braking_margin_s", c.braking_margin_s),
+        )
+
+
 class VelocityPlannerBase:
     """The common cycle. Subclasses implement `solve_velocity(ctx)`.
 
@@ -144,18 +163,17 @@ class VelocityPlannerBase:
         model: RobotModel,
         limits: JointLimits,
         dt: float,
-        kp: float = 2.0,
-        braking_bounds: bool = True,
+        cycle: CycleSettings | None = None,
         constraints: list[CycleConstraint] | None = None,
         use_constraint_rows: bool = True,
-        braking_margin_s: float = 0.0,
     ) -> None:
+        cycle = cycle or CycleSettings()
         self.model = model
-        self.braking_margin_s = float(braking_margin_s)
         self.limits = limits
         self.dt = float(dt)
-        self.kp = float(kp)
-        self.braking_bounds = braking_bounds
+        self.kp = float(cycle.kp)
+        self.braking_bounds = bool(cycle.braking_bounds)
+        self.braking_margin_s = float(cycle.braking_margin_s)
         self.constraints = list(constraints or [])
         self.use_constraint_rows = use_constraint_rows
 

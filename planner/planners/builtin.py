@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from planner.model import RobotModel
-from planner.planners.base import CycleConstraint, register_planner
+from planner.planners.base import CycleConstraint, CycleSettings, register_planner
 from planner.planners.ke import KineticEnergyPlanner
 from planner.planners.pnn import PDNNPlanner
 from planner.planners.wpinv import WeightedPinvPlanner
@@ -25,17 +25,14 @@ def _ke(
     model = model or scenario.model()
     collision = bool(settings.pop("collision", True))
     solver_settings = settings.pop("solver_settings", {})
-    c = scenario.controller
     return KineticEnergyPlanner(
         model,
         scenario.limits,
         scenario.dt,
         make_solver(solver, **solver_settings),
         name=name,
-        kp=settings.pop("kp", c.kp),
-        braking_bounds=settings.pop("braking_bounds", c.braking_bounds),
-        relax_weight=settings.pop("relax_weight", c.relax_weight),
-        braking_margin_s=settings.pop("braking_margin_s", c.braking_margin_s),
+        cycle=CycleSettings.from_scenario(scenario, settings),
+        relax_weight=settings.pop("relax_weight", scenario.controller.relax_weight),
         constraints=scenario_constraints(scenario, model),
         use_constraint_rows=collision,
         **settings,
@@ -56,12 +53,9 @@ def ke_qp(scenario: Any, model: RobotModel | None = None, **settings: Any) -> Ki
 
 
 def _baseline_common(scenario: Any, model: RobotModel, settings: dict[str, Any]) -> dict[str, Any]:
-    c = scenario.controller
     settings.pop("collision", None)  # the baselines never use collision rows
     return {
-        "kp": settings.pop("kp", c.kp),
-        "braking_bounds": settings.pop("braking_bounds", c.braking_bounds),
-        "braking_margin_s": settings.pop("braking_margin_s", c.braking_margin_s),
+        "cycle": CycleSettings.from_scenario(scenario, settings),
         "constraints": scenario_constraints(scenario, model),
     }
 

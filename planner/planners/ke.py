@@ -23,6 +23,7 @@ from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
+    CycleSettings,
     VelocityPlannerBase,
     VelocitySolution,
 )
@@ -39,23 +40,12 @@ class KineticEnergyPlanner(VelocityPlannerBase):
         dt: float,
         solver: QPSolver,
         name: str = "ke-alm",
-        kp: float = 2.0,
-        braking_bounds: bool = True,
+        cycle: CycleSettings | None = None,
         relax_weight: float = 1.0e4,
         constraints: list[CycleConstraint] | None = None,
         use_constraint_rows: bool = True,
-        braking_margin_s: float = 0.0,
     ) -> None:
-        super().__init__(
-            model,
-            limits,
-            dt,
-            kp,
-            braking_bounds,
-            constraints,
-            use_constraint_rows,
-            braking_margin_s,
-        )
+        super().__init__(model, limits, dt, cycle, constraints, use_constraint_rows)
         self.solver = solver
         self.name = name
         self.solver_name = solver.name

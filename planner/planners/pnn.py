@@ -69,6 +69,7 @@ from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
+    CycleSettings,
     VelocityPlannerBase,
     VelocitySolution,
 )
@@ -161,7 +162,7 @@ class PDNNPlanner(VelocityPlannerBase):
         limits: JointLimits,
         dt: float,
         name: str = "pnn",
-        kp: float = 2.0,
+        cycle: CycleSettings | None = None,
         network_steps: int = 100,
         gamma: float = 2.5e4,
         step: float = 1.0e-5,
@@ -171,19 +172,8 @@ class PDNNPlanner(VelocityPlannerBase):
         clip_output: bool = True,
         warm_start: bool = True,
         constraints: list[CycleConstraint] | None = None,
-        braking_bounds: bool = True,
-        braking_margin_s: float = 0.0,
     ) -> None:
-        super().__init__(
-            model,
-            limits,
-            dt,
-            kp,
-            braking_bounds,
-            constraints,
-            use_constraint_rows=False,
-            braking_margin_s=braking_margin_s,
-        )
+        super().__init__(model, limits, dt, cycle, constraints, use_constraint_rows=False)
         if int(network_steps) < 0:
             raise ValueError("network_steps must be ≥ 0")
         self.name = name

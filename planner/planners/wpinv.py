@@ -54,6 +54,7 @@ from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
+    CycleSettings,
     VelocityPlannerBase,
     VelocitySolution,
 )
@@ -116,23 +117,12 @@ class WeightedPinvPlanner(VelocityPlannerBase):
         limits: JointLimits,
         dt: float,
         name: str = "wpinv",
-        kp: float = 2.0,
+        cycle: CycleSettings | None = None,
         joint_limit_weighting: bool = True,
         constraints: list[CycleConstraint] | None = None,
-        braking_bounds: bool = True,
-        braking_margin_s: float = 0.0,
     ) -> None:
         # collision rows are measured for the record but never used (use_constraint_rows=False)
-        super().__init__(
-            model,
-            limits,
-            dt,
-            kp,
-            braking_bounds,
-            constraints,
-            use_constraint_rows=False,
-            braking_margin_s=braking_margin_s,
-        )
+        super().__init__(model, limits, dt, cycle, constraints, use_constraint_rows=False)
         self.name = name
         self.joint_limit_weighting = bool(joint_limit_weighting)
         self._prev_grad: FloatArray | None = None
