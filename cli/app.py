@@ -117,13 +117,11 @@ def replay(
     scheduler: Scheduler = None,
 ) -> None:
     """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
-    for log in logs:
-        require_log(log)
+    _check_many(logs, workers, scheduler)
     from birm_logs.fleet import plan_replays, run_replays
     from planner.errors import UnknownPlannerError
     from planner.planners.base import planner_names
 
-    _one_backend(workers, scheduler)
     known = planner_names()
     for name in planner:
         if name not in known:
@@ -136,7 +134,10 @@ def replay(
         out.print(f"wrote {r.task.out} ({r.cycles} cycles)")
 
 
-def _one_backend(workers: int, scheduler: str | None) -> None:
+def _check_many(logs: list[Path], workers: int, scheduler: str | None) -> None:
+    """Every log exists and is MCAP, and at most one parallel backend is asked for."""
+    for log in logs:
+        require_log(log)
     if scheduler is not None and workers != 1:
         raise CliError("--workers and --scheduler exclude each other")
 
@@ -288,9 +289,7 @@ def export(
     scheduler: Scheduler = None,
 ) -> None:
     """One Parquet row per cycle: a file for one log, or a dataset of many (--dataset)."""
-    for log in logs:
-        require_log(log)
-    _one_backend(workers, scheduler)
+    _check_many(logs, workers, scheduler)
     if not dataset:
         if len(logs) != 1:
             raise CliError("several logs need --dataset (a Parquet file holds one log)")
@@ -320,9 +319,7 @@ def compare(
     scheduler: Scheduler = None,
 ) -> None:
     """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
-    for log in logs:
-        require_log(log)
-    _one_backend(workers, scheduler)
+    _check_many(logs, workers, scheduler)
     from birm_logs.fleet import compare_logs
 
     with progress_bar("compare", len(logs)) as update:
