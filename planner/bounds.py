@@ -31,11 +31,13 @@ Such a joint is reported in `relaxed_joints` and the cycle is flagged `relaxed`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.jit import njit
 from planner.model import JointLimits
 
 FloatArray = NDArray[np.float64]
@@ -78,38 +80,75 @@ def velocity_bounds(
     margin_s: float = 0.0,
 ) -> VelocityBounds:
     """Ω⁻, Ω⁺ for the next command from the measured state (eq. 12/24)."""
-    acc_lo = dq - limits.ddq_max * dt
-    acc_hi = dq + limits.ddq_max * dt
-    to_upper = limits.q_max - q
-    to_lower = q - limits.q_min
-    if braking:
-        # a lagging servo keeps moving at its measured speed for about the lead time after the
-        # command changes: that travel is spent before braking starts
-        to_upper = to_upper - np.maximum(dq, 0.0) * margin_s
-        to_lower = to_lower - np.maximum(-dq, 0.0) * margin_s
-        pos_hi = np.where(
-            to_upper >= 0.0,
-            position_speed_limit(to_upper, limits.ddq_max, dt, margin_s),
-            to_upper / dt,
-        )
-        pos_lo = np.where(
-            to_lower >= 0.0,
-            -position_speed_limit(to_lower, limits.ddq_max, dt, margin_s),
-            -to_lower / dt,
-        )
-    else:
-        pos_hi = to_upper / dt
-        pos_lo = -to_lower / dt
-    # velocity ∩ position, velocity winning when they cross (rule 1)
-    pv_lo = np.clip(pos_lo, -limits.dq_max, limits.dq_max)
-    pv_hi = np.clip(pos_hi, -limits.dq_max, limits.dq_max)
-    pv_lo = np.minimum(pv_lo, pv_hi)
-    lower = np.maximum(pv_lo, acc_lo)
-    upper = np.minimum(pv_hi, acc_hi)
-    crossed = lower > upper
-    if crossed.any():
-        # rules 2–3: stay in the velocity/position interval, nearest the acceleration band
-        pinned = np.where(acc_hi < pv_lo, pv_lo, pv_hi)
-        lower = np.where(crossed, pinned, lower)
-        upper = np.where(crossed, pinned, upper)
+    lower, upper, crossed, pv_lo, pv_hi = _bounds(
+        np.asarray(q, dtype=float),
+        np.asarray(dq, dtype=float),
+        limits.q_min,
+        limits.q_max,
+        limits.dq_max,
+        limits.ddq_max,
+        float(dt),
+        bool(braking),
+        float(margin_s),
+    )
     return VelocityBounds(lower, upper, crossed, pv_lo, pv_hi)
+
+
+@njit
+def _bounds(
+    q: FloatArray,
+    dq: FloatArray,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    dq_max: FloatArray,
+    ddq_max: FloatArray,
+    dt: float,
+    braking: bool,
+    margin_s: float,
+) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray]:
+    """Joint by joint, the rules of the module docstring (compiled: planner/jit.py)."""
+    n = q.shape[0]
+    lower = np.empty(n)
+    upper = np.empty(n)
+    crossed = np.zeros(n, dtype=np.bool_)
+    pv_lo = np.empty(n)
+    pv_hi = np.empty(n)
+    lead = dt + margin_s
+    for i in range(n):
+        a = ddq_max[i]
+        acc_lo = dq[i] - a * dt
+        acc_hi = dq[i] + a * dt
+        to_upper = q_max[i] - q[i]
+        to_lower = q[i] - q_min[i]
+        if braking:
+            # a lagging servo keeps moving at its measured speed for about the lead time after
+            # the command changes: that travel is spent before braking starts
+            to_upper -= max(dq[i], 0.0) * margin_s
+            to_lower -= max(-dq[i], 0.0) * margin_s
+            if to_upper >= 0.0:
+                pos_hi = a * (math.sqrt(lead * lead + 2.0 * to_upper / a) - lead)
+            else:
+                pos_hi = to_upper / dt
+            if to_lower >= 0.0:
+                pos_lo = -(a * (math.sqrt(lead * lead + 2.0 * to_lower / a) - lead))
+            else:
+                pos_lo = -to_lower / dt
+        else:
+            pos_hi = to_upper / dt
+            pos_lo = -to_lower / dt
+        # velocity ∩ position, velocity winning when they cross (rule 1)
+        v = dq_max[i]
+        lo = min(max(pos_lo, -v), v)
+        hi = min(max(pos_hi, -v), v)
+        lo = min(lo, hi)
+        pv_lo[i] = lo
+        pv_hi[i] = hi
+        lower[i] = max(lo, acc_lo)
+        upper[i] = min(hi, acc_hi)
+        if lower[i] > upper[i]:
+            # rules 2–3: stay in the velocity/position interval, nearest the acceleration band
+            pinned = lo if acc_hi < lo else hi
+            lower[i] = pinned
+            upper[i] = pinned
+            crossed[i] = True
+    return lower, upper, crossed, pv_lo, pv_hi

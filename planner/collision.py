@@ -51,6 +51,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from planner import collision_kernel
 from planner.bridge import BridgeMember
 from planner.distance import (
     ConvexPolytope,
@@ -61,7 +62,7 @@ from planner.distance import (
 )
 from planner.errors import ScenarioError
 from planner.frames import pose_rotation_translation
-from planner.model import CollisionShape, Kinematics, RobotModel
+from planner.model import CollisionShape, Kinematics, RobotModel, SerialChain
 from planner.planners.base import ConstraintRows
 from planner.prism_distance import PrismSet
 
@@ -175,7 +176,9 @@ class CollisionAvoidance:
         self._joint = np.array([s.joint_index for s in self.shapes], dtype=int)
         self._names_pts = [s.name for s in self.shapes for _ in polys]
         self._names_obs = [p.name for _ in self.shapes for p in polys]
-        self._prev_pose: tuple[FloatArray, FloatArray] | None = None
+        self._prev_pose: FloatArray | None = None
+        """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
+        self._chains: dict[int, SerialChain | None] = {}
         self.last: PairDistances | None = None
         self.queries = 0
         """Pair distance queries made so far (shapes × members per cycle)."""
@@ -264,16 +267,16 @@ class CollisionAvoidance:
         return PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
 
     def _obstacle_velocity(
-        self, R: FloatArray, p: FloatArray, points: FloatArray
+        self, pose: FloatArray, R: FloatArray, p: FloatArray, points: FloatArray
     ) -> FloatArray | None:
         """Base-frame velocity (…, 3) of base-frame points fixed in the world, by a backward
         difference of the platform pose; None (zero) on the first cycle, when the platform
         did not move, or after a jump."""
         prev = self._prev_pose
-        self._prev_pose = (R.copy(), p.copy())
+        self._prev_pose = pose.copy()
         if prev is None or not self.platform_feedforward:
             return None
-        R0, p0 = prev
+        R0, p0 = pose_rotation_translation(prev)
         if np.array_equal(p, p0) and np.array_equal(R, R0):
             return None
         lin = float(np.linalg.norm(p - p0)) / self.dt
@@ -287,7 +290,82 @@ class CollisionAvoidance:
     # ------------------------------------------------------------------ the rows
     def rows(self, model: RobotModel, kin: Kinematics, base_pose: FloatArray) -> ConstraintRows:
         """Damper rows for the state of `kin` (the model was just evaluated at kin.q)."""
-        del kin  # the joint placements and Jacobians are read from the model's data
+        pose = np.asarray(base_pose, dtype=float)
+        fast = self._compiled_rows(model, kin.q, pose)
+        if fast is not None:
+            return fast
+        return self._numpy_rows(model, pose)
+
+    def _chain(self, model: RobotModel) -> SerialChain | None:
+        key = id(model)
+        if key not in self._chains:
+            self._chains[key] = model.serial_chain()
+        return self._chains[key]
+
+    def _compiled_rows(
+        self, model: RobotModel, q: FloatArray, pose: FloatArray
+    ) -> ConstraintRows | None:
+        """planner/collision_kernel.py for prism bridges; None when it cannot answer (a general
+        polytope, an unsupported joint, a pair past a prism's end or meeting a prism)."""
+        prisms = self._prisms
+        if prisms is None or self._general is not None or not self._prisms_in_order:
+            return None
+        chain = self._chain(model)
+        if chain is None:
+            return None
+        prev = self._prev_pose
+        status, dist, normal, rpt, opt, G, h, min_clr, _ = collision_kernel.damper_cycle(
+            q,
+            pose,
+            pose if prev is None else prev,
+            prev is not None and self.platform_feedforward,
+            chain.parent,
+            chain.place_R,
+            chain.place_p,
+            chain.axis,
+            chain.prismatic,
+            chain.support,
+            self._joint,
+            self._a,
+            self._b,
+            self._radius,
+            prisms.V,
+            prisms.Eh,
+            prisms.L,
+            prisms.N,
+            prisms.c,
+            prisms.x0,
+            prisms.x1,
+            prisms._tiny,
+            self.d_s,
+            self.delta,
+            self.influence,
+            self.dt,
+            self.max_platform_speed,
+        )
+        if status != collision_kernel.OK:
+            return None
+        S, P = dist.shape
+        self.queries += S * P
+        self._prev_pose = pose.copy()
+        self.last = PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
+        d = dist.reshape(-1)
+        if self.record_all_pairs:
+            return ConstraintRows(
+                G, h, d, list(self._names_pts), list(self._names_obs), float(min_clr)
+            )
+        idx = np.flatnonzero(d < self.influence)
+        return ConstraintRows(
+            G[idx],
+            h[idx],
+            d[idx],
+            [self._names_pts[i] for i in idx],
+            [self._names_obs[i] for i in idx],
+            float(min_clr),
+        )
+
+    def _numpy_rows(self, model: RobotModel, base_pose: FloatArray) -> ConstraintRows:
+        """The general path: joint placements and Jacobians from the model's data."""
         pairs = self.measure(model, base_pose)
         self.last = pairs
         R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
@@ -297,7 +375,7 @@ class CollisionAvoidance:
         n = model.n
         G = np.zeros((S, P, n))
         h = self.delta * (dist - self.d_s)
-        v_obs = self._obstacle_velocity(R, p, pairs.obstacle_point)
+        v_obs = self._obstacle_velocity(base_pose, R, p, pairs.obstacle_point)
         if near.any():
             # joint Jacobians (LOCAL_WORLD_ALIGNED) and origins of each shape's joint
             J6 = np.empty((S, 6, n))

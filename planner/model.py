@@ -70,6 +70,22 @@ class CollisionShape:
     radius: float
 
 
+@dataclass(frozen=True)
+class SerialChain:
+    """The model's joints as a serial chain of 1-DoF revolute/prismatic joints, for the compiled
+    per-cycle code (planner/collision_kernel.py): joint frame k = frame of `parent[k]` (−1: the
+    base) · `place_R[k], place_p[k]` · (a rotation by q_k about `axis[k]`, or a translation
+    q_k · `axis[k]` when `prismatic[k]`), axis unit, in joint k's frame."""
+
+    parent: NDArray[np.int64]
+    place_R: FloatArray
+    place_p: FloatArray
+    axis: FloatArray
+    prismatic: NDArray[np.bool_]
+    support: NDArray[np.bool_]
+    """support[j, k]: joint k moves joint j's frame (k is j or one of its ancestors)."""
+
+
 @dataclass
 class Kinematics:
     """The model evaluated at one configuration (robot-base frame)."""
@@ -186,6 +202,41 @@ class RobotModel:
                         " are supported"
                     )
         return shapes
+
+    def serial_chain(self) -> SerialChain | None:
+        """The chain for the compiled code, or None when a joint is neither a pure rotation nor
+        a pure translation about one fixed axis (then the numpy/pinocchio path is used)."""
+        model, data = self.model, self.model.createData()
+        n = self.n
+        q0 = pin.neutral(model)
+        pin.computeJointJacobians(model, data, q0)
+        parent = np.empty(n, dtype=np.int64)
+        place_R = np.empty((n, 3, 3))
+        place_p = np.empty((n, 3))
+        axis = np.empty((n, 3))
+        prismatic = np.zeros(n, dtype=bool)
+        for k in range(1, n + 1):
+            if model.joints[k].nv != 1 or model.joints[k].idx_v != k - 1:
+                return None
+            motion = pin.getJointJacobian(model, data, k, pin.ReferenceFrame.LOCAL)[:, k - 1]
+            lin, ang = motion[:3], motion[3:]
+            if np.linalg.norm(ang) < 1e-12 and abs(np.linalg.norm(lin) - 1.0) < 1e-12:
+                prismatic[k - 1] = True
+                axis[k - 1] = lin
+            elif np.linalg.norm(lin) < 1e-12 and abs(np.linalg.norm(ang) - 1.0) < 1e-12:
+                axis[k - 1] = ang
+            else:
+                return None
+            parent[k - 1] = int(model.parents[k]) - 1
+            place_R[k - 1] = model.jointPlacements[k].rotation
+            place_p[k - 1] = model.jointPlacements[k].translation
+        support = np.zeros((n, n), dtype=bool)
+        for j in range(n):
+            k = j
+            while k >= 0:
+                support[j, k] = True
+                k = int(parent[k])
+        return SerialChain(parent, place_R, place_p, axis, prismatic, support)
 
     # ------------------------------------------------------------------ evaluation
     def _check_q(self, q: FloatArray) -> FloatArray:

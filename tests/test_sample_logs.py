@@ -85,5 +85,12 @@ def test_regenerated_samples_have_the_committed_cycles(tmp_path: Path) -> None:
             if a.dtype.kind == "f":
                 # round-off may differ between BLAS builds; behaviour changes are far larger
                 assert np.allclose(a, b, rtol=1e-6, atol=1e-9, equal_nan=True), (name, col)
+            elif len(a) and isinstance(a[0], np.ndarray) and a[0].dtype.kind == "f":
+                # per-cycle arrays (rows, distances): the same tolerance, element by element
+                # (0.0 and -0.0 are the same number)
+                assert all(
+                    x.shape == y.shape and np.allclose(x, y, rtol=1e-6, atol=1e-9, equal_nan=True)
+                    for x, y in zip(a, b, strict=True)
+                ), (name, col)
             else:
                 assert [repr(x) for x in a] == [repr(x) for x in b], (name, col)

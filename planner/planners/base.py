@@ -17,10 +17,17 @@ from numpy.typing import NDArray
 from planner.bounds import VelocityBounds, velocity_bounds
 from planner.errors import InvalidStateError, SolverError, UnknownPlannerError
 from planner.frames import IDENTITY_POSE, pose_rotation_translation
+from planner.jit import njit
 from planner.model import JointLimits, Kinematics, RobotModel
 from planner.record import CycleRecord, Status
 
 FloatArray = NDArray[np.float64]
+
+_IDENTITY_BYTES = IDENTITY_POSE.tobytes()
+_EYE3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+_EYE3.flags.writeable = False
+_ZERO3.flags.writeable = False
 
 
 @dataclass
@@ -119,11 +126,24 @@ def _check_inputs(inp: CycleInput, n: int) -> tuple[FloatArray, ...]:
         ("base_pose", inp.base_pose, 7),
     ]
     arrays = tuple(_check_vector(name, value, size) for name, value, size in fields)
-    if not math.isfinite(sum(float(a.sum()) for a in arrays)):
+    if not _vectors_finite(*arrays):
         for (name, _, _), arr in zip(fields, arrays, strict=True):
             if not np.all(np.isfinite(arr)):
                 raise InvalidStateError(name, f"contains NaN or inf: {arr.tolist()}")
     return arrays
+
+
+@njit
+def _vectors_finite(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray
+) -> bool:
+    return bool(
+        np.isfinite(a).all()
+        and np.isfinite(b).all()
+        and np.isfinite(c).all()
+        and np.isfinite(d).all()
+        and np.isfinite(e).all()
+    )
 
 
 @dataclass(frozen=True)
@@ -196,10 +216,11 @@ class VelocityPlannerBase:
     def prepare(self, inp: CycleInput) -> CycleContext:
         q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, self.model.n)
         kin = self.model.kinematics(q)
-        R, p = pose_rotation_translation(pose)
-        if np.array_equal(pose, IDENTITY_POSE):  # the platform on its nominal pose
+        if pose.tobytes() == _IDENTITY_BYTES:  # the platform on its nominal pose
+            R, p = _EYE3, _ZERO3
             x_ref_base, xdot_ref_base = x_ref, xdot_ref
         else:
+            R, p = pose_rotation_translation(pose)
             x_ref_base = R.T @ (x_ref - p)
             xdot_ref_base = R.T @ xdot_ref
         # x_ref is the target at t_{k+1}; the feedback compares the arm with the reference at
@@ -241,7 +262,7 @@ class VelocityPlannerBase:
         solve_time = time.perf_counter() - t0
         dq_cmd = sol.dq
         status = sol.status
-        if not np.all(np.isfinite(dq_cmd)):
+        if not math.isfinite(float(dq_cmd.sum())):
             # never hand a NaN to the servos: hold the safest command the bounds allow
             dq_cmd = np.clip(np.zeros(self.model.n), ctx.bounds.lower, ctx.bounds.upper)
             status = "error"
@@ -261,7 +282,7 @@ class VelocityPlannerBase:
             dq_cmd=dq_cmd,
             lower=ctx.bounds.lower if sol.lower is None else sol.lower,
             upper=ctx.bounds.upper if sol.upper is None else sol.upper,
-            x=ctx.base_R @ ctx.kin.x + ctx.base_p,
+            x=ctx.kin.x if ctx.base_R is _EYE3 else ctx.base_R @ ctx.kin.x + ctx.base_p,
             x_ref=np.asarray(inp.x_ref, dtype=float),
             xdot_ref=np.asarray(inp.xdot_ref, dtype=float),
             xdot_task=ctx.xdot_task,

@@ -24,6 +24,12 @@ import numpy as np
 from planner.errors import InfeasibleQPError, SolverError
 from planner.qp import VelocityQP
 from planner.solvers.base import FloatArray, SolveResult, register_solver, result_from_point
+from planner.solvers.residuals import (
+    ACTIVE_TOL,
+    mu_from_signed,
+    point_residuals,
+    qp_data_finite,
+)
 
 _DAQP_OK = (1, 2)
 _DAQP_INFEASIBLE = -1
@@ -41,6 +47,8 @@ _DAQP_FLAGS = {
 def _check_finite(qp: VelocityQP) -> None:
     """NaN anywhere or inf in H, J, A, ẋ, f → SolverError; ±inf bounds and b = +inf mean "no
     constraint"; b = −inf or lower = +inf / upper = −inf → InfeasibleQPError."""
+    if qp_data_finite(qp.H, qp.linear, qp.J, qp.xdot, qp.A, qp.b, qp.lower, qp.upper):
+        return  # the usual cycle: one compiled pass, no per-array numpy tests
     parts = [qp.H, qp.J, qp.A, qp.xdot, qp.linear]
     if not math.isfinite(sum(float(a.sum()) for a in parts)):
         for name, a in zip(("H", "J", "A", "xdot", "f"), parts, strict=True):
@@ -111,14 +119,11 @@ class DaqpSolver:
         elapsed = time.perf_counter() - t0
         lam = np.asarray(info["lam"], dtype=np.float64)
         x = np.asarray(x, dtype=np.float64)
-        finite = bool(np.all(np.isfinite(x)))
+        finite = math.isfinite(float(x.sum()))
         if flag in _DAQP_OK and finite:
-            # residuals with few numpy calls (the VelocityQP methods cost ~4× more)
-            g = np.concatenate((qp.lower - x, x - qp.upper, qp.A @ x - qp.b))
-            eq = float(np.abs(qp.J @ x - qp.xdot).max()) if m else 0.0
-            bnd = max(0.0, float(g[: 2 * n].max()))
-            ineq = max(0.0, float(g[2 * n :].max())) if p else 0.0
-            lam_b = lam[:n]
+            eq, bnd, ineq, active = point_residuals(
+                x, qp.lower, qp.upper, qp.J, qp.xdot, qp.A, qp.b, ACTIVE_TOL
+            )
             res = SolveResult(
                 dq=x,
                 status="ok",
@@ -128,10 +133,8 @@ class DaqpSolver:
                 bound_violation=bnd,
                 ineq_violation=ineq,
                 solve_time=time.perf_counter() - t0,
-                active=np.flatnonzero(g >= -1e-7).tolist(),
-                multipliers=np.concatenate(
-                    (np.maximum(-lam_b, 0.0), np.maximum(lam_b, 0.0), np.maximum(lam[n + m :], 0.0))
-                ),
+                active=active.tolist(),
+                multipliers=mu_from_signed(lam, n, m),
                 eq_multipliers=lam[n : n + m],
                 solver=self.name,
             )

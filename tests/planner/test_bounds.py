@@ -69,3 +69,58 @@ def test_bounds_are_ordered_finite_and_within_velocity_limits(
     inside = ~b.relaxed_joints
     assert np.all(b.upper[inside] <= np.array(dq)[inside] + LIM.ddq_max[inside] * DT + 1e-15)
     assert np.all(b.lower[inside] >= np.array(dq)[inside] - LIM.ddq_max[inside] * DT - 1e-15)
+
+
+def _bounds_numpy(q, dq, lim, dt, braking, margin_s):  # type: ignore[no-untyped-def]
+    """The module docstring's rules written with numpy (the oracle of the compiled version)."""
+    acc_lo, acc_hi = dq - lim.ddq_max * dt, dq + lim.ddq_max * dt
+    to_upper, to_lower = lim.q_max - q, q - lim.q_min
+    if braking:
+        to_upper = to_upper - np.maximum(dq, 0.0) * margin_s
+        to_lower = to_lower - np.maximum(-dq, 0.0) * margin_s
+        pos_hi = np.where(
+            to_upper >= 0,
+            position_speed_limit(to_upper, lim.ddq_max, dt, margin_s),
+            to_upper / dt,
+        )
+        pos_lo = np.where(
+            to_lower >= 0,
+            -position_speed_limit(to_lower, lim.ddq_max, dt, margin_s),
+            -to_lower / dt,
+        )
+    else:
+        pos_hi, pos_lo = to_upper / dt, -to_lower / dt
+    pv_lo = np.clip(pos_lo, -lim.dq_max, lim.dq_max)
+    pv_hi = np.clip(pos_hi, -lim.dq_max, lim.dq_max)
+    pv_lo = np.minimum(pv_lo, pv_hi)
+    lower, upper = np.maximum(pv_lo, acc_lo), np.minimum(pv_hi, acc_hi)
+    crossed = lower > upper
+    pinned = np.where(acc_hi < pv_lo, pv_lo, pv_hi)
+    return (
+        np.where(crossed, pinned, lower),
+        np.where(crossed, pinned, upper),
+        crossed,
+        pv_lo,
+        pv_hi,
+    )
+
+
+def test_compiled_bounds_equal_the_numpy_formulas() -> None:
+    rng = np.random.default_rng(7)
+    crossed_seen = 0
+    for k in range(5000):
+        # positions inside, at and beyond the limits; velocities inside and outside dq_max
+        q = rng.uniform(-1.3, 1.3, 5)
+        dq = rng.uniform(-0.8, 0.8, 5)
+        braking = bool(k % 2)
+        margin = float(rng.choice([0.0, 0.06]))
+        got = velocity_bounds(q, dq, LIM, DT, braking, margin)
+        want = _bounds_numpy(q, dq, LIM, DT, braking, margin)
+        for g, w in zip(
+            (got.lower, got.upper, got.relaxed_joints, got.safe_lower, got.safe_upper),
+            want,
+            strict=True,
+        ):
+            np.testing.assert_allclose(g, w, rtol=1e-14, atol=1e-15)
+        crossed_seen += int(got.relaxed_joints.sum())
+    assert crossed_seen > 1000  # the crossed-bounds rule was exercised, not only the easy case

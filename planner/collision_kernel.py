@@ -1,0 +1,457 @@
+"""The compiled per-cycle path of the collision dampers on prism bridges (planner/jit.py says why).
+
+One call does what `CollisionAvoidance.measure` + `rows` do with numpy for the common case:
+
+1. the joint frames of the serial chain at q (the same composition as pinocchio's
+   forwardKinematics: oMi_k = oMi_parent · placement_k · exp(axis_k q_k));
+2. every capsule axis segment moved into the world by the platform pose, measured against every
+   prism in its cross-section (the 2-D reduction of `PrismSet._fast_2d`, same candidates in the same
+   order, so the same minimiser on ties), normals and witness points moved back to the base frame;
+3. the damper rows G = −normalᵀ J_p(q), h = δ (d − d_s) − normalᵀ v_obs for the pairs within the
+   influence distance (v_obs from the backward difference of the platform pose, as
+   `CollisionAvoidance._obstacle_velocity`), zero rows with h = δ (d − d_s) for the others.
+
+It reports `FALLBACK` instead of a result when a pair needs the general code: a segment reaching
+past a prism's x-range (the 3-D prism path) or a segment that may meet a prism (penetration depth).
+The caller then runs the numpy path, which handles every case; the tests
+(tests/planner/test_collision_kernel.py) hold the two to rounding on random configurations, poses
+and drifts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.jit import njit
+
+FloatArray = NDArray[np.float64]
+
+OK = 0
+FALLBACK = 1
+
+
+@njit
+def quat_matrix(pose: FloatArray) -> FloatArray:
+    """Rotation of a pose xyz + quaternion xyzw (the formula of planner.frames.quat_to_matrix)."""
+    x, y, z, w = pose[3], pose[4], pose[5], pose[6]
+    R = np.empty((3, 3))
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@njit
+def chain_frames(
+    q: FloatArray,
+    parent: NDArray[np.int64],
+    place_R: FloatArray,
+    place_p: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray]:
+    """Joint frames (R (n, 3, 3), p (n, 3)) in the base frame; parent[k] < k, −1 for the base."""
+    n = q.shape[0]
+    R = np.empty((n, 3, 3))
+    p = np.empty((n, 3))
+    M = np.empty((3, 3))
+    for k in range(n):
+        w0, w1, w2 = axis[k, 0], axis[k, 1], axis[k, 2]
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        if prismatic[k]:
+            for i in range(3):
+                for j in range(3):
+                    M[i, j] = 0.0
+                M[i, i] = 1.0
+            t0 = w0 * q[k]
+            t1 = w1 * q[k]
+            t2 = w2 * q[k]
+        else:
+            c = math.cos(q[k])
+            s = math.sin(q[k])
+            v = 1.0 - c
+            M[0, 0] = c + v * w0 * w0
+            M[0, 1] = v * w0 * w1 - s * w2
+            M[0, 2] = v * w0 * w2 + s * w1
+            M[1, 0] = v * w1 * w0 + s * w2
+            M[1, 1] = c + v * w1 * w1
+            M[1, 2] = v * w1 * w2 - s * w0
+            M[2, 0] = v * w2 * w0 - s * w1
+            M[2, 1] = v * w2 * w1 + s * w0
+            M[2, 2] = c + v * w2 * w2
+        # local = placement · motion
+        PR = place_R[k]
+        L = np.empty((3, 3))
+        lp = np.empty(3)
+        for i in range(3):
+            for j in range(3):
+                L[i, j] = PR[i, 0] * M[0, j] + PR[i, 1] * M[1, j] + PR[i, 2] * M[2, j]
+            lp[i] = place_p[k, i] + PR[i, 0] * t0 + PR[i, 1] * t1 + PR[i, 2] * t2
+        a = parent[k]
+        if a < 0:
+            for i in range(3):
+                for j in range(3):
+                    R[k, i, j] = L[i, j]
+                p[k, i] = lp[i]
+        else:
+            for i in range(3):
+                for j in range(3):
+                    R[k, i, j] = R[a, i, 0] * L[0, j] + R[a, i, 1] * L[1, j] + R[a, i, 2] * L[2, j]
+                p[k, i] = R[a, i, 0] * lp[0] + R[a, i, 1] * lp[1] + R[a, i, 2] * lp[2] + p[a, i]
+    return R, p
+
+
+@njit
+def damper_cycle(
+    q: FloatArray,
+    pose: FloatArray,
+    prev_pose: FloatArray,
+    use_prev: bool,
+    # the chain (see chain_frames) and, per joint k, which joints move it (support[j, k])
+    parent: NDArray[np.int64],
+    place_R: FloatArray,
+    place_p: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    support: NDArray[np.bool_],
+    # the robot capsules: joint, axis end points in the joint frame, radius
+    shape_joint: NDArray[np.int64],
+    shape_a: FloatArray,
+    shape_b: FloatArray,
+    radius: FloatArray,
+    # the prisms (planner.prism_distance.PrismSet arrays)
+    V: FloatArray,
+    Eh: FloatArray,
+    Lk: FloatArray,
+    Nk: FloatArray,
+    ck: FloatArray,
+    x0: FloatArray,
+    x1: FloatArray,
+    tiny: FloatArray,
+    # the damper
+    d_s: float,
+    delta: float,
+    influence: float,
+    dt: float,
+    max_platform_speed: float,
+) -> tuple[
+    int, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float, bool
+]:
+    """(status, distance (S, P), normal (S, P, 3), robot point (S, P, 3), obstacle point
+    (S, P, 3), G (S·P, n), h (S·P,), min clearance, v_obs used), all in the base frame."""
+    n = q.shape[0]
+    S = shape_joint.shape[0]
+    P = ck.shape[0]
+    dist = np.empty((S, P))
+    normal = np.empty((S, P, 3))
+    rpt = np.empty((S, P, 3))
+    opt = np.empty((S, P, 3))
+    G = np.zeros((S * P, n))
+    h = np.empty(S * P)
+    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
+    Rb = quat_matrix(pose)
+    pb = pose[:3]
+    # the platform's motion since the last cycle (for v_obs), as _obstacle_velocity decides it
+    feed = use_prev
+    R0 = quat_matrix(prev_pose)
+    p0 = prev_pose[:3]
+    if feed:
+        same = True
+        for i in range(7):
+            if pose[i] != prev_pose[i]:
+                same = False
+        if same:
+            feed = False
+    if feed:
+        lin = math.sqrt((pb[0] - p0[0]) ** 2 + (pb[1] - p0[1]) ** 2 + (pb[2] - p0[2]) ** 2) / dt
+        tr = 0.0
+        for i in range(3):
+            for j in range(3):
+                tr += R0[j, i] * Rb[j, i]
+        cosang = min(max(0.5 * (tr - 1.0), -1.0), 1.0)
+        ang = math.acos(cosang) / dt
+        if lin > max_platform_speed or ang > max_platform_speed:
+            feed = False
+    status, min_clr = _measure_pairs(
+        Rj,
+        pj,
+        Rb,
+        pb,
+        shape_joint,
+        shape_a,
+        shape_b,
+        radius,
+        V,
+        Eh,
+        Lk,
+        Nk,
+        ck,
+        x0,
+        x1,
+        tiny,
+        dist,
+        normal,
+        rpt,
+        opt,
+    )
+    if status == OK:
+        _damper_rows(
+            Rj,
+            pj,
+            Rb,
+            pb,
+            R0,
+            p0,
+            feed,
+            axis,
+            prismatic,
+            support,
+            shape_joint,
+            dist,
+            normal,
+            rpt,
+            opt,
+            d_s,
+            delta,
+            influence,
+            dt,
+            G,
+            h,
+        )
+    return status, dist, normal, rpt, opt, G, h, min_clr, feed
+
+
+@njit
+def _measure_pairs(
+    Rj: FloatArray,
+    pj: FloatArray,
+    Rb: FloatArray,
+    pb: FloatArray,
+    shape_joint: NDArray[np.int64],
+    shape_a: FloatArray,
+    shape_b: FloatArray,
+    radius: FloatArray,
+    V: FloatArray,
+    Eh: FloatArray,
+    Lk: FloatArray,
+    Nk: FloatArray,
+    ck: FloatArray,
+    x0: FloatArray,
+    x1: FloatArray,
+    tiny: FloatArray,
+    dist: FloatArray,
+    normal: FloatArray,
+    rpt: FloatArray,
+    opt: FloatArray,
+) -> tuple[int, float]:
+    """Fill dist, normal, rpt, opt (base frame); (status, min clearance)."""
+    S = shape_joint.shape[0]
+    P, K = ck.shape
+    Aw = np.empty(3)
+    Bw = np.empty(3)
+    dab = np.empty(3)
+    seg = np.empty(3)
+    nw = np.empty(3)
+    min_clr = np.inf
+    for si in range(S):
+        j = shape_joint[si]
+        # axis end points: joint frame → base → world
+        for i in range(3):
+            ab = pj[j, i]
+            bb = pj[j, i]
+            for m in range(3):
+                ab += Rj[j, i, m] * shape_a[si, m]
+                bb += Rj[j, i, m] * shape_b[si, m]
+            rpt[si, 0, i] = ab  # scratch: the base-frame end points
+            opt[si, 0, i] = bb
+        for i in range(3):
+            Aw[i] = (
+                Rb[i, 0] * rpt[si, 0, 0] + Rb[i, 1] * rpt[si, 0, 1] + Rb[i, 2] * rpt[si, 0, 2]
+            ) + pb[i]
+            Bw[i] = (
+                Rb[i, 0] * opt[si, 0, 0] + Rb[i, 1] * opt[si, 0, 1] + Rb[i, 2] * opt[si, 0, 2]
+            ) + pb[i]
+            dab[i] = Bw[i] - Aw[i]
+        xlo = min(Aw[0], Bw[0])
+        xhi = max(Aw[0], Bw[0])
+        uy = dab[1]
+        uz = dab[2]
+        Ls = math.hypot(uy, uz)
+        if Ls == 0.0:
+            Lsafe = 1.0
+            e1y, e1z = 1.0, 0.0
+        else:
+            Lsafe = Ls
+            e1y, e1z = uy / Ls, uz / Ls
+        for pm in range(P):
+            if xlo < x0[pm] or xhi > x1[pm]:
+                return FALLBACK, min_clr
+            best = np.inf
+            bcls = 0
+            bk = 0
+            bcl = 0.0
+            sep = False
+            numin = np.inf
+            numax = -np.inf
+            for cls in range(2):  # end point a, then b, against every edge
+                ey = Aw[1] if cls == 0 else Bw[1]
+                ez = Aw[2] if cls == 0 else Bw[2]
+                for k in range(K):
+                    wy = ey - V[pm, k, 0]
+                    wz = ez - V[pm, k, 1]
+                    tau = wy * Eh[pm, k, 0] + wz * Eh[pm, k, 1]
+                    hh = ey * Nk[pm, k, 0] + ez * Nk[pm, k, 1] - ck[pm, k]
+                    cl = min(max(tau, 0.0), Lk[pm, k])
+                    r = tau - cl
+                    d2 = hh * hh + r * r
+                    if d2 < best:
+                        best = d2
+                        bcls = cls
+                        bk = k
+                        bcl = cl
+            # separating axis among the polygon's edge normals: both end points outside one edge
+            for k in range(K):
+                ha = Aw[1] * Nk[pm, k, 0] + Aw[2] * Nk[pm, k, 1] - ck[pm, k]
+                hb = Bw[1] * Nk[pm, k, 0] + Bw[2] * Nk[pm, k, 1] - ck[pm, k]
+                if min(ha, hb) > 0.0:
+                    sep = True
+            for k in range(K):  # polygon vertices against the segment
+                wy = V[pm, k, 0] - Aw[1]
+                wz = V[pm, k, 1] - Aw[2]
+                sig = wy * e1y + wz * e1z
+                nu = -wy * e1z + wz * e1y
+                numin = min(numin, nu)
+                numax = max(numax, nu)
+                clv = min(max(sig, 0.0), Ls)
+                rv = sig - clv
+                d2 = nu * nu + rv * rv
+                if d2 < best:
+                    best = d2
+                    bcls = 2
+                    bk = k
+                    bcl = clv
+            if not sep and not numin * numax > 0.0:
+                # the segment may meet the prism: penetration depth is the numpy path's job
+                return FALLBACK, min_clr
+            if bcls < 2:
+                qy = V[pm, bk, 0] + bcl * Eh[pm, bk, 0]
+                qz = V[pm, bk, 1] + bcl * Eh[pm, bk, 1]
+                s = float(bcls)
+            else:
+                qy = V[pm, bk, 0]
+                qz = V[pm, bk, 1]
+                s = bcl / Lsafe
+            for i in range(3):
+                seg[i] = Aw[i] + s * dab[i]
+            gy = seg[1] - qy
+            gz = seg[2] - qz
+            dd = math.hypot(gy, gz)
+            nw[0] = 0.0
+            if dd > tiny[pm]:
+                nw[1] = gy / dd
+                nw[2] = gz / dd
+            else:  # touching: the nearest edge's normal
+                nw[1] = Nk[pm, bk, 0]
+                nw[2] = Nk[pm, bk, 1]
+            # back to the base frame: Rbᵀ v (vectors), Rbᵀ (x − pb) (points)
+            for i in range(3):
+                normal[si, pm, i] = Rb[0, i] * nw[0] + Rb[1, i] * nw[1] + Rb[2, i] * nw[2]
+            sx, sy, sz = seg[0] - pb[0], seg[1] - pb[1], seg[2] - pb[2]
+            oy, oz = qy - pb[1], qz - pb[2]
+            for i in range(3):
+                rpt[si, pm, i] = Rb[0, i] * sx + Rb[1, i] * sy + Rb[2, i] * sz
+                opt[si, pm, i] = Rb[0, i] * sx + Rb[1, i] * oy + Rb[2, i] * oz
+            d = dd - radius[si]
+            dist[si, pm] = d
+            min_clr = min(min_clr, d)
+    return OK, min_clr
+
+
+@njit
+def _damper_rows(
+    Rj: FloatArray,
+    pj: FloatArray,
+    Rb: FloatArray,
+    pb: FloatArray,
+    R0: FloatArray,
+    p0: FloatArray,
+    feed: bool,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    support: NDArray[np.bool_],
+    shape_joint: NDArray[np.int64],
+    dist: FloatArray,
+    normal: FloatArray,
+    rpt: FloatArray,
+    opt: FloatArray,
+    d_s: float,
+    delta: float,
+    influence: float,
+    dt: float,
+    G: FloatArray,
+    h: FloatArray,
+) -> None:
+    """Fill G (zeroed by the caller) and h."""
+    n = axis.shape[0]
+    S, P = dist.shape
+    seg = np.empty(3)
+    for si in range(S):
+        j = shape_joint[si]
+        for pm in range(P):
+            row = si * P + pm
+            d = dist[si, pm]
+            hr = delta * (d - d_s)
+            if d < influence:
+                nx, ny, nz = normal[si, pm, 0], normal[si, pm, 1], normal[si, pm, 2]
+                px, py, pz = rpt[si, pm, 0], rpt[si, pm, 1], rpt[si, pm, 2]
+                for k in range(n):
+                    if not support[j, k]:
+                        continue
+                    zx = (
+                        Rj[k, 0, 0] * axis[k, 0]
+                        + Rj[k, 0, 1] * axis[k, 1]
+                        + Rj[k, 0, 2] * axis[k, 2]
+                    )
+                    zy = (
+                        Rj[k, 1, 0] * axis[k, 0]
+                        + Rj[k, 1, 1] * axis[k, 1]
+                        + Rj[k, 1, 2] * axis[k, 2]
+                    )
+                    zz = (
+                        Rj[k, 2, 0] * axis[k, 0]
+                        + Rj[k, 2, 1] * axis[k, 1]
+                        + Rj[k, 2, 2] * axis[k, 2]
+                    )
+                    if prismatic[k]:
+                        g = nx * zx + ny * zy + nz * zz
+                    else:  # nᵀ (z × (p − o)) = z · ((p − o) × n)
+                        rx, ry, rz = px - pj[k, 0], py - pj[k, 1], pz - pj[k, 2]
+                        g = (
+                            zx * (ry * nz - rz * ny)
+                            + zy * (rz * nx - rx * nz)
+                            + zz * (rx * ny - ry * nx)
+                        )
+                    G[row, k] = -g
+                if feed:
+                    # velocity (base frame) of the obstacle point fixed in the world
+                    ox, oy, oz = opt[si, pm, 0], opt[si, pm, 1], opt[si, pm, 2]
+                    vn = 0.0
+                    for i in range(3):
+                        wi = Rb[i, 0] * ox + Rb[i, 1] * oy + Rb[i, 2] * oz + pb[i] - p0[i]
+                        seg[i] = wi
+                    for i in range(3):
+                        before = R0[0, i] * seg[0] + R0[1, i] * seg[1] + R0[2, i] * seg[2]
+                        vn += normal[si, pm, i] * (opt[si, pm, i] - before) / dt
+                    hr -= vn
+            h[row] = hr
