@@ -41,13 +41,19 @@ import time
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
 from scipy.linalg.lapack import dtrtrs as _trtrs
+from scipy.optimize import nnls
 
 from planner.errors import InfeasibleQPError, SolverError
+from planner.jit import njit
 from planner.qp import VelocityQP
 from planner.solvers.base import FloatArray, SolveResult, Status, register_solver
+
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 _INF = math.inf
 _BIG = 1e20  # stands in for an infinite bound (row then never active)
@@ -103,8 +109,8 @@ class ALMSolver:
     lbfgs_memory, lbfgs_max_iter
     infeasible_tol  viol at the ρ cap above which the QP is declared infeasible (else SolverError)
     scale        orthonormalise the task rows and normalise the rows of A (equivalent QP)
-    polish       finish with one exact KKT solve on the active set found (kept only when it is
-                 feasible to 1e-12 with multipliers of the right sign)
+    polish       finish with exact KKT solves on the active set found (kept only when the point
+                 is feasible to `_POLISH_FEAS` and certified optimal by its multipliers)
     """
 
     def __init__(
@@ -570,7 +576,8 @@ def _polish(
     violated row, drop the most negative multiplier). The ALM stops at a residual of `tol`,
     which on a degenerate point (more active constraints than free joints, multipliers ~1e4)
     leaves the kinetic energy a few 1e-6 off, relatively; the polished point is kept only when
-    it is feasible to 1e-12 with right-signed multipliers, so a wrong set never makes it worse."""
+    it is feasible to `_POLISH_FEAS` with right-signed multipliers, so a wrong set never makes it
+    worse."""
     m, n = P.m, P.n
     C, d = P.C, P.d
     slack = d[m:] - C[m:] @ x
@@ -581,8 +588,18 @@ def _polish(
     take[n + pinned] = True
     sign_free = np.zeros(take.size, dtype=bool)
     sign_free[n + pinned] = True
+    # which rows define the point when more are tight than it has freedoms (a degenerate vertex:
+    # the KKT matrix of all of them is singular): equalities, then pinned joints and rows the
+    # steps below add, then the others by decreasing ALM multiplier
+    priority = y[m:].copy()
+    priority[sign_free] = np.inf
     for _ in range(_POLISH_STEPS):
-        ineq = np.flatnonzero(take)
+        tight = np.flatnonzero(take)
+        tight = tight[np.argsort(-priority[tight], kind="stable")]
+        keep = independent_rows(C, np.concatenate((np.arange(m), m + tight)), _RANK_TOL)
+        if not keep[:m].all():
+            return x  # the task rows themselves are dependent: leave the ALM's point
+        ineq = tight[keep[m:]]
         rows = np.concatenate((np.arange(m), m + ineq))
         Ca = C[rows]
         k = rows.size
@@ -602,17 +619,23 @@ def _polish(
         if not np.all(np.isfinite(xp)):
             return x
         viol = C @ xp - d
-        if m and float(np.abs(viol[:m]).max()) > 1e-12:
+        if m and float(np.abs(viol[:m]).max()) > _POLISH_FEAS:
             return x
         worst = int(np.argmax(viol[m:])) if viol.size > m else -1
-        if worst >= 0 and viol[m + worst] > 1e-12:  # infeasible: add the most violated row
-            if take[worst]:
-                return x
+        if worst >= 0 and viol[m + worst] > _POLISH_FEAS:  # infeasible: add the most violated
+            if priority[worst] == np.inf:
+                return x  # it was already given first place: no vertex of this set works
             take[worst] = True
+            priority[worst] = np.inf  # (a tight row the rank test left out comes first now)
             continue
         mult = np.where(sign_free[ineq], 0.0, sol[n + m :])
-        if mult.size and float(mult.min()) < -1e-9:  # feasible, not optimal: drop one
-            take[ineq[int(np.argmin(mult))]] = False
+        if mult.size and float(mult.min()) < -1e-9:  # feasible; optimal?
+            if tight.size > ineq.size and _degenerate_vertex_is_optimal(
+                P, np.asarray(xp, dtype=np.float64), viol, sign_free
+            ):
+                # the rank test left tight rows out: their multipliers, not these, certify it
+                return np.minimum(np.maximum(xp, lower), upper)
+            take[ineq[int(np.argmin(mult))]] = False  # not optimal: drop one
             continue
         return np.minimum(np.maximum(xp, lower), upper)
     return x
@@ -620,6 +643,73 @@ def _polish(
 
 _POLISH_STEPS = 6
 """KKT solves the polish may take (each adds or drops one constraint)."""
+
+
+def _degenerate_vertex_is_optimal(
+    P: _Problem, x: FloatArray, viol: FloatArray, sign_free: BoolArray
+) -> bool:
+    """At a point where more rows are tight than it has freedoms the KKT multipliers are not
+    unique: x is optimal when some right-signed combination of *all* tight rows cancels the
+    gradient, H x + f + C_eqᵀ λ + C_tightᵀ μ = 0 with μ ≥ 0 (sign-free for a pinned joint),
+    found by non-negative least squares (a rare, degenerate case)."""
+    m = P.m
+    C = P.C
+    tight = np.flatnonzero(viol[m:] >= -_POLISH_FEAS)
+    free = np.concatenate((np.arange(m), m + tight[sign_free[tight]]))
+    signed = m + tight[~sign_free[tight]]
+    B = np.concatenate((C[free].T, -C[free].T, C[signed].T), axis=1)
+    g = P.H @ x + P.f
+    _, rnorm = nnls(B, -g)
+    return bool(rnorm <= 1e-9 * max(1.0, float(np.abs(g).max())))
+
+
+_POLISH_FEAS = 1e-10
+"""Violation (rad/s, m/s) up to which a polished point counts as feasible: the KKT matrix of a
+degenerate vertex has a condition number up to ~1e7, so its exact solve is this far off; the
+point is clipped into the bounds afterwards, and the ALM's own tolerance is coarser."""
+
+_RANK_TOL = 1e-9
+"""A tight row whose part outside the span of the rows kept before it is shorter than this
+(relative to its length) adds nothing to the vertex and is left out of the KKT solve."""
+
+
+@njit
+def independent_rows(C: FloatArray, rows: IntArray, tol: float) -> BoolArray:
+    """Which of C[rows] (in order) to keep so the kept rows are linearly independent: a row is
+    kept when its component orthogonal to the kept ones exceeds tol × its norm (Gram–Schmidt,
+    orthogonalised twice)."""
+    n = C.shape[1]
+    Q = np.zeros((n, n))
+    kept = 0
+    keep = np.zeros(rows.shape[0], dtype=np.bool_)
+    v = np.empty(n)
+    for i in range(rows.shape[0]):
+        if kept == n:
+            break
+        norm0 = 0.0
+        for c in range(n):
+            v[c] = C[rows[i], c]
+            norm0 += v[c] * v[c]
+        norm0 = math.sqrt(norm0)
+        if norm0 == 0.0:
+            continue
+        for _ in range(2):
+            for j in range(kept):
+                dot = 0.0
+                for c in range(n):
+                    dot += Q[j, c] * v[c]
+                for c in range(n):
+                    v[c] -= dot * Q[j, c]
+        norm1 = 0.0
+        for c in range(n):
+            norm1 += v[c] * v[c]
+        norm1 = math.sqrt(norm1)
+        if norm1 > tol * norm0:
+            for c in range(n):
+                Q[kept, c] = v[c] / norm1
+            kept += 1
+            keep[i] = True
+    return keep
 
 
 def _exact_step(

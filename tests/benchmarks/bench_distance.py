@@ -16,6 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from planner.collision import CollisionAvoidance
 from planner.distance import (
     ConvexPolytope,
     PolytopeSet,
@@ -24,6 +25,8 @@ from planner.distance import (
     capsules_polytopes_distance,
     point_polytope_distance,
 )
+from planner.frames import pose_from_xy_yaw, pose_rotation_translation
+from planner.scenario import load_scenario
 
 
 def _coal_convex(P: ConvexPolytope) -> coal.ConvexBase:
@@ -151,6 +154,8 @@ def main() -> None:
         f"moving 8 polytopes into the base frame: {np.median(move_t) * q * len(polys) * 1e6:.1f} µs"
     )
 
+    rows.append(_planner_cycle(req, req_tight))
+
     print(
         f"{'case':30s} {'ours med':>9s} {'ours p99':>9s} {'coal med':>9s} {'coal p99':>9s}"
         f" {'ratio':>6s} {'max |d-d_coal|':>15s}"
@@ -158,6 +163,68 @@ def main() -> None:
     for name, om, op, cm, cp_, e in rows:
         print(f"{name:30s} {om:8.1f}µ {op:8.1f}µ {cm:8.1f}µ {cp_:8.1f}µ {om / cm:6.1f} {e:15.2e}")
     print("µs per (geometry, polytope) query; ratio = ours median / coal median")
+
+
+def _planner_cycle(
+    req: coal.DistanceRequest, req_tight: coal.DistanceRequest
+) -> tuple[str, float, float, float, float, float]:
+    """What a `ke-*` cycle runs on bridge-i: every robot capsule against every member by the
+    compiled path (planner/collision_kernel.py: frames, distances, witness points *and* the damper
+    rows), per pair, against coal's capsule/convex distance on the same pairs (geometry built
+    once, one transform per capsule per cycle). Configurations from a uniform draw in the joint
+    limits, kept when no capsule touches the bridge (the cycle's normal case)."""
+    sc = load_scenario("bridge-i")
+    model = sc.model()
+    ca = CollisionAvoidance.from_scenario(sc, model)
+    pose = pose_from_xy_yaw(0.0, 0.1, 0.01)
+    R, p = pose_rotation_translation(pose)
+    lim = model.limits(np.ones(model.n))
+    rng = np.random.default_rng(1)
+    hulls = []
+    for m in sc.bridge:
+        sv = coal.StdVec_Vec3s()
+        for v in ConvexPolytope(m.name, m.vertices).extreme_vertices:
+            sv.append(np.asarray(v, dtype=float))
+        hulls.append(coal.ConvexBase.convexHull(sv, False, ""))
+    Tw = coal.Transform3s(R.T, -(R.T @ p))  # the bridge in the base frame
+    pairs = len(ca.shapes) * len(hulls)
+    ours_t, coal_t, err = [], [], 0.0
+    while len(ours_t) < 500:
+        q = rng.uniform(lim.q_min, lim.q_max)
+        kin = model.kinematics(q)
+        if ca._compiled_rows(model, q, pose) is None:
+            continue  # a capsule meets the bridge: not a cycle a controller would run
+        t0 = time.perf_counter()
+        ca.rows(model, kin, pose)
+        t1 = time.perf_counter()
+        A, B = ca.shape_segments(model)
+        Tc = []
+        geoms = []
+        for i, s in enumerate(ca.shapes):
+            u = B[i] - A[i]
+            L = float(np.linalg.norm(u))
+            geoms.append(coal.Capsule(s.radius, L) if L > 0 else coal.Sphere(s.radius))
+            Tc.append(
+                coal.Transform3s(_rot_z_to(u), 0.5 * (A[i] + B[i]))
+                if L > 0
+                else coal.Transform3s(np.eye(3), A[i])
+            )
+        t2 = time.perf_counter()
+        for g, T in zip(geoms, Tc, strict=True):
+            for h in hulls:
+                res = coal.DistanceResult()
+                coal.distance(g, T, h, Tw, req, res)
+        t3 = time.perf_counter()
+        ours_t.append((t1 - t0) / pairs)
+        coal_t.append((t3 - t2) / pairs)
+        assert ca.last is not None
+        for i, (g, T) in enumerate(zip(geoms, Tc, strict=True)):
+            for j, h in enumerate(hulls):
+                res = coal.DistanceResult()
+                d = coal.distance(g, T, h, Tw, req_tight, res)
+                err = max(err, abs(d - float(ca.last.distance[i, j])))
+    print(f"planner cycle on bridge-i: {len(ca.shapes)} capsules x {len(hulls)} members")
+    return ("capsule-prism, planner cycle", *_stats(ours_t), *_stats(coal_t), err)
 
 
 if __name__ == "__main__":

@@ -70,11 +70,11 @@ def test_alm_reaches_the_reference_optimum_on_10k_birm_qps() -> None:
         f"worst relative KE gap {worst_gap:.2e} ({over} of {N_QPS} above 1e-6), "
         f"eq {worst_eq:.2e}, bound {worst_bound:.2e}, rows {worst_ineq:.2e}"
     )
-    # Measured: 1 of 10,000 above 1e-6 (1.47e-6): a near-infeasible cycle (a pinned joint,
-    # multipliers ~4e3) where the ALM's 3.6e-10 residual is worth more than 1e-6 relative and
-    # the polish's active-set steps do not find daqp's set; the ALM's energy is the lower one.
-    assert over <= 5
-    assert worst_gap <= 1e-5
+    # Measured: worst gap 2.3e-9, none above 1e-6. The hardest cases are degenerate vertices
+    # (a pinned joint plus more tight bounds than free joints) where the polish needs the rank
+    # test and the non-negative multiplier certificate of planner/solvers/alm.py.
+    assert over == 0
+    assert worst_gap <= 1e-6
     assert worst_eq <= 1e-8
     assert worst_bound <= 1e-9
     assert worst_ineq <= 1e-9
