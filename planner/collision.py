@@ -52,6 +52,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.bridge import BridgeMember
+from planner.damper import DEFAULT_BRAKING_SHARE, approach_speed_limit, normal_acceleration
 from planner.distance import (
     ConvexPolytope,
     GeometryError,
@@ -122,6 +123,8 @@ class CollisionAvoidance:
         record_all_pairs: bool = True,
         max_platform_speed: float = DEFAULT_MAX_PLATFORM_SPEED,
         method: str = "auto",
+        ddq_max: Sequence[float] | FloatArray | None = None,
+        braking_share: float = DEFAULT_BRAKING_SHARE,
     ) -> None:
         if not shapes:
             raise ValueError("CollisionAvoidance needs at least one robot collision shape")
@@ -149,6 +152,10 @@ class CollisionAvoidance:
         self.record_all_pairs = record_all_pairs
         self.max_platform_speed = float(max_platform_speed)
         self.method = method
+        self.ddq_max = None if ddq_max is None else np.asarray(ddq_max, dtype=float)
+        self.braking_share = float(braking_share)
+        if not 0.0 < self.braking_share <= 1.0:
+            raise ValueError(f"braking_share must be in (0, 1], got {braking_share}")
         # members that are prisms along world x take the 2-D path (the paper's reduction)
         prism_cols = [
             i
@@ -186,7 +193,9 @@ class CollisionAvoidance:
         """From a `planner.scenario.Scenario`: its bridge, `[safety]` settings and Δt.
 
         Optional `[safety]` keys read here: `platform_feedforward` (bool, default true),
-        `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0).
+        `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0),
+        `braking_share` (κ of planner.damper, default 0.5). The scenario's joint acceleration
+        limits make the damper acceleration-aware (planner.damper).
         Validates the scenario's geometry (`check_scenario_geometry`).
         """
         raw = scenario.raw.get("safety", {}) if isinstance(scenario.raw, Mapping) else {}
@@ -201,6 +210,8 @@ class CollisionAvoidance:
             platform_feedforward=_flag(raw, "platform_feedforward", True),
             record_all_pairs=_flag(raw, "record_all_pairs", True),
             max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
+            ddq_max=scenario.limits.ddq_max,
+            braking_share=_positive(raw, "braking_share", DEFAULT_BRAKING_SHARE),
         )
 
     def reset(self) -> None:
@@ -317,6 +328,11 @@ class CollisionAvoidance:
                 + np.einsum("spk,skn->spn", rxn, J6[:, 3:])
             )
             G[~near] = 0.0
+            if self.ddq_max is not None:
+                # acceleration-aware profile (planner.damper): the approach speed the row allows
+                # never asks the arm to brake faster than κ a_n
+                a = self.braking_share * normal_acceleration(G, self.ddq_max)
+                h = np.where(near, approach_speed_limit(dist - self.d_s, self.delta, a), h)
         if v_obs is not None:
             h -= np.where(near, np.einsum("spk,spk->sp", pairs.normal, v_obs), 0.0)
         G2 = G.reshape(S * P, n)
