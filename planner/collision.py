@@ -18,6 +18,12 @@ obstacle in the base frame). Sign: the paper's collision vector n points from th
 obstacle, so its nᵀṖ is the approach speed −ḋ; `normal` here is −n/‖n‖ (obstacle → robot), hence
 the minus in G. Below d_s the row demands separation at δ (d_s − d).
 
+Acceleration-aware profile (`ddq_max` given, as `from_scenario` does): for the pairs within
+influence δ (d − d_s) is replaced by s(d − d_s) of `planner.damper` — a braking curve that never
+asks the arm to slow its approach faster than κ a_n, a_n = Σ_i |G_i| q̈_max,i (κ =
+`braking_share`), and is never above δ (d − d_s), so the guarantee below still holds. Without
+`ddq_max` the rows are the paper's δ (d − d_s) exactly.
+
 v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
 faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
 v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
