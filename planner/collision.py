@@ -18,6 +18,12 @@ obstacle in the base frame). Sign: the paper's collision vector n points from th
 obstacle, so its nᵀṖ is the approach speed −ḋ; `normal` here is −n/‖n‖ (obstacle → robot), hence
 the minus in G. Below d_s the row demands separation at δ (d_s − d).
 
+Acceleration-aware profile (`ddq_max` given, as `from_scenario` does): for the pairs within
+influence δ (d − d_s) is replaced by s(d − d_s) of `planner.damper` — a braking curve that never
+asks the arm to slow its approach faster than κ a_n, a_n = Σ_i |G_i| q̈_max,i (κ =
+`braking_share`), and is never above δ (d − d_s), so the guarantee below still holds. Without
+`ddq_max` the rows are the paper's δ (d − d_s) exactly.
+
 v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
 faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
 v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
@@ -53,6 +59,12 @@ from numpy.typing import NDArray
 
 from planner import collision_kernel
 from planner.bridge import BridgeMember
+from planner.damper import (
+    DEFAULT_BRAKING_SHARE,
+    DEFAULT_MIN_ACCEL,
+    approach_speed_limit,
+    normal_acceleration,
+)
 from planner.distance import (
     ConvexPolytope,
     GeometryError,
@@ -72,6 +84,9 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 SLACK_SPEED_M_S = 0.5
 """Relative speed (m/s) whose Δt multiple is the documented clearance slack below d_s."""
+
+_NO_PROFILE = np.zeros(0)
+"""ddq_max for the compiled path when the damper is the paper's δ (d − d_s) (no profile)."""
 
 DEFAULT_MAX_PLATFORM_SPEED = 1.0
 """m/s (and rad/s): a platform pose change faster than this is a new run, not motion."""
@@ -123,6 +138,8 @@ class CollisionAvoidance:
         record_all_pairs: bool = True,
         max_platform_speed: float = DEFAULT_MAX_PLATFORM_SPEED,
         method: str = "auto",
+        ddq_max: Sequence[float] | FloatArray | None = None,
+        braking_share: float = DEFAULT_BRAKING_SHARE,
     ) -> None:
         if not shapes:
             raise ValueError("CollisionAvoidance needs at least one robot collision shape")
@@ -150,6 +167,10 @@ class CollisionAvoidance:
         self.record_all_pairs = record_all_pairs
         self.max_platform_speed = float(max_platform_speed)
         self.method = method
+        self.ddq_max = None if ddq_max is None else np.asarray(ddq_max, dtype=float)
+        self.braking_share = float(braking_share)
+        if not 0.0 < self.braking_share <= 1.0:
+            raise ValueError(f"braking_share must be in (0, 1], got {braking_share}")
         # members that are prisms along world x take the 2-D path (the paper's reduction)
         prism_cols = [
             i
@@ -189,7 +210,9 @@ class CollisionAvoidance:
         """From a `planner.scenario.Scenario`: its bridge, `[safety]` settings and Δt.
 
         Optional `[safety]` keys read here: `platform_feedforward` (bool, default true),
-        `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0).
+        `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0),
+        `braking_share` (κ of planner.damper, default 0.1). The scenario's joint acceleration
+        limits make the damper acceleration-aware (planner.damper).
         Validates the scenario's geometry (`check_scenario_geometry`).
         """
         raw = scenario.raw.get("safety", {}) if isinstance(scenario.raw, Mapping) else {}
@@ -204,6 +227,8 @@ class CollisionAvoidance:
             platform_feedforward=_flag(raw, "platform_feedforward", True),
             record_all_pairs=_flag(raw, "record_all_pairs", True),
             max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
+            ddq_max=scenario.limits.ddq_max,
+            braking_share=_positive(raw, "braking_share", DEFAULT_BRAKING_SHARE),
         )
 
     def reset(self) -> None:
@@ -342,6 +367,9 @@ class CollisionAvoidance:
             self.influence,
             self.dt,
             self.max_platform_speed,
+            _NO_PROFILE if self.ddq_max is None else self.ddq_max,
+            self.braking_share,
+            DEFAULT_MIN_ACCEL,
         )
         if status != collision_kernel.OK:
             return None
@@ -395,6 +423,11 @@ class CollisionAvoidance:
                 + np.einsum("spk,skn->spn", rxn, J6[:, 3:])
             )
             G[~near] = 0.0
+            if self.ddq_max is not None:
+                # acceleration-aware profile (planner.damper): the approach speed the row allows
+                # never asks the arm to brake faster than κ a_n
+                a = self.braking_share * normal_acceleration(G, self.ddq_max)
+                h = np.where(near, approach_speed_limit(dist - self.d_s, self.delta, a), h)
         if v_obs is not None:
             h -= np.where(near, np.einsum("spk,spk->sp", pairs.normal, v_obs), 0.0)
         G2 = G.reshape(S * P, n)

@@ -145,6 +145,10 @@ def damper_cycle(
     influence: float,
     dt: float,
     max_platform_speed: float,
+    # the acceleration-aware profile of planner/damper.py (off when ddq_max is empty)
+    ddq_max: FloatArray,
+    braking_share: float,
+    min_accel: float,
 ) -> tuple[
     int, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float, bool
 ]:
@@ -228,6 +232,9 @@ def damper_cycle(
             dt,
             G,
             h,
+            ddq_max,
+            braking_share,
+            min_accel,
         )
     return status, dist, normal, rpt, opt, G, h, min_clr, feed
 
@@ -401,6 +408,9 @@ def _damper_rows(
     dt: float,
     G: FloatArray,
     h: FloatArray,
+    ddq_max: FloatArray,
+    braking_share: float,
+    min_accel: float,
 ) -> None:
     """Fill G (zeroed by the caller) and h."""
     n = axis.shape[0]
@@ -443,6 +453,15 @@ def _damper_rows(
                             + zz * (rx * ny - ry * nx)
                         )
                     G[row, k] = -g
+                if ddq_max.shape[0] == n:
+                    # planner/damper.py: the approach never has to be braked faster than κ a_n
+                    a = 0.0
+                    for k in range(n):
+                        a += abs(G[row, k]) * ddq_max[k]
+                    a *= braking_share
+                    gap = d - d_s
+                    if a >= min_accel and gap * delta * delta > a:
+                        hr = math.sqrt(max(2.0 * a * gap - a * a / (delta * delta), 0.0))
                 if feed:
                     # velocity (base frame) of the obstacle point fixed in the world
                     ox, oy, oz = opt[si, pm, 0], opt[si, pm, 1], opt[si, pm, 2]

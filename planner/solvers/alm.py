@@ -155,7 +155,7 @@ class ALMSolver:
         self.rho_stall_max = max(rho_stall_max, rho_max)
         self.polish = polish
         self._eye: dict[int, tuple[FloatArray, FloatArray]] = {}
-        self._low: dict[tuple[int, int], FloatArray] = {}
+        self._low: dict[tuple[int, int, int], FloatArray] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -205,11 +205,11 @@ class ALMSolver:
         if eyes is None:
             eyes = (-np.eye(n), np.eye(n))
             self._eye[n] = eyes
-        low = self._low.get((m, p))
+        low = self._low.get((m, n, p))
         if low is None:
             low = np.zeros(m + 2 * n + p)
             low[:m] = -_INF
-            self._low[(m, p)] = low
+            self._low[(m, n, p)] = low
         C = np.concatenate((J, eyes[0], eyes[1], A))
         d = np.concatenate((qp.xdot, -qp.lower, qp.upper, qp.b))
         f = np.zeros(n) if qp.f is None else qp.f

@@ -356,3 +356,22 @@ def test_result_fields() -> None:
         assert res.status == "ok" and res.solver == name
         assert res.residual == max(res.eq_residual, res.bound_violation, res.ineq_violation)
         assert res.solve_time > 0 and res.iterations >= 1
+
+
+def test_one_alm_instance_solves_qps_of_different_sizes() -> None:
+    # its per-shape caches must key on n too (a 5-joint QP, then a 3-joint one, then 5 again)
+    alm, ref = make_solver("alm"), make_solver("daqp")
+    rng = np.random.default_rng(12)
+    for n in (5, 3, 5, 4):
+        L = rng.normal(size=(n, n))
+        qp = VelocityQP(
+            H=L @ L.T + np.eye(n),
+            J=rng.normal(size=(2, n)),
+            xdot=rng.normal(size=2) * 0.1,
+            lower=np.full(n, -1.0),
+            upper=np.full(n, 1.0),
+            A=rng.normal(size=(1, n)),
+            b=np.ones(1),
+        )
+        a, r = alm.solve(qp), ref.solve(qp)
+        assert abs(qp.objective(a.dq) - qp.objective(r.dq)) <= 1e-8 * max(1.0, qp.objective(r.dq))
