@@ -55,6 +55,12 @@ class CaseResult:
     """Largest excursion past q_min/q_max over all joints and cycles (rad or m), 0 if none."""
     velocity_violations: int
     acceleration_violations: int
+    acceleration_dropped_cycles: int
+    """Cycles flagged `relaxed` whose solved bounds leave the acceleration band |q̇ − q̇_k| ≤
+    q̈_max Δt: the documented fallbacks that put position or collision first."""
+    unflagged_acceleration_violations: int
+    """Acceleration violations not caused by such a cycle (the same or the previous one): an
+    acceleration limit broken silently. Must be 0."""
     tracking_error_max: float
     worst_pair: str
     seconds: float
@@ -90,6 +96,19 @@ def run_case(
     mc = np.array([r.min_clearance for r in recs])
     err = np.array([np.linalg.norm(r.x - r.x_ref) for r in recs])
     status = [r.status for r in recs]
+    band = lim.ddq_max * sc.dt + 1e-12
+    dropped = np.array(
+        [
+            r.status == "relaxed"
+            and bool(np.any(r.lower < r.dq - band) or np.any(r.upper > r.dq + band))
+            for r in recs
+        ]
+    )
+    # acc[k] is the change of measured velocity from record k to k + 1: commands k and k − 1
+    # (the servo lags by about a cycle) are its cause
+    acc_bad = np.any(acc > lim.ddq_max * (1 + ACC_TOL), axis=1)
+    cause = dropped[:-1].copy()
+    cause[1:] |= dropped[:-2]
     k = int(np.argmin(mc))
     i = int(np.argmin(recs[k].distances))
     floor = clearance_floor(sc.safety.d_s, sc.dt)
@@ -110,7 +129,9 @@ def run_case(
         ),
         position_overshoot_max=float(max(0.0, np.max(np.maximum(lim.q_min - q, q - lim.q_max)))),
         velocity_violations=int(np.any(np.abs(dq) > lim.dq_max * (1 + ACC_TOL), axis=1).sum()),
-        acceleration_violations=int(np.any(acc > lim.ddq_max * (1 + ACC_TOL), axis=1).sum()),
+        acceleration_violations=int(acc_bad.sum()),
+        acceleration_dropped_cycles=int(dropped.sum()),
+        unflagged_acceleration_violations=int((acc_bad & ~cause).sum()),
         tracking_error_max=float(err.max()),
         worst_pair=f"{recs[k].distance_points[i]}/{recs[k].distance_obstacles[i]}@t={recs[k].t:.1f}",
         seconds=seconds,
@@ -144,7 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     if ns.json:
         with open(ns.json, "w", encoding="utf-8") as f:
             json.dump([asdict(r) for r in results], f, indent=1)
-    print("\nscenario  drift rows seeds collide(min clr)  below-floor  relaxed  pos/vel/acc viol")
+    print(
+        "\nscenario  drift rows seeds collide(min clr)  below-floor  relaxed  pos/vel/acc viol"
+        "  (acc: runs, band-dropping cycles, unflagged)"
+    )
     for s in ns.scenarios:
         for d in ns.drifts:
             for rows in (True, False):
@@ -167,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                     f"  {sum(r.below_floor_cycles for r in g):6d}"
                     f"  {sum(r.relaxed_cycles for r in g):7d}  {viol}"
                     f"  err max {max(r.tracking_error_max for r in g):.3f}"
+                    f"  ({sum(r.acceleration_violations > 0 for r in g)},"
+                    f" {sum(r.acceleration_dropped_cycles for r in g)},"
+                    f" {sum(r.unflagged_acceleration_violations for r in g)})"
                 )
     return 0
 

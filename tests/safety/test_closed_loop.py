@@ -32,6 +32,7 @@ def test_with_rows_no_collision_no_clearance_below_the_floor_no_limit_violation(
     assert r.below_floor_cycles == 0, r.worst_pair
     assert r.velocity_violations == 0
     assert r.acceleration_violations == 0
+    assert r.unflagged_acceleration_violations == 0
     assert r.infeasible_cycles == 0
     # Position: joint 5 can pass its -pi limit by < 1e-6 rad for a few cycles (the servo's lag
     # behind the braking bound, with and without rows — planner/bounds.py, not the collision
@@ -45,3 +46,23 @@ def test_without_rows_the_same_cases_collide() -> None:
     assert hits, "no case collides without rows: the scenarios would not test the rows"
     for c in CASES:
         assert _case(*c, False).rows is False
+
+
+@pytest.mark.slow
+def test_where_clearance_needs_more_than_the_acceleration_limit_it_is_broken_flagged() -> None:
+    # Bridge-II, 0.3 m drift, seed 13: the platform carries the box girder toward the boom faster
+    # than the literal 0.25 deg/s² limit lets the arm get away (the full sweep, tests/safety/
+    # SWEEP.md, has 8 such runs of 160). The documented priority: clearance first, then the
+    # acceleration limit, and every cycle that gives up the limit is flagged `relaxed`.
+    r = _case("bridge-ii", 0.3, 13, True)
+    print(
+        f"acceleration violations {r.acceleration_violations} (unflagged"
+        f" {r.unflagged_acceleration_violations}), band-dropping cycles"
+        f" {r.acceleration_dropped_cycles}, relaxed {r.relaxed_cycles} of {r.cycles}"
+    )
+    assert r.collision_cycles == 0
+    assert r.below_floor_cycles == 0, r.worst_pair
+    assert r.velocity_violations == 0
+    assert r.infeasible_cycles == 0
+    assert r.unflagged_acceleration_violations == 0
+    assert r.acceleration_violations <= r.acceleration_dropped_cycles
