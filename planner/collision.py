@@ -200,6 +200,21 @@ class CollisionAvoidance:
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
         self._chains: dict[int, SerialChain | None] = {}
+        # the compiled path's inputs, as planner/collision_kernel.damper_cycle takes them
+        self._kernel_shapes = (self._joint, self._a, self._b, self._radius)
+        pr = self._prisms
+        self._kernel_prisms = (
+            () if pr is None else (pr.V, pr.Eh, pr.L, pr.N, pr.c, pr.x0, pr.x1, pr._tiny)
+        )
+        self._kernel_damper = (
+            self.d_s,
+            self.delta,
+            self.influence,
+            self.dt,
+            self.max_platform_speed,
+            self.braking_share,
+            DEFAULT_MIN_ACCEL,
+        )
         self.last: PairDistances | None = None
         self.queries = 0
         """Pair distance queries made so far (shapes × members per cycle)."""
@@ -344,32 +359,11 @@ class CollisionAvoidance:
             pose,
             pose if prev is None else prev,
             prev is not None and self.platform_feedforward,
-            chain.parent,
-            chain.place_R,
-            chain.place_p,
-            chain.axis,
-            chain.prismatic,
-            chain.support,
-            self._joint,
-            self._a,
-            self._b,
-            self._radius,
-            prisms.V,
-            prisms.Eh,
-            prisms.L,
-            prisms.N,
-            prisms.c,
-            prisms.x0,
-            prisms.x1,
-            prisms._tiny,
-            self.d_s,
-            self.delta,
-            self.influence,
-            self.dt,
-            self.max_platform_speed,
+            chain.arrays,
+            self._kernel_shapes,
+            self._kernel_prisms,
+            self._kernel_damper,
             _NO_PROFILE if self.ddq_max is None else self.ddq_max,
-            self.braking_share,
-            DEFAULT_MIN_ACCEL,
         )
         if status != collision_kernel.OK:
             return None

@@ -21,6 +21,7 @@ and drifts.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,42 +119,28 @@ def damper_cycle(
     pose: FloatArray,
     prev_pose: FloatArray,
     use_prev: bool,
-    # the chain (see chain_frames) and, per joint k, which joints move it (support[j, k])
-    parent: NDArray[np.int64],
-    place_R: FloatArray,
-    place_p: FloatArray,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
-    support: NDArray[np.bool_],
-    # the robot capsules: joint, axis end points in the joint frame, radius
-    shape_joint: NDArray[np.int64],
-    shape_a: FloatArray,
-    shape_b: FloatArray,
-    radius: FloatArray,
-    # the prisms (planner.prism_distance.PrismSet arrays)
-    V: FloatArray,
-    Eh: FloatArray,
-    Lk: FloatArray,
-    Nk: FloatArray,
-    ck: FloatArray,
-    x0: FloatArray,
-    x1: FloatArray,
-    tiny: FloatArray,
-    # the damper
-    d_s: float,
-    delta: float,
-    influence: float,
-    dt: float,
-    max_platform_speed: float,
-    # the acceleration-aware profile of planner/damper.py (off when ddq_max is empty)
+    chain: tuple[Any, ...],
+    shapes: tuple[Any, ...],
+    prisms: tuple[Any, ...],
+    damper: tuple[float, float, float, float, float, float, float],
     ddq_max: FloatArray,
-    braking_share: float,
-    min_accel: float,
 ) -> tuple[
     int, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float, bool
 ]:
     """(status, distance (S, P), normal (S, P, 3), robot point (S, P, 3), obstacle point
-    (S, P, 3), G (S·P, n), h (S·P,), min clearance, v_obs used), all in the base frame."""
+    (S, P, 3), G (S·P, n), h (S·P,), min clearance, v_obs used), all in the base frame.
+
+    chain = (parent, place_R, place_p, axis, prismatic, support) of `SerialChain`;
+    shapes = (joint, a, b, radius) of the robot capsules (end points in the joint frame);
+    prisms = (V, Eh, L, N, c, x0, x1, tiny) of `PrismSet`;
+    damper = (d_s, δ, influence, Δt, max platform speed, braking share, min accel);
+    ddq_max: the joints' acceleration limits for planner/damper.py's profile (empty: no profile).
+    """
+    parent, place_R, place_p, axis, prismatic, _ = chain
+    shape_joint = shapes[0]
+    ck = prisms[4]
+    dt = damper[3]
+    max_platform_speed = damper[4]
     n = q.shape[0]
     S = shape_joint.shape[0]
     P = ck.shape[0]
@@ -187,28 +174,7 @@ def damper_cycle(
         ang = math.acos(cosang) / dt
         if lin > max_platform_speed or ang > max_platform_speed:
             feed = False
-    status, min_clr = _measure_pairs(
-        Rj,
-        pj,
-        Rb,
-        pb,
-        shape_joint,
-        shape_a,
-        shape_b,
-        radius,
-        V,
-        Eh,
-        Lk,
-        Nk,
-        ck,
-        x0,
-        x1,
-        tiny,
-        dist,
-        normal,
-        rpt,
-        opt,
-    )
+    status, min_clr = _measure_pairs(Rj, pj, Rb, pb, shapes, prisms, dist, normal, rpt, opt)
     if status == OK:
         _damper_rows(
             Rj,
@@ -218,23 +184,16 @@ def damper_cycle(
             R0,
             p0,
             feed,
-            axis,
-            prismatic,
-            support,
+            chain,
             shape_joint,
             dist,
             normal,
             rpt,
             opt,
-            d_s,
-            delta,
-            influence,
-            dt,
+            damper,
+            ddq_max,
             G,
             h,
-            ddq_max,
-            braking_share,
-            min_accel,
         )
     return status, dist, normal, rpt, opt, G, h, min_clr, feed
 
@@ -245,24 +204,16 @@ def _measure_pairs(
     pj: FloatArray,
     Rb: FloatArray,
     pb: FloatArray,
-    shape_joint: NDArray[np.int64],
-    shape_a: FloatArray,
-    shape_b: FloatArray,
-    radius: FloatArray,
-    V: FloatArray,
-    Eh: FloatArray,
-    Lk: FloatArray,
-    Nk: FloatArray,
-    ck: FloatArray,
-    x0: FloatArray,
-    x1: FloatArray,
-    tiny: FloatArray,
+    shapes: tuple[Any, ...],
+    prisms: tuple[Any, ...],
     dist: FloatArray,
     normal: FloatArray,
     rpt: FloatArray,
     opt: FloatArray,
 ) -> tuple[int, float]:
     """Fill dist, normal, rpt, opt (base frame); (status, min clearance)."""
+    shape_joint, shape_a, shape_b, radius = shapes
+    V, Eh, Lk, Nk, ck, x0, x1, tiny = prisms
     S = shape_joint.shape[0]
     P, K = ck.shape
     Aw = np.empty(3)
@@ -394,25 +345,20 @@ def _damper_rows(
     R0: FloatArray,
     p0: FloatArray,
     feed: bool,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
-    support: NDArray[np.bool_],
+    chain: tuple[Any, ...],
     shape_joint: NDArray[np.int64],
     dist: FloatArray,
     normal: FloatArray,
     rpt: FloatArray,
     opt: FloatArray,
-    d_s: float,
-    delta: float,
-    influence: float,
-    dt: float,
+    damper: tuple[float, float, float, float, float, float, float],
+    ddq_max: FloatArray,
     G: FloatArray,
     h: FloatArray,
-    ddq_max: FloatArray,
-    braking_share: float,
-    min_accel: float,
 ) -> None:
     """Fill G (zeroed by the caller) and h."""
+    axis, prismatic, support = chain[3], chain[4], chain[5]
+    d_s, delta, influence, dt, _, braking_share, min_accel = damper
     n = axis.shape[0]
     S, P = dist.shape
     seg = np.empty(3)

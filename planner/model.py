@@ -85,6 +85,11 @@ class SerialChain:
     support: NDArray[np.bool_]
     """support[j, k]: joint k moves joint j's frame (k is j or one of its ancestors)."""
 
+    @property
+    def arrays(self) -> tuple[FloatArray | NDArray[np.int64] | NDArray[np.bool_], ...]:
+        """(parent, place_R, place_p, axis, prismatic, support), for the compiled code."""
+        return (self.parent, self.place_R, self.place_p, self.axis, self.prismatic, self.support)
+
 
 @dataclass
 class Kinematics:

@@ -180,12 +180,7 @@ def _planner_cycle(
     R, p = pose_rotation_translation(pose)
     lim = model.limits(np.ones(model.n))
     rng = np.random.default_rng(1)
-    hulls = []
-    for m in sc.bridge:
-        sv = coal.StdVec_Vec3s()
-        for v in ConvexPolytope(m.name, m.vertices).extreme_vertices:
-            sv.append(np.asarray(v, dtype=float))
-        hulls.append(coal.ConvexBase.convexHull(sv, False, ""))
+    hulls = [_coal_convex(ConvexPolytope(m.name, m.vertices)) for m in sc.bridge]
     Tw = coal.Transform3s(R.T, -(R.T @ p))  # the bridge in the base frame
     pairs = len(ca.shapes) * len(hulls)
     ours_t, coal_t, err = [], [], 0.0
