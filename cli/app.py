@@ -26,7 +26,7 @@ from cli.options import (
     Seed,
     Workers,
 )
-from cli.progress import progress_bar
+from cli.progress import prepare_planner_code, progress_bar
 
 app = typer.Typer(
     name="birm",
@@ -84,6 +84,7 @@ def simulate(
         from birm_logs.rerun_view import RerunLiveSink
 
         live = RerunLiveSink.for_scenario(sc, planner)
+    prepare_planner_code()
     with progress_bar(f"{planner} on {sc.name}", n) as update:
         result = record_simulation(
             sc,
@@ -128,6 +129,7 @@ def replay(
             raise UnknownPlannerError(name, known)
     output.mkdir(parents=True, exist_ok=True)
     tasks = plan_replays(logs, planner, output, mode.value)
+    prepare_planner_code()
     with progress_bar(f"{mode.value} replay", len(tasks)) as update:
         results = run_replays(tasks, workers=workers, scheduler=scheduler, progress=update)
     for r in results:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from cli.progress import progress_bar
+from cli.progress import prepare_planner_code, progress_bar
 
 
 def run_demo(output: Path, cycles: int | None, console: Console) -> None:
@@ -23,6 +23,7 @@ def run_demo(output: Path, cycles: int | None, console: Console) -> None:
     logs_dir.mkdir(parents=True, exist_ok=True)
     n = scenario.cycles if cycles is None else cycles
     logs: list[Path] = []
+    prepare_planner_code()
     for name in planner_names():
         path = logs_dir / f"bridge-i.{name}.mcap"
         with progress_bar(f"simulate {name}", n) as update:

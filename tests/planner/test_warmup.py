@@ -1,0 +1,24 @@
+"""`warm_up` reaches every compiled inner loop of a cycle (so a CLI job's progress bar never
+waits on a compile)."""
+
+from __future__ import annotations
+
+from planner import bounds, collision_kernel
+from planner.planners import base
+from planner.solvers import alm, residuals
+from planner.warmup import warm_up
+
+
+def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
+    assert warm_up() > 0.0
+    kernels = [
+        collision_kernel.damper_cycle,
+        bounds._bounds,
+        base._vectors_finite,
+        residuals.point_residuals,
+        residuals.mu_from_signed,
+        residuals.qp_data_finite,
+        alm.independent_rows,
+    ]
+    for k in kernels:
+        assert k.signatures, f"{k.__name__} was not compiled by warm_up"  # type: ignore[attr-defined]
