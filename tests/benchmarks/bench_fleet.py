@@ -59,12 +59,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="4 logs of 300 cycles")
     ap.add_argument("--logs", type=int, default=None, help="number of logs (default 8)")
-    ap.add_argument("--cycles", type=int, default=None, help="cycles per log (default 1000)")
+    ap.add_argument(
+        "--cycles",
+        type=int,
+        default=None,
+        help="cycles per log (default 6200, one whole Bridge-I run: since the cycle is compiled a"
+        " 1000-cycle replay takes ~0.15 s, less than a worker's start-up)",
+    )
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask cluster")
     ap.add_argument("--json", type=Path, default=None, help="write rows and ratios here")
     args = ap.parse_args(argv)
     n_logs = args.logs or (4 if args.quick else 8)
-    n_cycles = args.cycles or (300 if args.quick else 1000)
+    n_cycles = args.cycles or (300 if args.quick else 6200)
 
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
         root = Path(tmp)
