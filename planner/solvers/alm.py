@@ -51,6 +51,7 @@ from planner.errors import InfeasibleQPError, SolverError
 from planner.jit import njit
 from planner.qp import VelocityQP
 from planner.solvers.base import FloatArray, SolveResult, Status, register_solver
+from planner.solvers.residuals import ACTIVE_TOL, point_residuals
 
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
@@ -503,7 +504,7 @@ class ALMSolver:
         upper: FloatArray,
         t0: float,
     ) -> SolveResult:
-        qp, C, d, m, n, p = P.qp, P.C, P.d, P.m, P.n, P.p
+        qp, m, n, p = P.qp, P.m, P.n, P.p
         if not math.isfinite(float(x.sum())):
             self.reset()
             raise SolverError(
@@ -514,20 +515,17 @@ class ALMSolver:
             x_alm = x
             if self.polish:
                 x = _polish(P, x, y, lower, upper)
-        r = C @ x - d
-        k = m + 2 * n
-        eq = float(np.abs(qp.J @ x - qp.xdot).max()) if m else 0.0
-        bnd = max(0.0, float(r[m:k].max()))
+        eq, bnd, ineq, active_idx = point_residuals(
+            x, qp.lower, qp.upper, qp.J, qp.xdot, qp.A, qp.b, ACTIVE_TOL
+        )
+        active = active_idx.tolist()
         mu = y[m:]
         lam = y[:m]
         if P.row_norm is not None:
-            r[k:] *= P.row_norm
             mu = mu.copy()
             mu[2 * n :] /= P.row_norm
         if P.L is not None:
             lam = _trtrs(P.L, lam, lower=1, trans=1)[0]
-        ineq = max(0.0, float(r[k:].max())) if p else 0.0
-        active = np.flatnonzero(r[m:] >= -1e-7).tolist()
         dual = float(np.abs(P.H @ x + P.f + P.CT @ y).max())
         res = SolveResult(
             dq=x,
