@@ -26,29 +26,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.frames import quat_matrix
 from planner.jit import njit
 
 FloatArray = NDArray[np.float64]
 
 OK = 0
 FALLBACK = 1
-
-
-@njit
-def quat_matrix(pose: FloatArray) -> FloatArray:
-    """Rotation of a pose xyz + quaternion xyzw (the formula of planner.frames.quat_to_matrix)."""
-    x, y, z, w = pose[3], pose[4], pose[5], pose[6]
-    R = np.empty((3, 3))
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-    return R
 
 
 @njit
@@ -151,11 +135,11 @@ def damper_cycle(
     G = np.zeros((S * P, n))
     h = np.empty(S * P)
     Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
-    Rb = quat_matrix(pose)
+    Rb = quat_matrix(pose[3:7])
     pb = pose[:3]
     # the platform's motion since the last cycle (for v_obs), as _obstacle_velocity decides it
     feed = use_prev
-    R0 = quat_matrix(prev_pose)
+    R0 = quat_matrix(prev_pose[3:7])
     p0 = prev_pose[:3]
     if feed:
         same = True
