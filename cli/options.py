@@ -26,7 +26,8 @@ Drift = Annotated[
     float | None,
     typer.Option(
         "--platform-drift",
-        help="Platform disturbance: largest lateral offset in m (default: the scenario's).",
+        help="Platform disturbance: largest lateral offset in m (default: the scenario's);"
+        " played slowly enough to keep the scenario's [platform] drift_accel_max_mps2.",
         min=0.0,
     ),
 ]

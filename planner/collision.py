@@ -24,11 +24,25 @@ asks the arm to slow its approach faster than κ a_n, a_n = Σ_i |G_i| q̈_max,i
 `braking_share`), and is never above δ (d − d_s), so the guarantee below still holds. Without
 `ddq_max` the rows are the paper's δ (d − d_s) exactly.
 
+Rows per feature (`end_witnesses=True`, as `from_scenario` does unless `[safety] end_witnesses =
+false`). One witness per pair can jump: a capsule lying along a face has its nearest point at one
+end, then at a member's edge under its middle; the new witness was approaching unconstrained and
+its row, appearing at the jump, asks for a change of speed far beyond the acceleration band. So
+every feature that can hold a pair's minimum gets its own row, measured as its own "shape": the
+capsule's end spheres (names `<shape>@a`, `<shape>@b`, against the whole member) and, for prism
+members in the 2-D reduction, the member's edge along x nearest the capsule's axis (`<shape>@edge`,
+the cross-section's vertices against the segment; where the 2-D reduction does not apply this row
+is the pair's full distance). The pair's distance is the least of the three, so the classic row is
+implied; the `<shape>` row itself is kept, as the record's pair distance. Each is a damper row of
+the same form; the extra ones are as safe as the classic one (each feature's distance is ≥ the
+pair's).
+
 v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
 faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
 v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
 
-Record: the rows come one per (shape, member) pair, in a fixed order (shapes × members), so that
+Record: the rows come one per (shape or feature, member) pair, in a fixed order (shapes, then the
+features, × members), so that
 `distances`, `points`, `obstacles` hold *every* pair's distance with its names, aligned with the
 rows as the log schema wants. A pair beyond `influence` gets the all-zero row 0 ≤ δ (d − d_s)
 (> 0), which never binds and never enters the active set; set `record_all_pairs=False` to give the
@@ -140,6 +154,7 @@ class CollisionAvoidance:
         method: str = "auto",
         ddq_max: Sequence[float] | FloatArray | None = None,
         braking_share: float = DEFAULT_BRAKING_SHARE,
+        end_witnesses: bool = False,
     ) -> None:
         if not shapes:
             raise ValueError("CollisionAvoidance needs at least one robot collision shape")
@@ -190,18 +205,42 @@ class CollisionAvoidance:
         )
         self._polys = polys
         self._prisms_in_order = bool(np.array_equal(self._prism_cols, np.arange(len(polys))))
-        self._shape_names = tuple(s.name for s in self.shapes)
-        self._a = np.array([s.a for s in self.shapes], dtype=float)
-        self._b = np.array([s.b for s in self.shapes], dtype=float)
-        self._radius = np.array([s.radius for s in self.shapes], dtype=float)
-        self._joint = np.array([s.joint_index for s in self.shapes], dtype=int)
-        self._names_pts = [s.name for s in self.shapes for _ in polys]
-        self._names_obs = [p.name for _ in self.shapes for p in polys]
+        self.end_witnesses = bool(end_witnesses)
+        measured = list(self.shapes)
+        edges_only = [False] * len(measured)
+        if self.end_witnesses:
+            # One witness per (capsule, member) pair jumps when another part of the capsule
+            # becomes the nearest, and the new witness's row then asks for a change of speed far
+            # beyond the acceleration band. So each feature that can hold the minimum gets a row
+            # of its own: the capsule's end spheres (against the member) and, on prisms, the
+            # member's edges along x (against the capsule's axis). The pair's distance is the
+            # least of the three, so the classic row is among them.
+            capsules = [s for s in self.shapes if not np.array_equal(s.a, s.b)]
+            for suffix, end in (("@a", "a"), ("@b", "b")):
+                measured += [
+                    CollisionShape(
+                        s.name + suffix, s.joint_index, getattr(s, end), getattr(s, end), s.radius
+                    )
+                    for s in capsules
+                ]
+            measured += [
+                CollisionShape(s.name + "@edge", s.joint_index, s.a, s.b, s.radius)
+                for s in capsules
+            ]
+            edges_only += [False] * (2 * len(capsules)) + [True] * len(capsules)
+        self._edges_only = np.array(edges_only, dtype=np.bool_)
+        self._shape_names = tuple(s.name for s in measured)
+        self._a = np.array([s.a for s in measured], dtype=float)
+        self._b = np.array([s.b for s in measured], dtype=float)
+        self._radius = np.array([s.radius for s in measured], dtype=float)
+        self._joint = np.array([s.joint_index for s in measured], dtype=int)
+        self._names_pts = [name for name in self._shape_names for _ in polys]
+        self._names_obs = [p.name for _ in measured for p in polys]
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
         self._chains: dict[int, SerialChain | None] = {}
         # the compiled path's inputs, as planner/collision_kernel.damper_cycle takes them
-        self._kernel_shapes = (self._joint, self._a, self._b, self._radius)
+        self._kernel_shapes = (self._joint, self._a, self._b, self._radius, self._edges_only)
         pr = self._prisms
         self._kernel_prisms = (
             () if pr is None else (pr.V, pr.Eh, pr.L, pr.N, pr.c, pr.x0, pr.x1, pr._tiny)
@@ -219,6 +258,11 @@ class CollisionAvoidance:
         self.queries = 0
         """Pair distance queries made so far (shapes × members per cycle)."""
 
+    @property
+    def measured_names(self) -> tuple[str, ...]:
+        """The shapes, then the features with rows of their own (`<shape>@a`, `@b`, `@edge`)."""
+        return self._shape_names
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_scenario(cls, scenario: Any, model: RobotModel) -> CollisionAvoidance:
@@ -226,7 +270,8 @@ class CollisionAvoidance:
 
         Optional `[safety]` keys read here: `platform_feedforward` (bool, default true),
         `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0),
-        `braking_share` (κ of planner.damper, default 0.1). The scenario's joint acceleration
+        `braking_share` (κ of planner.damper, default 0.1), `end_witnesses` (bool, default
+        true: rows for the capsules' end spheres too). The scenario's joint acceleration
         limits make the damper acceleration-aware (planner.damper).
         Validates the scenario's geometry (`check_scenario_geometry`).
         """
@@ -244,6 +289,7 @@ class CollisionAvoidance:
             max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
             ddq_max=scenario.limits.ddq_max,
             braking_share=_positive(raw, "braking_share", DEFAULT_BRAKING_SHARE),
+            end_witnesses=_flag(raw, "end_witnesses", True),
         )
 
     def reset(self) -> None:
@@ -276,7 +322,7 @@ class CollisionAvoidance:
         S, P = A.shape[0], len(self._polys)
         self.queries += S * P
         if self._prisms is not None and self._general is None and self._prisms_in_order:
-            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p)
+            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p, self._edges_only)
             return PairDistances(
                 self._shape_names,
                 self.member_names,
@@ -290,7 +336,7 @@ class CollisionAvoidance:
         rpt = np.empty((S, P, 3))
         opt = np.empty((S, P, 3))
         if self._prisms is not None:
-            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p)
+            r = self._prisms.capsules_distance_base(A, B, self._radius, R, p, self._edges_only)
             cols = self._prism_cols
             dist[:, cols] = r.distance
             normal[:, cols] = r.normal

@@ -115,7 +115,8 @@ def damper_cycle(
     (S, P, 3), G (S·P, n), h (S·P,), min clearance, v_obs used), all in the base frame.
 
     chain = (parent, place_R, place_p, axis, prismatic, support) of `SerialChain`;
-    shapes = (joint, a, b, radius) of the robot capsules (end points in the joint frame);
+    shapes = (joint, a, b, radius, edges only) of the robot capsules (end points in the joint
+    frame; edges only: measured against the prisms' vertices only, `PrismSet._fast_2d`);
     prisms = (V, Eh, L, N, c, x0, x1, tiny) of `PrismSet`;
     damper = (d_s, δ, influence, Δt, max platform speed, braking share, min accel);
     ddq_max: the joints' acceleration limits for planner/damper.py's profile (empty: no profile).
@@ -196,7 +197,7 @@ def _measure_pairs(
     opt: FloatArray,
 ) -> tuple[int, float]:
     """Fill dist, normal, rpt, opt (base frame); (status, min clearance)."""
-    shape_joint, shape_a, shape_b, radius = shapes
+    shape_joint, shape_a, shape_b, radius, edges_only = shapes
     V, Eh, Lk, Nk, ck, x0, x1, tiny = prisms
     S = shape_joint.shape[0]
     P, K = ck.shape
@@ -246,7 +247,7 @@ def _measure_pairs(
             sep = False
             numin = np.inf
             numax = -np.inf
-            for cls in range(2):  # end point a, then b, against every edge
+            for cls in range(0 if edges_only[si] else 2):  # end point a, then b, every edge
                 ey = Aw[1] if cls == 0 else Bw[1]
                 ez = Aw[2] if cls == 0 else Bw[2]
                 for k in range(K):

@@ -7,19 +7,33 @@ random process — a sum of four sinusoids with random phases and periods in
 set magnitude — for the lateral offset (world y, m), the heading (yaw, rad) and
 optionally the along-track offset (world x, m). It starts at zero with a
 smooth ramp (no jump at t = 0), so every run starts on the nominal pose.
+
+Optionally the platform's acceleration is bounded (`accel_max_mps2`): the
+acceleration of a bridge point `HEADING_LEVER_M` from the turret axis, summed
+over the three components' peaks, stays at or below the bound. The drawn
+disturbance is then played slower (all periods and the ramp stretched by one
+common factor, the magnitudes kept), as a platform that wanders the same
+distance at a lower speed.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.errors import PlannerError
 from planner.frames import pose_from_xy_yaw
 
 FloatArray = NDArray[np.float64]
+
+HEADING_LEVER_M = 2.5
+"""m: distance from the turret axis at which a heading acceleration is counted as linear
+acceleration for the bound (the bridge members within the arm's reach are ≤ 2.5 m away)."""
+_GRID_S = 0.02
+"""s: the bound is checked on this grid, the simulator's control period."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +52,34 @@ class DriftSignal:
         ramp = 1.0 if t >= self.ramp_s else 0.5 - 0.5 * math.cos(math.pi * t / self.ramp_s)
         return self.scale * raw * ramp
 
+    def derivatives(self, ts: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Value and second time derivative at the times `ts` (s): exact, product rule on
+        the sinusoids and the raised-cosine ramp."""
+        w = 2 * math.pi / self.periods
+        arg = np.outer(ts, w) + self.phases
+        raw = np.sin(arg) @ self.amplitudes - float(np.sum(self.amplitudes * np.sin(self.phases)))
+        d1 = np.cos(arg) @ (self.amplitudes * w)
+        d2 = -(np.sin(arg) @ (self.amplitudes * w * w))
+        c = math.pi / self.ramp_s
+        inside = ts < self.ramp_s
+        r = np.where(inside, 0.5 - 0.5 * np.cos(c * ts), 1.0)
+        r1 = np.where(inside, 0.5 * c * np.sin(c * ts), 0.0)
+        r2 = np.where(inside, 0.5 * c * c * np.cos(c * ts), 0.0)
+        return self.scale * raw * r, self.scale * (d2 * r + 2 * d1 * r1 + raw * r2)
+
+    def stretched(self, factor: float) -> DriftSignal:
+        return replace(self, periods=self.periods * factor, ramp_s=self.ramp_s * factor)
+
+
+def _normalised(sig: DriftSignal, magnitude: float, duration: float) -> DriftSignal:
+    """The signal scaled so its largest |value| over [0, duration] is `magnitude`."""
+    if magnitude == 0.0:
+        return replace(sig, scale=0.0)
+    ts = np.linspace(0.0, max(duration, 1e-9), 2001)
+    value, _ = replace(sig, scale=1.0).derivatives(ts)
+    peak = float(np.max(np.abs(value))) or 1.0
+    return replace(sig, scale=magnitude / peak)
+
 
 def _signal(
     rng: np.random.Generator, magnitude: float, period: float, duration: float
@@ -46,10 +88,7 @@ def _signal(
     periods = period * np.exp(rng.uniform(math.log(0.5), math.log(2.0), 4))
     phases = rng.uniform(0, 2 * math.pi, 4)
     ramp = min(0.25 * period, max(duration, 1e-9))
-    probe = DriftSignal(amps, periods, phases, 1.0, ramp)
-    ts = np.linspace(0.0, max(duration, 1e-9), 2001)
-    peak = max(abs(probe(float(t))) for t in ts) or 1.0
-    return DriftSignal(amps, periods, phases, magnitude / peak if magnitude else 0.0, ramp)
+    return _normalised(DriftSignal(amps, periods, phases, 1.0, ramp), magnitude, duration)
 
 
 @dataclass(frozen=True)
@@ -62,6 +101,40 @@ class PlatformDisturbance:
         """Platform pose in the world frame at time t (s): xyz + quaternion xyzw."""
         return pose_from_xy_yaw(self.along(t), self.lateral(t), self.heading(t))
 
+    def peak_accel_mps2(self, duration_s: float) -> float:
+        """Sum of the components' peak accelerations over [0, duration_s] (m/s²), the
+        heading's counted at `HEADING_LEVER_M`: what the bound `accel_max_mps2` limits."""
+        ts = np.arange(0.0, max(duration_s, 0.0) + _GRID_S, _GRID_S)
+        total = 0.0
+        for sig, lever in ((self.lateral, 1.0), (self.heading, HEADING_LEVER_M), (self.along, 1.0)):
+            if sig.scale != 0.0:
+                total += lever * float(np.max(np.abs(sig.derivatives(ts)[1])))
+        return total
+
+
+def _bounded(
+    dist: PlatformDisturbance, magnitudes: tuple[float, float, float], duration: float, bound: float
+) -> PlatformDisturbance:
+    """`dist` played slower until its peak acceleration is within `bound` (m/s²)."""
+    stretch = 1.0
+    base = dist
+    for _ in range(60):
+        peak = dist.peak_accel_mps2(duration)
+        if peak <= bound:
+            return dist
+        # a stretch by s divides the acceleration by s² at a fixed scale; the renormalisation
+        # to the magnitude over the (fixed-length) run takes part of that back, hence the loop
+        stretch *= max(math.sqrt(peak / bound), 1.01)
+        lat, head, along = (
+            _normalised(s.stretched(stretch), m, duration)
+            for s, m in zip((base.lateral, base.heading, base.along), magnitudes, strict=True)
+        )
+        dist = PlatformDisturbance(lat, head, along)
+    raise PlannerError(
+        f"platform drift: no slower play of the drawn disturbance keeps its acceleration "
+        f"within {bound} m/s² over {duration} s (peak {dist.peak_accel_mps2(duration):.3g})"
+    )
+
 
 def make_disturbance(
     seed: int,
@@ -70,10 +143,16 @@ def make_disturbance(
     heading_rad: float = 0.0,
     along_m: float = 0.0,
     period_s: float = 20.0,
+    accel_max_mps2: float | None = None,
 ) -> PlatformDisturbance:
     rng = np.random.default_rng(seed)
-    return PlatformDisturbance(
+    dist = PlatformDisturbance(
         lateral=_signal(rng, lateral_m, period_s, duration_s),
         heading=_signal(rng, heading_rad, period_s, duration_s),
         along=_signal(rng, along_m, period_s, duration_s),
     )
+    if accel_max_mps2 is None:
+        return dist
+    if not accel_max_mps2 > 0.0:
+        raise PlannerError(f"platform drift: accel_max_mps2 must be > 0, got {accel_max_mps2}")
+    return _bounded(dist, (lateral_m, heading_rad, along_m), duration_s, accel_max_mps2)

@@ -213,13 +213,19 @@ class PrismSet:
         radius: FloatArray | float,
         R: FloatArray,
         p: FloatArray,
+        edges_only: NDArray[np.bool_] | None = None,
     ) -> CapsuleDistances:
         """As `capsules_distance`, for segments given in the robot-base frame with the platform
         pose (R, p): base vector v ↦ world R v + p. The segments are moved into the world, measured
-        there, and normals and points are returned in the base frame."""
+        there, and normals and points are returned in the base frame.
+
+        `edges_only` (S,) marks segments measured against the prisms' edges along x only (the
+        cross-section's vertices): the nearest bridge edge to the segment, whichever end is
+        nearer the faces. Where the 2-D reduction does not apply (a segment past a prism's
+        x-range, or meeting it) such a segment gets the full distance."""
         S = a_base.shape[0]
         X = np.concatenate([a_base, b_base]) @ R.T + p
-        r = self._axis(X, S, False)
+        r = self._axis(X, S, False, edges_only)
         P = len(self.prisms)
         out = np.stack([r.normal, r.seg - p, r.poly - p]) @ R
         rad = np.broadcast_to(np.asarray(radius, dtype=float), (S,))
@@ -251,14 +257,20 @@ class PrismSet:
         )
 
     # ------------------------------------------------------------------ axis segments
-    def _axis(self, X: FloatArray, S: int, force_3d: bool) -> _Pairs:
+    def _axis(
+        self,
+        X: FloatArray,
+        S: int,
+        force_3d: bool,
+        edges_only: NDArray[np.bool_] | None = None,
+    ) -> _Pairs:
         """Signed distances of the axis segments X[:S] → X[S:] to all prisms, flat (S·P) pairs."""
         ii, jj = self._pair_index(S)
         xs = X[:, 0]
         if force_3d:
             r = self._pairs_3d(X[ii], X[S + ii], jj)
         else:
-            r = self._fast_2d(X, S, ii, jj)
+            r = self._fast_2d(X, S, ii, jj, edges_only)
             if xs.min() < self._x0_max or xs.max() > self._x1_min:  # some pair may be out
                 lo = np.minimum(xs[:S], xs[S:])
                 hi = np.maximum(xs[:S], xs[S:])
@@ -288,7 +300,14 @@ class PrismSet:
                 r.poly[k] = seg + depth[:, None] * ustar
         return r
 
-    def _fast_2d(self, X: FloatArray, S: int, ii: IntArray, jj: IntArray) -> _Pairs:
+    def _fast_2d(
+        self,
+        X: FloatArray,
+        S: int,
+        ii: IntArray,
+        jj: IntArray,
+        edges_only: NDArray[np.bool_] | None = None,
+    ) -> _Pairs:
         """The cross-section problem for every pair (exact where the segment is within the
         prism's x-range): end points vs polygon edges, polygon vertices vs the segment.
 
@@ -323,6 +342,8 @@ class PrismSet:
         rv = sig - clv
         np.multiply(nu, nu, out=D[2])
         D[2] += rv * rv
+        if edges_only is not None and edges_only.any():
+            D[:2, edges_only] = np.inf
         kc = D.transpose(1, 2, 0, 3).reshape(n, 3 * K).argmin(axis=1)
         cls = self._cls[kc]
         kk = self._kk[kc]

@@ -77,6 +77,8 @@ class PlatformDrift:
     heading_rad: float
     period_s: float
     along_m: float = 0.0
+    accel_max_mps2: float | None = None
+    """Bound on the platform's acceleration (m/s², `planner.drift`); None: unbounded."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +232,9 @@ def parse_scenario(
         if "drift_period_s" in d
         else 20.0,
         along_m=_number(d, "drift_along_m", "platform.") if "drift_along_m" in d else 0.0,
+        accel_max_mps2=_number(d, "drift_accel_max_mps2", "platform.", positive=True)
+        if "drift_accel_max_mps2" in d
+        else None,
     )
     if drift.lateral_m < 0 or drift.heading_rad < 0 or drift.along_m < 0:
         raise ScenarioError("platform", "drift magnitudes must be ≥ 0")

@@ -66,6 +66,7 @@ def disturbance_for(
         d.heading_rad,
         d.along_m,
         d.period_s,
+        d.accel_max_mps2,
     )
 
 

@@ -218,7 +218,10 @@ def _planner_cycle(
                 res = coal.DistanceResult()
                 d = coal.distance(g, T, h, Tw, req_tight, res)
                 err = max(err, abs(d - float(ca.last.distance[i, j])))
-    print(f"planner cycle on bridge-i: {len(ca.shapes)} capsules x {len(hulls)} members")
+    print(
+        f"planner cycle on bridge-i: {len(ca.shapes)} capsules x {len(hulls)} members"
+        f" ({len(ca.measured_names) * len(hulls)} feature rows; ours per pair includes them)"
+    )
     return ("capsule-prism, planner cycle", *_stats(ours_t), *_stats(coal_t), err)
 
 

@@ -10,7 +10,9 @@ Every check is made from the simulated states, not from the planner's claims:
 - the cycles the planner flagged `relaxed` (tracking given up, or a bound pinned) and `infeasible`.
 
 Drift level M: lateral offset of magnitude M (m) and heading of magnitude HEADING_PER_M · M (rad)
-— ASSUMPTION: a platform that wanders 0.3 m sideways also yaws by up to 0.015 rad (0.86°).
+— ASSUMPTION: a platform that wanders 0.3 m sideways also yaws by up to 0.015 rad (0.86°). The
+wander's acceleration is bounded by the scenario's `[platform] drift_accel_max_mps2`
+(planner/drift.py); pass a Scenario without it for an unbounded drift.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ def run_case(
         HEADING_PER_M * drift_m,
         0.0,
         sc.drift.period_s,
+        sc.drift.accel_max_mps2,
     )
     sink = ListSink()
     t0 = time.perf_counter()

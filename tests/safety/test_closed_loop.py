@@ -6,18 +6,34 @@ and off) is `python -m tests.safety.safety_cases`; its figures are in the issue'
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
+from planner.scenario import Scenario, load_scenario
 from tests.safety.safety_cases import CaseResult, run_case
 
 CASES = [("bridge-i", 0.0, 0), ("bridge-i", 0.3, 1), ("bridge-ii", 0.0, 0), ("bridge-ii", 0.3, 1)]
-_cache: dict[tuple[str, float, int, bool], CaseResult] = {}
+_cache: dict[tuple[str, float, int, bool, str], CaseResult] = {}
 
 
-def _case(name: str, drift: float, seed: int, rows: bool) -> CaseResult:
-    key = (name, drift, seed, rows)
+def _variant(name: str, variant: str) -> Scenario:
+    """The built-in scenario; "unbounded": without its drift acceleration bound; "one-witness":
+    also without the rows per feature (one row per capsule/member pair, the classic damper)."""
+    sc = load_scenario(name)
+    if variant in ("unbounded", "one-witness"):
+        sc = dataclasses.replace(sc, drift=dataclasses.replace(sc.drift, accel_max_mps2=None))
+    if variant == "one-witness":
+        raw = dict(sc.raw)
+        raw["safety"] = {**raw["safety"], "end_witnesses": False}
+        sc = dataclasses.replace(sc, raw=raw)
+    return sc
+
+
+def _case(name: str, drift: float, seed: int, rows: bool, variant: str = "") -> CaseResult:
+    key = (name, drift, seed, rows, variant)
     if key not in _cache:
-        _cache[key] = run_case(name, drift, seed, rows)
+        _cache[key] = run_case(_variant(name, variant), drift, seed, rows)
     return _cache[key]
 
 
@@ -50,11 +66,12 @@ def test_without_rows_the_same_cases_collide() -> None:
 
 @pytest.mark.slow
 def test_where_clearance_needs_more_than_the_acceleration_limit_it_is_broken_flagged() -> None:
-    # Bridge-II, 0.3 m drift, seed 13: the platform carries the box girder toward the boom faster
-    # than the literal 0.25 deg/s² limit lets the arm get away (the full sweep, tests/safety/
-    # SWEEP.md, has 8 such runs of 160). The documented priority: clearance first, then the
-    # acceleration limit, and every cycle that gives up the limit is flagged `relaxed`.
-    r = _case("bridge-ii", 0.3, 13, True)
+    # Bridge-II, 0.3 m drift, seed 13, the drift's acceleration bound removed: the platform
+    # carries the box girder toward the boom faster (up to 15 mm/s²) than the literal 0.25 deg/s²
+    # limit lets the arm get away (tests/safety/SWEEP.md has 4 such runs of 160). The documented
+    # priority: clearance first, then the acceleration limit, and every cycle that gives up the
+    # limit is flagged `relaxed`.
+    r = _case("bridge-ii", 0.3, 13, True, "unbounded")
     print(
         f"acceleration violations {r.acceleration_violations} (unflagged"
         f" {r.unflagged_acceleration_violations}), band-dropping cycles"
@@ -66,3 +83,21 @@ def test_where_clearance_needs_more_than_the_acceleration_limit_it_is_broken_fla
     assert r.infeasible_cycles == 0
     assert r.unflagged_acceleration_violations == 0
     assert r.acceleration_violations <= r.acceleration_dropped_cycles
+    assert r.acceleration_violations > 0  # the case does test the fallback
+
+
+@pytest.mark.slow
+def test_rows_per_feature_see_the_nearest_point_jump_along_the_boom() -> None:
+    # Bridge-II, 0.2 m drift, seed 4, drift unbounded: the boom rides at d_s under the cantilever
+    # with its end nearest; then the cantilever's edge becomes the nearest point of the boom's
+    # middle, approaching at 25 mm/s. With one row per pair that row appears only at the jump and
+    # asks for 400 times the acceleration band; with rows per feature it was braked in time.
+    one = _case("bridge-ii", 0.2, 4, True, "one-witness")
+    per_feature = _case("bridge-ii", 0.2, 4, True, "unbounded")
+    print(
+        f"acceleration violations: one row per pair {one.acceleration_violations}, "
+        f"rows per feature {per_feature.acceleration_violations}"
+    )
+    assert one.acceleration_violations > 0
+    assert per_feature.acceleration_violations == 0
+    assert per_feature.collision_cycles == 0 and per_feature.below_floor_cycles == 0

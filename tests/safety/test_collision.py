@@ -10,8 +10,8 @@ from planner.bridge import build_bridge
 from planner.collision import CollisionAvoidance, check_scenario_geometry
 from planner.distance import ConvexPolytope
 from planner.drift import make_disturbance
-from planner.errors import ScenarioError
-from planner.frames import IDENTITY_POSE, pose_from_xy_yaw
+from planner.errors import PlannerError, ScenarioError
+from planner.frames import IDENTITY_POSE, pose_from_xy_yaw, pose_rotation_translation
 from planner.scenario import builtin_scenario_text, load_scenario, parse_scenario
 
 SCENARIOS = ["bridge-i", "bridge-ii"]
@@ -159,17 +159,28 @@ def test_record_holds_every_pair_with_names_aligned_with_rows() -> None:
     model = sc.model()
     ca = CollisionAvoidance.from_scenario(sc, model)
     rows = ca.rows(model, model.kinematics(sc.q0), IDENTITY_POSE)
-    n_pairs = len(model.collision_shapes) * len(sc.bridge)
+    capsules = [s.name for s in model.collision_shapes if not np.array_equal(s.a, s.b)]
+    features = [s.name for s in model.collision_shapes] + [
+        c + suffix for suffix in ("@a", "@b", "@edge") for c in capsules
+    ]
+    n_pairs = len(features) * len(sc.bridge)
     assert rows.G.shape == (n_pairs, 5) and rows.h.shape == (n_pairs,)
     assert len(rows.distances) == len(rows.points) == len(rows.obstacles) == n_pairs
-    assert set(rows.points) == {s.name for s in model.collision_shapes}
+    assert set(rows.points) == set(features)
     assert set(rows.obstacles) == {m.name for m in sc.bridge}
     assert rows.min_clearance == pytest.approx(rows.distances.min())
     far = rows.distances >= ca.influence
     assert np.all(rows.G[far] == 0.0) and np.all(rows.h[far] > 0.0)  # never binds
     assert np.any(~far)
     lean = CollisionAvoidance(
-        model.collision_shapes, sc.bridge, 0.05, 0.5, 0.5, sc.dt, record_all_pairs=False
+        model.collision_shapes,
+        sc.bridge,
+        0.05,
+        0.5,
+        0.5,
+        sc.dt,
+        record_all_pairs=False,
+        end_witnesses=True,
     )
     r2 = lean.rows(model, model.kinematics(sc.q0), IDENTITY_POSE)
     assert len(r2.distances) == int((rows.distances < 0.5).sum())
@@ -308,3 +319,121 @@ def test_drift_is_seeded_smooth_starts_at_rest_and_hits_its_magnitude() -> None:
     assert np.allclose(a.pose(0.0), IDENTITY_POSE)
     acc = np.abs(np.diff(ya, 2)) / (ts[1] - ts[0]) ** 2
     assert acc.max() < 0.01  # a slowly wandering platform (m/s²)
+
+
+def test_drift_second_derivative_is_exact() -> None:
+    d = make_disturbance(7, 120.0, 0.3, 0.015, period_s=60.0)
+    ts = np.linspace(0.0, 120.0, 120001)  # 1 ms: central differences to ~1e-7 m/s²
+    for sig in (d.lateral, d.heading):
+        y = np.array([sig(float(t)) for t in ts])
+        value, acc = sig.derivatives(ts)
+        np.testing.assert_allclose(value, y, rtol=0, atol=1e-15)
+        fd = (y[2:] - 2 * y[1:-1] + y[:-2]) / (ts[1] - ts[0]) ** 2
+        ramp_end = np.abs(ts[1:-1] - sig.ramp_s) < 2e-3  # the ramp's second derivative jumps
+        np.testing.assert_allclose(
+            fd[~ramp_end], acc[1:-1][~ramp_end], rtol=0, atol=1e-6 * sig.scale + 1e-9
+        )
+
+
+@pytest.mark.parametrize(("seed", "lateral_m"), [(13, 0.3), (5, 0.3), (16, 0.2), (0, 0.1)])
+def test_bounded_drift_keeps_its_magnitude_and_stays_within_the_acceleration_bound(
+    seed: int, lateral_m: float
+) -> None:
+    duration, bound = 124.0, 0.003
+    free = make_disturbance(seed, duration, lateral_m, 0.05 * lateral_m, period_s=60.0)
+    slow = make_disturbance(seed, duration, lateral_m, 0.05 * lateral_m, 0.0, 60.0, bound)
+    ts = np.arange(0.0, duration + 1e-9, 0.02)
+    y = np.array([slow.lateral(float(t)) for t in ts])
+    psi = np.array([slow.heading(float(t)) for t in ts])
+    assert y[0] == 0.0 and psi[0] == 0.0
+    assert np.max(np.abs(y)) == pytest.approx(lateral_m, rel=1e-3)  # the user's magnitude
+    assert np.max(np.abs(psi)) == pytest.approx(0.05 * lateral_m, rel=1e-3)
+    # finite differences of the played signal, independent of DriftSignal.derivatives
+    a_lat = np.abs(np.diff(y, 2)).max() / 0.02**2
+    a_head = np.abs(np.diff(psi, 2)).max() / 0.02**2
+    assert a_lat + 2.5 * a_head <= bound * (1 + 1e-3)
+    if free.peak_accel_mps2(duration) > bound:  # a faster draw was played slower, not cut
+        assert slow.lateral.periods[0] > free.lateral.periods[0]
+        assert np.array_equal(slow.lateral.phases, free.lateral.phases)
+    else:
+        assert np.array_equal(slow.lateral.periods, free.lateral.periods)
+        assert slow.lateral.scale == free.lateral.scale
+
+
+def test_drift_bound_from_the_scenario_and_its_bad_values() -> None:
+    sc = load_scenario("bridge-i")
+    assert sc.drift.accel_max_mps2 == pytest.approx(0.003)
+    text = _edit("bridge-i", "drift_accel_max_mps2 = 0.003", "drift_accel_max_mps2 = -1.0")
+    with pytest.raises(ScenarioError, match=r"platform\.drift_accel_max_mps2"):
+        parse_scenario(text)
+    free = parse_scenario(_edit("bridge-i", "drift_accel_max_mps2 = 0.003", ""))
+    assert free.drift.accel_max_mps2 is None
+    with pytest.raises(PlannerError, match="accel_max_mps2 must be > 0"):
+        make_disturbance(1, 100.0, 0.3, accel_max_mps2=0.0)
+
+
+# ---------------------------------------------------------------------- rows per feature
+
+
+def _point_segment_2d(v, a, b):  # type: ignore[no-untyped-def]
+    """Distance from 2-D points v (K, 2) to the segment a→b, by projection (the oracle)."""
+    u = b - a
+    uu = float(u @ u)
+    s = np.clip(((v - a) @ u) / uu, 0.0, 1.0) if uu > 0 else np.zeros(len(v))
+    return np.linalg.norm(v - (a + s[:, None] * u), axis=1)
+
+
+def _point_polygon_2d(x, poly):  # type: ignore[no-untyped-def]
+    """Distance from a 2-D point outside a convex polygon (K, 2) to it: its nearest edge."""
+    return min(
+        float(_point_segment_2d(x[None], poly[k], poly[(k + 1) % len(poly)])[0])
+        for k in range(len(poly))
+    )
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: str) -> None:
+    # Each capsule/member pair also gets rows at the capsule's end spheres and at the member's
+    # edge (along x) nearest the capsule's axis. Their least is the pair's distance, and each is
+    # the distance its definition says, by projections in the cross-section (the oracle).
+    sc = load_scenario(name)
+    model = sc.model()
+    ca = CollisionAvoidance.from_scenario(sc, model)
+    plain = CollisionAvoidance(
+        model.collision_shapes,
+        sc.bridge,
+        sc.safety.d_s,
+        sc.safety.delta,
+        sc.safety.influence,
+        sc.dt,
+    )
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(300):
+        q = _random_q(sc, rng)
+        pose = pose_from_xy_yaw(0.0, rng.uniform(-0.3, 0.3), rng.uniform(-0.02, 0.02))
+        full = _pairs(ca, model, q, pose)
+        ref = _pairs(plain, model, q, pose)
+        if np.any(ref.distance <= 0.0):
+            continue  # penetration: every feature takes the full (signed) distance there
+        A, B = plain.shape_segments(model)
+        Rw, pw = pose_rotation_translation(pose)
+        for i, s in enumerate(plain.shapes):
+            if np.array_equal(s.a, s.b):
+                continue
+            ia, ib, ie = (full.shape_names.index(s.name + f) for f in ("@a", "@b", "@edge"))
+            np.testing.assert_array_equal(full.distance[i], ref.distance[i])
+            least = np.minimum(np.minimum(full.distance[ia], full.distance[ib]), full.distance[ie])
+            np.testing.assert_allclose(least, ref.distance[i], rtol=0, atol=1e-12)
+            aw, bw = Rw @ A[i] + pw, Rw @ B[i] + pw
+            for j, m in enumerate(sc.bridge):
+                if m.section is None or min(aw[0], bw[0]) < m.x_min or max(aw[0], bw[0]) > m.x_max:
+                    continue
+                sec = np.asarray(m.section)
+                edge = _point_segment_2d(sec, aw[1:], bw[1:]).min() - s.radius
+                assert full.distance[ie, j] == pytest.approx(edge, abs=1e-12)
+                for end, row in ((aw, ia), (bw, ib)):
+                    want = _point_polygon_2d(end[1:], sec) - s.radius
+                    assert full.distance[row, j] == pytest.approx(want, abs=1e-12)
+                checked += 1
+    assert checked > 500
