@@ -41,8 +41,8 @@ v_obs is estimated from the last two platform poses (a backward difference over 
 faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
 v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
 
-Record: the rows come one per (shape or feature, member) pair, in a fixed order (shapes, then the
-features, × members), so that
+Record: the rows come one per (shape, member) pair, in a fixed order (shapes × members), then the
+feature rows within influence (a varying number, after the pairs), so that
 `distances`, `points`, `obstacles` hold *every* pair's distance with its names, aligned with the
 rows as the log schema wants. A pair beyond `influence` gets the all-zero row 0 ≤ δ (d − d_s)
 (> 0), which never binds and never enters the active set; set `record_all_pairs=False` to give the
@@ -235,6 +235,7 @@ class CollisionAvoidance:
         self._radius = np.array([s.radius for s in measured], dtype=float)
         self._joint = np.array([s.joint_index for s in measured], dtype=int)
         self._names_pts = [name for name in self._shape_names for _ in polys]
+        self._n_pair_rows = len(self.shapes) * len(polys)
         self._names_obs = [p.name for _ in measured for p in polys]
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
@@ -417,20 +418,7 @@ class CollisionAvoidance:
         self.queries += S * P
         self._prev_pose = pose.copy()
         self.last = PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
-        d = dist.reshape(-1)
-        if self.record_all_pairs:
-            return ConstraintRows(
-                G, h, d, list(self._names_pts), list(self._names_obs), float(min_clr)
-            )
-        idx = np.flatnonzero(d < self.influence)
-        return ConstraintRows(
-            G[idx],
-            h[idx],
-            d[idx],
-            [self._names_pts[i] for i in idx],
-            [self._names_obs[i] for i in idx],
-            float(min_clr),
-        )
+        return self._emit(G, h, dist.reshape(-1), float(min_clr))
 
     def _numpy_rows(self, model: RobotModel, base_pose: FloatArray) -> ConstraintRows:
         """The general path: joint placements and Jacobians from the model's data."""
@@ -472,19 +460,25 @@ class CollisionAvoidance:
             h -= np.where(near, np.einsum("spk,spk->sp", pairs.normal, v_obs), 0.0)
         G2 = G.reshape(S * P, n)
         h2 = h.reshape(-1)
-        d = dist.reshape(-1)
+        return self._emit(G2, h2, dist.reshape(-1).copy(), pairs.min_clearance)
+
+    def _emit(self, G: FloatArray, h: FloatArray, d: FloatArray, min_clr: float) -> ConstraintRows:
+        """The rows given to the solver and the record: every (shape, member) pair with
+        `record_all_pairs` (else those within influence), and the feature rows within influence
+        (beyond it they are all-zero rows, and the pair's own row already records the distance)."""
+        near = d < self.influence
         if self.record_all_pairs:
-            return ConstraintRows(
-                G2, h2, d.copy(), list(self._names_pts), list(self._names_obs), pairs.min_clearance
-            )
-        idx = np.flatnonzero(near.reshape(-1))
+            near[: self._n_pair_rows] = True
+        if near.all():
+            return ConstraintRows(G, h, d, list(self._names_pts), list(self._names_obs), min_clr)
+        idx = np.flatnonzero(near)
         return ConstraintRows(
-            G2[idx],
-            h2[idx],
-            d[idx].copy(),
+            G[idx],
+            h[idx],
+            d[idx],
             [self._names_pts[i] for i in idx],
             [self._names_obs[i] for i in idx],
-            pairs.min_clearance,
+            min_clr,
         )
 
 

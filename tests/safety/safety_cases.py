@@ -113,7 +113,9 @@ def run_case(
     cause = dropped[:-1].copy()
     cause[1:] |= dropped[:-2]
     k = int(np.argmin(mc))
-    i = int(np.argmin(recs[k].distances))
+    # the pair's own row (a feature row, `<shape>@…`, can tie with it to rounding)
+    pair_rows = [j for j, name in enumerate(recs[k].distance_points) if "@" not in name]
+    i = pair_rows[int(np.argmin(recs[k].distances[pair_rows]))]
     floor = clearance_floor(sc.safety.d_s, sc.dt)
     return CaseResult(
         scenario=sc.name,

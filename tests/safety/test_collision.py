@@ -159,19 +159,30 @@ def test_record_holds_every_pair_with_names_aligned_with_rows() -> None:
     model = sc.model()
     ca = CollisionAvoidance.from_scenario(sc, model)
     rows = ca.rows(model, model.kinematics(sc.q0), IDENTITY_POSE)
+    shapes = [s.name for s in model.collision_shapes]
     capsules = [s.name for s in model.collision_shapes if not np.array_equal(s.a, s.b)]
-    features = [s.name for s in model.collision_shapes] + [
-        c + suffix for suffix in ("@a", "@b", "@edge") for c in capsules
-    ]
-    n_pairs = len(features) * len(sc.bridge)
-    assert rows.G.shape == (n_pairs, 5) and rows.h.shape == (n_pairs,)
-    assert len(rows.distances) == len(rows.points) == len(rows.obstacles) == n_pairs
-    assert set(rows.points) == set(features)
+    features = [c + suffix for suffix in ("@a", "@b", "@edge") for c in capsules]
+    n_pairs = len(shapes) * len(sc.bridge)
+    # every pair first, in order, then the feature rows within influence
+    assert rows.points[:n_pairs] == [s for s in shapes for _ in sc.bridge]
+    assert rows.obstacles[:n_pairs] == [m.name for _ in shapes for m in sc.bridge]
+    extra = rows.points[n_pairs:]
+    assert extra and set(extra) <= set(features)
+    assert np.all(rows.distances[n_pairs:] < ca.influence)
+    k = len(rows.points)
+    assert rows.G.shape == (k, 5) and rows.h.shape == (k,)
+    assert len(rows.distances) == len(rows.obstacles) == k
+    all_features = ca.measured_names
+    assert set(all_features) == set(shapes) | set(features)
     assert set(rows.obstacles) == {m.name for m in sc.bridge}
     assert rows.min_clearance == pytest.approx(rows.distances.min())
     far = rows.distances >= ca.influence
     assert np.all(rows.G[far] == 0.0) and np.all(rows.h[far] > 0.0)  # never binds
     assert np.any(~far)
+    assert ca.last is not None
+    for i, (pt, ob) in enumerate(zip(rows.points, rows.obstacles, strict=True)):
+        want = ca.last.distance[all_features.index(pt), ca.member_names.index(ob)]
+        assert rows.distances[i] == want
     lean = CollisionAvoidance(
         model.collision_shapes,
         sc.bridge,
@@ -183,7 +194,8 @@ def test_record_holds_every_pair_with_names_aligned_with_rows() -> None:
         end_witnesses=True,
     )
     r2 = lean.rows(model, model.kinematics(sc.q0), IDENTITY_POSE)
-    assert len(r2.distances) == int((rows.distances < 0.5).sum())
+    assert lean.last is not None
+    assert len(r2.distances) == int((lean.last.distance < 0.5).sum())
     assert r2.min_clearance == rows.min_clearance
 
 
