@@ -112,28 +112,36 @@ class PlatformDisturbance:
         return total
 
 
+_MAX_STRETCH = 1000.0
+"""Beyond this the drawn periods dwarf any run: the wander would be a slow creep, and then the
+bound, not the drawing, decides its shape, so the bound is refused as too low instead."""
+
+
 def _bounded(
     dist: PlatformDisturbance, magnitudes: tuple[float, float, float], duration: float, bound: float
 ) -> PlatformDisturbance:
     """`dist` played slower until its peak acceleration is within `bound` (m/s²)."""
     stretch = 1.0
     base = dist
-    for _ in range(60):
-        peak = dist.peak_accel_mps2(duration)
-        if peak <= bound:
-            return dist
+    best = peak = dist.peak_accel_mps2(duration)
+    while peak > bound:
         # a stretch by s divides the acceleration by s² at a fixed scale; the renormalisation
         # to the magnitude over the (fixed-length) run takes part of that back, hence the loop
-        stretch *= max(math.sqrt(peak / bound), 1.01)
+        if stretch >= _MAX_STRETCH:
+            raise PlannerError(
+                f"platform drift: an acceleration bound of {bound} m/s² is too low for this"
+                f" wander ({magnitudes[0]} m, {magnitudes[1]} rad) within {duration} s: played"
+                f" up to {_MAX_STRETCH:.0f} times slower it still peaks at {best:.3g} m/s²"
+            )
+        stretch = min(stretch * max(math.sqrt(peak / bound), 1.01), _MAX_STRETCH)
         lat, head, along = (
             _normalised(s.stretched(stretch), m, duration)
             for s, m in zip((base.lateral, base.heading, base.along), magnitudes, strict=True)
         )
         dist = PlatformDisturbance(lat, head, along)
-    raise PlannerError(
-        f"platform drift: no slower play of the drawn disturbance keeps its acceleration "
-        f"within {bound} m/s² over {duration} s (peak {dist.peak_accel_mps2(duration):.3g})"
-    )
+        peak = dist.peak_accel_mps2(duration)
+        best = min(best, peak)
+    return dist
 
 
 def make_disturbance(

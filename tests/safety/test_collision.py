@@ -382,6 +382,13 @@ def test_drift_bound_from_the_scenario_and_its_bad_values() -> None:
     assert free.drift.accel_max_mps2 is None
     with pytest.raises(PlannerError, match="accel_max_mps2 must be > 0"):
         make_disturbance(1, 100.0, 0.3, accel_max_mps2=0.0)
+    # 0.3 m within 124 s needs ≥ 2 M / T² = 4e-5 m/s² however slowly it is played: refused, not
+    # a wander that silently stops short of its magnitude
+    with pytest.raises(PlannerError, match="too low"):
+        make_disturbance(1, 124.0, 0.3, accel_max_mps2=1e-5)
+    slow = make_disturbance(1, 124.0, 0.3, accel_max_mps2=3e-4)
+    ts = np.arange(0.0, 124.0, 0.02)
+    assert np.max(np.abs([slow.lateral(float(t)) for t in ts])) == pytest.approx(0.3, rel=1e-3)
 
 
 # ---------------------------------------------------------------------- rows per feature
@@ -449,3 +456,12 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
                     assert full.distance[row, j] == pytest.approx(want, abs=1e-12)
                 checked += 1
     assert checked > 500
+
+
+def test_end_witnesses_key_is_a_flag_named_on_error() -> None:
+    sc = parse_scenario(_edit("bridge-ii", "end_witnesses = true", "end_witnesses = 1"))
+    with pytest.raises(ScenarioError, match=r"safety\.end_witnesses"):
+        CollisionAvoidance.from_scenario(sc, sc.model())
+    off = parse_scenario(_edit("bridge-ii", "end_witnesses = true", "end_witnesses = false"))
+    ca = CollisionAvoidance.from_scenario(off, off.model())
+    assert ca.measured_names == tuple(s.name for s in off.model().collision_shapes)
