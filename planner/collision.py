@@ -119,7 +119,8 @@ class PairDistances:
     shape_names: tuple[str, ...]
     member_names: tuple[str, ...]
     distance: FloatArray
-    """(S, P) signed distance (m), radius subtracted; < 0 is penetration."""
+    """(S, P) signed distance (m), radius subtracted; < 0 is penetration. inf for a feature row
+    (`<shape>@…`) whose pair is beyond the influence distance: not measured."""
     normal: FloatArray
     """(S, P, 3) unit normal from the member to the shape."""
     robot_point: FloatArray
@@ -228,6 +229,17 @@ class CollisionAvoidance:
                 for s in capsules
             ]
             edges_only += [False] * (2 * len(capsules)) + [True] * len(capsules)
+        names = [s.name for s in self.shapes]
+        self._parent = np.array(
+            [-1] * len(names) + [names.index(s.name.split("@")[0]) for s in measured[len(names) :]],
+            dtype=np.int64,
+        )
+        """For each measured shape, the index of the shape it is a feature of (−1: a shape)."""
+        self._features = np.full((len(names), 3), -1, dtype=np.int64)
+        """For each shape, the measured rows of its end spheres a, b and nearest edge (−1: none)."""
+        for slot in range(len(names), len(measured)):
+            kind = ("@a", "@b", "@edge").index("@" + measured[slot].name.split("@")[1])
+            self._features[self._parent[slot], kind] = slot
         self._edges_only = np.array(edges_only, dtype=np.bool_)
         self._shape_names = tuple(s.name for s in measured)
         self._a = np.array([s.a for s in measured], dtype=float)
@@ -236,12 +248,20 @@ class CollisionAvoidance:
         self._joint = np.array([s.joint_index for s in measured], dtype=int)
         self._names_pts = [name for name in self._shape_names for _ in polys]
         self._n_pair_rows = len(self.shapes) * len(polys)
+        self._row_names: dict[bytes, tuple[list[str], list[str]]] = {}
+        """Record names of the row sets met so far, by their row indices."""
         self._names_obs = [p.name for _ in measured for p in polys]
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
         self._chains: dict[int, SerialChain | None] = {}
         # the compiled path's inputs, as planner/collision_kernel.damper_cycle takes them
-        self._kernel_shapes = (self._joint, self._a, self._b, self._radius, self._edges_only)
+        self._kernel_shapes = (
+            self._joint,
+            self._a,
+            self._b,
+            self._radius,
+            self._features,
+        )
         pr = self._prisms
         self._kernel_prisms = (
             () if pr is None else (pr.V, pr.Eh, pr.L, pr.N, pr.c, pr.x0, pr.x1, pr._tiny)
@@ -255,7 +275,7 @@ class CollisionAvoidance:
             self.braking_share,
             DEFAULT_MIN_ACCEL,
         )
-        self.last: PairDistances | None = None
+        self._last: PairDistances | tuple[FloatArray, ...] | None = None
         self.queries = 0
         """Pair distance queries made so far (shapes × members per cycle)."""
 
@@ -263,6 +283,17 @@ class CollisionAvoidance:
     def measured_names(self) -> tuple[str, ...]:
         """The shapes, then the features with rows of their own (`<shape>@a`, `@b`, `@edge`)."""
         return self._shape_names
+
+    @property
+    def last(self) -> PairDistances | None:
+        """The pair distances of the last `rows` call (None before the first or after
+        `reset`)."""
+        raw = self._last
+        if raw is None or isinstance(raw, PairDistances):
+            return raw
+        pairs = PairDistances(self._shape_names, self.member_names, *raw)
+        self._last = pairs
+        return pairs
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -296,7 +327,7 @@ class CollisionAvoidance:
     def reset(self) -> None:
         """Forget the previous platform pose (a new run)."""
         self._prev_pose = None
-        self.last = None
+        self._last = None
 
     # ------------------------------------------------------------------ measuring
     def shape_segments(self, model: RobotModel) -> tuple[FloatArray, FloatArray]:
@@ -324,13 +355,15 @@ class CollisionAvoidance:
         self.queries += S * P
         if self._prisms is not None and self._general is None and self._prisms_in_order:
             r = self._prisms.capsules_distance_base(A, B, self._radius, R, p, self._edges_only)
-            return PairDistances(
-                self._shape_names,
-                self.member_names,
-                r.distance,
-                r.normal,
-                r.segment_point,
-                r.polytope_point,
+            return self._unmeasured_features(
+                PairDistances(
+                    self._shape_names,
+                    self.member_names,
+                    r.distance,
+                    r.normal,
+                    r.segment_point,
+                    r.polytope_point,
+                )
             )
         dist = np.empty((S, P))
         normal = np.empty((S, P, 3))
@@ -351,7 +384,21 @@ class CollisionAvoidance:
             normal[:, cols] = g.normal
             rpt[:, cols] = g.segment_point
             opt[:, cols] = g.polytope_point
-        return PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
+        return self._unmeasured_features(
+            PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
+        )
+
+    def _unmeasured_features(self, pairs: PairDistances) -> PairDistances:
+        """A feature of a pair beyond influence gets no row: distance inf, vectors 0 (as the
+        compiled path, which does not measure it). Modifies `pairs`' (fresh) arrays."""
+        S0 = len(self.shapes)
+        if pairs.distance.shape[0] == S0:
+            return pairs
+        far = ~(pairs.distance[self._parent[S0:]] < self.influence)
+        pairs.distance[S0:][far] = np.inf
+        for arr in (pairs.normal, pairs.robot_point, pairs.obstacle_point):
+            arr[S0:][far] = 0.0
+        return pairs
 
     def _obstacle_velocity(
         self, pose: FloatArray, R: FloatArray, p: FloatArray, points: FloatArray
@@ -401,7 +448,7 @@ class CollisionAvoidance:
         if chain is None:
             return None
         prev = self._prev_pose
-        status, dist, normal, rpt, opt, G, h, min_clr, _ = collision_kernel.damper_cycle(
+        out = collision_kernel.damper_cycle(
             q,
             pose,
             pose if prev is None else prev,
@@ -411,19 +458,20 @@ class CollisionAvoidance:
             self._kernel_prisms,
             self._kernel_damper,
             _NO_PROFILE if self.ddq_max is None else self.ddq_max,
+            self._n_pair_rows if self.record_all_pairs else 0,
         )
+        status, dist, normal, rpt, opt, idx, G, h, d, min_clr, _ = out
         if status != collision_kernel.OK:
             return None
-        S, P = dist.shape
-        self.queries += S * P
+        self.queries += dist.size
         self._prev_pose = pose.copy()
-        self.last = PairDistances(self._shape_names, self.member_names, dist, normal, rpt, opt)
-        return self._emit(G, h, dist.reshape(-1), float(min_clr))
+        self._last = (dist, normal, rpt, opt)  # made a PairDistances when asked for
+        return self._rows_named(idx, G, h, d, float(min_clr))
 
     def _numpy_rows(self, model: RobotModel, base_pose: FloatArray) -> ConstraintRows:
         """The general path: joint placements and Jacobians from the model's data."""
         pairs = self.measure(model, base_pose)
-        self.last = pairs
+        self._last = pairs
         R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
         S, P = pairs.distance.shape
         dist = pairs.distance
@@ -455,7 +503,8 @@ class CollisionAvoidance:
                 # acceleration-aware profile (planner.damper): the approach speed the row allows
                 # never asks the arm to brake faster than κ a_n
                 a = self.braking_share * normal_acceleration(G, self.ddq_max)
-                h = np.where(near, approach_speed_limit(dist - self.d_s, self.delta, a), h)
+                gap = np.where(near, dist - self.d_s, 0.0)  # inf: a feature not measured
+                h = np.where(near, approach_speed_limit(gap, self.delta, a), h)
         if v_obs is not None:
             h -= np.where(near, np.einsum("spk,spk->sp", pairs.normal, v_obs), 0.0)
         G2 = G.reshape(S * P, n)
@@ -466,20 +515,25 @@ class CollisionAvoidance:
         """The rows given to the solver and the record: every (shape, member) pair with
         `record_all_pairs` (else those within influence), and the feature rows within influence
         (beyond it they are all-zero rows, and the pair's own row already records the distance)."""
-        near = d < self.influence
-        if self.record_all_pairs:
-            near[: self._n_pair_rows] = True
-        if near.all():
-            return ConstraintRows(G, h, d, list(self._names_pts), list(self._names_obs), min_clr)
-        idx = np.flatnonzero(near)
-        return ConstraintRows(
-            G[idx],
-            h[idx],
-            d[idx],
-            [self._names_pts[i] for i in idx],
-            [self._names_obs[i] for i in idx],
-            min_clr,
-        )
+        n_fixed = self._n_pair_rows if self.record_all_pairs else 0
+        idx, Gs, hs, ds = collision_kernel.select_rows(G, h, d, self.influence, n_fixed)
+        return self._rows_named(idx, Gs, hs, ds, min_clr)
+
+    def _rows_named(
+        self, idx: NDArray[np.int64], G: FloatArray, h: FloatArray, d: FloatArray, min_clr: float
+    ) -> ConstraintRows:
+        """The kept rows `idx` with their record names (cached by row set)."""
+        key = idx.tobytes()
+        names = self._row_names.get(key)
+        if names is None:
+            if len(self._row_names) > 4096:  # a bound on memory; the sets seen repeat a lot
+                self._row_names.clear()
+            names = (
+                [self._names_pts[i] for i in idx.tolist()],
+                [self._names_obs[i] for i in idx.tolist()],
+            )
+            self._row_names[key] = names
+        return ConstraintRows(G, h, d, list(names[0]), list(names[1]), min_clr)
 
 
 # ---------------------------------------------------------------------- scenario checks

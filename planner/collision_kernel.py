@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.frames import quat_matrix
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 
 FloatArray = NDArray[np.float64]
 
@@ -108,15 +108,29 @@ def damper_cycle(
     prisms: tuple[Any, ...],
     damper: tuple[float, float, float, float, float, float, float],
     ddq_max: FloatArray,
+    n_fixed: int,
 ) -> tuple[
-    int, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float, bool
+    int,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    NDArray[np.int64],
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    float,
+    bool,
 ]:
     """(status, distance (S, P), normal (S, P, 3), robot point (S, P, 3), obstacle point
-    (S, P, 3), G (S·P, n), h (S·P,), min clearance, v_obs used), all in the base frame.
+    (S, P, 3), kept rows' indices (k,), their G (k, n), h (k,) and distance (k,), min clearance,
+    v_obs used), all in the base frame. The rows kept are `select_rows`' (the first `n_fixed`
+    and those within influence).
 
     chain = (parent, place_R, place_p, axis, prismatic, support) of `SerialChain`;
-    shapes = (joint, a, b, radius, edges only) of the robot capsules (end points in the joint
-    frame; edges only: measured against the prisms' vertices only, `PrismSet._fast_2d`);
+    shapes = (joint, a, b, radius, features) of the measured shapes (end points in the joint
+    frame), the robot's shapes first and their features after them; features (S0, 3): the rows of
+    each shape's end sphere a, end sphere b and nearest prism edge (−1: none), see _measure_pairs;
     prisms = (V, Eh, L, N, c, x0, x1, tiny) of `PrismSet`;
     damper = (d_s, δ, influence, Δt, max platform speed, braking share, min accel);
     ddq_max: the joints' acceleration limits for planner/damper.py's profile (empty: no profile).
@@ -159,7 +173,9 @@ def damper_cycle(
         ang = math.acos(cosang) / dt
         if lin > max_platform_speed or ang > max_platform_speed:
             feed = False
-    status, min_clr = _measure_pairs(Rj, pj, Rb, pb, shapes, prisms, dist, normal, rpt, opt)
+    status, min_clr = _measure_pairs(
+        Rj, pj, Rb, pb, shapes, prisms, damper[2], dist, normal, rpt, opt
+    )
     if status == OK:
         _damper_rows(
             Rj,
@@ -180,7 +196,8 @@ def damper_cycle(
             G,
             h,
         )
-    return status, dist, normal, rpt, opt, G, h, min_clr, feed
+    idx, Gs, hs, ds = select_rows(G, h, dist.reshape(-1), damper[2], n_fixed)
+    return status, dist, normal, rpt, opt, idx, Gs, hs, ds, min_clr, feed
 
 
 @njit
@@ -191,15 +208,21 @@ def _measure_pairs(
     pb: FloatArray,
     shapes: tuple[Any, ...],
     prisms: tuple[Any, ...],
+    influence: float,
     dist: FloatArray,
     normal: FloatArray,
     rpt: FloatArray,
     opt: FloatArray,
 ) -> tuple[int, float]:
-    """Fill dist, normal, rpt, opt (base frame); (status, min clearance)."""
-    shape_joint, shape_a, shape_b, radius, edges_only = shapes
+    """Fill dist, normal, rpt, opt (base frame); (status, min clearance).
+
+    The shapes' features (`features[si]` = rows of its end spheres a, b and of the prisms' edge
+    nearest its axis, −1 for none) are the best candidates of each class of the shape's own
+    search: end a against the edges, end b against the edges, the vertices against the segment.
+    A feature of a pair beyond `influence` is not measured: distance inf, vectors 0."""
+    shape_joint, shape_a, shape_b, radius, features = shapes
     V, Eh, Lk, Nk, ck, x0, x1, tiny = prisms
-    S = shape_joint.shape[0]
+    S0 = features.shape[0]
     P, K = ck.shape
     Aw = np.empty(3)
     Bw = np.empty(3)
@@ -207,7 +230,7 @@ def _measure_pairs(
     seg = np.empty(3)
     nw = np.empty(3)
     min_clr = np.inf
-    for si in range(S):
+    for si in range(S0):
         j = shape_joint[si]
         # axis end points: joint frame → base → world
         for i in range(3):
@@ -240,29 +263,32 @@ def _measure_pairs(
         for pm in range(P):
             if xlo < x0[pm] or xhi > x1[pm]:
                 return FALLBACK, min_clr
-            best = np.inf
-            bcls = 0
-            bk = 0
-            bcl = 0.0
+            # the best candidate of each class (end a / end b against the edges, the vertices
+            # against the segment): the shape's features; the least of them is the pair's
+            b0 = np.inf
+            k0 = 0
+            c0 = 0.0
+            b1 = np.inf
+            k1 = 0
+            c1 = 0.0
+            b2 = np.inf
+            k2 = 0
+            c2 = 0.0
             sep = False
             numin = np.inf
             numax = -np.inf
-            for cls in range(0 if edges_only[si] else 2):  # end point a, then b, every edge
-                ey = Aw[1] if cls == 0 else Bw[1]
-                ez = Aw[2] if cls == 0 else Bw[2]
-                for k in range(K):
-                    wy = ey - V[pm, k, 0]
-                    wz = ez - V[pm, k, 1]
-                    tau = wy * Eh[pm, k, 0] + wz * Eh[pm, k, 1]
-                    hh = ey * Nk[pm, k, 0] + ez * Nk[pm, k, 1] - ck[pm, k]
-                    cl = min(max(tau, 0.0), Lk[pm, k])
-                    r = tau - cl
-                    d2 = hh * hh + r * r
-                    if d2 < best:
-                        best = d2
-                        bcls = cls
-                        bk = k
-                        bcl = cl
+            for k in range(K):  # end point a, then b, against every edge
+                cl, d2 = _edge_candidate(Aw[1], Aw[2], V, Eh, Lk, Nk, ck, pm, k)
+                if d2 < b0:
+                    b0 = d2
+                    k0 = k
+                    c0 = cl
+            for k in range(K):
+                cl, d2 = _edge_candidate(Bw[1], Bw[2], V, Eh, Lk, Nk, ck, pm, k)
+                if d2 < b1:
+                    b1 = d2
+                    k1 = k
+                    c1 = cl
             # separating axis among the polygon's edge normals: both end points outside one edge
             for k in range(K):
                 ha = Aw[1] * Nk[pm, k, 0] + Aw[2] * Nk[pm, k, 1] - ck[pm, k]
@@ -279,46 +305,102 @@ def _measure_pairs(
                 clv = min(max(sig, 0.0), Ls)
                 rv = sig - clv
                 d2 = nu * nu + rv * rv
-                if d2 < best:
-                    best = d2
-                    bcls = 2
-                    bk = k
-                    bcl = clv
+                if d2 < b2:
+                    b2 = d2
+                    k2 = k
+                    c2 = clv
             if not sep and not numin * numax > 0.0:
                 # the segment may meet the prism: penetration depth is the numpy path's job
                 return FALLBACK, min_clr
-            if bcls < 2:
-                qy = V[pm, bk, 0] + bcl * Eh[pm, bk, 0]
-                qz = V[pm, bk, 1] + bcl * Eh[pm, bk, 1]
-                s = float(bcls)
-            else:
-                qy = V[pm, bk, 0]
-                qz = V[pm, bk, 1]
-                s = bcl / Lsafe
-            for i in range(3):
-                seg[i] = Aw[i] + s * dab[i]
-            gy = seg[1] - qy
-            gz = seg[2] - qz
-            dd = math.hypot(gy, gz)
-            nw[0] = 0.0
-            if dd > tiny[pm]:
-                nw[1] = gy / dd
-                nw[2] = gz / dd
-            else:  # touching: the nearest edge's normal
-                nw[1] = Nk[pm, bk, 0]
-                nw[2] = Nk[pm, bk, 1]
-            # back to the base frame: Rbᵀ v (vectors), Rbᵀ (x − pb) (points)
-            for i in range(3):
-                normal[si, pm, i] = Rb[0, i] * nw[0] + Rb[1, i] * nw[1] + Rb[2, i] * nw[2]
-            sx, sy, sz = seg[0] - pb[0], seg[1] - pb[1], seg[2] - pb[2]
-            oy, oz = qy - pb[1], qz - pb[2]
-            for i in range(3):
-                rpt[si, pm, i] = Rb[0, i] * sx + Rb[1, i] * sy + Rb[2, i] * sz
-                opt[si, pm, i] = Rb[0, i] * sx + Rb[1, i] * oy + Rb[2, i] * oz
-            d = dd - radius[si]
-            dist[si, pm] = d
-            min_clr = min(min_clr, d)
+            # the pair's minimum: the first class on ties, as one search over all candidates
+            bcls = 0
+            bk = k0
+            bcl = c0
+            if b1 < b0:
+                bcls = 1
+                bk = k1
+                bcl = c1
+            if b2 < min(b0, b1):
+                bcls = 2
+                bk = k2
+                bcl = c2
+            # write the pair's witness into its own slot, then (within influence) the
+            # features' into theirs; one copy of the arithmetic, so both paths agree bit for bit
+            near = True
+            for t in range(4):
+                if t == 0:
+                    slot, cls, kk, cc = si, bcls, bk, bcl
+                else:
+                    slot = features[si, t - 1]
+                    if slot < 0:
+                        break
+                    cls = t - 1
+                    kk = k0 if cls == 0 else (k1 if cls == 1 else k2)
+                    cc = c0 if cls == 0 else (c1 if cls == 1 else c2)
+                    if not near:
+                        dist[slot, pm] = np.inf
+                        for i in range(3):
+                            normal[slot, pm, i] = 0.0
+                            rpt[slot, pm, i] = 0.0
+                            opt[slot, pm, i] = 0.0
+                        continue
+                if cls < 2:
+                    qy = V[pm, kk, 0] + cc * Eh[pm, kk, 0]
+                    qz = V[pm, kk, 1] + cc * Eh[pm, kk, 1]
+                    s = float(cls)
+                else:
+                    qy = V[pm, kk, 0]
+                    qz = V[pm, kk, 1]
+                    s = cc / Lsafe
+                for i in range(3):
+                    seg[i] = Aw[i] + s * dab[i]
+                gy = seg[1] - qy
+                gz = seg[2] - qz
+                dd = math.hypot(gy, gz)
+                nw[0] = 0.0
+                if dd > tiny[pm]:
+                    nw[1] = gy / dd
+                    nw[2] = gz / dd
+                else:  # touching: the nearest edge's normal
+                    nw[1] = Nk[pm, kk, 0]
+                    nw[2] = Nk[pm, kk, 1]
+                # back to the base frame: Rbᵀ v (vectors), Rbᵀ (x − pb) (points)
+                for i in range(3):
+                    normal[slot, pm, i] = Rb[0, i] * nw[0] + Rb[1, i] * nw[1] + Rb[2, i] * nw[2]
+                sx, sy, sz = seg[0] - pb[0], seg[1] - pb[1], seg[2] - pb[2]
+                oy, oz = qy - pb[1], qz - pb[2]
+                for i in range(3):
+                    rpt[slot, pm, i] = Rb[0, i] * sx + Rb[1, i] * sy + Rb[2, i] * sz
+                    opt[slot, pm, i] = Rb[0, i] * sx + Rb[1, i] * oy + Rb[2, i] * oz
+                d = dd - radius[slot]
+                dist[slot, pm] = d
+                if t == 0:
+                    min_clr = min(min_clr, d)
+                    near = d < influence
     return OK, min_clr
+
+
+@njit_inline
+def _edge_candidate(
+    ey: float,
+    ez: float,
+    V: FloatArray,
+    Eh: FloatArray,
+    Lk: FloatArray,
+    Nk: FloatArray,
+    ck: FloatArray,
+    pm: int,
+    k: int,
+) -> tuple[float, float]:
+    """(clamped coordinate along edge k, squared distance) of the point (ey, ez) to edge k of
+    prism pm's cross-section."""
+    wy = ey - V[pm, k, 0]
+    wz = ez - V[pm, k, 1]
+    tau = wy * Eh[pm, k, 0] + wz * Eh[pm, k, 1]
+    hh = ey * Nk[pm, k, 0] + ez * Nk[pm, k, 1] - ck[pm, k]
+    cl = min(max(tau, 0.0), Lk[pm, k])
+    r = tau - cl
+    return cl, hh * hh + r * r
 
 
 @njit
@@ -405,3 +487,29 @@ def _damper_rows(
                         vn += normal[si, pm, i] * (opt[si, pm, i] - before) / dt
                     hr -= vn
             h[row] = hr
+
+
+@njit
+def select_rows(
+    G: FloatArray, h: FloatArray, d: FloatArray, influence: float, n_fixed: int
+) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
+    """The rows kept for the solver and the record: the first `n_fixed` always, the others
+    within `influence`; (indices, G, h, d) of those rows."""
+    k = d.shape[0]
+    idx = np.empty(k, dtype=np.int64)
+    m = 0
+    for i in range(k):
+        if i < n_fixed or d[i] < influence:
+            idx[m] = i
+            m += 1
+    n = G.shape[1]
+    Gs = np.empty((m, n))
+    hs = np.empty(m)
+    ds = np.empty(m)
+    for r in range(m):
+        i = idx[r]
+        for c in range(n):
+            Gs[r, c] = G[i, c]
+        hs[r] = h[i]
+        ds[r] = d[i]
+    return idx[:m], Gs, hs, ds

@@ -25,3 +25,9 @@ def njit(fn: F) -> F:
     NaN, no exception; callers check finiteness), no fast-math (results must match the numpy
     reference implementations in the tests to rounding)."""
     return cast(F, _numba_njit(cache=True, nogil=True, error_model="numpy")(fn))
+
+
+def njit_inline(fn: F) -> F:
+    """`njit`, and inlined into its compiled callers (numba IR inlining): a small helper called
+    per pair would otherwise pay a call with a reference-count update per array argument."""
+    return cast(F, _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn))

@@ -428,7 +428,7 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
     )
     rng = np.random.default_rng(11)
     checked = 0
-    for _ in range(300):
+    for _ in range(600):
         q = _random_q(sc, rng)
         pose = pose_from_xy_yaw(0.0, rng.uniform(-0.3, 0.3), rng.uniform(-0.02, 0.02))
         full = _pairs(ca, model, q, pose)
@@ -442,11 +442,16 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
                 continue
             ia, ib, ie = (full.shape_names.index(s.name + f) for f in ("@a", "@b", "@edge"))
             np.testing.assert_array_equal(full.distance[i], ref.distance[i])
+            near = ref.distance[i] < ca.influence  # features of far pairs are not measured
+            for row in (ia, ib, ie):
+                assert np.all(np.isinf(full.distance[row, ~near]))
             least = np.minimum(np.minimum(full.distance[ia], full.distance[ib]), full.distance[ie])
-            np.testing.assert_allclose(least, ref.distance[i], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(least[near], ref.distance[i, near], rtol=0, atol=1e-12)
             aw, bw = Rw @ A[i] + pw, Rw @ B[i] + pw
             for j, m in enumerate(sc.bridge):
                 if m.section is None or min(aw[0], bw[0]) < m.x_min or max(aw[0], bw[0]) > m.x_max:
+                    continue
+                if not near[j]:
                     continue
                 sec = np.asarray(m.section)
                 edge = _point_segment_2d(sec, aw[1:], bw[1:]).min() - s.radius
