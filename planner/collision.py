@@ -32,10 +32,11 @@ every feature that can hold a pair's minimum gets its own row, measured as its o
 capsule's end spheres (names `<shape>@a`, `<shape>@b`, against the whole member) and, for prism
 members in the 2-D reduction, the member's edge along x nearest the capsule's axis (`<shape>@edge`,
 the cross-section's vertices against the segment; where the 2-D reduction does not apply this row
-is the pair's full distance). The pair's distance is the least of the three, so the classic row is
-implied; the `<shape>` row itself is kept, as the record's pair distance. Each is a damper row of
-the same form; the extra ones are as safe as the classic one (each feature's distance is ≥ the
-pair's).
+is the pair's full distance). The pair's distance is the least of the three; a feature at the
+pair's own nearest point would repeat the pair's row, so it is left out (`collision_kernel.
+SAME_WITNESS_TOL`), as are the features of pairs beyond influence.
+Each is a damper row of the same form; the extra ones are as safe as the classic one (each
+feature's distance is ≥ the pair's).
 
 v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
 faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
@@ -215,7 +216,7 @@ class CollisionAvoidance:
             # beyond the acceleration band. So each feature that can hold the minimum gets a row
             # of its own: the capsule's end spheres (against the member) and, on prisms, the
             # member's edges along x (against the capsule's axis). The pair's distance is the
-            # least of the three, so the classic row is among them.
+            # least of the three, so the pair's own row stands for that one.
             capsules = [s for s in self.shapes if not np.array_equal(s.a, s.b)]
             for suffix, end in (("@a", "a"), ("@b", "b")):
                 measured += [
@@ -389,15 +390,22 @@ class CollisionAvoidance:
         )
 
     def _unmeasured_features(self, pairs: PairDistances) -> PairDistances:
-        """A feature of a pair beyond influence gets no row: distance inf, vectors 0 (as the
-        compiled path, which does not measure it). Modifies `pairs`' (fresh) arrays."""
+        """As the compiled path, which does not measure them: the features of a pair beyond
+        influence, and those at the pair's own nearest point (the class holding its minimum, or
+        one tied with it at the same point: their row would be the pair's own), get distance inf
+        and vectors 0. Modifies `pairs`' (fresh) arrays."""
         S0 = len(self.shapes)
         if pairs.distance.shape[0] == S0:
             return pairs
-        far = ~(pairs.distance[self._parent[S0:]] < self.influence)
-        pairs.distance[S0:][far] = np.inf
+        d, up = pairs.distance, self._parent[S0:]
+        tol = collision_kernel.SAME_WITNESS_TOL
+        same = (np.abs(d[S0:] - d[up]) <= tol) & np.all(
+            np.abs(pairs.robot_point[S0:] - pairs.robot_point[up]) <= tol, axis=-1
+        )
+        drop = same | ~(d[up] < self.influence)
+        d[S0:][drop] = np.inf
         for arr in (pairs.normal, pairs.robot_point, pairs.obstacle_point):
-            arr[S0:][far] = 0.0
+            arr[S0:][drop] = 0.0
         return pairs
 
     def _obstacle_velocity(

@@ -219,7 +219,8 @@ def _measure_pairs(
     The shapes' features (`features[si]` = rows of its end spheres a, b and of the prisms' edge
     nearest its axis, −1 for none) are the best candidates of each class of the shape's own
     search: end a against the edges, end b against the edges, the vertices against the segment.
-    A feature of a pair beyond `influence` is not measured: distance inf, vectors 0."""
+    A feature of a pair beyond `influence` is not measured, nor one at the pair's own nearest
+    point (`_same_witness`: its row would be the pair's): distance inf, vectors 0."""
     shape_joint, shape_a, shape_b, radius, features = shapes
     V, Eh, Lk, Nk, ck, x0, x1, tiny = prisms
     S0 = features.shape[0]
@@ -377,7 +378,31 @@ def _measure_pairs(
                 if t == 0:
                     min_clr = min(min_clr, d)
                     near = d < influence
+                elif _same_witness(dist, rpt, slot, si, pm):
+                    # the pair's own nearest point (the class that holds its minimum, or one
+                    # tied with it at the same point, as an end nearest a corner): its row again
+                    dist[slot, pm] = np.inf
+                    for i in range(3):
+                        normal[slot, pm, i] = 0.0
+                        rpt[slot, pm, i] = 0.0
+                        opt[slot, pm, i] = 0.0
     return OK, min_clr
+
+
+SAME_WITNESS_TOL = 1e-12
+"""m: a feature this close to the pair's distance, at a robot point this close to the pair's
+witness, is the pair's own nearest point."""
+
+
+@njit_inline
+def _same_witness(dist: FloatArray, rpt: FloatArray, slot: int, si: int, pm: int) -> bool:
+    tol = SAME_WITNESS_TOL
+    return (
+        abs(dist[slot, pm] - dist[si, pm]) <= tol
+        and abs(rpt[slot, pm, 0] - rpt[si, pm, 0]) <= tol
+        and abs(rpt[slot, pm, 1] - rpt[si, pm, 1]) <= tol
+        and abs(rpt[slot, pm, 2] - rpt[si, pm, 2]) <= tol
+    )
 
 
 @njit_inline

@@ -443,10 +443,12 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
             ia, ib, ie = (full.shape_names.index(s.name + f) for f in ("@a", "@b", "@edge"))
             np.testing.assert_array_equal(full.distance[i], ref.distance[i])
             near = ref.distance[i] < ca.influence  # features of far pairs are not measured
-            for row in (ia, ib, ie):
-                assert np.all(np.isinf(full.distance[row, ~near]))
-            least = np.minimum(np.minimum(full.distance[ia], full.distance[ib]), full.distance[ie])
-            np.testing.assert_allclose(least[near], ref.distance[i, near], rtol=0, atol=1e-12)
+            feats = full.distance[[ia, ib, ie]]  # (3, P)
+            assert np.all(np.isinf(feats[:, ~near]))
+            # near: the feature holding the pair's minimum is left out (and any tied with it at
+            # the same point), the others kept
+            assert np.all(np.isinf(feats[:, near]).sum(axis=0) >= 1)
+            assert np.all(feats[:, near] >= ref.distance[i, near] - 1e-12)
             aw, bw = Rw @ A[i] + pw, Rw @ B[i] + pw
             for j, m in enumerate(sc.bridge):
                 if m.section is None or min(aw[0], bw[0]) < m.x_min or max(aw[0], bw[0]) > m.x_max:
@@ -454,11 +456,17 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
                 if not near[j]:
                     continue
                 sec = np.asarray(m.section)
-                edge = _point_segment_2d(sec, aw[1:], bw[1:]).min() - s.radius
-                assert full.distance[ie, j] == pytest.approx(edge, abs=1e-12)
-                for end, row in ((aw, ia), (bw, ib)):
-                    want = _point_polygon_2d(end[1:], sec) - s.radius
-                    assert full.distance[row, j] == pytest.approx(want, abs=1e-12)
+                want = [
+                    _point_polygon_2d(aw[1:], sec) - s.radius,
+                    _point_polygon_2d(bw[1:], sec) - s.radius,
+                    _point_segment_2d(sec, aw[1:], bw[1:]).min() - s.radius,
+                ]
+                assert min(want) == pytest.approx(ref.distance[i, j], abs=1e-12)
+                for row, w in zip((ia, ib, ie), want, strict=True):
+                    if np.isinf(full.distance[row, j]):  # left out: the pair's own minimum
+                        assert w == pytest.approx(ref.distance[i, j], abs=1e-12)
+                    else:
+                        assert full.distance[row, j] == pytest.approx(w, abs=1e-12)
                 checked += 1
     assert checked > 500
 
