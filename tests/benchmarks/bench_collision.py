@@ -58,10 +58,11 @@ def bench_distances(repeat: int) -> None:
     kin = model.kinematics(sc.q0)
     pose = pose_from_xy_yaw(0.0, 0.12, 0.01)
     S, P = len(fast.shapes), len(fast.member_names)
-    F = len(fast.measured_names)
+    n_rows = len(fast.rows(model, kin, pose).h)
     print(
-        f"bridge-i: {S} robot shapes × {P} members = {S * P} pairs; with the rows per feature"
-        f" {F} × {P} = {F * P} distance queries per cycle"
+        f"bridge-i: {S} robot shapes × {P} members = {S * P} distance queries per cycle, plus"
+        f" the features (end spheres, nearest edge) of the pairs within influence: {n_rows} rows"
+        " at this pose"
     )
     print(f"  prism 2-D (planner)      {_stats(_time(lambda: fast.measure(model, pose), repeat))}")
     print(f"  polytope 3-D (distance)  {_stats(_time(lambda: slow.measure(model, pose), repeat))}")

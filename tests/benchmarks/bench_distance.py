@@ -184,14 +184,16 @@ def _planner_cycle(
     Tw = coal.Transform3s(R.T, -(R.T @ p))  # the bridge in the base frame
     pairs = len(ca.shapes) * len(hulls)
     ours_t, coal_t, err = [], [], 0.0
+    n_rows: list[int] = []
     while len(ours_t) < 500:
         q = rng.uniform(lim.q_min, lim.q_max)
         kin = model.kinematics(q)
         if ca._compiled_rows(model, q, pose) is None:
             continue  # a capsule meets the bridge: not a cycle a controller would run
         t0 = time.perf_counter()
-        ca.rows(model, kin, pose)
+        rows = ca.rows(model, kin, pose)
         t1 = time.perf_counter()
+        n_rows.append(len(rows.h))
         A, B = ca.shape_segments(model)
         Tc = []
         geoms = []
@@ -220,7 +222,9 @@ def _planner_cycle(
                 err = max(err, abs(d - float(ca.last.distance[i, j])))
     print(
         f"planner cycle on bridge-i: {len(ca.shapes)} capsules x {len(hulls)} members"
-        f" ({len(ca.measured_names) * len(hulls)} feature rows; ours per pair includes them)"
+        f" = {pairs} pairs; rows per cycle {min(n_rows)}–{max(n_rows)} (mean"
+        f" {sum(n_rows) / len(n_rows):.1f}: the pairs plus the feature rows within influence;"
+        " ours per pair includes the features)"
     )
     return ("capsule-prism, planner cycle", *_stats(ours_t), *_stats(coal_t), err)
 
