@@ -24,7 +24,7 @@ asks the arm to slow its approach faster than κ a_n, a_n = Σ_i |G_i| q̈_max,i
 `braking_share`), and is never above δ (d − d_s), so the guarantee below still holds. Without
 `ddq_max` the rows are the paper's δ (d − d_s) exactly.
 
-Rows per feature (`end_witnesses=True`, as `from_scenario` does unless `[safety] end_witnesses =
+Rows per feature (`feature_rows=True`, as `from_scenario` does unless `[safety] feature_rows =
 false`). One witness per pair can jump: a capsule lying along a face has its nearest point at one
 end, then at a member's edge under its middle; the new witness was approaching unconstrained and
 its row, appearing at the jump, asks for a change of speed far beyond the acceleration band. So
@@ -121,7 +121,8 @@ class PairDistances:
     member_names: tuple[str, ...]
     distance: FloatArray
     """(S, P) signed distance (m), radius subtracted; < 0 is penetration. inf for a feature row
-    (`<shape>@…`) whose pair is beyond the influence distance: not measured."""
+    (`<shape>@…`) left out: its pair is beyond the influence distance, or it is at the pair's own
+    nearest point."""
     normal: FloatArray
     """(S, P, 3) unit normal from the member to the shape."""
     robot_point: FloatArray
@@ -156,7 +157,7 @@ class CollisionAvoidance:
         method: str = "auto",
         ddq_max: Sequence[float] | FloatArray | None = None,
         braking_share: float = DEFAULT_BRAKING_SHARE,
-        end_witnesses: bool = False,
+        feature_rows: bool = False,
     ) -> None:
         if not shapes:
             raise ValueError("CollisionAvoidance needs at least one robot collision shape")
@@ -207,40 +208,29 @@ class CollisionAvoidance:
         )
         self._polys = polys
         self._prisms_in_order = bool(np.array_equal(self._prism_cols, np.arange(len(polys))))
-        self.end_witnesses = bool(end_witnesses)
+        self.feature_rows = bool(feature_rows)
+        # One witness per (capsule, member) pair jumps when another part of the capsule becomes
+        # the nearest, and the new witness's row then asks for a change of speed far beyond the
+        # acceleration band. So each feature that can hold the minimum is measured as a shape of
+        # its own: the capsule's end spheres (against the member) and, on prisms, the member's
+        # edges along x (against the capsule's axis, `edges_only`).
         measured = list(self.shapes)
+        parent = [-1] * len(measured)
         edges_only = [False] * len(measured)
-        if self.end_witnesses:
-            # One witness per (capsule, member) pair jumps when another part of the capsule
-            # becomes the nearest, and the new witness's row then asks for a change of speed far
-            # beyond the acceleration band. So each feature that can hold the minimum gets a row
-            # of its own: the capsule's end spheres (against the member) and, on prisms, the
-            # member's edges along x (against the capsule's axis). The pair's distance is the
-            # least of the three, so the pair's own row stands for that one.
-            capsules = [s for s in self.shapes if not np.array_equal(s.a, s.b)]
-            for suffix, end in (("@a", "a"), ("@b", "b")):
-                measured += [
-                    CollisionShape(
-                        s.name + suffix, s.joint_index, getattr(s, end), getattr(s, end), s.radius
-                    )
-                    for s in capsules
-                ]
-            measured += [
-                CollisionShape(s.name + "@edge", s.joint_index, s.a, s.b, s.radius)
-                for s in capsules
-            ]
-            edges_only += [False] * (2 * len(capsules)) + [True] * len(capsules)
-        names = [s.name for s in self.shapes]
-        self._parent = np.array(
-            [-1] * len(names) + [names.index(s.name.split("@")[0]) for s in measured[len(names) :]],
-            dtype=np.int64,
-        )
-        """For each measured shape, the index of the shape it is a feature of (−1: a shape)."""
-        self._features = np.full((len(names), 3), -1, dtype=np.int64)
+        self._features = np.full((len(self.shapes), 3), -1, dtype=np.int64)
         """For each shape, the measured rows of its end spheres a, b and nearest edge (−1: none)."""
-        for slot in range(len(names), len(measured)):
-            kind = ("@a", "@b", "@edge").index("@" + measured[slot].name.split("@")[1])
-            self._features[self._parent[slot], kind] = slot
+        if self.feature_rows:
+            for kind, suffix in enumerate(("@a", "@b", "@edge")):
+                for i, s in enumerate(self.shapes):
+                    if np.array_equal(s.a, s.b):
+                        continue  # a sphere has no features
+                    a, b = ((s.a, s.a), (s.b, s.b), (s.a, s.b))[kind]
+                    self._features[i, kind] = len(measured)
+                    measured.append(CollisionShape(s.name + suffix, s.joint_index, a, b, s.radius))
+                    parent.append(i)
+                    edges_only.append(kind == 2)
+        self._parent = np.array(parent, dtype=np.int64)
+        """For each measured shape, the shape it is a feature of (−1: a shape)."""
         self._edges_only = np.array(edges_only, dtype=np.bool_)
         self._shape_names = tuple(s.name for s in measured)
         self._a = np.array([s.a for s in measured], dtype=float)
@@ -303,9 +293,9 @@ class CollisionAvoidance:
 
         Optional `[safety]` keys read here: `platform_feedforward` (bool, default true),
         `record_all_pairs` (bool, default true), `max_platform_speed` (m/s, default 1.0),
-        `braking_share` (κ of planner.damper, default 0.1), `end_witnesses` (bool, default
-        true: rows for the capsules' end spheres too). The scenario's joint acceleration
-        limits make the damper acceleration-aware (planner.damper).
+        `braking_share` (κ of planner.damper, default 0.1), `feature_rows` (bool, default
+        true: rows for the capsules' end spheres and the members' nearest edges too). The
+        scenario's joint acceleration limits make the damper acceleration-aware (planner.damper).
         Validates the scenario's geometry (`check_scenario_geometry`).
         """
         raw = scenario.raw.get("safety", {}) if isinstance(scenario.raw, Mapping) else {}
@@ -322,7 +312,7 @@ class CollisionAvoidance:
             max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
             ddq_max=scenario.limits.ddq_max,
             braking_share=_positive(raw, "braking_share", DEFAULT_BRAKING_SHARE),
-            end_witnesses=_flag(raw, "end_witnesses", True),
+            feature_rows=_flag(raw, "feature_rows", True),
         )
 
     def reset(self) -> None:

@@ -25,7 +25,7 @@ def _variant(name: str, variant: str) -> Scenario:
         sc = dataclasses.replace(sc, drift=dataclasses.replace(sc.drift, accel_max_mps2=None))
     if variant == "one-witness":
         raw = dict(sc.raw)
-        raw["safety"] = {**raw["safety"], "end_witnesses": False}
+        raw["safety"] = {**raw["safety"], "feature_rows": False}
         sc = dataclasses.replace(sc, raw=raw)
     return sc
 

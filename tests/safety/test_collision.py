@@ -191,7 +191,7 @@ def test_record_holds_every_pair_with_names_aligned_with_rows() -> None:
         0.5,
         sc.dt,
         record_all_pairs=False,
-        end_witnesses=True,
+        feature_rows=True,
     )
     r2 = lean.rows(model, model.kinematics(sc.q0), IDENTITY_POSE)
     assert lean.last is not None
@@ -471,10 +471,10 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
     assert checked > 500
 
 
-def test_end_witnesses_key_is_a_flag_named_on_error() -> None:
-    sc = parse_scenario(_edit("bridge-ii", "end_witnesses = true", "end_witnesses = 1"))
-    with pytest.raises(ScenarioError, match=r"safety\.end_witnesses"):
+def test_feature_rows_key_is_a_flag_named_on_error() -> None:
+    sc = parse_scenario(_edit("bridge-ii", "feature_rows = true", "feature_rows = 1"))
+    with pytest.raises(ScenarioError, match=r"safety\.feature_rows"):
         CollisionAvoidance.from_scenario(sc, sc.model())
-    off = parse_scenario(_edit("bridge-ii", "end_witnesses = true", "end_witnesses = false"))
+    off = parse_scenario(_edit("bridge-ii", "feature_rows = true", "feature_rows = false"))
     ca = CollisionAvoidance.from_scenario(off, off.model())
     assert ca.measured_names == tuple(s.name for s in off.model().collision_shapes)
