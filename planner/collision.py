@@ -268,7 +268,8 @@ class CollisionAvoidance:
         )
         self._last: PairDistances | tuple[FloatArray, ...] | None = None
         self.queries = 0
-        """Pair distance queries made so far (shapes × members per cycle)."""
+        """Pair distance queries made so far (shapes × members per cycle; the features come out
+        of the same searches in the 2-D reduction and are not counted)."""
 
     @property
     def measured_names(self) -> tuple[str, ...]:
@@ -322,7 +323,8 @@ class CollisionAvoidance:
 
     # ------------------------------------------------------------------ measuring
     def shape_segments(self, model: RobotModel) -> tuple[FloatArray, FloatArray]:
-        """Capsule axis end points (S, 3) each in the base frame, after `model.kinematics(q)`."""
+        """Axis end points (S, 3) each in the base frame of every measured shape (the robot's
+        shapes, then their features, `measured_names`), after `model.kinematics(q)`."""
         oMi = model.data.oMi
         R = np.array([oMi[int(j) + 1].rotation for j in self._joint])
         p = np.array([oMi[int(j) + 1].translation for j in self._joint])
@@ -343,7 +345,7 @@ class CollisionAvoidance:
         R, p = pose_rotation_translation(np.asarray(base_pose, dtype=float))
         A, B = self.shape_segments(model)
         S, P = A.shape[0], len(self._polys)
-        self.queries += S * P
+        self.queries += self._n_pair_rows
         if self._prisms is not None and self._general is None and self._prisms_in_order:
             r = self._prisms.capsules_distance_base(A, B, self._radius, R, p, self._edges_only)
             return self._unmeasured_features(
@@ -461,7 +463,7 @@ class CollisionAvoidance:
         status, dist, normal, rpt, opt, idx, G, h, d, min_clr, _ = out
         if status != collision_kernel.OK:
             return None
-        self.queries += dist.size
+        self.queries += self._n_pair_rows
         self._prev_pose = pose.copy()
         self._last = (dist, normal, rpt, opt)  # made a PairDistances when asked for
         return self._rows_named(idx, G, h, d, float(min_clr))
