@@ -76,7 +76,11 @@ def simulate(
     """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
     from birm_logs.runs import record_simulation
     from planner.scenario import load_scenario
+    from planner.scenario_schema import check_run_cycles, check_seed
 
+    if cycles is not None:
+        check_run_cycles(cycles)
+    check_seed(seed)
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
     live = None

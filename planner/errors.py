@@ -25,6 +25,16 @@ class ScenarioError(PlannerError):
         self.message = message
 
 
+class RunLimitError(PlannerError):
+    """A run is asked for outside what one run may be (its cycle count, its seed).
+    `what` names the argument."""
+
+    def __init__(self, what: str, message: str) -> None:
+        super().__init__(f"{what}: {message}")
+        self.what = what
+        self.message = message
+
+
 class InvalidStateError(PlannerError):
     """The measured state handed to the planner is unusable (NaN, inf, wrong shape)."""
 

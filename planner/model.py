@@ -22,6 +22,8 @@ from planner.errors import ModelError
 FloatArray = NDArray[np.float64]
 
 DEFAULT_EE_FRAME = "ee"
+MAX_URDF_BYTES = 4 << 20
+"""Largest URDF accepted (the built-in is 6 kB)."""
 GRAVITY_M_S2 = 9.81
 
 
@@ -29,6 +31,19 @@ GRAVITY_M_S2 = 9.81
 def default_urdf_text() -> str:
     """The embedded BIRM URDF (Tables I–II plus the documented assumptions)."""
     return resources.files("planner").joinpath("robots/birm.urdf").read_text(encoding="utf-8")
+
+
+def check_urdf_text(text: str) -> None:
+    """Refuse a URDF that is too large or declares a DTD: entity declarations are how an XML
+    file expands without bound, and a URDF needs none."""
+    if len(text) > MAX_URDF_BYTES:
+        raise ModelError(f"URDF is larger than the limit of {MAX_URDF_BYTES} bytes")
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise ModelError("URDF declares a DTD (<!DOCTYPE/<!ENTITY), which a URDF must not")
+    try:
+        ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"URDF is not well-formed XML: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -118,6 +133,7 @@ class RobotModel:
 
     def __init__(self, urdf_text: str | None = None, ee_frame: str = DEFAULT_EE_FRAME) -> None:
         self.urdf_text = default_urdf_text() if urdf_text is None else urdf_text
+        check_urdf_text(self.urdf_text)
         try:
             self.model = pin.buildModelFromXML(self.urdf_text)
         except Exception as exc:  # pinocchio raises bare RuntimeError/ValueError

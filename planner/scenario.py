@@ -9,6 +9,8 @@ built-in name or a path to a TOML file.
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,13 +23,16 @@ from numpy.typing import NDArray
 
 from planner.bridge import BridgeMember, build_bridge
 from planner.errors import ScenarioError
-from planner.model import JointLimits, RobotModel, default_urdf_text
+from planner.model import MAX_URDF_BYTES, JointLimits, RobotModel, default_urdf_text
 from planner.path import WaypointPath
+from planner.scenario_schema import MAX_RUN_CYCLES, check_scenario_data
 from planner.values import toml_number
 
 FloatArray = NDArray[np.float64]
 
 BUILTIN_URDF = "builtin:birm"
+MAX_SCENARIO_BYTES = 16 << 20
+"""Largest scenario TOML read (the built-ins are 6 kB; 1,000 members of 1,000 vertices fit)."""
 
 
 def builtin_scenario_names() -> list[str]:
@@ -141,6 +146,7 @@ def parse_scenario(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("<file>", f"not valid TOML: {exc}") from exc
+    check_scenario_data(data)
 
     name = str(data.get("name", "custom"))
     dt = _number(data, "dt", "", positive=True)
@@ -151,11 +157,9 @@ def parse_scenario(
     elif urdf_ref == BUILTIN_URDF:
         urdf_text = default_urdf_text()
     else:
-        urdf_path = (base_dir or Path.cwd()) / urdf_ref
-        try:
-            urdf_text = urdf_path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ScenarioError("robot.urdf", f"cannot read {urdf_path}: {exc.strerror}") from exc
+        urdf_text = read_regular_text(
+            (base_dir or Path.cwd()) / urdf_ref, MAX_URDF_BYTES, "robot.urdf", "for a URDF"
+        )
     ee_frame = str(robot.get("ee_frame", "ee"))
     model = RobotModel(urdf_text, ee_frame)
     n = model.n
@@ -195,12 +199,19 @@ def parse_scenario(
         _number(p, "hold_start", "path.") if "hold_start" in p else 0.0,
         _number(p, "hold_end", "path.") if "hold_end" in p else 0.0,
     )
+    n_cycles = math.floor(path.duration / dt + 1e-9)
+    if n_cycles > MAX_RUN_CYCLES:
+        raise ScenarioError(
+            "dt",
+            f"the path lasts {path.duration:g} s: {n_cycles:,} cycles of dt = {dt:g} s, more than "
+            f"the limit of {MAX_RUN_CYCLES:,} per run (lengthen dt or shorten path.durations)",
+        )
 
     c = _table(data, "controller")
     controller = ControllerSettings(
         kp=_number(c, "kp", "controller."),
         servo_tau=_number(c, "servo_tau", "controller.", positive=True),
-        braking_bounds=bool(c.get("braking_bounds", True)),
+        braking_bounds=c.get("braking_bounds", True) is True,
         relax_weight=_number(c, "relax_weight", "controller.", positive=True)
         if "relax_weight" in c
         else 1.0e4,
@@ -258,6 +269,29 @@ def parse_scenario(
     )
 
 
+def read_regular_text(path: Path, limit_bytes: int, key: str, what: str) -> str:
+    """The UTF-8 text of a regular file of at most `limit_bytes` (a FIFO, a device such as
+    /dev/zero or a directory would otherwise block or be read without end)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block the open
+    except OSError as exc:
+        raise ScenarioError(key, f"cannot read {path}: {exc.strerror}") from exc
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ScenarioError(key, f"{path} is not a regular file")
+        os.set_blocking(fd, True)
+        try:
+            data = f.read(limit_bytes + 1)
+        except OSError as exc:
+            raise ScenarioError(key, f"cannot read {path}: {exc.strerror}") from exc
+    if len(data) > limit_bytes:
+        raise ScenarioError(key, f"{path} is larger than the limit of {limit_bytes} bytes {what}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(key, f"{path} is not UTF-8 text") from exc
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name (`bridge-i`, `bridge-ii`) or a TOML file."""
     text_name = str(name_or_path)
@@ -270,8 +304,5 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             f"'{text_name}' is neither a built-in scenario ({', '.join(builtin_scenario_names())})"
             " nor an existing TOML file",
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError("<file>", f"cannot read {path}: {exc}") from exc
+    text = read_regular_text(path, MAX_SCENARIO_BYTES, "<file>", "for a scenario")
     return parse_scenario(text, base_dir=path.parent)

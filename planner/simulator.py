@@ -25,6 +25,7 @@ from planner.frames import IDENTITY_POSE
 from planner.planners.base import CycleInput, Planner
 from planner.record import CycleRecord, CycleSink
 from planner.scenario import Scenario
+from planner.scenario_schema import check_run_cycles, check_seed
 
 FloatArray = NDArray[np.float64]
 PoseSource = Callable[[int, float], FloatArray]
@@ -94,7 +95,8 @@ def simulate(
     """Run the closed loop for `cycles` (default: the whole path) and hand every
     cycle's record to `sink`. `base_poses` overrides the seeded disturbance
     (closed-loop replay of a recorded one)."""
-    n_cycles = scenario.cycles if cycles is None else int(cycles)
+    n_cycles = check_run_cycles(scenario.cycles if cycles is None else cycles)
+    check_seed(seed)
     dt = scenario.dt
     servo = servo_for(scenario, seed)
     if base_poses is None:

@@ -3,6 +3,8 @@ scenario checks, the record, and the platform drift seen as a moving bridge."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -472,9 +474,12 @@ def test_feature_rows_end_spheres_and_nearest_edge_hold_the_pair_distance(name: 
 
 
 def test_feature_rows_key_is_a_flag_named_on_error() -> None:
-    sc = parse_scenario(_edit("bridge-ii", "feature_rows = true", "feature_rows = 1"))
-    with pytest.raises(ScenarioError, match=r"safety\.feature_rows"):
-        CollisionAvoidance.from_scenario(sc, sc.model())
+    with pytest.raises(ScenarioError, match=r"safety\.feature_rows.*TOML boolean"):
+        parse_scenario(_edit("bridge-ii", "feature_rows = true", "feature_rows = 1"))
+    sc = load_scenario("bridge-ii")
+    raw = {**sc.raw, "safety": {**sc.raw["safety"], "feature_rows": 1}}
+    with pytest.raises(ScenarioError, match=r"safety\.feature_rows"):  # built in code, not TOML
+        CollisionAvoidance.from_scenario(dataclasses.replace(sc, raw=raw), sc.model())
     off = parse_scenario(_edit("bridge-ii", "feature_rows = true", "feature_rows = false"))
     ca = CollisionAvoidance.from_scenario(off, off.model())
     assert ca.measured_names == tuple(s.name for s in off.model().collision_shapes)
