@@ -40,6 +40,11 @@ MAGIC = b"\x89MCAP0\r\n"
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
 """Largest uncompressed chunk accepted (1 GiB): a bigger size is taken as damage."""
+MAX_INFLATION = 1000
+"""Largest uncompressed / compressed size of a chunk above CHUNK_FLOOR: a zstd bomb (1 GiB
+from 80 kB) is refused before it is inflated. Real chunks inflate about 3 times."""
+CHUNK_FLOOR = 64 << 20
+"""Chunks up to this uncompressed size are accepted at any ratio (birm writes 1 MiB ones)."""
 
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 10
@@ -287,7 +292,18 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
     if p + clen != len(body):
         raise CorruptChunkError("chunk data length disagrees with the record", path, offset=offset)
     if usize > MAX_CHUNK:
-        raise CorruptChunkError(f"implausible uncompressed chunk size {usize}", path, offset=offset)
+        raise CorruptChunkError(
+            f"uncompressed chunk size {usize} is over the limit of {MAX_CHUNK} bytes",
+            path,
+            offset=offset,
+        )
+    if compression and usize > max(CHUNK_FLOOR, MAX_INFLATION * clen):
+        raise CorruptChunkError(
+            f"chunk would inflate {clen} bytes to {usize}: over the limit of {MAX_INFLATION}"
+            f" times its compressed size for chunks over {CHUNK_FLOOR} bytes (a zstd bomb?)",
+            path,
+            offset=offset,
+        )
     comp = body[p:]
     try:
         if compression == "zstd":

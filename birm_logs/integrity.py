@@ -32,13 +32,15 @@ from birm_logs._scan import (
 )
 from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.reader import (
+    LostChunk,
     _iter_columns,
     _Log,
     _NameTable,
     _parse_attachment,
-    read_run,
+    log_run,
 )
 from birm_logs.well_known import Metadata, Topic
+from planner.record import RunInfo
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,14 +65,17 @@ class CheckReport:
     first_index: int | None = None
     last_index: int | None = None
     problems: list[Problem] = field(default_factory=list)
+    lost_chunks: int = 0
+    """Chunks that could not be read; ``cycles`` counts the readable cycles of the others."""
 
     @property
     def ok(self) -> bool:
         return not self.problems
 
     def summary(self) -> str:
+        readable = " readable" if self.lost_chunks or not self.ok else ""
         head = (
-            f"{self.path}: {self.cycles} cycles, {self.chunks} chunks, "
+            f"{self.path}: {self.cycles}{readable} cycles, {self.chunks} chunks, "
             f"{self.duration_s:.3f} s, schema v{self.schema_version}"
         )
         if self.ok:
@@ -109,7 +114,12 @@ def _check(rep: CheckReport) -> None:
     ts: list[np.ndarray] = []
     idx: list[np.ndarray] = []
     nan_counts: dict[str, int] = {}
-    with _Log(rep.path) as log:
+    lost: list[LostChunk] = []
+    with _Log(rep.path, lost=lost) as log:
+        if log.truncation is not None:
+            where = "" if log.truncated_at is None else f" (cut at byte {log.truncated_at})"
+            rep.problems.append(Problem("truncated", log.truncation.message + where))
+        rep.problems += [Problem("corrupt", msg) for msg in log.index_problems]
         rep.schema_version = log.schema_version
         rep.chunks = len(log.summary.chunk_indexes) if log.summary else 0
         for cols in _iter_columns(log, names):
@@ -126,9 +136,16 @@ def _check(rep: CheckReport) -> None:
                     nan_counts[name] = nan_counts.get(name, 0) + int((~np.isfinite(vals)).sum())
         _check_data_crc(log.f, rep)
         stats = log.summary.statistics if log.summary else None
+        try:
+            run: RunInfo | None = log_run(log)
+            run_problem = None
+        except LogError as exc:
+            run, run_problem = None, exc.message
     t = np.concatenate(ts) if ts else np.zeros(0)
     k = np.concatenate(idx) if idx else np.zeros(0, np.uint64)
     rep.cycles = int(t.size)
+    rep.lost_chunks = len(lost)
+    rep.problems += [Problem("lost", _lost_message(loss, k)) for loss in lost]
     if stats is not None:
         counted = stats.channel_message_counts.get(log.cycle_channel)
         if counted is not None and counted != rep.cycles:
@@ -137,12 +154,9 @@ def _check(rep: CheckReport) -> None:
                     "corrupt", f"statistics count {counted} cycles, the chunks hold {rep.cycles}"
                 )
             )
-    try:
-        run = read_run(rep.path)
-        dt = run.dt
-    except LogError as exc:
-        rep.problems.append(Problem("run", exc.message))
-        dt = float("nan")
+    if run_problem is not None:
+        rep.problems.append(Problem("run", run_problem))
+    dt = run.dt if run is not None else float("nan")
     if t.size:
         rep.duration_s = float(t[-1] - t[0])
         rep.first_index, rep.last_index = int(k[0]), int(k[-1])
@@ -188,6 +202,22 @@ def _check(rep: CheckReport) -> None:
     for name, c in nan_counts.items():
         if c:
             rep.problems.append(Problem("nan", f"{c} non-finite values in {name}"))
+
+
+def _lost_message(loss: LostChunk, k: np.ndarray) -> str:
+    """The byte range of an unreadable chunk and the cycle indexes it took with it, from the
+    readable cycles either side."""
+    n, before = k.size, loss.cycles_before
+    if n == 0:
+        which = "no cycle of the log is readable"
+    elif before == 0:
+        which = f"the cycles before index {int(k[0])} lost"
+    elif before >= n:
+        which = f"the cycles after index {int(k[-1])} lost"
+    else:
+        a, b = int(k[before - 1]) + 1, int(k[before]) - 1
+        which = f"cycle indexes {a}..{b} lost" if a <= b else "no cycle index missing around it"
+    return f"chunk at bytes {loss.start}..{loss.end} unreadable ({loss.reason}); {which}"
 
 
 def _check_data_crc(f: McapFile, rep: CheckReport) -> None:

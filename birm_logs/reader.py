@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +19,7 @@ import pandas as pd
 import pyarrow as pa
 from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
 from google.protobuf.message import DecodeError
-from mcap.records import Channel, Schema
+from mcap.records import Channel, ChunkIndex, Schema
 
 from birm_logs._columnar import PAD, Columns, decode_fast, decode_reference
 from birm_logs._scan import (
@@ -95,23 +95,54 @@ class _ChunkContent:
     ends: list[int] = field(default_factory=list)
     names: list[bytes] = field(default_factory=list)
     events: list[bytes] = field(default_factory=list)
+    offset: int = 0
+    length: int = 0
+
+
+@dataclass
+class LostChunk:
+    """A chunk a tolerant read could not use: its byte range, why, and how many readable cycles
+    came before it in file order (to name the cycle indexes it took with it)."""
+
+    start: int
+    end: int
+    reason: str
+    cycles_before: int = -1
 
 
 class _Log:
     """A birm log opened strictly: footer, summary, channels and schema version checked."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, lost: list[LostChunk] | None = None) -> None:
+        """``lost``: read tolerantly, appending each unusable chunk there instead of raising."""
         self.path = Path(path)
+        self.lost = lost
+        self.index_problems: list[str] = []
+        """Read tolerantly: what is wrong with the summary's chunk index (chunks skipped)."""
         self.f = McapFile(path)
+        self.truncation: TruncatedLogError | None = None
+        """Read tolerantly: the file ends early (its complete records before are read)."""
+        self.truncated_at: int | None = None
+        """Read tolerantly: the offset of the record the end of the file cuts."""
         try:
             footer = self.f.footer()
             if footer is None:
-                raise TruncatedLogError(
+                end = TruncatedLogError(
                     "the file ends without a footer (a crashed or unfinished recording); "
                     "`birm recover` salvages its complete cycles",
                     path,
                 )
-            self.summary: Summary | None = self.f.summary(footer)
+                if lost is None:
+                    raise end
+                self.truncation = end
+            self.summary: Summary | None = None
+            if footer is not None:
+                try:
+                    self.summary = self.f.summary(footer)
+                except LogError as exc:
+                    if lost is None:
+                        raise
+                    self.index_problems.append(f"{exc.message}; the records were scanned instead")
             self.schemas: dict[int, Schema] = {}
             self.channels: dict[int, Channel] = {}
             self.attachments: dict[str, bytes] = {}
@@ -119,9 +150,11 @@ class _Log:
             if self.summary is not None:
                 self.schemas = dict(self.summary.schemas)
                 self.channels = dict(self.summary.channels)
-            self._linear: list[tuple[int, bytes, int]] | None = None
+            self._linear: list[tuple[int, int, int]] | None = None
             if self.summary is None or not self.summary.chunk_indexes:
                 self._linear_scan()
+            else:
+                self._chunk_order = self._check_chunk_index(self.summary.chunk_indexes)
             self.cycle_channel = self._find_channel(Topic.CYCLE, SchemaName.CYCLE)
             self.names_channel = self._optional_channel(Topic.NAMES)
             self.event_channel = self._optional_channel(Topic.EVENT)
@@ -140,17 +173,52 @@ class _Log:
 
     # -- structure --------------------------------------------------------------------------
     def _linear_scan(self) -> None:
-        """A file without chunk index: learn channels from the records themselves."""
+        """A file without chunk index: learn channels from the records themselves, keeping only
+        where each chunk and message is (chunks are decompressed again, one at a time, when
+        read: holding them all would take the file's inflated size in memory)."""
         self._linear = []
-        for op, body, off in self.f.scan():
+        for op, body, off in self._scan():
             if op == OP_CHUNK:
-                cd = decode_chunk(body, self.path, off)
-                self._learn_chunk(cd)
-                self._linear.append((op, cd.data, off))
+                try:
+                    self._learn_chunk(decode_chunk(body, self.path, off))
+                except LogError:
+                    if self.lost is None:
+                        raise  # read tolerantly, it fails again in its place in chunk_contents
+                self._linear.append((op, off, len(body)))
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 self._learn(op, body, off)
             elif op == OP_MESSAGE:
-                self._linear.append((op, body, off))
+                self._linear.append((op, off, len(body)))
+
+    def _scan(self) -> Iterator[tuple[int, bytes, int]]:
+        try:
+            yield from self.f.scan()
+        except TruncatedLogError as exc:
+            if self.lost is None:
+                raise
+            self.truncated_at = exc.offset
+            if self.truncation is None:
+                self.truncation = exc
+
+    def _check_chunk_index(self, indexes: list[ChunkIndex]) -> list[ChunkIndex]:
+        """The summary's chunks in file order; a chunk listed twice or overlapping another
+        (a forged or damaged index) would return its cycles twice, so it is refused (or, read
+        tolerantly, reported and skipped)."""
+        order: list[ChunkIndex] = []
+        end = 0
+        for ci in sorted(indexes, key=lambda c: c.chunk_start_offset):
+            if ci.chunk_start_offset < end:
+                msg = (
+                    f"the summary lists the chunk at byte {ci.chunk_start_offset} twice or "
+                    "overlapping another"
+                )
+                if self.lost is None:
+                    raise CorruptLogError(msg, self.path, offset=ci.chunk_start_offset)
+                self.index_problems.append(msg)
+                continue
+            order.append(ci)
+            end = ci.chunk_start_offset + ci.chunk_length
+        return order
 
     def _learn(self, op: int, body: bytes, off: int) -> None:
         if op == OP_SCHEMA:
@@ -196,34 +264,52 @@ class _Log:
 
     # -- chunks -----------------------------------------------------------------------------
     def chunk_contents(self) -> Iterator[_ChunkContent]:
-        if self._linear is not None:
-            loose = _ChunkContent(b"")
-            parts: list[bytes] = []
-            for op, data, off in self._linear:
-                if op == OP_CHUNK:
-                    yield self._split(ChunkData(off, data, 0, 0))
-                else:  # a message outside chunks
-                    parts.append(data)
-            if parts:
-                cc = _ChunkContent(b"")
-                for body in parts:
-                    cc2 = self._split(
-                        ChunkData(0, b"\x05" + struct.pack("<Q", len(body)) + body, 0, 0)
-                    )
-                    cc.names += cc2.names
-                    cc.events += cc2.events
-                    if cc2.starts:
-                        cc2.starts = [s + len(cc.data) for s in cc2.starts]
-                        cc2.ends = [e + len(cc.data) for e in cc2.ends]
-                        cc.starts += cc2.starts
-                        cc.ends += cc2.ends
-                    cc.data += cc2.data
-                del loose
-                yield cc
+        """Each chunk's messages in file order, one decompressed chunk held at a time (messages
+        outside chunks come last, grouped into pieces of about BATCH_BYTES)."""
+        if self._linear is None:
+            for ci in self._chunk_order:
+                got = self._tolerate(
+                    ci.chunk_start_offset,
+                    ci.chunk_length,
+                    lambda ci=ci: self._split(self.f.chunk(ci)),  # type: ignore[misc]
+                )
+                if got is not None:
+                    yield got
             return
-        assert self.summary is not None
-        for ci in sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            yield self._split(self.f.chunk(ci))
+        loose: list[bytes] = []
+        size = 0
+        for op, off, ln in self._linear:
+            if op == OP_CHUNK:
+                got = self._tolerate(
+                    off,
+                    9 + ln,
+                    lambda off=off, ln=ln: self._split(  # type: ignore[misc]
+                        decode_chunk(self.f.read_at(off + 9, ln), self.path, off)
+                    ),
+                )
+                if got is not None:
+                    yield got
+            else:  # a message outside chunks: framed as a record of a synthetic chunk
+                loose.append(b"\x05" + struct.pack("<Q", ln) + self.f.read_at(off + 9, ln))
+                size += ln
+                if size >= BATCH_BYTES:
+                    yield self._split(ChunkData(0, b"".join(loose), 0, 0))
+                    loose, size = [], 0
+        if loose:
+            yield self._split(ChunkData(0, b"".join(loose), 0, 0))
+
+    def _tolerate(
+        self, offset: int, length: int, read: Callable[[], _ChunkContent]
+    ) -> _ChunkContent | None:
+        try:
+            cc = read()
+        except LogError as exc:
+            if self.lost is None:
+                raise
+            self.lost.append(LostChunk(offset, offset + length, exc.message))
+            return None
+        cc.offset, cc.length = offset, length
+        return cc
 
     def _split(self, cd: ChunkData) -> _ChunkContent:
         cc = _ChunkContent(cd.data)
@@ -267,7 +353,7 @@ class _Log:
                 name, data = _parse_attachment(body, self.path, ai.offset)
                 atts[name] = data
             return meta, atts
-        for op, body, off in self.f.scan():
+        for op, body, off in self._scan():
             if op == OP_METADATA:
                 name, items = _parse_metadata(body, self.path, off)
                 if name == Metadata.RUN:
@@ -382,6 +468,9 @@ def _decode_batch(batch: list[_ChunkContent], path: Path) -> Columns:
 def _iter_columns(
     log: _Log, names: _NameTable, events: list[bytes] | None = None
 ) -> Iterator[Columns]:
+    if log.lost is not None:
+        yield from _iter_columns_tolerant(log, names, events, log.lost)
+        return
     batch: list[_ChunkContent] = []
     size = 0
     for cc in log.chunk_contents():
@@ -397,6 +486,32 @@ def _iter_columns(
             batch, size = [], 0
     if batch:
         yield _decode_batch(batch, log.path)
+
+
+def _iter_columns_tolerant(
+    log: _Log, names: _NameTable, events: list[bytes] | None, lost: list[LostChunk]
+) -> Iterator[Columns]:
+    """One chunk at a time, so a chunk whose records do not parse costs only itself and each
+    loss knows how many cycles came before it."""
+    cycles = 0
+    for cc in log.chunk_contents():
+        for loss in lost:
+            if loss.cycles_before < 0:
+                loss.cycles_before = cycles
+        try:
+            names.update(cc.names, log.path)
+            cols = _decode_batch([cc], log.path) if cc.starts else None
+        except LogError as exc:
+            lost.append(LostChunk(cc.offset, cc.offset + cc.length, exc.message, cycles))
+            continue
+        if events is not None:
+            events.extend(cc.events)
+        if cols is not None:
+            cycles += cols.n
+            yield cols
+    for loss in lost:
+        if loss.cycles_before < 0:
+            loss.cycles_before = cycles
 
 
 def _read_columns(path: str | Path) -> tuple[Columns, _NameTable, int]:
@@ -563,7 +678,13 @@ def read_run(path: str | Path) -> RunInfo:
     """The run description: ``birm.run`` metadata plus the robot.urdf and scenario.toml
     attachments, as a ``planner.record.RunInfo``."""
     with _Log(path) as log:
-        meta, atts = log.run_records()
+        return log_run(log)
+
+
+def log_run(log: _Log) -> RunInfo:
+    """``read_run`` of an open log (read tolerantly, the records before a cut count)."""
+    path = log.path
+    meta, atts = log.run_records()
     if meta is None:
         raise NotBirmLogError(f"no {Metadata.RUN} metadata record", path)
     for name in (Attachment.URDF, Attachment.SCENARIO):

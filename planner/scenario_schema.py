@@ -211,8 +211,9 @@ BRIDGE_TYPES: dict[str, dict[str, Any]] = {
     },
     "members": {},
 }
+_BRIDGE_TYPE = Str(tuple(BRIDGE_TYPES))
 BRIDGE_COMMON = {
-    "type": Str(tuple(BRIDGE_TYPES)),
+    "type": _BRIDGE_TYPE,
     "length": _POS_M,
     "members": Tables(MEMBER, MAX_MEMBERS),
 }
@@ -249,7 +250,7 @@ def check_bridge(bridge: Any) -> None:
     if not isinstance(bridge, Mapping):
         raise ScenarioError("bridge", "table is missing")
     kind = bridge.get("type", "slab-on-girder")
-    BRIDGE_COMMON["type"].check(kind, "bridge.type")
+    _BRIDGE_TYPE.check(kind, "bridge.type")
     keys = {**BRIDGE_COMMON, **BRIDGE_TYPES[kind]}
     for k in bridge:
         if k not in keys and any(k in other for other in BRIDGE_TYPES.values()):
