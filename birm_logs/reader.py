@@ -48,7 +48,7 @@ from birm_logs.errors import (
     TruncatedLogError,
 )
 from birm_logs.proto import cycle_pb2
-from birm_logs.run import check_schema_version, parse_run
+from birm_logs.run import MAX_RUN_BYTES, check_schema_version, parse_run
 from birm_logs.well_known import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
@@ -346,6 +346,7 @@ class _Log:
         ):
             for mi in self.summary.metadata_indexes:
                 if mi.name == Metadata.RUN:
+                    _check_run_size(mi.length, self.path, mi.offset)
                     body = self.f.read_record(mi.offset, OP_METADATA, mi.length)
                     meta = _parse_metadata(body, self.path, mi.offset)[1]
             for ai in self.summary.attachment_indexes:
@@ -357,11 +358,22 @@ class _Log:
             if op == OP_METADATA:
                 name, items = _parse_metadata(body, self.path, off)
                 if name == Metadata.RUN:
+                    _check_run_size(len(body), self.path, off)
                     meta = items
             elif op == OP_ATTACHMENT:
                 name, data = _parse_attachment(body, self.path, off)
                 atts[name] = data
         return meta, atts
+
+
+def _check_run_size(length: int, path: Path, off: int) -> None:
+    if length > MAX_RUN_BYTES:
+        raise CorruptLogError(
+            f"the {Metadata.RUN} metadata record is {length} bytes, over the limit of "
+            f"{MAX_RUN_BYTES}",
+            path,
+            offset=off,
+        )
 
 
 def _parse_metadata(body: bytes, path: Path, off: int) -> tuple[str, dict[str, str]]:
@@ -730,6 +742,7 @@ def export_parquet(path: str | Path, out: str | Path) -> Path:
     table = read_cycles_arrow(path)
     meta = dict(table.schema.metadata or {})
     with _Log(path) as log:
+        log_run(log)  # a missing or broken run description is refused, as by every reader
         run, _ = log.run_records()
     for k, v in (run or {}).items():
         meta[f"birm.run.{k}".encode()] = v.encode()

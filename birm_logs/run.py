@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import json
+import re
 import zlib
 from typing import Any
 
+import numpy as np
+
 from birm_logs.errors import CorruptLogError, SchemaVersionError
-from birm_logs.well_known import SCHEMA_VERSION, RunKey
+from birm_logs.well_known import SCHEMA_VERSION, Attachment, RunKey
+from planner.errors import ModelError, ScenarioError
+from planner.model import check_urdf_text
 from planner.record import RunInfo
+from planner.scenario import MAX_SCENARIO_BYTES
+from planner.scenario_schema import LIMITS, MAX_MEMBERS, MEMBER, SAFETY, TOP
 
 
 def _num(x: float) -> str:
@@ -71,38 +78,133 @@ def check_schema_version(value: str | None, path: Any = None) -> int:
     return version
 
 
+MAX_RUN_BYTES = 8 << 20
+"""Largest ``birm.run`` metadata record read (a built-in run's is about 5 kB)."""
+MAX_JSON_DEPTH = 16
+"""Deepest nesting of a JSON value in ``birm.run`` (the format needs 3: obstacles' vertices)."""
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_OPEN, _CLOSE = np.frombuffer(b"[{", np.uint8), np.frombuffer(b"]}", np.uint8)
+
+
+def _json(items: dict[str, str], key: str, default: str, path: Any) -> Any:
+    """``items[key]`` parsed as JSON, refused when nested deeper than MAX_JSON_DEPTH (the
+    parser would recurse until Python's stack limit)."""
+    text = items.get(key, default)
+    raw = np.frombuffer(_JSON_STRING.sub(b'""', text.encode()), np.uint8)
+    depth = np.cumsum(np.isin(raw, _OPEN).astype(np.int32) - np.isin(raw, _CLOSE))
+    if depth.size and int(depth.max()) > MAX_JSON_DEPTH:
+        raise CorruptLogError(
+            f"birm.run {key} is nested deeper than the limit of {MAX_JSON_DEPTH} levels", path
+        )
+    try:
+        return json.loads(text)
+    except ValueError as exc:  # json.JSONDecodeError is a ValueError
+        raise CorruptLogError(f"birm.run {key} is not valid JSON: {exc}", path) from None
+
+
+def _check(spec: Any, value: Any, key: str, path: Any) -> None:
+    try:
+        spec.check(value, key)
+    except ScenarioError as exc:
+        raise CorruptLogError(f"birm.run {exc.key} {exc.message}", path) from None
+
+
+def _float(items: dict[str, str], key: str, spec: Any, path: Any) -> float:
+    try:
+        value = float(items[key])
+    except ValueError:
+        raise CorruptLogError(f"birm.run {key} is not a number: {items[key]!r:.40}", path) from None
+    _check(spec, value, key, path)
+    return value
+
+
+def _check_limits(limits: Any, path: Any) -> None:
+    if not isinstance(limits, dict) or set(limits) != set(LIMITS):
+        raise CorruptLogError(
+            f"birm.run limits must be a JSON object with exactly {', '.join(sorted(LIMITS))}", path
+        )
+    for k, spec in LIMITS.items():
+        _check(spec, limits[k], f"limits.{k}", path)
+    n = len(limits["q_min"])
+    if n == 0 or any(len(v) != n for v in limits.values()):
+        raise CorruptLogError("birm.run limits must hold one value per joint in each list", path)
+    if any(lo >= hi for lo, hi in zip(limits["q_min"], limits["q_max"], strict=True)):
+        raise CorruptLogError("birm.run limits.q_max must exceed q_min for every joint", path)
+
+
+def _check_urdf(urdf: str, path: Any) -> None:
+    try:
+        check_urdf_text(urdf)
+    except ModelError as exc:
+        raise CorruptLogError(f"the {Attachment.URDF} attachment: {exc}", path) from None
+
+
+def _check_obstacles(obstacles: Any, path: Any) -> None:
+    if not isinstance(obstacles, list):
+        raise CorruptLogError("birm.run obstacles must be a JSON list", path)
+    if len(obstacles) > MAX_MEMBERS:
+        raise CorruptLogError(
+            f"birm.run holds {len(obstacles)} obstacles, more than the limit of {MAX_MEMBERS}", path
+        )
+    for i, o in enumerate(obstacles):
+        key = f"obstacles[{i}]"
+        if not isinstance(o, dict) or set(o) != {"name", "vertices"}:
+            raise CorruptLogError(f"birm.run {key} must be an object with name and vertices", path)
+        _check(_NAME, o["name"], f"{key}.name", path)
+        _check(_VERTICES, o["vertices"], f"{key}.vertices", path)
+        if not o["vertices"] or any(len(v) != 3 for v in o["vertices"]):
+            raise CorruptLogError(f"birm.run {key}.vertices must be [x, y, z] points", path)
+
+
+_NAME = MEMBER["name"]
+_VERTICES = MEMBER["vertices"]
+
+
+_REQUIRED = (
+    *(RunKey.PLANNER, RunKey.SOLVER, RunKey.EE_FRAME, RunKey.DT, RunKey.LIMITS),
+    *(RunKey.OBSTACLES, RunKey.D_S, RunKey.DELTA, RunKey.SCENARIO, RunKey.SOFTWARE_VERSION),
+)
+
+
 def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = None) -> RunInfo:
-    """RunInfo from the ``birm.run`` strings and the two attachments (checked, exact)."""
+    """RunInfo from the ``birm.run`` strings and the two attachments, checked as strictly as a
+    scenario (types, ranges, sizes), so every reader agrees on what is broken."""
     check_schema_version(items.get(RunKey.SCHEMA_VERSION), path)
     stored = items.get(RunKey.CHECKSUM)
     if stored is not None and stored != _checksum(items):
         raise CorruptLogError("birm.run metadata fails its checksum", path)
-    try:
-        limits = json.loads(items[RunKey.LIMITS])
-        obstacles = json.loads(items[RunKey.OBSTACLES])
-        settings = json.loads(items.get(RunKey.SETTINGS, "{}"))
-        info = RunInfo(
-            planner=items[RunKey.PLANNER],
-            solver=items[RunKey.SOLVER],
-            ee_frame=items[RunKey.EE_FRAME],
-            dt=float(items[RunKey.DT]),
-            limits=limits,
-            obstacles=obstacles,
-            d_s=float(items[RunKey.D_S]),
-            delta=float(items[RunKey.DELTA]),
-            scenario=items[RunKey.SCENARIO],
-            scenario_toml=scenario_toml,
-            urdf=urdf,
-            software_version=items[RunKey.SOFTWARE_VERSION],
-            settings=settings,
+    missing = [k for k in _REQUIRED if k not in items]
+    if missing:
+        raise CorruptLogError(f"birm.run metadata lacks key {missing[0]!r}", path)
+    if len(scenario_toml) > MAX_SCENARIO_BYTES:
+        raise CorruptLogError(
+            f"the {Attachment.SCENARIO} attachment is larger than the limit of "
+            f"{MAX_SCENARIO_BYTES} bytes",
+            path,
         )
-    except KeyError as exc:
-        raise CorruptLogError(f"birm.run metadata lacks key {exc.args[0]!r}", path) from None
-    except ValueError as exc:  # json.JSONDecodeError is a ValueError
-        raise CorruptLogError(f"birm.run metadata has a malformed value: {exc}", path) from None
-    if not isinstance(limits, dict) or not isinstance(obstacles, list):
-        raise CorruptLogError("birm.run limits/obstacles have the wrong JSON type", path)
-    return info
+    limits = _json(items, RunKey.LIMITS, "", path)
+    _check_limits(limits, path)
+    _check_urdf(urdf, path)
+    obstacles = _json(items, RunKey.OBSTACLES, "", path)
+    _check_obstacles(obstacles, path)
+    settings = _json(items, RunKey.SETTINGS, "{}", path)
+    if not isinstance(settings, dict):
+        raise CorruptLogError("birm.run settings must be a JSON object", path)
+    return RunInfo(
+        planner=items[RunKey.PLANNER],
+        solver=items[RunKey.SOLVER],
+        ee_frame=items[RunKey.EE_FRAME],
+        dt=_float(items, RunKey.DT, TOP["dt"], path),
+        limits=limits,
+        obstacles=obstacles,
+        d_s=_float(items, RunKey.D_S, SAFETY["d_s"], path),
+        delta=_float(items, RunKey.DELTA, SAFETY["delta"], path),
+        scenario=items[RunKey.SCENARIO],
+        scenario_toml=scenario_toml,
+        urdf=urdf,
+        software_version=items[RunKey.SOFTWARE_VERSION],
+        settings=settings,
+    )
 
 
 def start_time_ns(items: dict[str, str]) -> int:
