@@ -67,6 +67,8 @@ class CheckReport:
     problems: list[Problem] = field(default_factory=list)
     lost_chunks: int = 0
     """Chunks that could not be read; ``cycles`` counts the readable cycles of the others."""
+    run: RunInfo | None = None
+    """The run description, when it could be read (also from a truncated log)."""
 
     @property
     def ok(self) -> bool:
@@ -117,10 +119,10 @@ def _check(rep: CheckReport) -> None:
     lost: list[LostChunk] = []
     with _Log(rep.path, lost=lost) as log:
         if log.truncation is not None:
-            where = "" if log.truncated_at is None else f" (cut at byte {log.truncated_at})"
-            rep.problems.append(Problem("truncated", log.truncation.message + where))
+            rep.problems.append(Problem("truncated", log.truncation.message))
         rep.problems += [Problem("corrupt", msg) for msg in log.index_problems]
         rep.schema_version = log.schema_version
+        size = log.f.size
         rep.chunks = len(log.summary.chunk_indexes) if log.summary else 0
         for cols in _iter_columns(log, names):
             ts.append(cols.scalars["t"])
@@ -144,6 +146,8 @@ def _check(rep: CheckReport) -> None:
     t = np.concatenate(ts) if ts else np.zeros(0)
     k = np.concatenate(idx) if idx else np.zeros(0, np.uint64)
     rep.cycles = int(t.size)
+    if log.truncated_at is not None:
+        lost.append(LostChunk(log.truncated_at, size, "the file ends inside it", rep.cycles))
     rep.lost_chunks = len(lost)
     rep.problems += [Problem("lost", _lost_message(loss, k)) for loss in lost]
     if stats is not None:
@@ -154,6 +158,7 @@ def _check(rep: CheckReport) -> None:
                     "corrupt", f"statistics count {counted} cycles, the chunks hold {rep.cycles}"
                 )
             )
+    rep.run = run
     if run_problem is not None:
         rep.problems.append(Problem("run", run_problem))
     dt = run.dt if run is not None else float("nan")
@@ -217,7 +222,7 @@ def _lost_message(loss: LostChunk, k: np.ndarray) -> str:
     else:
         a, b = int(k[before - 1]) + 1, int(k[before]) - 1
         which = f"cycle indexes {a}..{b} lost" if a <= b else "no cycle index missing around it"
-    return f"chunk at bytes {loss.start}..{loss.end} unreadable ({loss.reason}); {which}"
+    return f"bytes {loss.start}..{loss.end} unreadable ({loss.reason}); {which}"
 
 
 def _check_data_crc(f: McapFile, rep: CheckReport) -> None:

@@ -196,11 +196,12 @@ def info(log: LogPath) -> None:
     from birm_logs.integrity import check as check_log
 
     report = check_log(log)
-    run = read_run(log)
+    run = report.run or read_run(log)  # read_run raises what kept check from reading it
+    lost = f" readable ({report.lost_chunks} chunk(s) lost)" if report.lost_chunks else ""
     rows = [
         ("log", str(log)),
         ("duration", f"{report.duration_s:.3f} s"),
-        ("cycles", str(report.cycles)),
+        ("cycles", f"{report.cycles}{lost}"),
         ("scenario", run.scenario),
         ("planner", f"{run.planner} (solver {run.solver})"),
         ("dt", f"{run.dt} s"),
