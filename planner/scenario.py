@@ -276,9 +276,10 @@ def read_regular_text(path: Path, limit_bytes: int, key: str, what: str) -> str:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block the open
     except OSError as exc:
         raise ScenarioError(key, f"cannot read {path}: {exc.strerror}") from exc
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ScenarioError(key, f"{path} is not a regular file")
     with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ScenarioError(key, f"{path} is not a regular file")
         os.set_blocking(fd, True)
         try:
             data = f.read(limit_bytes + 1)
