@@ -276,11 +276,12 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     def meta(klass: str, name: str, expect: str, every: bool = False, **items: str) -> None:
         """check, report and view (`every`: also info, compare, export and read_run) on a log
         whose birm.run holds `items` (checksum valid)."""
-        p = write_mcap(folder / f"{name}.mcap", base, real[:1], run={**base.run, **items})
+        slug = re.sub(r"\W+", "-", name).strip("-")
+        p = write_mcap(folder / f"{slug}.mcap", base, real[:1], run={**base.run, **items})
         cases.append(out(klass, f"{name}: check", _birm("check", p), f"run: .*{expect}", 1))
-        cmds = [["report", "-o", folder / f"{name}-report"], ["view", "--save", folder / "m.rrd"]]
+        cmds = [["report", "-o", folder / f"{slug}-report"], ["view", "--save", folder / "m.rrd"]]
         if every:
-            cmds += [["info"], ["compare"], ["export", "-o", folder / f"{name}.parquet"]]
+            cmds += [["info"], ["compare"], ["export", "-o", folder / f"{slug}.parquet"]]
             cases.append(err(klass, f"{name}: read_run", [str(p)], expect, "read_run"))
         for cmd in cmds:
             cases.append(err(klass, f"{name}: {cmd[0]}", _birm(cmd[0], p, *cmd[1:]), expect))
