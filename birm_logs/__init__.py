@@ -16,8 +16,6 @@ Public API::
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from birm_logs.errors import (
     CorruptChunkError,
     CorruptLogError,
@@ -30,14 +28,15 @@ from birm_logs.errors import (
     SchemaVersionError,
     TruncatedLogError,
 )
-from birm_logs.integrity import (
+from birm_logs.format.names import SCHEMA_VERSION, VERSION
+from birm_logs.io.integrity import (
     CheckReport,
     Problem,
     RecoverReport,
     check,
     recover,
 )
-from birm_logs.reader import (
+from birm_logs.io.log_reader import (
     export_parquet,
     iter_cycles,
     iter_cycles_arrow,
@@ -46,8 +45,9 @@ from birm_logs.reader import (
     read_events,
     read_run,
 )
-from birm_logs.recorder import Recorder
-from birm_logs.well_known import SCHEMA_VERSION
+from birm_logs.io.recorder import Recorder
+
+__version__ = VERSION
 
 __all__ = [
     "SCHEMA_VERSION",

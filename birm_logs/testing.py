@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from planner.record import CycleRecord, RunInfo
+from planner.planners.cycle_record import CycleRecord, RunInfo
 
 POINTS = ("link2", "link3", "link4", "ee")
 OBSTACLES = ("deck", "girder_left", "girder_right")

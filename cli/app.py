@@ -74,14 +74,14 @@ def simulate(
     ] = False,
 ) -> None:
     """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
-    from birm_logs.runs import record_simulation
-    from planner.scenario import load_scenario
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner.world.scenario import load_scenario
 
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
     live = None
     if rerun:
-        from birm_logs.rerun_view import RerunLiveSink
+        from birm_logs.viz.rerun_view import RerunLiveSink
 
         live = RerunLiveSink.for_scenario(sc, planner)
     prepare_planner_code()
@@ -119,9 +119,9 @@ def replay(
 ) -> None:
     """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
     _check_many(logs, workers, scheduler)
-    from birm_logs.fleet import plan_replays, run_replays
+    from birm_logs.runs.fleet import plan_replays, run_replays
     from planner.errors import UnknownPlannerError
-    from planner.planners.base import planner_names
+    from planner.planners.registry import planner_names
 
     known = planner_names()
     for name in planner:
@@ -151,7 +151,7 @@ def _check_many(logs: list[Path], workers: int, scheduler: str | None) -> None:
 @handle_errors
 def scenario_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
     """Print a built-in scenario as TOML, to copy and edit."""
-    from planner.scenario import builtin_scenario_text
+    from planner.world.scenario import builtin_scenario_text
 
     sys.stdout.write(builtin_scenario_text(name))
 
@@ -160,7 +160,7 @@ def scenario_show(name: Annotated[str, typer.Argument(help="Built-in scenario na
 @handle_errors
 def scenario_list() -> None:
     """List the built-in scenarios."""
-    from planner.scenario import builtin_scenario_names, load_scenario
+    from planner.world.scenario import builtin_scenario_names, load_scenario
 
     names = builtin_scenario_names()
     width = max(len(n) for n in names)
@@ -172,7 +172,7 @@ def scenario_list() -> None:
 @handle_errors
 def planners() -> None:
     """List the planner names."""
-    from planner.planners.base import planner_specs
+    from planner.planners.registry import planner_specs
 
     specs = planner_specs()
     width = max(len(s.name) for s in specs)
@@ -189,7 +189,7 @@ def info(log: LogPath) -> None:
     """Duration, cycles, channels, scenario, planner and integrity of a log."""
     require_log(log)
     from birm_logs import read_run
-    from birm_logs.integrity import check as check_log
+    from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
     run = read_run(log)
@@ -249,7 +249,7 @@ def _channel_counts(log: Path) -> list[tuple[str, int]]:
 def check(log: LogPath) -> None:
     """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
     require_log(log)
-    from birm_logs.integrity import check as check_log
+    from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
     typer.echo(report.summary())
@@ -262,7 +262,7 @@ def check(log: LogPath) -> None:
 def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
     require_log(log)
-    from birm_logs.integrity import recover as recover_log
+    from birm_logs.io.integrity import recover as recover_log
 
     typer.echo(recover_log(log, output).summary())
 
@@ -300,7 +300,7 @@ def export(
         export_parquet(logs[0], output)
         out.print(f"wrote {output}")
         return
-    from birm_logs.dataset import export_dataset
+    from birm_logs.runs.dataset import export_dataset
 
     with progress_bar("export", len(logs)) as update:
         runs = export_dataset(logs, output, workers=workers, scheduler=scheduler, progress=update)
@@ -322,7 +322,7 @@ def compare(
 ) -> None:
     """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
     _check_many(logs, workers, scheduler)
-    from birm_logs.fleet import compare_logs
+    from birm_logs.runs.fleet import compare_logs
 
     with progress_bar("compare", len(logs)) as update:
         rows = compare_logs(logs, workers=workers, scheduler=scheduler, progress=update)
@@ -349,7 +349,7 @@ def report(logs: LogPaths, output: OutDir) -> None:
     """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
     for log in logs:
         require_log(log)
-    from birm_logs.report import write_report
+    from birm_logs.viz.report import write_report
 
     with progress_bar("report", 1) as update:
         files = write_report(logs, output)
@@ -368,7 +368,7 @@ def view(
 ) -> None:
     """Stream a log to a Rerun viewer, or write an .rrd when headless (--save)."""
     require_log(log)
-    from birm_logs.rerun_view import log_to_rerun
+    from birm_logs.viz.rerun_view import log_to_rerun
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise CliError("no display to open a Rerun viewer on; use --save OUT.rrd")

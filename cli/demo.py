@@ -11,12 +11,12 @@ from cli.progress import prepare_planner_code, progress_bar
 
 
 def run_demo(output: Path, cycles: int | None, console: Console) -> None:
-    from birm_logs.analysis import compare_metrics
-    from birm_logs.report import write_report
-    from birm_logs.rerun_view import log_to_rerun
-    from birm_logs.runs import record_simulation
-    from planner.planners.base import planner_names
-    from planner.scenario import load_scenario
+    from birm_logs.analysis.metrics import compare_metrics
+    from birm_logs.runs.recorded_runs import record_simulation
+    from birm_logs.viz.report import write_report
+    from birm_logs.viz.rerun_view import log_to_rerun
+    from planner.planners.registry import planner_names
+    from planner.world.scenario import load_scenario
 
     scenario = load_scenario("bridge-i")
     logs_dir = output / "logs"

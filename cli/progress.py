@@ -34,7 +34,7 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
 def prepare_planner_code() -> None:
     """Compile (first run on this machine) or load the planner's compiled code, with a status
     line, before a progress bar starts."""
-    from planner.warmup import warm_up
+    from planner.sim.warmup import warm_up
 
     with stderr.status("preparing the planner's compiled code (built once per machine, ~10 s)"):
         warm_up()

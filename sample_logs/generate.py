@@ -39,7 +39,7 @@ SAMPLES: tuple[Sample, ...] = (
 
 
 def expected_compare(log: Path) -> dict[str, object]:
-    from birm_logs.analysis import compare_metrics
+    from birm_logs.analysis.metrics import compare_metrics
 
     row = compare_metrics(log)
     row["log"] = log.name
@@ -47,9 +47,9 @@ def expected_compare(log: Path) -> dict[str, object]:
 
 
 def generate(out: Path, only: list[str] | None = None) -> list[Path]:
-    from birm_logs.integrity import recover
-    from birm_logs.runs import record_simulation
-    from planner.scenario import load_scenario
+    from birm_logs.io.integrity import recover
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner.world.scenario import load_scenario
 
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

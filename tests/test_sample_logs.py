@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import birm_logs
-from birm_logs.analysis import compare_metrics
+from birm_logs.analysis.metrics import compare_metrics
 
 ROOT = Path(__file__).resolve().parents[1] / "sample_logs"
 

@@ -1,5 +1,5 @@
-"""What every planner shares: the cycle input, the Planner protocol, the
-registry, and the common cycle (model update → bounds → constraint rows →
+"""What every planner shares: the cycle input, the Planner protocol and the
+common cycle (model update → bounds → constraint rows →
 velocity solve → record) that concrete planners specialise.
 """
 
@@ -7,19 +7,20 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.bounds import VelocityBounds, velocity_bounds
-from planner.errors import InvalidStateError, SolverError, UnknownPlannerError
-from planner.frames import IDENTITY_POSE, pose_rotation_translation
+from planner.errors import InvalidStateError, SolverError
 from planner.jit import njit
-from planner.model import JointLimits, Kinematics, RobotModel
-from planner.record import CycleRecord, Status
+from planner.planners.cycle_record import CycleRecord, Status
+from planner.robot.frames import IDENTITY_POSE, pose_rotation_translation
+from planner.robot.model import JointLimits, Kinematics, RobotModel
+from planner.robot.velocity_bounds import VelocityBounds, velocity_bounds
+from planner.safety.rows import ConstraintRows
+from planner.world.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
@@ -45,21 +46,6 @@ class CycleInput:
     x_ref: FloatArray
     xdot_ref: FloatArray
     base_pose: FloatArray = field(default_factory=lambda: IDENTITY_POSE.copy())
-
-
-@dataclass
-class ConstraintRows:
-    """Inequality rows G q̇ ≤ h for this cycle plus what was measured to build them."""
-
-    G: FloatArray
-    h: FloatArray
-    distances: FloatArray = field(default_factory=lambda: np.zeros(0))
-    points: list[str] = field(default_factory=list)
-    obstacles: list[str] = field(default_factory=list)
-    min_clearance: float = float("inf")
-
-
-EMPTY_ROWS_N5 = ConstraintRows(np.zeros((0, 5)), np.zeros(0))
 
 
 @dataclass
@@ -155,7 +141,7 @@ class CycleSettings:
     braking_margin_s: float = 0.0
 
     @classmethod
-    def from_scenario(cls, scenario: Any, overrides: dict[str, Any]) -> CycleSettings:
+    def from_scenario(cls, scenario: Scenario, overrides: dict[str, Any]) -> CycleSettings:
         """The scenario's `[controller]` values; keys in `overrides` win and are removed."""
         c = scenario.controller
         return cls(
@@ -300,51 +286,3 @@ class VelocityPlannerBase:
             base_pose=np.asarray(inp.base_pose, dtype=float),
             min_clearance=ctx.rows.min_clearance,
         )
-
-
-# ------------------------------------------------------------------------ registry
-
-
-@dataclass(frozen=True)
-class PlannerSpec:
-    name: str
-    description: str
-    factory: Callable[..., Planner]
-
-
-_REGISTRY: dict[str, PlannerSpec] = {}
-
-
-def register_planner(
-    name: str, description: str
-) -> Callable[[Callable[..., Planner]], Callable[..., Planner]]:
-    """Decorator for a factory `(scenario, model=None, **settings) -> Planner`."""
-
-    def deco(factory: Callable[..., Planner]) -> Callable[..., Planner]:
-        _REGISTRY[name] = PlannerSpec(name, description, factory)
-        return factory
-
-    return deco
-
-
-def _load_builtin() -> None:
-    import planner.planners.builtin  # noqa: F401  (registers the built-in planners)
-
-
-def planner_specs() -> list[PlannerSpec]:
-    _load_builtin()
-    return [_REGISTRY[k] for k in sorted(_REGISTRY)]
-
-
-def planner_names() -> list[str]:
-    return [s.name for s in planner_specs()]
-
-
-def make_planner(
-    name: str, scenario: Any, model: RobotModel | None = None, **settings: Any
-) -> Planner:
-    """A fresh planner for `scenario` (planner.scenario.Scenario)."""
-    _load_builtin()
-    if name not in _REGISTRY:
-        raise UnknownPlannerError(name, list(_REGISTRY))
-    return _REGISTRY[name].factory(scenario, model=model, **settings)

@@ -2,25 +2,43 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
-from planner.model import RobotModel
-from planner.planners.base import CycleConstraint, CycleSettings, register_planner
+from planner.planners.base import CycleConstraint, CycleSettings, Planner
 from planner.planners.ke import KineticEnergyPlanner
-from planner.planners.pnn import PDNNPlanner
+from planner.planners.pdnn import PDNNPlanner
 from planner.planners.wpinv import WeightedPinvPlanner
-from planner.solvers.base import make_solver
+from planner.qp.solvers.registry import make_solver
+from planner.robot.model import RobotModel
+from planner.world.scenario import Scenario
+
+BUILTIN: list[tuple[str, str, Callable[..., Planner]]] = []
+"""(name, description, factory) of each built-in planner, in the order defined here."""
 
 
-def scenario_constraints(scenario: Any, model: RobotModel) -> list[CycleConstraint]:
+def register_planner(
+    name: str, description: str
+) -> Callable[[Callable[..., Planner]], Callable[..., Planner]]:
+    """Decorator for a built-in factory `(scenario, model=None, **settings) -> Planner`; the
+    registry (registry.py) collects BUILTIN on first use."""
+
+    def deco(factory: Callable[..., Planner]) -> Callable[..., Planner]:
+        BUILTIN.append((name, description, factory))
+        return factory
+
+    return deco
+
+
+def scenario_constraints(scenario: Scenario, model: RobotModel) -> list[CycleConstraint]:
     """The collision dampers (17)–(20) for the scenario's bridge."""
-    from planner.collision import CollisionAvoidance
+    from planner.safety.collision import CollisionAvoidance
 
     return [CollisionAvoidance.from_scenario(scenario, model)]
 
 
 def _ke(
-    name: str, solver: str, scenario: Any, model: RobotModel | None, **settings: Any
+    name: str, solver: str, scenario: Scenario, model: RobotModel | None, **settings: Any
 ) -> KineticEnergyPlanner:
     model = model or scenario.model()
     collision = bool(settings.pop("collision", True))
@@ -40,19 +58,25 @@ def _ke(
 
 
 @register_planner("ke-alm", "the paper's planner: kinetic-energy QP (21) solved by PHR-ALM (25)")
-def ke_alm(scenario: Any, model: RobotModel | None = None, **settings: Any) -> KineticEnergyPlanner:
+def ke_alm(
+    scenario: Scenario, model: RobotModel | None = None, **settings: Any
+) -> KineticEnergyPlanner:
     return _ke("ke-alm", "alm", scenario, model, **settings)
 
 
 @register_planner("ke-qp", "the same QP solved by the daqp active-set solver (reference)")
-def ke_qp(scenario: Any, model: RobotModel | None = None, **settings: Any) -> KineticEnergyPlanner:
+def ke_qp(
+    scenario: Scenario, model: RobotModel | None = None, **settings: Any
+) -> KineticEnergyPlanner:
     return _ke("ke-qp", "daqp", scenario, model, **settings)
 
 
 # -- the paper's baselines (Method 1, Method 2): no collision rows, distances still measured --
 
 
-def _baseline_common(scenario: Any, model: RobotModel, settings: dict[str, Any]) -> dict[str, Any]:
+def _baseline_common(
+    scenario: Scenario, model: RobotModel, settings: dict[str, Any]
+) -> dict[str, Any]:
     settings.pop("collision", None)  # the baselines never use collision rows
     return {
         "cycle": CycleSettings.from_scenario(scenario, settings),
@@ -63,14 +87,16 @@ def _baseline_common(scenario: Any, model: RobotModel, settings: dict[str, Any])
 @register_planner(
     "wpinv", "Method (1): inertia x WLN joint-limit weighted pseudoinverse, velocity scaling"
 )
-def wpinv(scenario: Any, model: RobotModel | None = None, **settings: Any) -> WeightedPinvPlanner:
+def wpinv(
+    scenario: Scenario, model: RobotModel | None = None, **settings: Any
+) -> WeightedPinvPlanner:
     model = model or scenario.model()
     common = _baseline_common(scenario, model, settings)
     return WeightedPinvPlanner(model, scenario.limits, scenario.dt, **common, **settings)
 
 
 @register_planner("pnn", "Method (2): LVI primal-dual neural network, fixed steps per cycle")
-def pnn(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PDNNPlanner:
+def pnn(scenario: Scenario, model: RobotModel | None = None, **settings: Any) -> PDNNPlanner:
     model = model or scenario.model()
     common = _baseline_common(scenario, model, settings)
     return PDNNPlanner(model, scenario.limits, scenario.dt, **common, **settings)

@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from planner.errors import InfeasibleQPError, SolverError
-from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
@@ -27,9 +26,10 @@ from planner.planners.base import (
     VelocityPlannerBase,
     VelocitySolution,
 )
-from planner.qp import VelocityQP
-from planner.record import Status
-from planner.solvers.base import QPSolver, SolveResult
+from planner.planners.cycle_record import Status
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.base import QPSolver, SolveResult
+from planner.robot.model import JointLimits, RobotModel
 
 
 class KineticEnergyPlanner(VelocityPlannerBase):

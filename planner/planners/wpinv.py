@@ -50,7 +50,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
@@ -58,8 +57,9 @@ from planner.planners.base import (
     VelocityPlannerBase,
     VelocitySolution,
 )
-from planner.qp import VelocityQP
-from planner.record import Status
+from planner.planners.cycle_record import Status
+from planner.qp.problem import VelocityQP
+from planner.robot.model import JointLimits, RobotModel
 
 FloatArray = NDArray[np.float64]
 

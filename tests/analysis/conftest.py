@@ -12,8 +12,8 @@ CYCLES = 300
 @pytest.fixture(scope="session")
 def sim_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """ke-qp with platform drift (the collision rows matter) and wpinv, 300 cycles each."""
-    from birm_logs.runs import record_simulation
-    from planner.scenario import load_scenario
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner.world.scenario import load_scenario
 
     out = tmp_path_factory.mktemp("analysis_logs")
     sc = load_scenario("bridge-i")

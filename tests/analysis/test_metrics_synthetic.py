@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from birm_logs.analysis import compare_frame, cycle_series, logged_model
-from planner.model import RobotModel, default_urdf_text
-from planner.record import RunInfo
+from birm_logs.analysis.metrics import compare_frame, cycle_series, logged_model
+from planner.planners.cycle_record import RunInfo
+from planner.robot.model import RobotModel, default_urdf_text
 
 DT = 0.02
 LIMITS = {
@@ -166,7 +166,7 @@ def test_tracking_error_pairs_reference_with_the_next_measurement() -> None:
 def test_clearance_of_a_known_box_and_a_collision() -> None:
     """A box beside the robot: the clearance equals a direct capsule computation, and a box
     through the robot counts every cycle as a collision."""
-    from planner.distance import ConvexPolytope, capsule_polytope_distance
+    from planner.geometry.polytope_distance import ConvexPolytope, capsule_polytope_distance
 
     n = 5
     q = rest_q(n)

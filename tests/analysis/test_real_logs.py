@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import birm_logs
-from birm_logs.analysis import (
+from birm_logs.analysis.metrics import (
     METRIC_KEYS,
     clearance_pairs,
     compare_frame,
@@ -59,9 +59,9 @@ def test_compare_from_file_equals_from_frame(sim_logs: dict[str, Path]) -> None:
 
 
 def test_kinetic_energy_agrees_with_planner_metrics(sim_logs: dict[str, Path]) -> None:
-    """The same definitions as planner.metrics (used by the baseline comparison)."""
-    from planner import metrics
-    from planner.model import JointLimits, RobotModel
+    """The same definitions as planner.sim.metrics (used by the baseline comparison)."""
+    from planner.robot.model import JointLimits, RobotModel
+    from planner.sim import metrics
 
     path = sim_logs["wpinv"]
     df = birm_logs.read_cycles(path)
@@ -84,7 +84,7 @@ def test_kinetic_energy_agrees_with_planner_metrics(sim_logs: dict[str, Path]) -
 
 
 def test_report_writes_readable_figures(sim_logs: dict[str, Path], tmp_path: Path) -> None:
-    from birm_logs.report import write_report
+    from birm_logs.viz.report import write_report
 
     files = write_report([sim_logs["ke-qp"], sim_logs["wpinv"]], tmp_path / "report")
     names = {f.name for f in files}
@@ -112,7 +112,7 @@ def test_report_writes_readable_figures(sim_logs: dict[str, Path], tmp_path: Pat
 
 
 def test_envelope_keeps_peaks() -> None:
-    from birm_logs.report import Envelope
+    from birm_logs.viz.report import Envelope
 
     rng = np.random.default_rng(0)
     x = rng.normal(0, 1, (100_003, 2))
@@ -130,7 +130,7 @@ def test_envelope_keeps_peaks() -> None:
 def test_rrd_reads_back(sim_logs: dict[str, Path], tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from birm_logs.rerun_view import log_to_rerun
+    from birm_logs.viz.rerun_view import log_to_rerun
 
     out = tmp_path / "view.rrd"
     log_to_rerun(sim_logs["ke-qp"], save=out)
@@ -167,10 +167,10 @@ def test_rrd_reads_back(sim_logs: dict[str, Path], tmp_path: Path) -> None:
 def test_live_sink_writes_the_same_entities(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from birm_logs.rerun_view import RerunLiveSink
-    from planner.planners.base import make_planner
-    from planner.scenario import load_scenario
-    from planner.simulator import simulate
+    from birm_logs.viz.rerun_view import RerunLiveSink
+    from planner.planners.registry import make_planner
+    from planner.sim.simulator import simulate
+    from planner.world.scenario import load_scenario
 
     sc = load_scenario("bridge-i")
     out = tmp_path / "live.rrd"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.model import RobotModel
-from planner.scenario import Scenario, load_scenario
+from planner.robot.model import RobotModel
+from planner.world.scenario import Scenario, load_scenario
 
 
 @pytest.fixture(scope="session")

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import planner.planners.builtin as builtin
-from planner import metrics
-from planner.planners.base import make_planner
-from planner.record import ListSink
-from planner.scenario import Scenario
-from planner.simulator import simulate
+from planner.planners.cycle_record import ListSink
+from planner.planners.registry import make_planner
+from planner.sim import metrics
+from planner.sim.simulator import simulate
+from planner.world.scenario import Scenario
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
 

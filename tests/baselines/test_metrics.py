@@ -1,13 +1,13 @@
-"""planner/metrics.py: the run metrics the comparison uses, on cases with known answers."""
+"""planner/sim/metrics.py: the run metrics the comparison uses, on cases with known answers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from planner import metrics
-from planner.model import JointLimits, RobotModel
-from planner.scenario import Scenario
+from planner.robot.model import JointLimits, RobotModel
+from planner.sim import metrics
+from planner.world.scenario import Scenario
 
 
 def test_kinetic_energy_series_matches_the_model(model: RobotModel, scenario: Scenario) -> None:

@@ -7,18 +7,14 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.bounds import VelocityBounds
-from planner.model import RobotModel
-from planner.planners.base import (
-    ConstraintRows,
-    CycleContext,
-    CycleInput,
-    make_planner,
-)
-from planner.planners.pnn import PDNNPlanner, lvi_pdnn, ruiz_equilibration, scale_problem
-from planner.qp import VelocityQP
-from planner.scenario import Scenario
-from planner.solvers.base import make_solver
+from planner.planners.base import ConstraintRows, CycleContext, CycleInput
+from planner.planners.pdnn import PDNNPlanner, lvi_pdnn, ruiz_equilibration, scale_problem
+from planner.planners.registry import make_planner
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.registry import make_solver
+from planner.robot.model import RobotModel
+from planner.robot.velocity_bounds import VelocityBounds
+from planner.world.scenario import Scenario
 
 CONFIGS = [
     [0.0, 0.399863636853, 0.000371011163, -0.303445430860, 0.000573269992],  # bridge-i q0

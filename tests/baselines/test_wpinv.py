@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.model import RobotModel
-from planner.planners.base import CycleInput, make_planner, planner_names
+from planner.planners.base import CycleInput
+from planner.planners.registry import make_planner, planner_names
 from planner.planners.wpinv import (
     WeightedPinvPlanner,
     velocity_scale,
@@ -16,9 +16,10 @@ from planner.planners.wpinv import (
     wln_gradient,
     wln_weights,
 )
-from planner.qp import VelocityQP
-from planner.scenario import Scenario
-from planner.solvers.base import make_solver
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.registry import make_solver
+from planner.robot.model import RobotModel
+from planner.world.scenario import Scenario
 
 
 def _step(planner: WeightedPinvPlanner, model: RobotModel, q: np.ndarray, xdot: np.ndarray):

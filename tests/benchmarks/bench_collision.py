@@ -1,7 +1,8 @@
 """Benchmark of the collision part of a cycle (plain script, not a test):
 
 1. distance queries per cycle (robot shapes × bridge members) and their cost: the planner's 2-D
-   prism path (planner/collision.py), planner.distance's 3-D polytope path, and coal's GJK on the
+   prism path (planner/safety/collision.py), planner.geometry.polytope_distance's 3-D polytope
+   path, and coal's GJK on the
    same pairs (one coal.distance call per pair, geometry built once, transforms updated);
 2. the damper rows on top of the distances (`CollisionAvoidance.rows`);
 3. the full ke-alm cycle (model update + bounds + distances + rows + QP) on bridge-i with the
@@ -20,12 +21,12 @@ import time
 
 import numpy as np
 
-from planner.collision import CollisionAvoidance
-from planner.frames import pose_from_xy_yaw, pose_rotation_translation
-from planner.planners.base import make_planner
-from planner.record import CycleRecord
-from planner.scenario import load_scenario
-from planner.simulator import simulate
+from planner.planners.cycle_record import CycleRecord
+from planner.planners.registry import make_planner
+from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
+from planner.safety.collision import CollisionAvoidance
+from planner.sim.simulator import simulate
+from planner.world.scenario import load_scenario
 
 
 def _stats(ts: list[float]) -> str:
@@ -74,7 +75,7 @@ def bench_distances(repeat: int) -> None:
     except ImportError:  # pragma: no cover
         print("  coal not installed")
         return
-    from planner.distance import ConvexPolytope
+    from planner.geometry.polytope_distance import ConvexPolytope
 
     hulls = []
     for m in sc.bridge:

@@ -16,8 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from planner.collision import CollisionAvoidance
-from planner.distance import (
+from planner.geometry.polytope_distance import (
     ConvexPolytope,
     PolytopeSet,
     PrismPolytope,
@@ -25,8 +24,9 @@ from planner.distance import (
     capsules_polytopes_distance,
     point_polytope_distance,
 )
-from planner.frames import pose_from_xy_yaw, pose_rotation_translation
-from planner.scenario import load_scenario
+from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
+from planner.safety.collision import CollisionAvoidance
+from planner.world.scenario import load_scenario
 
 
 def _coal_convex(P: ConvexPolytope) -> coal.ConvexBase:
@@ -169,7 +169,8 @@ def _planner_cycle(
     req: coal.DistanceRequest, req_tight: coal.DistanceRequest
 ) -> tuple[str, float, float, float, float, float]:
     """What a `ke-*` cycle runs on bridge-i: every robot capsule against every member by the
-    compiled path (planner/collision_kernel.py: frames, distances, witness points *and* the damper
+    compiled path (planner/safety/collision_kernel.py: frames, distances, witness points *and* the
+    damper
     rows), per pair, against coal's capsule/convex distance on the same pairs (geometry built
     once, one transform per capsule per cycle). Configurations from a uniform draw in the joint
     limits, kept when no capsule touches the bridge (the cycle's normal case)."""

@@ -3,7 +3,7 @@
     python tests/benchmarks/bench_fleet.py [--quick] [--logs N] [--cycles N] [--json PATH]
 
 Makes N simulated Bridge-I logs, then replays every one (closed loop, planner ke-qp) through
-`birm_logs.fleet.run_replays` on each backend and prints cycles/s and the ratio to the serial
+`birm_logs.runs.fleet.run_replays` on each backend and prints cycles/s and the ratio to the serial
 run. Backends: serial (in this process, ``workers=1``); a local process pool of 1 worker (the
 pool's own overhead) and of 2 workers (``workers=2``); a Dask cluster of a scheduler and 1 or 2
 workers started as subprocesses on 127.0.0.1. Times are wall clock from submit to the last
@@ -32,8 +32,8 @@ sys.path.insert(0, str(HERE.parent / "fleet"))  # fleet_cluster: the test suite'
 
 from fleet_cluster import DaskCluster, make_logs  # noqa: E402
 
-from birm_logs import fleet  # noqa: E402
-from birm_logs.fleet import cycle_differences, plan_replays, run_replays  # noqa: E402
+from birm_logs.runs import fleet  # noqa: E402
+from birm_logs.runs.fleet import cycle_differences, plan_replays, run_replays  # noqa: E402
 
 PLANNER = "ke-qp"
 

@@ -25,7 +25,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.writer import Writer as PbWriter
 
 import birm_logs
-from birm_logs.proto import cycle_pb2
+from birm_logs.format.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
 STATUS = {"ok": 1, "relaxed": 2, "infeasible": 3, "error": 4}

@@ -3,7 +3,8 @@
 Run:  python tests/benchmarks/bench_planner.py [--quick] [--cycles N] [--json OUT] [--profile]
 
 Method. One closed-loop simulation of `ke-qp` (collision rows on) on `bridge-i` is recorded
-(planner.record.ListSink); its measured states become the `CycleInput`s every contender is timed
+(planner.planners.cycle_record.ListSink); its measured states become the `CycleInput`s every
+contender is timed
 on, in order, one `time.perf_counter_ns` pair per cycle. Contenders:
 
 * ``ke-alm``, ``ke-qp``, ``wpinv``, ``pnn`` from `make_planner`, each as
@@ -17,7 +18,7 @@ on, in order, one `time.perf_counter_ns` pair per cycle. Contenders:
   backend daqp through qpsolvers; per cycle `Configuration.update(q)` + target + solve;
 * ``daqp floor``: `daqp.solve` alone on the identical QPs that `ke-qp` builds
   (`KineticEnergyPlanner.build_qp` after `prepare`), arguments prepared beforehand, exactly as
-  planner/solvers/reference.py passes them: the least a Python cycle on this QP can cost.
+  planner/qp/solvers/reference.py passes them: the least a Python cycle on this QP can cost.
 
 Where the time goes: the `ke-*` cycles are split into parts (manual timers around the planner's
 own methods: input checks + frame maths, model update, bounds, collision rows, QP build, QP
@@ -44,12 +45,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from planner.bounds import velocity_bounds
 from planner.errors import PlannerError
-from planner.planners.base import CycleInput, make_planner
-from planner.record import ListSink
-from planner.scenario import Scenario, load_scenario
-from planner.simulator import simulate
+from planner.planners.base import CycleInput
+from planner.planners.cycle_record import ListSink
+from planner.planners.registry import make_planner
+from planner.robot.velocity_bounds import velocity_bounds
+from planner.sim.simulator import simulate
+from planner.world.scenario import Scenario, load_scenario
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
 KE_PLANNERS = ("ke-alm", "ke-qp")
@@ -189,7 +191,7 @@ def pink_cycle(scenario: Scenario, info: dict[str, Any] | None = None) -> Cycle:
     from pink.limits import ConfigurationLimit, VelocityLimit
     from pink.tasks import FrameTask
 
-    from planner.frames import pose_rotation_translation
+    from planner.robot.frames import pose_rotation_translation
 
     try:
         from pink.limits import AccelerationLimit

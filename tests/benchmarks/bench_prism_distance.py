@@ -1,5 +1,7 @@
-"""All capsule × bridge-member pairs of one control cycle: planner.prism_distance (world frame, 2-D
-fast path) vs the general path (planner.distance, members moved into the base frame) vs coal.
+"""All capsule × bridge-member pairs of one control cycle: planner.geometry.prism_distance (world
+frame, 2-D
+fast path) vs the general path (planner.geometry.polytope_distance, members moved into the base
+frame) vs coal.
 
 Run:  python tests/benchmarks/bench_prism_distance.py [--calls N]
 
@@ -27,11 +29,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from planner.bridge import prism
-from planner.distance import PolytopeSet, capsules_polytopes_distance
-from planner.frames import pose_from_xy_yaw, pose_rotation_translation
-from planner.prism_distance import PrismSet
-from planner.scenario import load_scenario
+from planner.geometry.polytope_distance import PolytopeSet, capsules_polytopes_distance
+from planner.geometry.prism_distance import PrismSet
+from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
+from planner.world.bridge import prism
+from planner.world.scenario import load_scenario
 
 
 def _rot_z_to(d: np.ndarray) -> np.ndarray:
@@ -148,7 +150,9 @@ def run(members, rad, cases, calls: int, label: str) -> None:
         err_c = max(err_c, float(np.abs(o - coal_tight(*c)).max()))
     rows = {
         "ours (prism_distance, base frame in/out)": _time(ours, cases, calls),
-        "general (planner.distance, moved polytopes)": _time(general, cases, calls // 4),
+        "general (planner.geometry.polytope_distance, moved polytopes)": _time(
+            general, cases, calls // 4
+        ),
         "coal GJK, default tolerances": _time(coal_def, cases, calls // 4),
         "coal GJK, tolerances of the tests": _time(coal_tight, cases, calls // 4),
     }

@@ -9,7 +9,8 @@ with `birm_logs.Recorder` exactly as a controller would. They are cached under
 $TMPDIR/birm-bench-scale/ keyed by size and a hash of the recorder's sources (`--fresh` rebuilds).
 
 Each measurement runs in a fresh `python` subprocess that imports birm_logs, reads its own
-RSS, calls `birm_logs.analysis.compare_metrics(log)` or `birm_logs.report.write_report([log],
+RSS, calls `birm_logs.analysis.metrics.compare_metrics(log)` or
+`birm_logs.viz.report.write_report([log],
 out)` once, and reports the call's wall time and `getrusage(RUSAGE_SELF).ru_maxrss` (the peak
 of that process, imports included) as JSON. Growth ratio = (time per cycle at the largest size)
 / (time per cycle at the smallest): ~1 for linear. The issue's limit: a 1M-cycle log within 2 GB.
@@ -49,15 +50,15 @@ sys.path.insert(0, sys.argv[5])
 def rss_mb():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-import birm_logs, birm_logs.analysis
+import birm_logs, birm_logs.analysis.metrics
 if task == "report":
-    from birm_logs.report import write_report
+    from birm_logs.viz.report import write_report
 base = rss_mb()
 if trace:
     tracemalloc.start(12)
 t0 = time.perf_counter()
 if task == "compare":
-    r = birm_logs.analysis.compare_metrics(log)
+    r = birm_logs.analysis.metrics.compare_metrics(log)
     n = int(r.get("cycles") or 0)
 else:
     files = write_report([log], out)
@@ -93,11 +94,11 @@ def cache_dir() -> Path:
 
 def base_run(tile: int = TILE_CYCLES, planner: str = "ke-alm") -> tuple[Any, list[Any]]:
     """(RunInfo, records) of a short real closed-loop run."""
-    from planner.planners.base import make_planner
-    from planner.record import ListSink
-    from planner.runinfo import run_info_for
-    from planner.scenario import load_scenario
-    from planner.simulator import simulate
+    from planner.planners.cycle_record import ListSink
+    from planner.planners.registry import make_planner
+    from planner.sim.run_info import run_info_for
+    from planner.sim.simulator import simulate
+    from planner.world.scenario import load_scenario
 
     scenario = load_scenario("bridge-i")
     pl = make_planner(planner, scenario)

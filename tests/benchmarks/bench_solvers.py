@@ -32,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import daqp
 from solver_cases import drifting_sequence, random_feasible_qp
 
-from planner.qp import VelocityQP
-from planner.solvers import make_solver
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers import make_solver
 
 
 def _daqp_args(qp: VelocityQP) -> tuple:

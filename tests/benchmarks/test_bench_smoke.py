@@ -56,7 +56,7 @@ def test_planner_bench_runs(bench_planner: ModuleType) -> None:
 
 def test_pink_and_floor_solve(bench_planner: ModuleType) -> None:
     """The baselines do real work: pink returns a finite velocity, daqp exits ok."""
-    from planner.scenario import load_scenario
+    from planner.world.scenario import load_scenario
 
     sc = load_scenario("bridge-i")
     inputs = bench_planner.recorded_inputs(sc, 5)

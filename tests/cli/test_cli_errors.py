@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.app import app
-from planner.scenario import builtin_scenario_text
+from planner.world.scenario import builtin_scenario_text
 
 
 def _assert_one_line_error(result: object, code: int = 1) -> str:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from distance_oracle import random_query_point, random_rotation, random_vertices
 
-from planner.distance import (
+from planner.errors import PlannerError
+from planner.geometry.polytope_distance import (
     ConvexPolytope,
     GeometryError,
     PolytopeSet,
@@ -18,7 +19,6 @@ from planner.distance import (
     points_polytopes_distance,
     sphere_polytope_distance,
 )
-from planner.errors import PlannerError
 
 TOL = 1e-9
 

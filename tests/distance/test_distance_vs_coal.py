@@ -19,7 +19,7 @@ from distance_oracle import (
     request,
 )
 
-from planner.distance import (
+from planner.geometry.polytope_distance import (
     ConvexPolytope,
     PolytopeSet,
     capsule_polytope_distance,

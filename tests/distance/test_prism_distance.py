@@ -1,4 +1,5 @@
-"""planner.prism_distance (world-frame capsule × prism batch) against the general path and coal.
+"""planner.geometry.prism_distance (world-frame capsule × prism batch) against the general path and
+coal.
 
 10,000 capsule/prism pairs in 50 blocks (10 overlapping random prisms × 20 capsules, all pairs):
 generic capsules, spheres, segments parallel to x, segments in a plane x = const, long segments
@@ -15,14 +16,14 @@ import pytest
 from distance_oracle import coal_capsule, coal_polytope, random_rotation, request
 from scipy.spatial import ConvexHull
 
-from planner.distance import (
+from planner.geometry.polytope_distance import (
     GeometryError,
     PolytopeSet,
     PrismPolytope,
     capsules_polytopes_distance,
     point_polytope_distance,
 )
-from planner.prism_distance import PrismSet
+from planner.geometry.prism_distance import PrismSet
 
 TOL = 1e-9
 N_BLOCKS, N_PRISMS, N_CAPSULES = 50, 10, 20  # 10,000 pairs
@@ -231,8 +232,8 @@ def test_base_frame_entry_point() -> None:
 
 def test_bridge_i_cycles_match_general_path() -> None:
     """The robot's capsules on Bridge-I at random configurations and platform poses."""
-    from planner.frames import pose_from_xy_yaw, pose_rotation_translation
-    from planner.scenario import load_scenario
+    from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
+    from planner.world.scenario import load_scenario
 
     sc = load_scenario("bridge-i")
     model = sc.model()
@@ -255,7 +256,7 @@ def test_bridge_i_cycles_match_general_path() -> None:
 
 
 def test_rejects_non_prisms() -> None:
-    from planner.bridge import BridgeMember
+    from planner.world.bridge import BridgeMember
 
     with pytest.raises(GeometryError, match="prism"):
         PrismSet.from_members([BridgeMember("rock", np.eye(3, 3) * 0 + np.eye(3))])

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-from birm_logs.runs import record_simulation
-from planner.scenario import (
+from birm_logs.runs.recorded_runs import record_simulation
+from planner.world.scenario import (
     Scenario,
     builtin_scenario_names,
     builtin_scenario_text,

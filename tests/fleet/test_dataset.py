@@ -18,8 +18,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from birm_logs import read_cycles, read_run
-from birm_logs.analysis import compare_metrics
-from birm_logs.dataset import (
+from birm_logs.analysis.metrics import compare_metrics
+from birm_logs.runs.dataset import (
     RUNS_SCHEMA,
     cycles_path,
     export_dataset,
@@ -27,7 +27,7 @@ from birm_logs.dataset import (
     run_id,
     runs_path,
 )
-from birm_logs.fleet import FleetError
+from birm_logs.runs.fleet import FleetError
 
 KE_QUERY = """
 SELECT c.planner, c.scenario, avg(c.kinetic_energy) AS ke_mean, count(*) AS cycles

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from fleet_cluster import DaskCluster
 
-from birm_logs.fleet import (
+from birm_logs.runs.fleet import (
     FleetError,
     ReplayResult,
     ReplayTask,
@@ -22,8 +22,8 @@ from birm_logs.fleet import (
     replay_output_name,
     run_replays,
 )
-from birm_logs.runs import record_simulation
-from planner.scenario import load_scenario
+from birm_logs.runs.recorded_runs import record_simulation
+from planner.world.scenario import load_scenario
 
 PLANNERS = ["ke-qp", "wpinv"]
 KILL_CYCLES = 600  # long enough (about 1.5 s per replay) to be caught mid-task
@@ -216,8 +216,8 @@ def test_dask_survives_a_killed_worker(
     assert int(redone.worker.rsplit(":", 1)[1]) in survivor
 
 
-PRETEND = "import birm_logs.fleet as f; f.code_fingerprint = lambda: '0123456789abcdef'"
-RESTORE = "import importlib, birm_logs.fleet as f; importlib.reload(f)"
+PRETEND = "import birm_logs.runs.fleet as f; f.code_fingerprint = lambda: '0123456789abcdef'"
+RESTORE = "import importlib, birm_logs.runs.fleet as f; importlib.reload(f)"
 
 
 def test_results_of_other_code_are_refused(

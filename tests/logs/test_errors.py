@@ -17,7 +17,7 @@ from birm_logs import (
     SchemaVersionError,
     TruncatedLogError,
 )
-from birm_logs.proto import cycle_pb2
+from birm_logs.format.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
 READERS = [
@@ -62,11 +62,11 @@ def test_newer_schema_version(tmp_path: Path) -> None:
     data = p.read_bytes()
     # the channel metadata value "1" -> "9" in every copy (same length, CRCs recomputed by
     # rewriting through recover's writer is not needed: patch an uncompressed copy instead)
-    from birm_logs._mcap_writer import McapFileWriter
+    from birm_logs.mcap.writer import McapFileWriter
 
     q = tmp_path / "v9.mcap"
     w = McapFileWriter(q, library="test", background=False)
-    sid = w.register_schema("birm.Cycle", "protobuf", birm_logs.schema.file_descriptor_set())
+    sid = w.register_schema("birm.Cycle", "protobuf", birm_logs.format.schema.file_descriptor_set())
     cid = w.register_channel("/birm/cycle", "protobuf", sid, {"schema_version": "9"})
     w.add_message(cid, 1, 1, b"")
     w.finish()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from birm_logs.proto import generate
+from birm_logs.format.proto import generate
 
 pytest.importorskip("grpc_tools")
 
@@ -20,7 +20,7 @@ def test_generated_modules_match_schemas(tmp_path: Path) -> None:
     assert fresh == ["cycle_pb2.py", "cycle_pb2.pyi"]
     for name in fresh:
         assert (tmp_path / name).read_text() == (committed / name).read_text(), (
-            f"{name} is stale: run `python -m birm_logs.proto.generate`"
+            f"{name} is stale: run `python -m birm_logs.format.proto.generate`"
         )
 
 
@@ -30,15 +30,15 @@ def test_generated_module_has_no_runtime_version_pin() -> None:
 
 
 def test_schema_version_lives_in_the_proto() -> None:
-    from birm_logs.proto import cycle_pb2
-    from birm_logs.well_known import SCHEMA_VERSION
+    from birm_logs.format.names import SCHEMA_VERSION
+    from birm_logs.format.proto import cycle_pb2
 
     assert SCHEMA_VERSION == cycle_pb2.SCHEMA_VERSION_CURRENT == 1
 
 
 def test_cycle_fields_named_as_the_issue() -> None:
-    from birm_logs.proto import cycle_pb2
-    from planner.record import CycleRecord
+    from birm_logs.format.proto import cycle_pb2
+    from planner.planners.cycle_record import CycleRecord
 
     proto = set(cycle_pb2.Cycle.DESCRIPTOR.fields_by_name)
     record = set(CycleRecord.__dataclass_fields__)
@@ -46,7 +46,7 @@ def test_cycle_fields_named_as_the_issue() -> None:
 
 
 def test_import_in_fresh_interpreter() -> None:
-    code = "from birm_logs.proto import cycle_pb2; print(cycle_pb2.Cycle(t=1.0).t)"
+    code = "from birm_logs.format.proto import cycle_pb2; print(cycle_pb2.Cycle(t=1.0).t)"
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,

@@ -11,12 +11,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import birm_logs
-from birm_logs._columnar import PAD, Columns, decode_fast, decode_reference
-from birm_logs._encode import encode_cycle, uint_bytes
-from birm_logs.proto import cycle_pb2
+from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
+from birm_logs.format.cycle_encoder import encode_cycle, uint_bytes
+from birm_logs.format.names import STATUS_VALUES
+from birm_logs.format.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
-from birm_logs.well_known import STATUS_VALUES
-from planner.record import STATUSES, CycleRecord
+from planner.planners.cycle_record import STATUSES, CycleRecord
 
 floats = st.floats(
     allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64
@@ -311,7 +311,7 @@ def test_empty_log_has_the_columns(tmp_path: Path) -> None:
 
 
 def test_iter_cycles_arrow_pieces_concatenate_to_the_table(tmp_path: Path) -> None:
-    import birm_logs.reader as reader
+    import birm_logs.io.log_reader as reader
 
     path = tmp_path / "big.mcap"
     with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=8 << 10) as rec:

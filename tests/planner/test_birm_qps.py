@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.bounds import velocity_bounds
-from planner.model import JointLimits, RobotModel
-from planner.qp import VelocityQP
-from planner.solvers.base import make_solver
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.registry import make_solver
+from planner.robot.model import JointLimits, RobotModel
+from planner.robot.velocity_bounds import velocity_bounds
 
 N_QPS = 10_000
 
@@ -72,7 +72,7 @@ def test_alm_reaches_the_reference_optimum_on_10k_birm_qps() -> None:
     )
     # Measured: worst gap 2.3e-9, none above 1e-6. The hardest cases are degenerate vertices
     # (a pinned joint plus more tight bounds than free joints) where the polish needs the rank
-    # test and the non-negative multiplier certificate of planner/solvers/alm.py.
+    # test and the non-negative multiplier certificate of planner/qp/solvers/alm.py.
     assert over == 0
     assert worst_gap <= 1e-6
     assert worst_eq <= 1e-8

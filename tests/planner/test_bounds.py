@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.bounds import position_speed_limit, velocity_bounds
-from planner.model import JointLimits
+from planner.robot.model import JointLimits
+from planner.robot.velocity_bounds import position_speed_limit, velocity_bounds
 
 LIM = JointLimits(
     q_min=np.full(5, -1.0), q_max=np.full(5, 1.0), dq_max=np.full(5, 0.5), ddq_max=np.full(5, 0.1)

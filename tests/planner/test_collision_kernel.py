@@ -1,4 +1,5 @@
-"""The compiled collision path (planner/collision_kernel.py) against the numpy path it replaces
+"""The compiled collision path (planner/safety/collision_kernel.py) against the numpy path it
+replaces
 in the cycle: joint frames against pinocchio, and every distance, normal, witness point, row and
 bound of `CollisionAvoidance` on random configurations and moving platforms, on both bridges."""
 
@@ -8,11 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner.collision import CollisionAvoidance
-from planner.collision_kernel import chain_frames
-from planner.frames import pose_from_xy_yaw
-from planner.model import RobotModel
-from planner.scenario import load_scenario
+from planner.robot.frames import pose_from_xy_yaw
+from planner.robot.model import RobotModel
+from planner.safety.collision import CollisionAvoidance
+from planner.safety.collision_kernel import chain_frames
+from planner.world.scenario import load_scenario
 
 
 def test_chain_frames_equal_pinocchio() -> None:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from planner.errors import ModelError
-from planner.model import RobotModel
-from planner.poe import poe_fk, poe_position_jacobian
+from planner.robot.model import RobotModel
+from planner.robot.poe import poe_fk, poe_position_jacobian
 
 
 @pytest.fixture(scope="module")

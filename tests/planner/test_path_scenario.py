@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from planner.errors import ScenarioError
-from planner.path import WaypointPath, quintic
-from planner.scenario import (
+from planner.world.path import WaypointPath, quintic
+from planner.world.scenario import (
     builtin_scenario_names,
     builtin_scenario_text,
     load_scenario,

@@ -8,10 +8,10 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.planners.base import make_planner
-from planner.record import CycleRecord, ListSink
-from planner.scenario import load_scenario
-from planner.simulator import simulate
+from planner.planners.cycle_record import CycleRecord, ListSink
+from planner.planners.registry import make_planner
+from planner.sim.simulator import simulate
+from planner.world.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

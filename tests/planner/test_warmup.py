@@ -3,10 +3,11 @@ waits on a compile)."""
 
 from __future__ import annotations
 
-from planner import bounds, collision_kernel
 from planner.planners import base
-from planner.solvers import alm, residuals
-from planner.warmup import warm_up
+from planner.qp.solvers import alm, residuals
+from planner.robot import velocity_bounds as bounds
+from planner.safety import collision_kernel
+from planner.sim.warmup import warm_up
 
 
 def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:

@@ -4,7 +4,7 @@ full-length script (`python -m tests.safety.safety_cases`, ≥ 20 seeds × drift
 
 Every check is made from the simulated states, not from the planner's claims:
 - clearance: every cycle's min_clearance (all shape × member pairs) against d_s − Δt·v_rel,max
-  (`planner.collision.clearance_floor`) and against 0 (collision);
+  (`planner.safety.collision.clearance_floor`) and against 0 (collision);
 - positions vs q_min/q_max, measured velocities vs dq_max, accelerations as finite differences of
   the measured velocity vs ddq_max (a small relative tolerance for rounding);
 - the cycles the planner flagged `relaxed` (tracking given up, or a bound pinned) and `infeasible`.
@@ -12,7 +12,7 @@ Every check is made from the simulated states, not from the planner's claims:
 Drift level M: lateral offset of magnitude M (m) and heading of magnitude HEADING_PER_M · M (rad)
 — ASSUMPTION: a platform that wanders 0.3 m sideways also yaws by up to 0.015 rad (0.86°). The
 wander's acceleration is bounded by the scenario's `[platform] drift_accel_max_mps2`
-(planner/drift.py); pass a Scenario without it for an unbounded drift.
+(planner/world/disturbance.py); pass a Scenario without it for an unbounded drift.
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from planner.collision import clearance_floor
-from planner.drift import make_disturbance
-from planner.planners.base import make_planner
-from planner.record import ListSink
-from planner.scenario import Scenario, load_scenario
-from planner.simulator import simulate
+from planner.planners.cycle_record import ListSink
+from planner.planners.registry import make_planner
+from planner.safety.collision import clearance_floor
+from planner.sim.simulator import simulate
+from planner.world.disturbance import make_disturbance
+from planner.world.scenario import Scenario, load_scenario
 
 HEADING_PER_M = 0.05
 """rad of heading drift per metre of lateral drift (ASSUMPTION, see the module docstring)."""

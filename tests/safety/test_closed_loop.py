@@ -10,7 +10,7 @@ import dataclasses
 
 import pytest
 
-from planner.scenario import Scenario, load_scenario
+from planner.world.scenario import Scenario, load_scenario
 from tests.safety.safety_cases import CaseResult, run_case
 
 CASES = [("bridge-i", 0.0, 0), ("bridge-i", 0.3, 1), ("bridge-ii", 0.0, 0), ("bridge-ii", 0.3, 1)]
@@ -51,7 +51,8 @@ def test_with_rows_no_collision_no_clearance_below_the_floor_no_limit_violation(
     assert r.unflagged_acceleration_violations == 0
     assert r.infeasible_cycles == 0
     # Position: joint 5 can pass its -pi limit by < 1e-6 rad for a few cycles (the servo's lag
-    # behind the braking bound, with and without rows — planner/bounds.py, not the collision
+    # behind the braking bound, with and without rows — planner/robot/velocity_bounds.py, not the
+    # collision
     # rows); counted in r.position_violations, bounded here.
     assert r.position_overshoot_max <= 1e-5
 

@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.bridge import build_bridge
-from planner.collision import CollisionAvoidance, check_scenario_geometry
-from planner.distance import ConvexPolytope
-from planner.drift import make_disturbance
 from planner.errors import PlannerError, ScenarioError
-from planner.frames import IDENTITY_POSE, pose_from_xy_yaw, pose_rotation_translation
-from planner.scenario import builtin_scenario_text, load_scenario, parse_scenario
+from planner.geometry.polytope_distance import ConvexPolytope
+from planner.robot.frames import IDENTITY_POSE, pose_from_xy_yaw, pose_rotation_translation
+from planner.safety.collision import CollisionAvoidance, check_scenario_geometry
+from planner.world.bridge import build_bridge
+from planner.world.disturbance import make_disturbance
+from planner.world.scenario import builtin_scenario_text, load_scenario, parse_scenario
 
 SCENARIOS = ["bridge-i", "bridge-ii"]
 
@@ -32,7 +32,8 @@ def _pairs(ca: CollisionAvoidance, model, q, pose):  # type: ignore[no-untyped-d
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_prism_path_equals_the_3d_polytope_distance(name: str) -> None:
     """The 2-D cross-section path (the paper's reduction) is exact: same distance, normal and
-    witness as planner.distance's 3-D polytope path, penetration included, under drift."""
+    witness as planner.geometry.polytope_distance's 3-D polytope path, penetration included, under
+    drift."""
     sc = load_scenario(name)
     model = sc.model()
     fast = CollisionAvoidance(model.collision_shapes, sc.bridge, 0.05, 0.5, 0.5, sc.dt)
@@ -302,7 +303,7 @@ def test_path_through_or_near_a_solid_names_the_waypoint() -> None:
 
 
 def test_planner_construction_runs_the_geometry_check() -> None:
-    from planner.planners.base import make_planner
+    from planner.planners.registry import make_planner
 
     bad = parse_scenario(_edit("bridge-i", "[0.0, 1.5185, -1.343],", "[0.0, -0.8, -2.0],"))
     with pytest.raises(ScenarioError):

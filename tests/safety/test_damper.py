@@ -1,10 +1,10 @@
-"""The acceleration-aware approach-speed profile of planner.damper."""
+"""The acceleration-aware approach-speed profile of planner.safety.damper."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from planner.damper import approach_speed_limit, normal_acceleration
+from planner.safety.damper import approach_speed_limit, normal_acceleration
 
 
 def test_profile_is_classic_near_and_below_d_s_and_never_above_it() -> None:

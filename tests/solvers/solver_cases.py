@@ -6,7 +6,7 @@ a known feasible q̇₀ inside random bounds, so every generated QP is feasible.
 bound exactly at q̇₀ and some rows of A zero slack, so limits and dampers are active.
 
 `compare(qp, result, reference)` takes a `VelocityQP` from anywhere (e.g. a real BIRM cycle built by
-planner/model.py) and returns the figures the tests bound.
+planner/robot/model.py) and returns the figures the tests bound.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.qp import VelocityQP
-from planner.solvers.base import SolveResult
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.base import SolveResult
 
 FloatArray = NDArray[np.float64]
 

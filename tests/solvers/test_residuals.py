@@ -1,12 +1,12 @@
-"""The compiled residuals and multiplier mapping (planner/solvers/residuals.py) against the
+"""The compiled residuals and multiplier mapping (planner/qp/solvers/residuals.py) against the
 VelocityQP methods and the numpy formula they replace."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from planner.qp import VelocityQP
-from planner.solvers.residuals import (
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.residuals import (
     ACTIVE_TOL,
     mu_from_signed,
     point_residuals,

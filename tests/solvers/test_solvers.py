@@ -15,8 +15,8 @@ from solver_cases import (
 )
 
 from planner.errors import InfeasibleQPError, SolverError, UnknownPlannerError
-from planner.qp import VelocityQP
-from planner.solvers import QPSolver, SolveResult, make_solver, solver_names
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers import QPSolver, SolveResult, make_solver, solver_names
 
 GAP = 1e-6
 EQ = 1e-8

@@ -1,0 +1,1 @@
+"""Analysis of logged runs: the metrics behind compare and report."""

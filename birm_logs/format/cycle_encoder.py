@@ -1,0 +1,154 @@
+"""Hand-written protobuf encoder of ``birm.Cycle``: the recorder's hot path.
+
+Valid protobuf that any parser reads as the same message (``tests/logs`` checks it against
+``cycle_pb2``), laid out for the columnar reader: scalars always present, fixed-size arrays
+first, variable-length arrays last (see ``schemas/birm/cycle.proto``).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+
+from birm_logs.errors import RecordError
+from birm_logs.format.names import N_JOINTS, STATUS_VALUES
+from planner.planners.cycle_record import CycleRecord
+
+_D = struct.Struct("<d")
+_VARINT1 = [bytes([i]) for i in range(128)]
+
+
+def varint(value: int) -> bytes:
+    """Unsigned LEB128 of a non-negative int < 2**64."""
+    if value < 128:
+        if value < 0:
+            raise RecordError(f"negative value {value} for an unsigned field")
+        return _VARINT1[value]
+    if value >= 1 << 64:
+        raise RecordError(f"value {value} does not fit in 64 bits")
+    out = bytearray()
+    while value >= 128:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def _tag(field: int, wire: int) -> bytes:
+    return varint(field << 3 | wire)
+
+
+_T_T = _tag(1, 1)
+_T_INDEX = _tag(2, 1)  # fixed64
+_T_ITER = _tag(18, 5)  # fixed32
+_T_RESID = _tag(19, 1)
+_T_SOLVE = _tag(20, 1)
+_T_STATUS = _tag(21, 0)
+_T_KE = _tag(22, 1)
+_T_MINCL = _tag(24, 1)
+_T_PACKED = {f: _tag(f, 2) for f in range(3, 24)}
+_Q = struct.Struct("<Q")
+_I = struct.Struct("<I")
+
+F64 = np.dtype("<f8")
+
+
+def packed_doubles(field: int, value: object) -> bytes:
+    """The packed field of a float array (row-major for 2-D), b"" when empty."""
+    arr = value if type(value) is np.ndarray and value.dtype == F64 else np.asarray(value, F64)
+    if arr.size == 0:
+        return b""
+    data = arr.tobytes()
+    n = len(data)
+    return _T_PACKED[field] + (_VARINT1[n] if n < 128 else varint(n)) + data
+
+
+def packed_uints(field: int, values: Sequence[int] | bytes) -> bytes:
+    """The packed field of non-negative ints (uint32), b"" when empty."""
+    if not values:
+        return b""
+    if isinstance(values, bytes):
+        data = values
+    else:
+        try:
+            data = bytes(values)  # every value < 256 ...
+            if max(data) >= 128:  # ... but only < 128 is one varint byte
+                raise ValueError
+        except (ValueError, TypeError):
+            data = b"".join(varint(_uint32(v)) for v in values)
+    n = len(data)
+    return _T_PACKED[field] + (_VARINT1[n] if n < 128 else varint(n)) + data
+
+
+def uint_bytes(values: Sequence[int]) -> bytes:
+    """The payload of a packed uint32 field (no tag or length)."""
+    return b"".join(varint(_uint32(v)) for v in values)
+
+
+def _uint32(v: object) -> int:
+    i = int(v)  # type: ignore[call-overload]
+    if not 0 <= i < 1 << 32:
+        raise RecordError(f"value {i} does not fit in uint32")
+    return i
+
+
+_STATUS_BYTES = {name: _T_STATUS + varint(v) for name, v in STATUS_VALUES.items()}
+
+
+def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
+    """Serialize a CycleRecord as ``birm.Cycle`` in the birm layout (see cycle.proto): every
+    scalar, then the fixed-size arrays, then the variable-length ones.
+
+    ``points``/``obstacles`` are the payloads of the packed ``distance_points`` /
+    ``distance_obstacles`` fields (the recorder maps names to indexes).
+    """
+    try:
+        status = _STATUS_BYTES[rec.status]
+    except (KeyError, TypeError):
+        raise RecordError(f"unknown status {rec.status!r}") from None
+    index = int(rec.index)
+    iterations = int(rec.iterations)
+    if not 0 <= index < 1 << 64:
+        raise RecordError(f"index {index} does not fit in uint64")
+    if not 0 <= iterations < 1 << 32:
+        raise RecordError(f"iterations {iterations} does not fit in uint32")
+    a_rows = rec.a_rows
+    if np.size(a_rows) % N_JOINTS:
+        raise RecordError(f"a_rows has {np.size(a_rows)} entries, not {N_JOINTS} per row")
+    return b"".join(
+        [
+            _T_T,
+            _D.pack(rec.t),
+            _T_INDEX,
+            _Q.pack(index),
+            packed_doubles(3, rec.q),
+            packed_doubles(4, rec.dq),
+            packed_doubles(5, rec.dq_cmd),
+            packed_doubles(6, rec.lower),
+            packed_doubles(7, rec.upper),
+            packed_doubles(8, rec.x),
+            packed_doubles(9, rec.x_ref),
+            packed_doubles(10, rec.xdot_ref),
+            packed_doubles(11, rec.xdot_task),
+            packed_doubles(23, rec.base_pose),
+            _T_ITER,
+            _I.pack(iterations),
+            _T_RESID,
+            _D.pack(rec.residual),
+            _T_SOLVE,
+            _D.pack(rec.solve_time),
+            status,
+            _T_KE,
+            _D.pack(rec.kinetic_energy),
+            _T_MINCL,
+            _D.pack(rec.min_clearance),
+            packed_doubles(12, a_rows),
+            packed_doubles(13, rec.b),
+            packed_doubles(14, rec.distances),
+            packed_uints(15, points),
+            packed_uints(16, obstacles),
+            packed_uints(17, rec.active),
+        ]
+    )

@@ -1,0 +1,89 @@
+"""Names of the birm log format in one place: topics, schemas, encodings, metadata, attachments.
+
+Like ``mcap.well_known``: code elsewhere refers to these constants, never to string literals.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+from birm_logs.format.proto import cycle_pb2
+
+SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
+VERSION: Final = "0.1.0"  # of birm_logs, written into every log it makes
+"""Version of ``schemas/birm/cycle.proto``; read from the schema itself."""
+
+N_JOINTS: Final[int] = 5
+"""Columns of ``Cycle.a_rows`` (one per joint)."""
+
+
+class Topic:
+    CYCLE: Final = "/birm/cycle"
+    NAMES: Final = "/birm/names"
+    EVENT: Final = "/birm/event"
+
+
+class SchemaName:
+    CYCLE: Final = "birm.Cycle"
+    NAMES: Final = "birm.NameTable"
+    EVENT: Final = "birm.Event"
+
+
+TOPIC_SCHEMAS: Final[dict[str, str]] = {
+    Topic.CYCLE: SchemaName.CYCLE,
+    Topic.NAMES: SchemaName.NAMES,
+    Topic.EVENT: SchemaName.EVENT,
+}
+
+MESSAGE_ENCODING: Final = "protobuf"
+SCHEMA_ENCODING: Final = "protobuf"
+PROFILE: Final = ""
+"""MCAP profile: none is registered for protobuf."""
+
+COMPRESSION: Final = "zstd"
+
+
+class Metadata:
+    RUN: Final = "birm.run"
+    """The run description, once per file."""
+
+
+class RunKey:
+    """Keys of the ``birm.run`` metadata record (all values are strings)."""
+
+    PLANNER: Final = "planner"
+    SOLVER: Final = "solver"
+    EE_FRAME: Final = "ee_frame"
+    DT: Final = "dt"
+    LIMITS: Final = (
+        "limits"  # JSON {"q_min": [...], "q_max": [...], "dq_max": [...], "ddq_max": [...]}
+    )
+    OBSTACLES: Final = "obstacles"  # JSON [{"name": str, "vertices": [[x, y, z], ...]}, ...]
+    D_S: Final = "d_s"
+    DELTA: Final = "delta"
+    SCENARIO: Final = "scenario"
+    SOFTWARE_VERSION: Final = "software_version"
+    SCHEMA_VERSION: Final = "schema_version"
+    SETTINGS: Final = "settings"  # JSON object
+    START_TIME_NS: Final = "start_time_ns"  # wall clock (ns since epoch) of t = 0
+    CHECKSUM: Final = "checksum"  # crc32 (hex) of the other keys, see birm_logs.format.run_metadata
+
+
+class Attachment:
+    URDF: Final = "robot.urdf"
+    URDF_MEDIA_TYPE: Final = "application/xml"
+    SCENARIO: Final = "scenario.toml"
+    SCENARIO_MEDIA_TYPE: Final = "application/toml"
+
+
+CHANNEL_SCHEMA_VERSION_KEY: Final = "schema_version"
+"""Key in the metadata of every birm channel."""
+
+STATUS_NAMES: Final[dict[int, str]] = {
+    cycle_pb2.STATUS_UNSPECIFIED: "unspecified",
+    cycle_pb2.STATUS_OK: "ok",
+    cycle_pb2.STATUS_RELAXED: "relaxed",
+    cycle_pb2.STATUS_INFEASIBLE: "infeasible",
+    cycle_pb2.STATUS_ERROR: "error",
+}
+STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in STATUS_NAMES.items()}

@@ -1,0 +1,485 @@
+"""``check`` (validate a log) and ``recover`` (salvage a damaged one)."""
+
+from __future__ import annotations
+
+import mmap
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.records import Channel, Schema
+
+from birm_logs.errors import CorruptLogError, LogError
+from birm_logs.format.names import VERSION, Metadata, Topic
+from birm_logs.io.log_reader import (
+    _iter_columns,
+    _Log,
+    _NameTable,
+    _parse_attachment,
+    read_run,
+)
+from birm_logs.mcap.reader import (
+    OP_ATTACHMENT,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_SCHEMA,
+    ChunkData,
+    McapFile,
+    chunk_records,
+    decode_chunk,
+    parse_body,
+    read_map,
+    read_string,
+)
+from birm_logs.mcap.writer import McapFileWriter
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class Problem:
+    kind: str  # "corrupt", "schema", "order", "gap", "nan", "run", ...
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.message}"
+
+
+@dataclass
+class CheckReport:
+    """What ``check`` found. ``ok`` is True only for a clean log."""
+
+    path: Path
+    cycles: int = 0
+    chunks: int = 0
+    duration_s: float = 0.0
+    schema_version: int | None = None
+    first_index: int | None = None
+    last_index: int | None = None
+    problems: list[Problem] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def summary(self) -> str:
+        head = (
+            f"{self.path}: {self.cycles} cycles, {self.chunks} chunks, "
+            f"{self.duration_s:.3f} s, schema v{self.schema_version}"
+        )
+        if self.ok:
+            return head + ", clean"
+        return head + "".join(f"\n  {p}" for p in self.problems)
+
+
+_MAX_LISTED = 5
+
+
+def check(path: str | Path) -> CheckReport:
+    """Validate a log: footer, summary and chunk CRCs, data-section CRC, attachment CRCs and
+    the run metadata checksum, schema version, strictly increasing ``t``, ``index`` +1 per
+    cycle (gaps), time gaps over 1.5 dt, NaN/inf in the float fields. Never raises for a bad
+    file: every finding is a ``Problem`` in the report."""
+    rep = CheckReport(Path(path))
+    try:
+        _check(rep)
+    except LogError as exc:
+        rep.problems.append(Problem(_kind(exc), exc.message))
+    return rep
+
+
+def _kind(exc: LogError) -> str:
+    return {
+        "SchemaVersionError": "schema",
+        "TruncatedLogError": "truncated",
+        "NotMcapError": "format",
+        "NotBirmLogError": "format",
+        "MissingChannelError": "format",
+    }.get(type(exc).__name__, "corrupt")
+
+
+def _check(rep: CheckReport) -> None:
+    names = _NameTable()
+    ts: list[np.ndarray] = []
+    idx: list[np.ndarray] = []
+    nan_counts: dict[str, int] = {}
+    with _Log(rep.path) as log:
+        rep.schema_version = log.schema_version
+        rep.chunks = len(log.summary.chunk_indexes) if log.summary else 0
+        for cols in _iter_columns(log, names):
+            ts.append(cols.scalars["t"])
+            idx.append(cols.scalars["index"])
+            for name, arr in cols.scalars.items():
+                if arr.dtype.kind == "f":
+                    bad = ~np.isfinite(arr)
+                    if name == "min_clearance":
+                        bad = np.isnan(arr)  # +inf means "no pair measured"
+                    nan_counts[name] = nan_counts.get(name, 0) + int(bad.sum())
+            for name, (_, vals) in cols.lists.items():
+                if vals.dtype.kind == "f":
+                    nan_counts[name] = nan_counts.get(name, 0) + int((~np.isfinite(vals)).sum())
+        _check_data_crc(log.f, rep)
+        stats = log.summary.statistics if log.summary else None
+    t = np.concatenate(ts) if ts else np.zeros(0)
+    k = np.concatenate(idx) if idx else np.zeros(0, np.uint64)
+    rep.cycles = int(t.size)
+    if stats is not None:
+        counted = stats.channel_message_counts.get(log.cycle_channel)
+        if counted is not None and counted != rep.cycles:
+            rep.problems.append(
+                Problem(
+                    "corrupt", f"statistics count {counted} cycles, the chunks hold {rep.cycles}"
+                )
+            )
+    try:
+        run = read_run(rep.path)
+        dt = run.dt
+    except LogError as exc:
+        rep.problems.append(Problem("run", exc.message))
+        dt = float("nan")
+    if t.size:
+        rep.duration_s = float(t[-1] - t[0])
+        rep.first_index, rep.last_index = int(k[0]), int(k[-1])
+        dtt = np.diff(t)
+        bad = np.flatnonzero(~(dtt > 0))
+        if bad.size:
+            rep.problems.append(
+                Problem(
+                    "order",
+                    f"t not strictly increasing at {bad.size} "
+                    f"cycles, first at row {int(bad[0]) + 1}",
+                )
+            )
+        dk = np.diff(k.astype(np.int64))
+        back = np.flatnonzero(dk <= 0)
+        if back.size:
+            rep.problems.append(
+                Problem(
+                    "order",
+                    f"index not increasing at {back.size} cycles, first at row {int(back[0]) + 1}",
+                )
+            )
+        gaps = np.flatnonzero(dk > 1)
+        if gaps.size:
+            listed = ", ".join(f"{int(k[g]) + 1}..{int(k[g + 1]) - 1}" for g in gaps[:_MAX_LISTED])
+            rep.problems.append(
+                Problem(
+                    "gap",
+                    f"{int((dk[gaps] - 1).sum())} missing cycle "
+                    f"indexes in {gaps.size} gaps: {listed}",
+                )
+            )
+        if dt == dt and dt > 0:
+            tg = np.flatnonzero(dtt > 1.5 * dt)
+            if tg.size:
+                rep.problems.append(
+                    Problem(
+                        "gap",
+                        f"{tg.size} time steps longer than 1.5 dt "
+                        f"(first at t={float(t[tg[0]]):.6f})",
+                    )
+                )
+    for name, c in nan_counts.items():
+        if c:
+            rep.problems.append(Problem("nan", f"{c} non-finite values in {name}"))
+
+
+def _check_data_crc(f: McapFile, rep: CheckReport) -> None:
+    """The DataEnd CRC covers every byte before it; find DataEnd just before the summary."""
+    footer = f.footer()
+    if footer is None or footer.summary_start == 0:
+        return
+    end = footer.summary_start - 13
+    if end < 8:
+        return
+    rec = f.read_at(end, 13)
+    if rec[0] != OP_DATA_END or struct.unpack_from("<Q", rec, 1)[0] != 4:
+        rep.problems.append(Problem("corrupt", "no DataEnd record before the summary"))
+        return
+    (crc,) = struct.unpack_from("<I", rec, 9)
+    if crc == 0:
+        return
+    got = 0
+    pos = 0
+    while pos < end:
+        n = min(8 << 20, end - pos)
+        got = zlib.crc32(f.read_at(pos, n), got)
+        pos += n
+    if got != crc:
+        rep.problems.append(Problem("corrupt", "data section fails its CRC"))
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class RecoverReport:
+    """What ``recover`` salvaged and what was lost."""
+
+    source: Path
+    out: Path
+    cycles: int = 0
+    chunks_recovered: int = 0
+    chunks_lost: int = 0
+    bytes_lost: list[tuple[int, int]] = field(default_factory=list)
+    """Byte ranges [start, end) of the source that held nothing salvageable."""
+    missing_indexes: list[tuple[int, int]] = field(default_factory=list)
+    """Inclusive ranges of cycle indexes absent between the first and last recovered."""
+    first_index: int | None = None
+    last_index: int | None = None
+    had_summary: bool = False
+    lost_run_records: list[str] = field(default_factory=list)
+    """``birm.run``, ``robot.urdf``, ``scenario.toml`` when they could not be salvaged."""
+
+    @property
+    def lossless(self) -> bool:
+        return not (self.chunks_lost or self.missing_indexes or self.lost_run_records)
+
+    def summary(self) -> str:
+        lines = [
+            f"{self.source} -> {self.out}: {self.cycles} cycles in "
+            f"{self.chunks_recovered} chunks (indexes {self.first_index}..{self.last_index})"
+        ]
+        if self.had_summary:
+            lines.append("  the source had a valid summary")
+        if self.chunks_lost:
+            lines.append(f"  {self.chunks_lost} damaged chunk(s) dropped")
+        if self.bytes_lost:
+            total = sum(b - a for a, b in self.bytes_lost)
+            lines.append(f"  {total} bytes in {len(self.bytes_lost)} range(s) unreadable")
+        if self.missing_indexes:
+            lines.append(
+                "  missing cycle indexes: "
+                + ", ".join(f"{a}..{b}" for a, b in self.missing_indexes[:_MAX_LISTED])
+            )
+        for name in self.lost_run_records:
+            lines.append(f"  lost: {name}")
+        return "\n".join(lines)
+
+
+_MARKERS = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4")
+_CHUNK_MARK_AT = 9 + 28  # offset of the compression string inside a Chunk record
+
+
+@dataclass
+class _Salvage:
+    chunks: list[ChunkData] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: list[tuple[str, str, bytes, int, int]] = field(default_factory=list)
+    lost_chunks: int = 0
+    covered: list[tuple[int, int]] = field(default_factory=list)
+
+
+def recover(path: str | Path, out: str | Path) -> RecoverReport:
+    """Salvage every complete, CRC-valid chunk (and the run description) of a truncated or
+    damaged log into a new, valid, indexed log ``out``, and report what was lost.
+
+    Chunks are found by scanning for their headers, so damage anywhere (a missing summary, a
+    cut mid-chunk, a corrupt chunk, a damaged record between chunks) only costs the chunks it
+    touches: birm chunks carry their own schema, channel and name-table records.
+    """
+    src, dst = Path(path), Path(out)
+    if src.resolve() == dst.resolve():
+        raise LogError("recover needs a different output path", path)
+    rep = RecoverReport(src, dst)
+    summary_start = None
+    with McapFile(src) as f:
+        footer = f.footer()
+        if footer is not None:
+            try:
+                rep.had_summary = f.summary(footer) is not None
+                summary_start = footer.summary_start or None
+            except LogError:
+                rep.had_summary = False
+        sv = _salvage(f)
+        size = f.size
+    _write_salvage(sv, rep, src, dst)
+    rep.bytes_lost = _gaps(sv.covered, size, summary_start)
+    return rep
+
+
+def _salvage(f: McapFile) -> _Salvage:
+    sv = _Salvage()
+    with open(f.path, "rb") as fh:
+        if f.size == 0:
+            return sv
+        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            _scan_chunks(mm, f, sv)
+            _scan_run_records(mm, f, sv)
+        finally:
+            mm.close()
+    return sv
+
+
+def _scan_chunks(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
+    candidates: set[int] = set()
+    for marker in _MARKERS:
+        p = mm.find(marker, 0)
+        while p != -1:
+            candidates.add(p - _CHUNK_MARK_AT)
+            p = mm.find(marker, p + 1)
+    end_ok = 0
+    for start in sorted(candidates):
+        if start < 8 or start < end_ok:
+            continue
+        if mm[start] != OP_CHUNK:
+            continue
+        (ln,) = struct.unpack_from("<Q", mm, start + 1)
+        if start + 9 + ln > f.size:
+            sv.lost_chunks += 1  # cut mid-chunk
+            continue
+        try:
+            cd = decode_chunk(bytes(mm[start + 9 : start + 9 + ln]), f.path, start)
+        except LogError:
+            sv.lost_chunks += 1
+            continue
+        sv.chunks.append(cd)
+        end_ok = start + 9 + ln
+        # the chunk's message index records follow it; they are rebuilt, not lost
+        while end_ok + 9 <= f.size and mm[end_ok] == OP_MESSAGE_INDEX:
+            (mln,) = struct.unpack_from("<Q", mm, end_ok + 1)
+            if end_ok + 9 + mln > f.size:
+                break
+            end_ok += 9 + mln
+        sv.covered.append((start, end_ok))
+
+
+def _scan_run_records(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
+    # metadata: opcode, length, name string "birm.run", map
+    name = Metadata.RUN.encode()
+    pat = struct.pack("<I", len(name)) + name
+    p = mm.find(pat)
+    while p != -1:
+        start = p - 9
+        if start >= 8 and mm[start] == OP_METADATA:
+            (ln,) = struct.unpack_from("<Q", mm, start + 1)
+            if start + 9 + ln <= f.size:
+                body = bytes(mm[start + 9 : start + 9 + ln])
+                try:
+                    got, q = read_string(body, 0)
+                    items, q = read_map(body, q)
+                    if q == len(body) and got == Metadata.RUN:
+                        sv.metadata.setdefault(got, items)
+                        sv.covered.append((start, start + 9 + ln))
+                except (struct.error, UnicodeDecodeError):
+                    pass
+        p = mm.find(pat, p + 1)
+    # attachments: opcode, length, log_time, create_time, name string ...
+    for att in ("robot.urdf", "scenario.toml"):
+        nb = att.encode()
+        pat = struct.pack("<I", len(nb)) + nb
+        p = mm.find(pat)
+        while p != -1:
+            start = p - 9 - 16
+            if start >= 8 and mm[start] == OP_ATTACHMENT:
+                (ln,) = struct.unpack_from("<Q", mm, start + 1)
+                if start + 9 + ln <= f.size:
+                    body = bytes(mm[start + 9 : start + 9 + ln])
+                    try:
+                        got, data = _parse_attachment(body, f.path, start)
+                        lt, ct = struct.unpack_from("<QQ", body, 0)
+                        _, q = read_string(body, 16)
+                        media, _ = read_string(body, q)
+                        if got == att and all(a[0] != att for a in sv.attachments):
+                            sv.attachments.append((got, media, data, lt, ct))
+                            sv.covered.append((start, start + 9 + ln))
+                    except LogError:
+                        pass
+            p = mm.find(pat, p + 1)
+
+
+def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> None:
+    w = McapFileWriter(dst, library=f"birm_logs/{VERSION} recover", background=False)
+    try:
+        for name, media, data, lt, ct in sv.attachments:
+            w.add_attachment(name, media, data, lt, ct)
+        for name, items in sv.metadata.items():
+            w.add_metadata(name, items)
+        schema_ids: dict[tuple[str, str, bytes], int] = {}
+        channel_ids: dict[tuple[str, str, int, tuple[tuple[str, str], ...]], int] = {}
+        names_new: int | None = None
+        cycle_new: int | None = None
+        indexes: list[int] = []
+        for cd in sv.chunks:
+            local_schema: dict[int, int] = {}
+            local_channel: dict[int, int] = {}
+            for op, a, b in chunk_records(cd, src):
+                body = cd.data[a:b]
+                if op == OP_SCHEMA:
+                    sc = parse_body(Schema, body, src, cd.offset)
+                    assert isinstance(sc, Schema)
+                    key = (sc.name, sc.encoding, sc.data)
+                    if key not in schema_ids:
+                        schema_ids[key] = w.register_schema(*key)
+                    local_schema[sc.id] = schema_ids[key]
+                elif op == OP_CHANNEL:
+                    ch = parse_body(Channel, body, src, cd.offset)
+                    assert isinstance(ch, Channel)
+                    sid = local_schema.get(ch.schema_id, 0)
+                    ckey = (ch.topic, ch.message_encoding, sid, tuple(sorted(ch.metadata.items())))
+                    if ckey not in channel_ids:
+                        channel_ids[ckey] = w.register_channel(ckey[0], ckey[1], sid, dict(ckey[3]))
+                    local_channel[ch.id] = channel_ids[ckey]
+                    if ckey[0] == Topic.NAMES:
+                        names_new = channel_ids[ckey]
+                    if ckey[0] == Topic.CYCLE:
+                        cycle_new = channel_ids[ckey]
+                elif op == OP_MESSAGE:
+                    cid, seq, lt, pt = struct.unpack_from("<HIQQ", body, 0)
+                    new = local_channel.get(cid)
+                    if new is None:
+                        continue  # its channel record was lost with an earlier chunk
+                    payload = body[22:]
+                    if new == names_new:
+                        w.set_prologue(new, payload)
+                        if w.chunk_open:
+                            w.add_message(new, lt, pt, payload, seq)
+                        continue
+                    w.add_message(new, lt, pt, payload, seq)
+            rep.chunks_recovered += 1
+        w.finish()
+    except BaseException:
+        w.abort()
+        raise
+    rep.chunks_lost = sv.lost_chunks
+    for name in (Metadata.RUN, "robot.urdf", "scenario.toml"):
+        if name not in sv.metadata and all(a[0] != name for a in sv.attachments):
+            rep.lost_run_records.append(name)
+    # what the new file holds
+    if cycle_new is not None:
+        try:
+            names = _NameTable()
+            with _Log(dst) as log:
+                for cols in _iter_columns(log, names):
+                    indexes.extend(cols.scalars["index"].tolist())
+        except LogError as exc:  # pragma: no cover - the file was just written
+            raise CorruptLogError(f"recovered file does not read back: {exc.message}", dst) from exc
+    rep.cycles = len(indexes)
+    if indexes:
+        k = np.array(indexes, np.int64)
+        rep.first_index, rep.last_index = int(k[0]), int(k[-1])
+        d = np.diff(k)
+        rep.missing_indexes = [(int(k[g]) + 1, int(k[g + 1]) - 1) for g in np.flatnonzero(d > 1)]
+
+
+def _gaps(
+    covered: list[tuple[int, int]], size: int, summary_start: int | None
+) -> list[tuple[int, int]]:
+    """Byte ranges of the data section outside every salvaged record (the header, and the
+    summary that is rebuilt anyway, do not count)."""
+    spans = sorted(covered)
+    end = summary_start if summary_start else size
+    gaps = []
+    prev = min([a for a, _ in spans] + [end])
+    prev = min(prev, 8 + 64) if spans else 8
+    for a, b in spans:
+        if a > prev:
+            gaps.append((prev, a))
+        prev = max(prev, b)
+    if end - prev > 13:  # a DataEnd record is 13 bytes
+        gaps.append((prev, end))
+    return gaps

@@ -1,0 +1,288 @@
+"""The MCAP sink of the planner: one ``birm.Cycle`` message per control cycle.
+
+Crash safety (bounded loss). Messages are gathered into a zstd chunk in memory; a chunk is
+closed, compressed and handed to the OS with one ``write`` when it is ``flush_interval_s / 2``
+old (checked on every ``write`` and by a watchdog thread every ``flush_interval_s / 4``, so a
+stalled controller loop does not hold data back) or when it reaches ``chunk_size`` bytes.
+Hence every cycle written more than ``flush_interval_s`` ago is in the file even if the
+process is then killed with SIGKILL: the OS keeps what was written. Against power loss, pass
+``fsync=True`` (each chunk is then fsync'ed). Each chunk repeats the schemas, channels and
+name table, so every complete chunk of a truncated file is readable on its own and
+``birm_logs.recover`` turns such a file back into a valid indexed log.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+from birm_logs.errors import LogError, RecorderClosedError, RecordError
+from birm_logs.format.cycle_encoder import encode_cycle, uint_bytes
+from birm_logs.format.names import (
+    CHANNEL_SCHEMA_VERSION_KEY,
+    MESSAGE_ENCODING,
+    PROFILE,
+    SCHEMA_ENCODING,
+    SCHEMA_VERSION,
+    VERSION,
+    Attachment,
+    Metadata,
+    SchemaName,
+    Topic,
+)
+from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.run_metadata import run_metadata
+from birm_logs.format.schema import file_descriptor_set
+from birm_logs.mcap.writer import McapFileWriter
+from planner.planners.cycle_record import CycleRecord, RunInfo
+
+LIBRARY = f"birm_logs/{VERSION}"
+_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
+
+
+class Recorder:
+    """Records a run to ``path`` (a ``planner.planners.cycle_record.CycleSink``).
+
+    >>> with Recorder("run.mcap", run_info, flush_interval_s=1.0) as rec:  # doctest: +SKIP
+    ...     for record in loop:
+    ...         rec.write(record)
+
+    ``robot_points`` seeds the name table of ``CycleRecord.distance_points`` (names met later
+    are added as they come); obstacles are seeded from ``run_info.obstacles`` in order.
+    The file is finished (summary and index written) on ``close``/exit of the ``with`` block,
+    also when the block raises.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        run_info: RunInfo,
+        *,
+        flush_interval_s: float = 1.0,
+        fsync: bool = False,
+        chunk_size: int = 1 << 20,
+        compression_level: int = 1,
+        robot_points: Sequence[str] = (),
+        start_time_ns: int | None = None,
+        watchdog: bool = True,
+        background: bool = True,
+    ) -> None:
+        if not flush_interval_s > 0:
+            raise ValueError("flush_interval_s must be > 0 (math.inf disables time flushing)")
+        self.path = Path(path)
+        self.run_info = run_info
+        self.flush_interval_s = float(flush_interval_s)
+        self._max_age = self.flush_interval_s / 2
+        self._t0_ns = time.time_ns() if start_time_ns is None else int(start_time_ns)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._count = 0
+        self._flushes = 0
+        self._last_log_time = self._t0_ns
+        self._chunk_born = math.inf  # monotonic time the open chunk got its first cycle
+        try:
+            self._w = McapFileWriter(
+                self.path,
+                library=LIBRARY,
+                profile=PROFILE,
+                chunk_size=chunk_size,
+                compression_level=compression_level,
+                fsync=fsync,
+                background=background,
+            )
+        except OSError as exc:
+            raise LogError(f"cannot create the log: {exc.strerror or exc}", path) from exc
+        w = self._w
+        now = self._t0_ns
+        w.add_attachment(
+            Attachment.URDF, Attachment.URDF_MEDIA_TYPE, run_info.urdf.encode(), now, now
+        )
+        w.add_attachment(
+            Attachment.SCENARIO,
+            Attachment.SCENARIO_MEDIA_TYPE,
+            run_info.scenario_toml.encode(),
+            now,
+            now,
+        )
+        w.add_metadata(Metadata.RUN, run_metadata(run_info, self._t0_ns))
+        fds = file_descriptor_set()
+        meta = {CHANNEL_SCHEMA_VERSION_KEY: str(SCHEMA_VERSION)}
+        sid = {
+            name: w.register_schema(name, SCHEMA_ENCODING, fds)
+            for name in (SchemaName.CYCLE, SchemaName.NAMES, SchemaName.EVENT)
+        }
+        self._ch_cycle = w.register_channel(
+            Topic.CYCLE, MESSAGE_ENCODING, sid[SchemaName.CYCLE], meta
+        )
+        self._ch_names = w.register_channel(
+            Topic.NAMES, MESSAGE_ENCODING, sid[SchemaName.NAMES], meta
+        )
+        self._ch_event = w.register_channel(
+            Topic.EVENT, MESSAGE_ENCODING, sid[SchemaName.EVENT], meta
+        )
+        self._points: dict[str, int] = {}
+        self._obstacles: dict[str, int] = {}
+        self._last_dp: list[str] = []
+        self._last_dp_bytes = b""
+        self._last_do: list[str] = []
+        self._last_do_bytes = b""
+        for name in robot_points:
+            self._points.setdefault(str(name), len(self._points))
+        for obs in run_info.obstacles:
+            self._obstacles.setdefault(str(obs.get("name", "")), len(self._obstacles))
+        self._names_changed = True
+        self._write_names(self._t0_ns)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if watchdog and math.isfinite(self.flush_interval_s):
+            self._thread = threading.Thread(
+                target=self._watch, name="birm-recorder-flush", daemon=True
+            )
+            self._thread.start()
+
+    # -- the sink ---------------------------------------------------------------------------
+    def write(self, record: CycleRecord) -> None:
+        """Append one cycle. Raises RecordError for a record that cannot be encoded."""
+        dp = record.distance_points
+        do = record.distance_obstacles
+        with self._lock:
+            if self._closed:
+                raise RecorderClosedError("write() on a closed recorder", self.path)
+            if dp != self._last_dp:
+                self._last_dp_bytes = self._ids(dp, self._points)
+                self._last_dp = list(dp)
+            if do != self._last_do:
+                self._last_do_bytes = self._ids(do, self._obstacles)
+                self._last_do = list(do)
+            try:
+                data = encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+            except RecordError:
+                raise
+            except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
+                raise RecordError(
+                    f"cycle {record.index!r} cannot be encoded: {exc}", self.path
+                ) from exc
+            t_ns = self._log_time(record.t)
+            if self._names_changed:
+                self._write_names(t_ns)
+            now = time.monotonic()
+            if not self._w.chunk_open:
+                self._chunk_born = now
+            self._w.add_message(self._ch_cycle, t_ns, time.time_ns(), data, self._count)
+            self._count += 1
+            if now - self._chunk_born >= self._max_age:
+                self._flush_locked()
+
+    def event(
+        self, text: str, level: str = "info", *, t: float | None = None, index: int | None = None
+    ) -> None:
+        """Record a free-form event on /birm/event (at the last cycle's time by default)."""
+        if level not in _LEVELS:
+            raise ValueError(f"level must be one of {sorted(_LEVELS)}")
+        with self._lock:
+            if self._closed:
+                raise RecorderClosedError("event() on a closed recorder", self.path)
+            t_ns = self._last_log_time if t is None else self._log_time(t)
+            msg = cycle_pb2.Event(
+                t=(t_ns - self._t0_ns) / 1e9 if t is None else t,
+                index=max(self._count - 1, 0) if index is None else index,
+                level=_LEVELS[level],  # type: ignore[arg-type]
+                text=text,
+            )
+            if not self._w.chunk_open:
+                self._chunk_born = time.monotonic()
+            self._w.add_message(self._ch_event, t_ns, time.time_ns(), msg.SerializeToString())
+
+    def flush(self) -> None:
+        """Put everything written so far into the file now."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    def close(self) -> None:
+        """Finish the file: last chunk, summary, indexes, footer. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+        with self._lock:
+            self._w.finish()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @property
+    def cycles_written(self) -> int:
+        return self._count
+
+    @property
+    def flushes(self) -> int:
+        """Chunks closed by time (for measuring the cost of crash safety)."""
+        return self._flushes
+
+    # -- internals --------------------------------------------------------------------------
+    def _log_time(self, t: float) -> int:
+        # MCAP log time = start wall clock + t, forced monotonic and into u64; the authoritative
+        # time is Cycle.t in the message.
+        try:
+            ns = self._t0_ns + round(t * 1e9)
+        except (OverflowError, ValueError, TypeError):
+            ns = self._last_log_time
+        if ns < self._last_log_time:
+            ns = self._last_log_time
+        elif ns >= 1 << 64:
+            ns = (1 << 64) - 1
+        self._last_log_time = ns
+        return ns
+
+    def _ids(self, names: Sequence[str], table: dict[str, int]) -> bytes:
+        ids = []
+        for name in names:
+            i = table.get(name)
+            if i is None:
+                if not isinstance(name, str):
+                    raise RecordError(f"distance name {name!r} is not a string", self.path)
+                i = table[name] = len(table)
+                self._names_changed = True
+            ids.append(i)
+        return uint_bytes(ids)
+
+    def _write_names(self, t_ns: int) -> None:
+        data = cycle_pb2.NameTable(
+            robot_points=list(self._points), obstacles=list(self._obstacles)
+        ).SerializeToString()
+        self._w.set_prologue(self._ch_names, data)
+        if self._w.chunk_open:  # a new chunk starts with the prologue anyway
+            self._w.add_message(self._ch_names, t_ns, time.time_ns(), data)
+        self._names_changed = False
+
+    def _flush_locked(self) -> None:
+        if self._w.chunk_open:
+            self._w.flush()
+            self._flushes += 1
+        self._chunk_born = math.inf
+
+    def _watch(self) -> None:
+        period = self.flush_interval_s / 4
+        while not self._stop.wait(period):
+            with self._lock:
+                if self._closed:
+                    return
+                if time.monotonic() - self._chunk_born >= self._max_age:
+                    self._flush_locked()

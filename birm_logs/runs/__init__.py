@@ -1,0 +1,1 @@
+"""Work that produces logs: recorded simulations and replays, fleets of tasks, Parquet datasets."""

@@ -1,0 +1,185 @@
+"""Runs that produce logs: a closed-loop simulation recorded to MCAP, and the
+two replays of a recorded log through other planners.
+
+Closed loop re-runs the log's own scenario (its scenario.toml with the
+robot.urdf it carries), its recorded platform poses and its seed, from its
+initial state. Open loop feeds every recorded measured state to the planner
+and records what that planner would have commanded.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from birm_logs.errors import LogError
+from planner.planners.base import CycleInput, Planner
+from planner.planners.cycle_record import CycleRecord, CycleSink, RunInfo
+from planner.planners.registry import make_planner
+from planner.sim.run_info import run_info_for
+from planner.sim.simulator import SimulationResult, simulate
+from planner.world.scenario import Scenario, parse_scenario
+
+Progress = Callable[[int, int], None]
+
+
+class TeeSink:
+    """Hands each record to several sinks (the log and a live view)."""
+
+    def __init__(self, *sinks: CycleSink) -> None:
+        self.sinks = sinks
+
+    def write(self, record: CycleRecord) -> None:
+        for s in self.sinks:
+            s.write(record)
+
+
+@contextmanager
+def atomic_output(path: Path) -> Iterator[Path]:
+    """Write to a temporary name beside `path`, rename onto it when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def record_simulation(
+    scenario: Scenario,
+    planner_name: str,
+    out: Path,
+    *,
+    cycles: int | None = None,
+    seed: int = 0,
+    platform_drift_m: float | None = None,
+    collision: bool = True,
+    progress: Progress | None = None,
+    live: CycleSink | None = None,
+    planner_settings: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Simulate `planner_name` on `scenario`, recording every cycle to `out` (MCAP)."""
+    from birm_logs.io.recorder import Recorder
+
+    planner = make_planner(planner_name, scenario, collision=collision, **(planner_settings or {}))
+    drift = scenario.drift.lateral_m if platform_drift_m is None else platform_drift_m
+    info = run_info_for(
+        scenario,
+        planner,
+        {"seed": seed, "platform_drift_m": drift, "mode": "simulate"},
+    )
+    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
+        sink: CycleSink = rec if live is None else TeeSink(rec, live)
+        return simulate(
+            scenario,
+            planner,
+            sink,
+            cycles=cycles,
+            seed=seed,
+            platform_drift_m=drift,
+            progress=progress,
+        )
+
+
+def scenario_of_log(run: RunInfo) -> Scenario:
+    """The scenario a log was recorded with, on the robot model the log carries."""
+    return parse_scenario(run.scenario_toml, urdf_text=run.urdf)
+
+
+def _seed(run: RunInfo) -> int:
+    value = run.settings.get("seed", 0)
+    return int(value) if isinstance(value, int | float) else 0
+
+
+def replay_closed_loop(
+    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+) -> SimulationResult:
+    """Re-run the log's scenario, platform poses and seed with another planner."""
+    from birm_logs.io.log_reader import read_cycles, read_run
+
+    run = read_run(log)
+    scenario = scenario_of_log(run)
+    frame = read_cycles(log)
+    if len(frame) == 0:
+        raise LogError(f"{log}: no cycles to replay", log)
+    poses = frame[[f"base_pose_{i}" for i in range(7)]].to_numpy(dtype=float)
+    q0 = frame[[f"q_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
+    dq0 = frame[[f"dq_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
+    planner = make_planner(planner_name, scenario)
+    info = run_info_for(
+        scenario,
+        planner,
+        {"seed": _seed(run), "mode": "replay-closed-loop", "source_log": str(log)},
+    )
+
+    def base_pose(k: int, _t: float) -> np.ndarray:
+        return poses[min(k, len(poses) - 1)]
+
+    from birm_logs.io.recorder import Recorder
+
+    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
+        return simulate(
+            scenario,
+            planner,
+            rec,
+            cycles=len(frame),
+            seed=_seed(run),
+            base_poses=base_pose,
+            q0=q0,
+            dq0=dq0,
+            progress=progress,
+        )
+
+
+def replay_open_loop(
+    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+) -> int:
+    """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
+    from birm_logs.io.log_reader import read_cycles, read_run
+    from birm_logs.io.recorder import Recorder
+
+    run = read_run(log)
+    scenario = scenario_of_log(run)
+    frame = read_cycles(log)
+    planner: Planner = make_planner(planner_name, scenario)
+    info = run_info_for(
+        scenario, planner, {"seed": _seed(run), "mode": "replay-open-loop", "source_log": str(log)}
+    )
+    cols = {
+        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
+        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
+    }
+    t = frame["t"].to_numpy(dtype=float)
+    index = frame["index"].to_numpy()
+    total = len(frame)
+    every = max(1, total // 200)
+    planner.reset()
+    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
+        for k in range(total):
+            rec.write(
+                planner.step(
+                    CycleInput(
+                        float(t[k]),
+                        int(index[k]),
+                        cols["q"][k],
+                        cols["dq"][k],
+                        cols["x_ref"][k],
+                        cols["xdot_ref"][k],
+                        cols["base_pose"][k],
+                    )
+                )
+            )
+            if progress is not None and (k % every == 0 or k == total - 1):
+                progress(k + 1, total)
+    return total
+
+
+REPLAY_MODES = {"closed-loop": replay_closed_loop, "open-loop": replay_open_loop}

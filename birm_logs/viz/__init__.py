@@ -1,0 +1,1 @@
+"""Views of logs: the report figures and Rerun streaming."""

@@ -1,0 +1,127 @@
+"""Closed-loop simulation of the position-servo-based discrete-time planner
+(Fig. 4–5): every Δt the planner reads the measured state and the reference at
+t_{k+1}, commands q̇_{k+1}, and simulated joint servos follow that command.
+
+ASSUMPTION (paper silent on the servo): each joint's velocity follows its
+command as a first-order lag with time constant τ_i (the scenario's
+`servo_tau`, varied by ±10 % per joint from the seed), integrated exactly over
+the period, so the measured state differs from the command. Acceleration seen
+by the joint is then a fraction (1 − e^{−Δt/τ}) of the commanded change.
+
+The planner package does no I/O: each cycle's record goes to the sink.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.planners.base import CycleInput, Planner
+from planner.planners.cycle_record import CycleRecord, CycleSink
+from planner.robot.frames import IDENTITY_POSE
+from planner.world.disturbance import PlatformDisturbance, make_disturbance
+from planner.world.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+PoseSource = Callable[[int, float], FloatArray]
+"""(cycle index, t in s) → platform pose in the world frame (xyz + quat xyzw)."""
+
+
+@dataclass
+class FirstOrderServo:
+    tau: FloatArray
+    """Per-joint time constants (s)."""
+    dt: float
+
+    def __post_init__(self) -> None:
+        self._decay = np.exp(-self.dt / self.tau)
+        self._gain = self.tau * (1.0 - self._decay)
+
+    def step(self, q: FloatArray, dq: FloatArray, cmd: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Exact integration of dv/dt = (cmd − v)/τ, dq/dt = v over one period."""
+        diff = dq - cmd
+        return q + cmd * self.dt + diff * self._gain, cmd + diff * self._decay
+
+
+def servo_for(scenario: Scenario, seed: int) -> FirstOrderServo:
+    rng = np.random.default_rng([seed, 7])
+    tau = scenario.controller.servo_tau * (
+        1.0 + 0.1 * rng.uniform(-1.0, 1.0, scenario.limits.q_min.size)
+    )
+    return FirstOrderServo(tau, scenario.dt)
+
+
+def disturbance_for(
+    scenario: Scenario, seed: int, lateral_m: float | None = None
+) -> PlatformDisturbance:
+    d = scenario.drift
+    return make_disturbance(
+        seed,
+        scenario.path.duration,
+        d.lateral_m if lateral_m is None else lateral_m,
+        d.heading_rad,
+        d.along_m,
+        d.period_s,
+        d.accel_max_mps2,
+    )
+
+
+@dataclass
+class SimulationResult:
+    cycles: int
+    q: FloatArray
+    dq: FloatArray
+    status_counts: dict[str, int] = field(default_factory=dict)
+
+
+def simulate(
+    scenario: Scenario,
+    planner: Planner,
+    sink: CycleSink,
+    *,
+    cycles: int | None = None,
+    seed: int = 0,
+    platform_drift_m: float | None = None,
+    base_poses: PoseSource | None = None,
+    q0: FloatArray | None = None,
+    dq0: FloatArray | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Run the closed loop for `cycles` (default: the whole path) and hand every
+    cycle's record to `sink`. `base_poses` overrides the seeded disturbance
+    (closed-loop replay of a recorded one)."""
+    n_cycles = scenario.cycles if cycles is None else int(cycles)
+    dt = scenario.dt
+    servo = servo_for(scenario, seed)
+    if base_poses is None:
+        drift = disturbance_for(scenario, seed, platform_drift_m)
+        moving = drift.lateral.scale or drift.heading.scale or drift.along.scale
+
+        def base_poses(_k: int, t: float) -> FloatArray:
+            return drift.pose(t) if moving else IDENTITY_POSE.copy()
+
+    q = np.array(scenario.q0 if q0 is None else q0, dtype=float)
+    dq = np.zeros_like(q) if dq0 is None else np.array(dq0, dtype=float)
+    planner.reset()
+    counts: dict[str, int] = {}
+    report_every = max(1, n_cycles // 200)
+    for k in range(n_cycles):
+        t = k * dt
+        x_ref, xdot_ref = scenario.path.sample(t + dt)
+        record: CycleRecord = planner.step(
+            CycleInput(t, k, q, dq, x_ref, xdot_ref, base_poses(k, t))
+        )
+        sink.write(record)
+        counts[record.status] = counts.get(record.status, 0) + 1
+        q, dq = servo.step(q, dq, record.dq_cmd)
+        if progress is not None and (k % report_every == 0 or k == n_cycles - 1):
+            progress(k + 1, n_cycles)
+    return SimulationResult(n_cycles, q, dq, counts)
+
+
+def cycles_for_duration(scenario: Scenario, seconds: float) -> int:
+    return math.floor(seconds / scenario.dt + 1e-9)

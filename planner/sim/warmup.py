@@ -1,0 +1,32 @@
+"""Have every compiled inner loop of a planner cycle ready before a long job starts.
+
+The first run on a machine compiles them (planner/jit.py; about 10 s); later runs load them
+from numba's cache in a fraction of a second. A command with a progress bar calls `warm_up()`
+first, under a status line, so the bar never sits at 0 % while code is being built.
+"""
+
+from __future__ import annotations
+
+import time
+
+from planner.planners.cycle_record import ListSink
+from planner.planners.registry import make_planner
+from planner.robot.frames import pose_from_xy_yaw
+from planner.sim.simulator import simulate
+from planner.world.scenario import load_scenario
+
+
+def warm_up() -> float:
+    """Run two cycles of `ke-alm` and `ke-qp` with collision rows on the built-in Bridge-I, with
+    a moving platform (every compiled path a cycle takes); seconds it took."""
+    t0 = time.perf_counter()
+    sc = load_scenario("bridge-i")
+    for name in ("ke-alm", "ke-qp"):
+        simulate(
+            sc,
+            make_planner(name, sc, collision=True),
+            ListSink(),
+            cycles=2,
+            base_poses=lambda k, _t: pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k),
+        )
+    return time.perf_counter() - t0

@@ -1,0 +1,1 @@
+"""The robot's world: scenarios, the bridge, the reference path, the platform disturbance."""
