@@ -22,10 +22,10 @@ from pathlib import Path
 
 import zstandard
 
-from birm_logs._scan import OP_CHUNK, OP_MESSAGE, ChunkData, McapFile, chunk_records
-from birm_logs.reader import _Log
-from birm_logs.run import _checksum
-from planner.scenario import builtin_scenario_text
+from birm_logs.format.run_metadata import _checksum
+from birm_logs.io.log_reader import _Log
+from birm_logs.mcap.reader import OP_CHUNK, OP_MESSAGE, ChunkData, McapFile, chunk_records
+from planner.world.scenario import builtin_scenario_text
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "sample_logs" / "bridge-i.ke-alm.mcap"

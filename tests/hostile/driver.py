@@ -113,9 +113,10 @@ def main() -> None:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     # imported once here, shared by every child
-    import birm_logs.fleet
-    import birm_logs.report
-    import birm_logs.rerun_view  # noqa: F401
+    import birm_logs.runs.fleet
+    import birm_logs.runs.recorded_runs  # numba, through the planners
+    import birm_logs.viz.report
+    import birm_logs.viz.rerun_view  # noqa: F401
     import cli.app  # noqa: F401
 
     _warm_up()
