@@ -15,7 +15,17 @@ from planner.errors import ModelError, ScenarioError
 from planner.planners.cycle_record import RunInfo
 from planner.robot.model import check_urdf_text
 from planner.world.scenario import MAX_SCENARIO_BYTES
-from planner.world.scenario_schema import LIMITS, MAX_MEMBERS, MEMBER, SAFETY, TOP
+from planner.world.scenario_schema import (
+    LIMITS,
+    MAX_COORD_M,
+    MAX_MEMBERS,
+    MAX_OBSTACLE_VERTICES,
+    MEMBER,
+    SAFETY,
+    TOP,
+    Num,
+    Nums,
+)
 
 
 def _num(x: float) -> str:
@@ -157,7 +167,8 @@ def _check_obstacles(obstacles: Any, path: Any) -> None:
 
 
 _NAME = MEMBER["name"]
-_VERTICES = MEMBER["vertices"]
+_METRES_LOG = Num(-MAX_COORD_M, MAX_COORD_M, "m")
+_VERTICES = Nums(_METRES_LOG, MAX_OBSTACLE_VERTICES, depth=2)
 
 
 _REQUIRED = (

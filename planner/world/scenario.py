@@ -25,7 +25,7 @@ from planner.errors import ScenarioError
 from planner.robot.model import MAX_URDF_BYTES, JointLimits, RobotModel, default_urdf_text
 from planner.world.bridge import BridgeMember, build_bridge
 from planner.world.path import WaypointPath
-from planner.world.scenario_schema import MAX_RUN_CYCLES, check_scenario_data
+from planner.world.scenario_schema import MAX_MEMBERS, MAX_RUN_CYCLES, check_scenario_data
 from planner.world.toml_values import toml_number
 
 FloatArray = NDArray[np.float64]
@@ -255,6 +255,10 @@ def parse_scenario(
         raise ScenarioError("platform", "drift magnitudes must be ≥ 0")
 
     bridge = build_bridge(_table(data, "bridge"))
+    if len(bridge) > MAX_MEMBERS:
+        raise ScenarioError(
+            "bridge", f"has {len(bridge)} members, more than the limit of {MAX_MEMBERS}"
+        )
     return Scenario(
         name=name,
         description=str(data.get("description", "")),

@@ -25,10 +25,14 @@ MAX_RUN_CYCLES = 5_000_000
 """Upper bound on one run's cycles (27.8 h at the built-ins' 50 Hz; a log of about 15 GB)."""
 MAX_SEED = 2**32 - 1
 MAX_WAYPOINTS = 1_000
-MAX_MEMBERS = 1_000
-"""Bridge members of one scenario (and obstacles of one log's run description)."""
-MAX_VERTICES = 1_000
+MAX_MEMBERS = 100
+"""Bridge members of one scenario (and obstacles of one log's run description): the built-ins
+have 4 and 5. Analysis time grows with members x cycles (measured: 1,000 members made `compare`
+of 684 cycles take 120 s), so the bound keeps a hostile log from running for hours."""
+MAX_VERTICES = 100
 """Vertices (or section points) of one bridge member."""
+MAX_OBSTACLE_VERTICES = 2 * MAX_VERTICES
+"""Vertices of one obstacle in a log (a prism has twice its section's points)."""
 MAX_GIRDERS = 100
 MAX_COORD_M = 1.0e4
 MAX_TIME_S = 1.0e6

@@ -300,9 +300,9 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     meta(k, "300,000 obstacles (10 MB)", "over the limit", obstacles=json.dumps(many_obs))
     k = "huge obstacle lists"
     obs = [{"name": f"o{i}", "vertices": [[0, 0, i]] * 4} for i in range(5_000)]
-    meta(k, "5,000 obstacles", "limit of 1000", True, obstacles=json.dumps(obs))
+    meta(k, "5,000 obstacles", r"limit of 100\b", True, obstacles=json.dumps(obs))
     obs = [{"name": "o", "vertices": [[0, 0, i] for i in range(5_000)]}]
-    meta(k, "an obstacle of 5,000 vertices", "limit of 1000", obstacles=json.dumps(obs))
+    meta(k, "an obstacle of 5,000 vertices", r"limit of 200\b", obstacles=json.dumps(obs))
     k = "meaningless metadata"
     strings = json.dumps({key: ["a"] * 5 for key in ("q_min", "q_max", "dq_max", "ddq_max")})
     meta(k, "limits {}", "limits must be", True, limits="{}")
@@ -341,6 +341,21 @@ def scenario_cases(folder: Path) -> list[Case]:
         p = folder / f"scenario-{len(cases)}.toml"
         p.write_text(text.replace(old, new, 1))
         cases.append(err(klass, name, _birm("simulate", p, "-o", mcap, "--cycles", 2), expect))
+
+    k = "huge obstacle lists"
+    for name, members in (
+        ("a scenario of 150 members", 150),
+        ("a scenario member of 500 vertices", 1),
+    ):
+        n = 500 if members == 1 else 4
+        pts = ", ".join(f"[{i % 2}, {(i // 2) % 2}, {i // 4}]" for i in range(n))
+        extra = "".join(
+            f'\n[[bridge.members]]\nname = "m{i}"\nvertices = [{pts}]\n' for i in range(members)
+        )
+        p = folder / f"members-{members}.toml"
+        p.write_text(text + extra)
+        expect = r"bridge.members': has 150 entries" if members > 1 else r"members\[0\].vertices"
+        cases.append(err(k, name, _birm("simulate", p, "-o", mcap, "--cycles", 2), expect))
 
     k = "special files as URDF"
     fifo = folder / "fifo.urdf"
