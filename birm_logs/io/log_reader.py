@@ -117,7 +117,6 @@ class _Log:
         """``lost``: read tolerantly, appending each unusable chunk there instead of raising."""
         self.path = Path(path)
         self.lost = lost
-        self._chunk_seen: dict[tuple[int, int, int, int], int] = {}
         self.index_problems: list[str] = []
         """Read tolerantly: what is wrong with the summary's chunk index (chunks skipped)."""
         self.f = McapFile(path)
@@ -313,16 +312,6 @@ class _Log:
         return cc
 
     def _split(self, cd: ChunkData) -> _ChunkContent:
-        if cd.offset:  # a chunk of the file (not messages outside chunks)
-            crc = cd.crc or zlib.crc32(cd.data)
-            key = (cd.message_start_time, cd.message_end_time, len(cd.data), crc)
-            first = self._chunk_seen.setdefault(key, cd.offset)
-            if first != cd.offset:  # its cycles would be returned twice
-                raise CorruptChunkError(
-                    f"the chunk repeats the records of the chunk at byte {first}",
-                    self.path,
-                    offset=cd.offset,
-                )
         cc = _ChunkContent(cd.data)
         data = cd.data
         cyc, names, events = self.cycle_channel, self.names_channel, self.event_channel

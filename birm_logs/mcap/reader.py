@@ -108,8 +108,6 @@ class ChunkData:
     data: bytes
     message_start_time: int
     message_end_time: int
-    crc: int = 0
-    """The chunk's stored CRC of ``data`` (0: none stored)."""
 
 
 @dataclass
@@ -335,7 +333,7 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
         raise CorruptChunkError("chunk decompresses to the wrong size", path, offset=offset)
     if crc != 0 and zlib.crc32(data) != crc:
         raise CorruptChunkError("chunk fails its CRC", path, offset=offset)
-    return ChunkData(offset, data, start, end, crc)
+    return ChunkData(offset, data, start, end)
 
 
 def chunk_records(cd: ChunkData, path: Path) -> Iterator[tuple[int, int, int]]:
