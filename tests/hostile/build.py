@@ -256,6 +256,13 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     cases.append(err(k, "a chunk listed 3 times: read_cycles", [str(p)], "twice", "read_cycles"))
     cases.append(err(k, "a chunk listed 3 times: iter_cycles", [str(p)], "twice", "iter_cycles"))
     cases.append(out(k, "a chunk listed 3 times: check", _birm("check", p), "twice", 1))
+    # a chunk stored twice is what the file says (a writer may write one cycle twice): both
+    # copies are returned, and check names the repeated indexes
+    for summary in (True, False):
+        name = f"a chunk stored twice ({'with' if summary else 'no'} summary)"
+        p = write_mcap(folder / f"copy-{summary}.mcap", base, [real[0], real[0]], summary=summary)
+        cases.append(out(k, f"{name}: read_cycles", [str(p)], rf"^{2 * n0}$", 0, "read_cycles"))
+        cases.append(out(k, f"{name}: check", _birm("check", p), "index not increasing", 1))
     p = write_mcap(folder / "index-dup.mcap", base, real, index_order=[0, 1, 1, 2])
     export = _birm("export", p, "-o", folder / "dup.parquet")
     cases.append(err(k, "chunk 2 of 3 listed twice: export", export, "twice"))
