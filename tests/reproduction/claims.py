@@ -155,7 +155,7 @@ def verdict_table(variants: Sequence[Variant], judged: Sequence[Judged]) -> str:
             _verdict_cell(cell[(c.key, v.key)], None if v.base != PROJECT.base else project)
             for v in variants
         ]
-        rows.append(f"| ({c.key}) {c.where} | " + " | ".join(cells) + " |")
+        rows.append(f"| ({c.key}) {c.title} ({c.where}) | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
 
@@ -163,7 +163,7 @@ def evidence_sections(variants: Sequence[Variant], judged: Sequence[Judged]) -> 
     cell = {(j.claim.key, j.variant.key): j for j in judged}
     out: list[str] = []
     for c in CLAIMS:
-        out.append(f"**({c.key})** {c.where}: {c.quote}\n")
+        out.append(f"**({c.key}) {c.title}** ({c.where}): {c.quote}\n")
         project = cell.get((c.key, PROJECT.key))
         for v in variants:
             j = cell[(c.key, v.key)]
@@ -173,9 +173,10 @@ def evidence_sections(variants: Sequence[Variant], judged: Sequence[Judged]) -> 
             ref = (
                 ""
                 if j.reference.status == j.ours.status
-                else f"; with ke-qp **{j.reference.status}**: {j.reference.evidence}"
+                else f" With ke-qp: **{j.reference.status}**, {j.reference.evidence}."
             )
-            unmet = f" Not met: {'; '.join(j.ours.failed)}." if j.ours.failed else ""
+            unmet = "; ".join(f"“{what}”" for what in j.ours.failed)
+            unmet = f" Parts not met: {unmet}." if unmet else ""
             out.append(f"- {v.label}: **{j.ours.status}**{flip}. {j.ours.evidence}.{unmet}{ref}")
         out.append("")
     return "\n".join(out)
@@ -214,7 +215,16 @@ def _commit() -> str:
             check=True,
         )
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "planner", "birm_logs", "tests/reproduction"],
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--",
+                "planner",
+                "birm_logs",
+                "tests/reproduction",
+                f":(exclude)tests/reproduction/{RESULTS.name}",
+            ],
             cwd=Path(__file__).parents[2],
             capture_output=True,
             text=True,

@@ -250,7 +250,7 @@ def test_short_real_run_writes_the_table(tmp_path: Path) -> None:
     assert set(rows) == {c.key for c in CLAIMS}
     assert all(len(cells) == 1 for cells in rows.values())
     # Far from the bridge no planner collides: (a) keeps only its first part.
-    assert "M1 collides; M2 collides" in md
+    assert "Parts not met: “M1 collides”; “M2 collides”." in md
     assert rows["a"][0].startswith(f"**{PARTLY}**")
     assert "150 cycles" in md and "| project, Bridge-I | ke-alm |" in md
     assert not list(tmp_path.glob(".RESULTS.md.*"))

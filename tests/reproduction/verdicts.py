@@ -68,6 +68,7 @@ class Verdict:
 @dataclass(frozen=True)
 class Claim:
     key: str
+    title: str
     where: str
     quote: str
     judge: Callable[[Metrics, str], Verdict]
@@ -236,6 +237,7 @@ def planning_time_lowest(m: Metrics, ours: str = OURS) -> Verdict:
 CLAIMS: tuple[Claim, ...] = (
     Claim(
         "a",
+        "baselines fail without collision rows",
         "V.A, Fig. 7",
         "“Due to the absence of obstacle constraints in Method (1) and Method (2), there were "
         "failures in the planning results” (ours: collision-free)",
@@ -243,6 +245,7 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     Claim(
         "b",
+        "limits kept, joint 2 of M1 and M2 over",
         "V.A, Fig. 7",
         "“the joint positions and velocities of the three methods are within the limitation "
         "range. However, the acceleration of joint 2 in Method (1) and Method (2) exceeds this "
@@ -252,6 +255,7 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     Claim(
         "c",
+        "joints 3-5 move most",
         "V.A, Fig. 7",
         "“the motion range of joints 3, 4, and 5 is significantly greater than the other "
         "joints” (minimal kinetic energy moves the low-inertia joints)",
@@ -259,18 +263,21 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     Claim(
         "d",
+        "lowest kinetic energy",
         "V.B, Fig. 8(b)",
         "“the kinetic energy of our method is significantly better than that of the other methods”",
         kinetic_energy_lowest,
     ),
     Claim(
         "e",
+        "M1 tracks worst",
         "V.B, Fig. 8(c)",
         "“The end-effector error of Method (1) is larger than that of Method (2) and our method”",
         method1_tracks_worst,
     ),
     Claim(
         "f",
+        "fastest planning",
         "V.A, Fig. 7",
         "“the planning time of our proposed method is significantly better than that of the "
         "other methods”",
