@@ -254,3 +254,19 @@ def test_short_real_run_writes_the_table(tmp_path: Path) -> None:
     assert rows["a"][0].startswith(f"**{PARTLY}**")
     assert "150 cycles" in md and "| project, Bridge-I | ke-alm |" in md
     assert not list(tmp_path.glob(".RESULTS.md.*"))
+
+
+def _table_after(md: str, header: str) -> list[str]:
+    lines = md.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return lines[start:end]
+
+
+def test_readme_quotes_the_committed_verdict_table() -> None:
+    root = Path(__file__).resolve().parents[2]
+    results = (root / "tests/reproduction/RESULTS.md").read_text(encoding="utf-8")
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    table = _table_after(results, "| claim |")
+    assert len(table) == 2 + len(CLAIMS)
+    assert _table_after(readme, "| claim |") == table, "re-quote RESULTS.md's table in README"
