@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import birm_logs
-from birm_logs.analysis import compare_metrics
-from birm_logs.runs import record_simulation
+from birm_logs.analysis.metrics import compare_metrics
+from birm_logs.runs.recorded_runs import record_simulation
 from tests.reproduction.variants import ALL_VARIANTS, PROJECT, Variant, build_scenario
 from tests.reproduction.verdicts import (
     CLAIMS,

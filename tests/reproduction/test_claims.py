@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from planner.model import RobotModel, default_urdf_text
-from planner.scenario import builtin_scenario_text
+from planner.robot.model import RobotModel, default_urdf_text
+from planner.world.scenario import builtin_scenario_text
 from tests.reproduction import claims
 from tests.reproduction.variants import (
     ALL_VARIANTS,
@@ -183,7 +183,7 @@ def test_render_marks_flips_and_solver_disagreement() -> None:
 
 # ------------------------------------------------------------------------------ variants
 def _shipped_urdf_digest() -> str:
-    data = resources.files("planner").joinpath("robots/birm.urdf").read_bytes()
+    data = resources.files("planner").joinpath("robot/urdf/birm.urdf").read_bytes()
     return hashlib.sha256(data).hexdigest()
 
 

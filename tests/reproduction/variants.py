@@ -3,7 +3,7 @@
 Each variant is built from the shipped files without editing them: the scenario TOML text of a
 built-in scenario with keys set (and a `# VARIANT` comment saying what changed, so the log's
 `scenario.toml` attachment tells), and for the end-effector placement a URDF generated in memory
-from `planner/robots/birm.urdf` (the log carries it as `robot.urdf`).
+from `planner/robot/urdf/birm.urdf` (the log carries it as `robot.urdf`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.model import RobotModel, default_urdf_text
-from planner.scenario import Scenario, builtin_scenario_text, parse_scenario
+from planner.robot.model import RobotModel, default_urdf_text
+from planner.world.scenario import Scenario, builtin_scenario_text, parse_scenario
 
 FloatArray = NDArray[np.float64]
 
