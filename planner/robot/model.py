@@ -43,7 +43,7 @@ def check_urdf_text(text: str) -> None:
     try:
         ET.fromstring(text)
     except ET.ParseError as exc:
-        raise ModelError(f"URDF is not well-formed XML: {exc}") from None
+        raise ModelError(f"cannot parse URDF: not well-formed XML: {exc}") from None
 
 
 @dataclass(frozen=True)
