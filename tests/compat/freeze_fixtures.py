@@ -62,7 +62,9 @@ FIXTURES: tuple[Fixture, ...] = (
     Fixture("bridge-ii.ke-qp", "bridge-ii", "ke-qp"),
     Fixture("bridge-i.ke-alm.drift-0.2", "bridge-i", "ke-alm", seed=1, drift_m=0.2),
     Fixture("bridge-i.wpinv.truncated", "bridge-i", "wpinv", truncate_fraction=0.55),
-    Fixture("bridge-i.wpinv.recovered", "bridge-i", "wpinv", recovered_from="bridge-i.wpinv.truncated"),
+    Fixture(
+        "bridge-i.wpinv.recovered", "bridge-i", "wpinv", recovered_from="bridge-i.wpinv.truncated"
+    ),
 )
 
 
@@ -251,14 +253,18 @@ def freeze_logs(directory: Path) -> None:
     write_manifest(directory)
 
 
-def main() -> None:
-    version = release_version()
+def freeze(version: str) -> None:
+    """Write the fixtures of `version`; exit without writing anything if either exists."""
     targets = [LOGS / version, SCHEMAS / version]
     existing = [t for t in targets if t.exists()]
     if existing:
         sys.exit(f"refusing to overwrite frozen fixtures: {', '.join(map(str, existing))} exist")
     freeze_schema(SCHEMAS / version)
     freeze_logs(LOGS / version)
+
+
+def main() -> None:
+    freeze(release_version())
 
 
 if __name__ == "__main__":
