@@ -16,8 +16,6 @@ Public API::
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from birm_logs.errors import (
     CorruptChunkError,
     CorruptLogError,
@@ -48,6 +46,7 @@ from birm_logs.reader import (
 )
 from birm_logs.recorder import Recorder
 from birm_logs.well_known import SCHEMA_VERSION
+from planner import __version__ as __version__  # one version: the installed birm
 
 __all__ = [
     "SCHEMA_VERSION",

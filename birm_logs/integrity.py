@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 from mcap.records import Channel, Schema
 
-from birm_logs import __version__
 from birm_logs._mcap_writer import McapFileWriter
 from birm_logs._scan import (
     OP_ATTACHMENT,
@@ -39,6 +38,7 @@ from birm_logs.reader import (
     read_run,
 )
 from birm_logs.well_known import Metadata, Topic
+from planner import __version__
 
 
 # ---------------------------------------------------------------------------------------------

@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
-from birm_logs import __version__
 from birm_logs._encode import encode_cycle, uint_bytes
 from birm_logs._mcap_writer import McapFileWriter
 from birm_logs.errors import LogError, RecorderClosedError, RecordError
@@ -39,6 +38,7 @@ from birm_logs.well_known import (
     SchemaName,
     Topic,
 )
+from planner import __version__
 from planner.record import CycleRecord, RunInfo
 
 LIBRARY = f"birm_logs/{__version__}"

@@ -41,6 +41,31 @@ scenario_app = typer.Typer(
 )
 app.add_typer(scenario_app, name="scenario")
 
+
+def _print_version(value: bool) -> None:
+    if value:
+        from birm_logs.well_known import SCHEMA_VERSION
+        from planner import __version__
+
+        typer.echo(f"birm {__version__} (log schema v{SCHEMA_VERSION})")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_print_version,
+            is_eager=True,
+            help="Print birm's version (the software_version its logs record) and exit.",
+        ),
+    ] = False,
+) -> None:
+    pass
+
+
 out = Console(soft_wrap=True)
 
 

@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-from importlib import metadata
-
+from planner import __version__
 from planner.planners.base import Planner
 from planner.record import RunInfo
 from planner.scenario import Scenario
 
 
 def software_version() -> str:
-    try:
-        return metadata.version("birm")
-    except metadata.PackageNotFoundError:  # running from a source tree without install
-        return "0+unknown"
+    return __version__
 
 
 def run_info_for(
