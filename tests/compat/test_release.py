@@ -122,6 +122,10 @@ def test_built_wheel_runs_simulate_and_compare_away_from_the_checkout(tmp_path: 
     work = tmp_path / "work"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    # The numba kernels would compile afresh for the new install (their cache is keyed by the
+    # file's path and time): 15-20 s of CPU that test nothing about the wheel. Plain Python
+    # runs the same kernels; the compiled ones are what the rest of the suite runs.
+    env["NUMBA_DISABLE_JIT"] = "1"
 
     def run(*args: str) -> str:
         done = subprocess.run(
