@@ -88,12 +88,13 @@ def _reserve(msg: DescriptorProto, number: int, name: str) -> None:
 def _add_optional(fds: FileDescriptorSet) -> None:
     """What issue-style additions look like: a new `optional double` with an unused number."""
     msg = _cycle(fds)
-    f = msg.field.add(name="plan_velocity", number=25, type=FieldDescriptorProto.TYPE_DOUBLE)
+    number = max(f.number for f in msg.field) + 1  # unused whatever was added since
+    f = msg.field.add(name="zz_added", number=number, type=FieldDescriptorProto.TYPE_DOUBLE)
     f.label = FieldDescriptorProto.LABEL_OPTIONAL
-    f.json_name = "planVelocity"
+    f.json_name = "zzAdded"
     f.proto3_optional = True
     f.oneof_index = len(msg.oneof_decl)
-    msg.oneof_decl.add(name="_plan_velocity")
+    msg.oneof_decl.add(name="_zz_added")
 
 
 def _remove_reserved(fds: FileDescriptorSet) -> None:
@@ -103,14 +104,14 @@ def _remove_reserved(fds: FileDescriptorSet) -> None:
 
 def _add_enum_value(fds: FileDescriptorSet) -> None:
     (status,) = [e for e in fds.file[0].enum_type if e.name == "Status"]
-    status.value.add(name="STATUS_DEGRADED", number=5)
+    status.value.add(name="STATUS_ZZ_ADDED", number=max(v.number for v in status.value) + 1)
 
 
 COMPATIBLE: dict[str, Callable[[FileDescriptorSet], None]] = {
     "add optional field": _add_optional,
     "remove field, reserve number and name": _remove_reserved,
     "add enum value": _add_enum_value,
-    "add message": lambda fds: fds.file[0].message_type.add(name="PlanSample"),
+    "add message": lambda fds: fds.file[0].message_type.add(name="ZzAdded"),
 }
 
 
@@ -130,10 +131,10 @@ def _reuse_number(fds: FileDescriptorSet) -> None:
 
 def _reuse_reserved(fds: FileDescriptorSet) -> None:
     msg = _cycle(fds)
-    _reserve(msg, 30, "old")
+    _reserve(msg, 1000, "old")
     old = FileDescriptorSet()
     old.CopyFrom(fds)
-    msg.field.add(name="new", number=30, type=FieldDescriptorProto.TYPE_DOUBLE)
+    msg.field.add(name="new", number=1000, type=FieldDescriptorProto.TYPE_DOUBLE)
     problems = incompatibilities(old, fds)
     assert any("reuses a reserved" in p for p in problems), problems
 
