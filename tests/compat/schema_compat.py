@@ -53,7 +53,14 @@ def _field_shape(f: FieldDescriptorProto) -> tuple[object, ...]:
     """Everything of a field that its readers rely on: name, wire type, label, element type,
     proto3 `optional` (presence) and packing."""
     packed = f.options.packed if f.options.HasField("packed") else None
-    return (f.name, f.type, f.label, f.type_name, f.proto3_optional, packed)
+    return (
+        f.name,
+        FieldDescriptorProto.Type.Name(f.type),
+        FieldDescriptorProto.Label.Name(f.label),
+        f.type_name,
+        "proto3 optional" if f.proto3_optional else "",
+        packed,
+    )
 
 
 def _check_message(name: str, old: DescriptorProto, new: DescriptorProto) -> list[str]:
