@@ -5,16 +5,7 @@
 # Not part of .ci/run, whose installs are locked.
 #
 #   bash tools/test-newest.sh [pytest args...]
-set -euo pipefail
-cd "$(dirname "$0")/.."
-
-python=${PYTHON:-python3}
-scratch=$(mktemp -d)
-trap 'rm -rf "$scratch"' EXIT
-
-"$python" -m venv "$scratch/venv"
-"$scratch/venv/bin/pip" install -q --upgrade --upgrade-strategy eager -e '.[test,fleet]'
+source "$(dirname "$0")/newest-venv.sh"
 echo "+ newest allowed versions that differ from requirements/lock.txt:"
-"$scratch/venv/bin/pip" freeze --all --exclude-editable --exclude pip \
-  | LC_ALL=C sort -f | comm -23 - <(grep -v '^#' requirements/lock.txt | LC_ALL=C sort -f) || true
+newest_pins | comm -23 - <(grep -v '^#' requirements/lock.txt | LC_ALL=C sort -f) || true
 "$scratch/venv/bin/python" -m pytest -q "$@"

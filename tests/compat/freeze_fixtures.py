@@ -44,6 +44,10 @@ CYCLES = 400
 
 @dataclass(frozen=True)
 class Fixture:
+    """One frozen log's recipe. Like sample_logs/generate.py's Sample on purpose, not shared
+    with it: the sample set changes with every physics change, this script's definitions
+    stay with the fixtures they made."""
+
     name: str
     scenario: str
     planner: str
