@@ -206,7 +206,7 @@ def release_version() -> str:
 
 
 def freeze_schema(directory: Path) -> None:
-    from birm_logs.schema import file_descriptor_set
+    from birm_logs.format.schema import file_descriptor_set
 
     directory.mkdir(parents=True)
     (directory / DESCRIPTOR).write_bytes(file_descriptor_set())
@@ -215,11 +215,8 @@ def freeze_schema(directory: Path) -> None:
 
 def _record_small_chunks(fx: Fixture, path: Path) -> None:
     """`record_simulation`'s run (same run description), recorded in 16 KiB chunks."""
-    from birm_logs.recorder import Recorder
-    from planner.planners.base import make_planner
-    from planner.runinfo import run_info_for
-    from planner.scenario import load_scenario
-    from planner.simulator import simulate
+    from birm_logs import Recorder
+    from planner import load_scenario, make_planner, run_info_for, simulate
 
     scenario = load_scenario(fx.scenario)
     planner = make_planner(fx.planner, scenario)
@@ -230,9 +227,9 @@ def _record_small_chunks(fx: Fixture, path: Path) -> None:
 
 
 def freeze_logs(directory: Path) -> None:
-    from birm_logs.integrity import recover
-    from birm_logs.runs import record_simulation
-    from planner.scenario import load_scenario
+    from birm_logs import recover
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner import load_scenario
 
     directory.mkdir(parents=True)
     for fx in FIXTURES:

@@ -29,7 +29,7 @@ from freeze_fixtures import (
 from typer.testing import CliRunner
 
 import birm_logs
-from birm_logs.integrity import recover
+from birm_logs import recover
 from cli.app import app
 
 FROZEN_MANIFESTS = {

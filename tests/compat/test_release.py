@@ -28,9 +28,7 @@ DATA_SUFFIXES = (".urdf", ".toml", ".proto", ".pyi", "py.typed")
 
 def test_version_is_the_installed_distributions() -> None:
     from birm_logs import __version__ as logs_version
-    from planner.planners.base import make_planner
-    from planner.runinfo import run_info_for
-    from planner.scenario import load_scenario
+    from planner import load_scenario, make_planner, run_info_for
 
     version = metadata.version("birm")
     result = CliRunner().invoke(app, ["--version"])
@@ -138,9 +136,9 @@ def test_built_wheel_runs_simulate_and_compare_away_from_the_checkout(tmp_path: 
         run(
             str(python),
             "-c",
-            "import json, sys, planner, birm_logs, cli, planner.scenario as s; "
+            "import json, sys, importlib.resources as r, planner, birm_logs, cli; "
             "print(json.dumps({'files': [planner.__file__, birm_logs.__file__, cli.__file__], "
-            "'toml': str(s.resources.files('planner')), 'path': sys.path}))",
+            "'toml': str(r.files('planner')), 'path': sys.path}))",
         )
     )
     for f in [*where["files"], where["toml"]]:

@@ -1,6 +1,7 @@
-"""The current schema (birm_logs/proto/cycle_pb2, generated from schemas/birm/cycle.proto) only
-adds to every frozen one (tests/fixtures/schemas/<version>/), by the rules of
-schemas/birm/SCHEMA.md; and the checker of those rules catches each kind of breaking change."""
+"""The current schema (birm_logs/format/proto/cycle_pb2, generated from
+schemas/birm/cycle.proto) only adds to every frozen one (tests/fixtures/schemas/<version>/), by
+the rules of schemas/birm/SCHEMA.md; and the checker of those rules catches each kind of
+breaking change."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from mcap.records import Schema
 from mcap.stream_reader import StreamReader
 from schema_compat import incompatibilities
 
-from birm_logs.schema import file_descriptor_set
-from birm_logs.well_known import SCHEMA_VERSION, SchemaName
+from birm_logs.format.names import SCHEMA_VERSION, SchemaName
+from birm_logs.format.schema import file_descriptor_set
 
 FROZEN = sorted(SCHEMAS.glob(f"*/{DESCRIPTOR}"))
 
