@@ -45,7 +45,7 @@ app.add_typer(scenario_app, name="scenario")
 def _print_version(value: bool) -> None:
     if value:
         from birm_logs.format.names import SCHEMA_VERSION
-        from planner import __version__
+        from planner.version import __version__
 
         typer.echo(f"birm {__version__} (log schema v{SCHEMA_VERSION})")
         raise typer.Exit()

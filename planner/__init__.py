@@ -13,8 +13,10 @@ load the model, the solvers and the compiled kernels.
 
 from __future__ import annotations
 
-from importlib import import_module, metadata
+from importlib import import_module
 from typing import TYPE_CHECKING, Any
+
+from planner.version import __version__
 
 if TYPE_CHECKING:
     from planner.planners.base import CycleInput
@@ -39,19 +41,6 @@ __all__ = [
     "run_info_for",
     "simulate",
 ]
-
-
-def _installed_version() -> str:
-    try:
-        return metadata.version("birm")
-    except metadata.PackageNotFoundError:  # a source tree on sys.path, not installed
-        return "0+unknown"
-
-
-__version__: str = _installed_version()
-"""birm's version, from the installed distribution's metadata (pyproject.toml's `version`):
-the one source of `birm --version`, of `software_version` in every log and of the MCAP
-`library` string."""
 
 
 def __getattr__(name: str) -> Any:

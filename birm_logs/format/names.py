@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Final
 
 from birm_logs.format.proto import cycle_pb2
-from planner import __version__
+from planner.version import __version__
 
 SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
 """Version of ``schemas/birm/cycle.proto``; read from the schema itself."""

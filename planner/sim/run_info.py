@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from planner import __version__
 from planner.planners.base import Planner
 from planner.planners.cycle_record import RunInfo
+from planner.version import __version__
 from planner.world.scenario import Scenario
 
 
