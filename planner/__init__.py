@@ -16,6 +16,8 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
+from planner.version import __version__
+
 if TYPE_CHECKING:
     from planner.planners.base import CycleInput
     from planner.planners.registry import make_planner
@@ -31,7 +33,14 @@ _EXPORTS = {
     "simulate": "planner.sim.simulator",
 }
 
-__all__ = ["CycleInput", "load_scenario", "make_planner", "run_info_for", "simulate"]
+__all__ = [
+    "CycleInput",
+    "__version__",
+    "load_scenario",
+    "make_planner",
+    "run_info_for",
+    "simulate",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -8,10 +8,13 @@ from __future__ import annotations
 from typing import Final
 
 from birm_logs.format.proto import cycle_pb2
+from planner.version import __version__
 
 SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
-VERSION: Final = "0.1.0"  # of birm_logs, written into every log it makes
 """Version of ``schemas/birm/cycle.proto``; read from the schema itself."""
+
+VERSION: Final[str] = __version__
+"""birm's version (the installed distribution's), written into every log it makes."""
 
 N_JOINTS: Final[int] = 5
 """Columns of ``Cycle.a_rows`` (one per joint)."""
