@@ -91,6 +91,14 @@ def tolerance(key: str) -> tuple[float, float]:
     return changed.get(key, (1e-9, 1e-12))
 
 
+EXIT_CHANGES = {
+    ("info", 1, 0): "0.2.0: `info` on a damaged or truncated log reports its readable cycles and the "
+    "lost ranges instead of refusing it (CHANGELOG.md, issue 14); `check` still fails on it",
+}
+"""Exit-code changes of commands other than `check` that a release made on purpose, with the
+release and the reason (the `check` verdict itself may never change)."""
+
+
 def _same(key: str, old: object, new: object) -> bool:
     if isinstance(old, float) and isinstance(new, int | float):
         if math.isnan(old) or math.isinf(old):
@@ -114,7 +122,12 @@ def test_frozen_log_reads_the_same(log: Path) -> None:
     frozen = read_observations(log)
     now = observe(log)
 
-    assert now["exit"] == frozen["exit"]  # among them the `check` verdict
+    assert now["exit"]["check"] == frozen["exit"]["check"]  # the check verdict never moves
+    for command, old_exit in frozen["exit"].items():
+        if command != "check" and now["exit"][command] != old_exit:
+            assert (command, old_exit, now["exit"][command]) in EXIT_CHANGES, (
+                f"`{command}` exit {old_exit} -> {now['exit'][command]} is no documented change"
+            )
 
     old_cycles, new_cycles = frozen["cycles"], now["cycles"]
     assert new_cycles["readable"] == old_cycles["readable"]
