@@ -4,7 +4,7 @@ waits on a compile)."""
 from __future__ import annotations
 
 from planner.planners import base
-from planner.qp.solvers import alm, residuals
+from planner.qp.solvers import alm_kkt, residuals
 from planner.robot import velocity_bounds as bounds
 from planner.safety import collision_kernel
 from planner.sim.warmup import warm_up
@@ -19,7 +19,7 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
         residuals.point_residuals,
         residuals.mu_from_signed,
         residuals.qp_data_finite,
-        alm.independent_rows,
+        alm_kkt.independent_rows,
     ]
     for k in kernels:
         assert k.signatures, f"{k.__name__} was not compiled by warm_up"  # type: ignore[attr-defined]
