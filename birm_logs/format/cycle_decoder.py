@@ -21,84 +21,27 @@ Both return ``Columns``: scalar fields as arrays of length N, repeated fields as
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import NDArray
 
+from birm_logs.format.columns import (
+    DOUBLE_LISTS,
+    DOUBLE_SCALARS,
+    FIXED32_SCALARS,
+    FIXED64_SCALARS,
+    UINT_LISTS,
+    VARINT_SCALARS,
+    Columns,
+    empty_columns,
+)
 from birm_logs.format.proto import cycle_pb2
 
 I64 = NDArray[np.int64]
 
-DOUBLE_SCALARS = {
-    1: "t",
-    19: "residual",
-    20: "solve_time",
-    22: "kinetic_energy",
-    24: "min_clearance",
-}
-FIXED64_SCALARS = {2: "index"}
-FIXED32_SCALARS = {18: "iterations"}
-VARINT_SCALARS = {21: "status"}
-DOUBLE_LISTS = {
-    3: "q",
-    4: "dq",
-    5: "dq_cmd",
-    6: "lower",
-    7: "upper",
-    8: "x",
-    9: "x_ref",
-    10: "xdot_ref",
-    11: "xdot_task",
-    12: "a_rows",
-    13: "b",
-    14: "distances",
-    23: "base_pose",
-}
-UINT_LISTS = {15: "distance_points", 16: "distance_obstacles", 17: "active"}
 PAD = 16  # zero bytes after the data so that bounded over-reads stay in the buffer
-
-
-@dataclass
-class Columns:
-    n: int
-    scalars: dict[str, np.ndarray] = field(default_factory=dict)
-    lists: dict[str, tuple[I64, np.ndarray]] = field(default_factory=dict)
-
-    @staticmethod
-    def concat(parts: list[Columns]) -> Columns:
-        out = Columns(sum(p.n for p in parts))
-        if not parts:
-            return _empty()
-        for name in parts[0].scalars:
-            out.scalars[name] = np.concatenate([p.scalars[name] for p in parts])
-        for name in parts[0].lists:
-            offs = [parts[0].lists[name][0]]
-            base = offs[0][-1]
-            for p in parts[1:]:
-                o = p.lists[name][0]
-                offs.append(o[1:] + base)
-                base += o[-1]
-            out.lists[name] = (
-                np.concatenate(offs),
-                np.concatenate([p.lists[name][1] for p in parts]),
-            )
-        return out
-
-
-def _empty() -> Columns:
-    c = Columns(0)
-    for name in DOUBLE_SCALARS.values():
-        c.scalars[name] = np.zeros(0)
-    c.scalars["index"] = np.zeros(0, np.uint64)
-    c.scalars["iterations"] = np.zeros(0, np.uint32)
-    c.scalars["status"] = np.zeros(0, np.int32)
-    for name in DOUBLE_LISTS.values():
-        c.lists[name] = (np.zeros(1, np.int64), np.zeros(0))
-    for name in UINT_LISTS.values():
-        c.lists[name] = (np.zeros(1, np.int64), np.zeros(0, np.uint32))
-    return c
 
 
 # --------------------------------------------------------------------------------------------
@@ -106,7 +49,7 @@ def _empty() -> Columns:
 def decode_reference(payloads: list[bytes]) -> Columns:
     """Decode with ``cycle_pb2`` (raises google.protobuf.message.DecodeError if malformed)."""
     n = len(payloads)
-    c = _empty()
+    c = empty_columns()
     c.n = n
     msgs = [cycle_pb2.Cycle.FromString(p) for p in payloads]
     for name in DOUBLE_SCALARS.values():
@@ -191,7 +134,7 @@ def decode_fast(buf: np.ndarray, starts: I64, ends: I64) -> Columns | None:
     try:
         n = len(starts)
         if n == 0:
-            return _empty()
+            return empty_columns()
         tpl = _template(buf, int(starts[0]), int(ends[0]))
         if tpl is not None:
             got = _decode_prefixed(buf, starts, ends, tpl)
@@ -385,7 +328,7 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
     def gather(byte_offsets: I64) -> np.ndarray:
         return f64v[byte_offsets & 7, byte_offsets >> 3]
 
-    out = _empty()
+    out = empty_columns()
     out.n = n
     for name in DOUBLE_SCALARS.values():
         out.scalars[name] = np.zeros(n)
