@@ -211,20 +211,18 @@ def info(log: LogPath) -> None:
         typer.echo(f"{key:<{width}}  {value}")
 
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
 def require_log(path: Path) -> Path:
     """The log exists and starts like MCAP; otherwise one clear error."""
     from birm_logs.errors import NotMcapError
+    from birm_logs.mcap.constants import MAGIC
 
     if not path.exists():
         raise CliError(f"no such log: {path}")
     if not path.is_file():
         raise CliError(f"not a file: {path}")
     with path.open("rb") as f:
-        head = f.read(len(MCAP_MAGIC))
-    if head != MCAP_MAGIC:
+        head = f.read(len(MAGIC))
+    if head != MAGIC:
         raise NotMcapError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
     return path
 

@@ -35,8 +35,8 @@ from birm_logs.errors import (
     NotMcapError,
     TruncatedLogError,
 )
+from birm_logs.mcap.constants import MAGIC
 
-MAGIC = b"\x89MCAP0\r\n"
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
 """Largest uncompressed chunk accepted (1 GiB): a bigger size is taken as damage."""

@@ -46,7 +46,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
+from birm_logs.mcap.constants import MAGIC
+
 _MSG = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
 _MSG_FIXED = 2 + 4 + 8 + 8
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
