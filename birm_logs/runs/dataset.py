@@ -41,6 +41,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from birm_logs.analysis.metric_spec import dataset_keys
 from birm_logs.errors import LogError
 
 CYCLES_DIR = "cycles"
@@ -48,30 +49,9 @@ RUNS_DIR = "runs"
 PART_NAME = "part-0.parquet"
 PARTITION_KEYS = ("scenario", "run", "planner")
 
-INT_METRICS = (
-    "cycles",
-    "collision_cycles",
-    "position_violations",
-    "velocity_violations",
-    "acceleration_violations",
-    "infeasible_cycles",
-    "relaxed_cycles",
-    "ok_cycles",
-    "iterations_max",
-)
-FLOAT_METRICS = (
-    "duration",
-    "kinetic_energy_mean",
-    "kinetic_energy_max",
-    "kinetic_energy_integral",
-    "mechanical_energy",
-    "tracking_error_rms",
-    "tracking_error_max",
-    "min_clearance",
-    "solve_time_p50",
-    "solve_time_p99",
-    "iterations_mean",
-)
+INT_METRICS = dataset_keys("int")
+FLOAT_METRICS = dataset_keys("float")
+"""The metrics kept as typed columns (birm_logs/analysis/metric_spec.py)."""
 
 RUNS_SCHEMA = pa.schema(
     [

@@ -31,6 +31,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from birm_logs.analysis.metric_spec import REPORT_TABLE
 from birm_logs.analysis.metrics import (
     DEFAULT_CHUNK_ROWS,
     N_JOINTS,
@@ -69,27 +70,7 @@ STYLE: Any = {
 PLANNER_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
 JOINT_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00")
 
-TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = (
-    ("planner", "planner", 1.0),
-    ("cycles", "cycles", 1.0),
-    ("kinetic_energy_mean", "KE mean (J)", 1.0),
-    ("kinetic_energy_max", "KE max (J)", 1.0),
-    ("kinetic_energy_integral", "∫KE dt (J·s)", 1.0),
-    ("mechanical_energy", "mech. energy (J)", 1.0),
-    ("tracking_error_rms", "track RMS (mm)", 1e3),
-    ("tracking_error_max", "track max (mm)", 1e3),
-    ("min_clearance", "min clear. (m)", 1.0),
-    ("collision_cycles", "collisions", 1.0),
-    ("position_violations", "q viol.", 1.0),
-    ("velocity_violations", "q̇ viol.", 1.0),
-    ("acceleration_violations", "q̈ viol.", 1.0),
-    ("relaxed_cycles", "relaxed", 1.0),
-    ("infeasible_cycles", "infeasible", 1.0),
-    ("solve_time_p50", "solve p50 (ms)", 1e3),
-    ("solve_time_p99", "solve p99 (ms)", 1e3),
-    ("iterations_mean", "iter. mean", 1.0),
-    ("iterations_max", "iter. max", 1.0),
-)
+TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = REPORT_TABLE
 """The Markdown table's columns (key, header, scale); the CSV has every metric key."""
 
 

@@ -45,6 +45,7 @@ from birm_logs.analysis.metrics import (
     logged_model,
     read_run,
 )
+from birm_logs.format.names import STATUS_VALUES
 from planner.planners.cycle_record import CycleRecord, RunInfo
 from planner.robot.model import RobotModel
 from planner.world.scenario import Scenario
@@ -54,7 +55,6 @@ FloatArray = NDArray[np.float64]
 APPLICATION_ID = "birm"
 TIMELINE = "time"
 SEQUENCE = "cycle"
-STATUS_CODE = {"unspecified": 0, "ok": 1, "relaxed": 2, "infeasible": 3, "error": 4}
 JOINT_COLORS = ((0, 114, 178), (213, 94, 0), (0, 158, 115), (204, 121, 167), (230, 159, 0))
 VIEW_COLUMNS = (
     *NEEDED_COLUMNS,
@@ -254,7 +254,7 @@ def _send_chunk(
         _scalar(rec, "/plots/clearance/d_s", idx, np.full(int(ok.sum()), float(lm.info.d_s)))
     _scalar(rec, "/plots/tracking/error", idx, s.tracking_error[ok])
     _scalar(rec, "/plots/solver/iterations", idx, iterations[ok])
-    codes = np.array([STATUS_CODE.get(str(x), 0) for x in status], dtype=float)
+    codes = np.array([STATUS_VALUES.get(str(x), 0) for x in status], dtype=float)
     _scalar(rec, "/plots/solver/status", idx, codes[ok])
     _scalar(rec, "/plots/solver/solve_time", idx, solve_time[ok])
 
@@ -410,7 +410,7 @@ class RerunLiveSink:
         if np.isfinite(record.min_clearance):
             rec.log("/plots/clearance/min", rr.Scalars(float(record.min_clearance)))
         rec.log("/plots/solver/iterations", rr.Scalars(float(record.iterations)))
-        rec.log("/plots/solver/status", rr.Scalars(float(STATUS_CODE.get(record.status, 0))))
+        rec.log("/plots/solver/status", rr.Scalars(float(STATUS_VALUES.get(record.status, 0))))
         rec.log("/plots/solver/solve_time", rr.Scalars(float(record.solve_time)))
 
     def close(self) -> None:

@@ -8,8 +8,9 @@ coal's GJK/EPA to 1e-9 (tests/distance). Derivation: docs/geometry.md.
 Contract (all results, metres):
 - `distance` is signed: > 0 separated, < 0 penetrating (= −penetration depth, the minimum
   translation distance); for capsules and spheres the radius is already subtracted.
-- `normal` is a unit vector FROM the polytope TO the robot geometry; the paper's collision vector
-  (robot → obstacle) is n_paper = −d·normal, so the damper row (19) reads −normalᵀ J_p q̇ ≤ δ (d − d_s).
+- `normal` is a unit vector FROM the polytope TO the robot geometry; the paper's collision
+  vector (robot → obstacle) is n_paper = −d·normal, so the damper row (19) reads
+  −normalᵀ J_p q̇ ≤ δ (d − d_s).
 - capsule results carry the segment parameter s ∈ [0, 1] and witnesses on both sides.
 """
 

@@ -1,6 +1,7 @@
 """Platform pose handling: world (bridge) frame ↔ robot-base frame.
 
-A pose is a length-7 array: position xyz (m) and quaternion xyzw, world frame.
+A pose is a length-7 array: position xyz (m) and quaternion xyzw, world frame. The quaternion to
+rotation matrix formula lives here once (`quat_matrix`, compiled); the other forms call it.
 """
 
 from __future__ import annotations
@@ -40,6 +41,16 @@ def quat_matrix(q: FloatArray) -> FloatArray:
     R[2, 0] = 2 * (x * z - y * w)
     R[2, 1] = 2 * (y * z + x * w)
     R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@njit
+def quat_to_matrices(qxyzw: FloatArray) -> FloatArray:
+    """(N, 4) unit quaternions xyzw → (N, 3, 3) rotation matrices (`quat_matrix` row by row)."""
+    n = qxyzw.shape[0]
+    R = np.empty((n, 3, 3))
+    for i in range(n):
+        R[i] = quat_matrix(qxyzw[i])
     return R
 
 

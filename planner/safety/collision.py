@@ -1,97 +1,49 @@
 """Collision avoidance: the velocity dampers (17)–(20) of section III.C as rows of the QP.
 
-Every cycle, for each robot collision shape (the URDF's capsules and spheres, `RobotModel.
-collision_shapes`) and each bridge member (a convex polytope, moved into the robot-base frame by
-the measured platform pose — a rigid transform of the cached V/H-representation, no new hull), the
-exact signed distance d, the unit normal (from the obstacle to the robot) and the witness points
-come from `planner.geometry.polytope_distance`. For the pairs with d < `influence` the damper
-
-    −ḋ = −normalᵀ (J_p(q) q̇ − v_obs) ≤ δ (d − d_s)                                   (17)–(19)
-
-becomes the row
+`CollisionAvoidance.rows(model, kin, base_pose)` returns `ConstraintRows` G q̇ ≤ h, one row per
+(robot shape, bridge member) pair in a fixed order (shapes × members), then the feature rows
+within influence; for a pair with signed distance d < `influence` (metres, robot-base frame)
 
     G = −normalᵀ J_p(q),      h = δ (d − d_s) − normalᵀ v_obs
 
-where J_p is the point Jacobian of the robot witness point (eq. 18) and v_obs the velocity, in the
-base frame, of the obstacle witness point caused by the platform's motion (the bridge is a moving
-obstacle in the base frame). Sign: the paper's collision vector n points from the robot to the
-obstacle, so its nᵀṖ is the approach speed −ḋ; `normal` here is −n/‖n‖ (obstacle → robot), hence
-the minus in G. Below d_s the row demands separation at δ (d_s − d).
-
-Acceleration-aware profile (`ddq_max` given, as `from_scenario` does): for the pairs within
-influence δ (d − d_s) is replaced by s(d − d_s) of `planner.safety.damper` — a braking curve that
-never
-asks the arm to slow its approach faster than κ a_n, a_n = Σ_i |G_i| q̈_max,i (κ =
-`braking_share`), and is never above δ (d − d_s), so the guarantee below still holds. Without
-`ddq_max` the rows are the paper's δ (d − d_s) exactly.
-
-Rows per feature (`feature_rows=True`, as `from_scenario` does unless `[safety] feature_rows =
-false`). One witness per pair can jump: a capsule lying along a face has its nearest point at one
-end, then at a member's edge under its middle; the new witness was approaching unconstrained and
-its row, appearing at the jump, asks for a change of speed far beyond the acceleration band. So
-every feature that can hold a pair's minimum gets its own row, measured as its own "shape": the
-capsule's end spheres (names `<shape>@a`, `<shape>@b`, against the whole member) and, for prism
-members in the 2-D reduction, the member's edge along x nearest the capsule's axis (`<shape>@edge`,
-the cross-section's vertices against the segment; where the 2-D reduction does not apply this row
-is the pair's full distance). The pair's distance is the least of the three; a feature at the
-pair's own nearest point would repeat the pair's row, so it is left out (`collision_kernel.
-SAME_WITNESS_TOL`), as are the features of pairs beyond influence.
-Each is a damper row of the same form; the extra ones are as safe as the classic one (each
-feature's distance is ≥ the pair's).
-
-v_obs is estimated from the last two platform poses (a backward difference over Δt); a pose jump
-faster than `max_platform_speed` (m/s, or rad/s of heading) is taken as a new run and gives
-v_obs = 0 for that cycle. `reset()` forgets the previous pose explicitly.
-
-Record: the rows come one per (shape, member) pair, in a fixed order (shapes × members), then the
-feature rows within influence (a varying number, after the pairs), so that
-`distances`, `points`, `obstacles` hold *every* pair's distance with its names, aligned with the
-rows as the log schema wants. A pair beyond `influence` gets the all-zero row 0 ≤ δ (d − d_s)
-(> 0), which never binds and never enters the active set; set `record_all_pairs=False` to give the
-solver only the rows within influence (then the record holds only those pairs' distances, and
-`min_clearance` still covers every pair).
-
-Guarantee and its slack (documented for the tests). In continuous time the damper keeps
-d(t) − d_s ≥ (d(0) − d_s) e^{−δ t} ≥ 0. The controller is discrete: the command is held for Δt,
-the servos lag it, and the obstacle velocity is an estimate, so the clearance measured at the next
-cycle can fall below d_s by a second-order amount. The documented floor is
-
-    d ≥ d_s − Δt · v_rel,max,         v_rel,max = SLACK_SPEED_M_S (0.5 m/s)
-
-(v_rel,max bounds the relative speed of any robot point to the bridge at which the arm moves near
-an obstacle: joint speed limits × lever arms plus the platform's drift speed); the tests check
-every cycle against it and, separately, that no cycle has d < 0.
+(`normal` from the obstacle to the robot, J_p the point Jacobian of the robot witness point, v_obs
+the obstacle witness point's velocity from the platform's motion), h replaced by the braking
+profile of planner/safety/damper.py when `ddq_max` is given; pairs beyond influence get the
+all-zero row 0 ≤ δ (d − d_s). The records (`last`, `PairDistances`) hold every pair's distance
+with its names, aligned with the rows. Prism bridges take the compiled path
+(collision_kernel.py) and fall back to the numpy path here, which is its reference. The
+guarantee: d ≥ d_s − Δt · SLACK_SPEED_M_S at every cycle. Derivation, signs, feature rows and
+the guarantee's slack: docs/safety.md.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.errors import ScenarioError
-from planner.geometry.polytope_distance import (
-    ConvexPolytope,
-    GeometryError,
-    PolytopeSet,
-    capsules_polytopes_distance,
-    point_polytope_distance,
-)
-from planner.geometry.prism_distance import PrismSet
+from planner.geometry.polytope import ConvexPolytope, GeometryError, PolytopeSet
+from planner.geometry.polytope_distance import capsules_polytopes_distance, point_polytope_distance
 from planner.robot.frames import pose_rotation_translation
 from planner.robot.model import CollisionShape, Kinematics, RobotModel, SerialChain
 from planner.safety import collision_kernel
+from planner.safety.collision_setup import (
+    DEFAULT_MAX_PLATFORM_SPEED,
+    SafetyOptions,
+    measured_shapes,
+    route_members,
+)
 from planner.safety.damper import (
     DEFAULT_BRAKING_SHARE,
     DEFAULT_MIN_ACCEL,
     approach_speed_limit,
     normal_acceleration,
 )
-from planner.safety.rows import ConstraintRows
+from planner.safety.kernel_inputs import DamperParams
+from planner.safety.rows import ConstraintRows, PairDistances
 from planner.world.bridge import BridgeMember
 from planner.world.scenario import Scenario
 
@@ -105,40 +57,10 @@ SLACK_SPEED_M_S = 0.5
 _NO_PROFILE = np.zeros(0)
 """ddq_max for the compiled path when the damper is the paper's δ (d − d_s) (no profile)."""
 
-DEFAULT_MAX_PLATFORM_SPEED = 1.0
-"""m/s (and rad/s): a platform pose change faster than this is a new run, not motion."""
-
 
 def clearance_floor(d_s: float, dt: float) -> float:
     """The smallest clearance the damper guarantees at a measured cycle (m): d_s − Δt·v_rel,max."""
     return d_s - dt * SLACK_SPEED_M_S
-
-
-@dataclass(frozen=True)
-class PairDistances:
-    """Every (shape, member) pair of one cycle, robot-base frame, pairs in row-major order
-    (shape i, member j) ↦ i · n_members + j."""
-
-    shape_names: tuple[str, ...]
-    member_names: tuple[str, ...]
-    distance: FloatArray
-    """(S, P) signed distance (m), radius subtracted; < 0 is penetration. inf for a feature row
-    (`<shape>@…`) left out: its pair is beyond the influence distance, or it is at the pair's own
-    nearest point."""
-    normal: FloatArray
-    """(S, P, 3) unit normal from the member to the shape."""
-    robot_point: FloatArray
-    """(S, P, 3) robot-side witness on the shape's axis (segment point)."""
-    obstacle_point: FloatArray
-    """(S, P, 3) member-side witness."""
-
-    @property
-    def min_clearance(self) -> float:
-        return float(self.distance.min()) if self.distance.size else float("inf")
-
-    def closest_pair(self) -> tuple[str, str, float]:
-        i, j = np.unravel_index(int(np.argmin(self.distance)), self.distance.shape)
-        return self.shape_names[i], self.member_names[j], float(self.distance[i, j])
 
 
 class CollisionAvoidance:
@@ -172,10 +94,8 @@ class CollisionAvoidance:
             )
         if method not in ("auto", "polytope-3d"):
             raise ValueError(f"method must be 'auto' or 'polytope-3d', got {method!r}")
-        polys = [
-            m if isinstance(m, ConvexPolytope) else ConvexPolytope(m.name, m.vertices)
-            for m in members
-        ]
+        routes = route_members(members, method)
+        polys = routes.polytopes
         self.shapes = list(shapes)
         self.polytopes = PolytopeSet(polys)
         self.member_names = tuple(p.name for p in polys)
@@ -191,82 +111,37 @@ class CollisionAvoidance:
         self.braking_share = float(braking_share)
         if not 0.0 < self.braking_share <= 1.0:
             raise ValueError(f"braking_share must be in (0, 1], got {braking_share}")
-        # members that are prisms along world x take the 2-D path (the paper's reduction)
-        prism_cols = [
-            i
-            for i, m in enumerate(members)
-            if method == "auto" and isinstance(m, BridgeMember) and m.section is not None
-        ]
-        self._prism_cols = np.array(prism_cols, dtype=int)
-        self._general_cols = np.array(
-            [i for i in range(len(polys)) if i not in set(prism_cols)], dtype=int
-        )
-        self._prisms: PrismSet | None = None
-        if prism_cols:
-            ms = [m for i in prism_cols if isinstance(m := members[i], BridgeMember)]
-            self._prisms = PrismSet.from_members(ms)
-        self._general = (
-            PolytopeSet([polys[i] for i in self._general_cols]) if self._general_cols.size else None
-        )
+        self._prism_cols = routes.prism_cols
+        self._general_cols = routes.general_cols
+        self._prisms = routes.prisms
+        self._general = routes.general
         self._polys = polys
-        self._prisms_in_order = bool(np.array_equal(self._prism_cols, np.arange(len(polys))))
+        self._prisms_in_order = routes.prisms_in_order
         self.feature_rows = bool(feature_rows)
-        # One witness per (capsule, member) pair jumps when another part of the capsule becomes
-        # the nearest, and the new witness's row then asks for a change of speed far beyond the
-        # acceleration band. So each feature that can hold the minimum is measured as a shape of
-        # its own: the capsule's end spheres (against the member) and, on prisms, the member's
-        # edges along x (against the capsule's axis, `edges_only`).
-        measured = list(self.shapes)
-        parent = [-1] * len(measured)
-        edges_only = [False] * len(measured)
-        self._features = np.full((len(self.shapes), 3), -1, dtype=np.int64)
-        """For each shape, the measured rows of its end spheres a, b and nearest edge (−1: none)."""
-        if self.feature_rows:
-            for kind, suffix in enumerate(("@a", "@b", "@edge")):
-                for i, s in enumerate(self.shapes):
-                    if np.array_equal(s.a, s.b):
-                        continue  # a sphere has no features
-                    a, b = ((s.a, s.a), (s.b, s.b), (s.a, s.b))[kind]
-                    self._features[i, kind] = len(measured)
-                    measured.append(CollisionShape(s.name + suffix, s.joint_index, a, b, s.radius))
-                    parent.append(i)
-                    edges_only.append(kind == 2)
-        self._parent = np.array(parent, dtype=np.int64)
-        """For each measured shape, the shape it is a feature of (−1: a shape)."""
-        self._edges_only = np.array(edges_only, dtype=np.bool_)
-        self._shape_names = tuple(s.name for s in measured)
-        self._a = np.array([s.a for s in measured], dtype=float)
-        self._b = np.array([s.b for s in measured], dtype=float)
-        self._radius = np.array([s.radius for s in measured], dtype=float)
-        self._joint = np.array([s.joint_index for s in measured], dtype=int)
+        ms = measured_shapes(self.shapes, self.feature_rows)
+        self._features = ms.features
+        self._parent = ms.parent
+        self._edges_only = ms.edges_only
+        self._shape_names = ms.names
+        self._a, self._b, self._radius, self._joint = ms.a, ms.b, ms.radius, ms.joint
         self._names_pts = [name for name in self._shape_names for _ in polys]
         self._n_pair_rows = len(self.shapes) * len(polys)
         self._row_names: dict[bytes, tuple[list[str], list[str]]] = {}
         """Record names of the row sets met so far, by their row indices."""
-        self._names_obs = [p.name for _ in measured for p in polys]
+        self._names_obs = [p.name for _ in ms.names for p in polys]
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
         self._chains: dict[int, SerialChain | None] = {}
-        # the compiled path's inputs, as planner/collision_kernel.damper_cycle takes them
-        self._kernel_shapes = (
-            self._joint,
-            self._a,
-            self._b,
-            self._radius,
-            self._features,
-        )
-        pr = self._prisms
-        self._kernel_prisms = (
-            () if pr is None else (pr.V, pr.Eh, pr.L, pr.N, pr.c, pr.x0, pr.x1, pr._tiny)
-        )
-        self._kernel_damper = (
-            self.d_s,
-            self.delta,
-            self.influence,
-            self.dt,
-            self.max_platform_speed,
-            self.braking_share,
-            DEFAULT_MIN_ACCEL,
+        # the compiled path's inputs (planner/safety/collision_kernel.damper_cycle)
+        self._kernel_shapes = ms.kernel()
+        self._kernel_damper = DamperParams(
+            d_s=self.d_s,
+            delta=self.delta,
+            influence=self.influence,
+            dt=self.dt,
+            max_platform_speed=self.max_platform_speed,
+            braking_share=self.braking_share,
+            min_accel=DEFAULT_MIN_ACCEL,
         )
         self._last: PairDistances | tuple[FloatArray, ...] | None = None
         self.queries = 0
@@ -304,6 +179,7 @@ class CollisionAvoidance:
         """
         raw = scenario.raw.get("safety", {}) if isinstance(scenario.raw, Mapping) else {}
         check_scenario_geometry(scenario, model)
+        opt = SafetyOptions.from_raw(raw)
         return cls(
             model.collision_shapes,
             scenario.bridge,
@@ -311,12 +187,12 @@ class CollisionAvoidance:
             scenario.safety.delta,
             scenario.safety.influence,
             scenario.dt,
-            platform_feedforward=_flag(raw, "platform_feedforward", True),
-            record_all_pairs=_flag(raw, "record_all_pairs", True),
-            max_platform_speed=_positive(raw, "max_platform_speed", DEFAULT_MAX_PLATFORM_SPEED),
+            platform_feedforward=opt.platform_feedforward,
+            record_all_pairs=opt.record_all_pairs,
+            max_platform_speed=opt.max_platform_speed,
             ddq_max=scenario.limits.ddq_max,
-            braking_share=_positive(raw, "braking_share", DEFAULT_BRAKING_SHARE),
-            feature_rows=_flag(raw, "feature_rows", True),
+            braking_share=opt.braking_share,
+            feature_rows=opt.feature_rows,
         )
 
     def reset(self) -> None:
@@ -459,7 +335,7 @@ class CollisionAvoidance:
             prev is not None and self.platform_feedforward,
             chain.arrays,
             self._kernel_shapes,
-            self._kernel_prisms,
+            prisms.tables,
             self._kernel_damper,
             _NO_PROFILE if self.ddq_max is None else self.ddq_max,
             self._n_pair_rows if self.record_all_pairs else 0,
@@ -542,24 +418,6 @@ class CollisionAvoidance:
 
 
 # ---------------------------------------------------------------------- scenario checks
-
-
-def _flag(raw: Mapping[str, Any], key: str, default: bool) -> bool:
-    if key not in raw:
-        return default
-    value = raw[key]
-    if not isinstance(value, bool):
-        raise ScenarioError(f"safety.{key}", f"must be true or false, got {value!r}")
-    return value
-
-
-def _positive(raw: Mapping[str, Any], key: str, default: float) -> float:
-    if key not in raw:
-        return default
-    value = raw[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ScenarioError(f"safety.{key}", f"must be a number > 0, got {value!r}")
-    return float(value)
 
 
 def _ee_radius(model: RobotModel) -> float:

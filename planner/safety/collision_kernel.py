@@ -2,7 +2,7 @@
 
 One call does what `CollisionAvoidance.measure` + `rows` do with numpy for the common case:
 
-1. the joint frames of the serial chain at q (the same composition as pinocchio's
+1. the joint frames of the serial chain at q (planner/robot/chain_frames.py, as pinocchio's
    forwardKinematics: oMi_k = oMi_parent · placement_k · exp(axis_k q_k));
 2. every capsule axis segment moved into the world by the platform pose, measured against every
    prism in its cross-section (the 2-D reduction of `PrismSet._fast_2d`, same candidates in the same
@@ -26,75 +26,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.geometry.prism import PrismTables
 from planner.jit import njit, njit_inline
+from planner.robot.chain_frames import chain_frames
 from planner.robot.frames import quat_matrix
+from planner.safety.kernel_inputs import DamperParams, KernelShapes
 
 FloatArray = NDArray[np.float64]
 
 OK = 0
 FALLBACK = 1
-
-
-@njit
-def chain_frames(
-    q: FloatArray,
-    parent: NDArray[np.int64],
-    place_R: FloatArray,
-    place_p: FloatArray,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
-) -> tuple[FloatArray, FloatArray]:
-    """Joint frames (R (n, 3, 3), p (n, 3)) in the base frame; parent[k] < k, −1 for the base."""
-    n = q.shape[0]
-    R = np.empty((n, 3, 3))
-    p = np.empty((n, 3))
-    M = np.empty((3, 3))
-    for k in range(n):
-        w0, w1, w2 = axis[k, 0], axis[k, 1], axis[k, 2]
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
-        if prismatic[k]:
-            for i in range(3):
-                for j in range(3):
-                    M[i, j] = 0.0
-                M[i, i] = 1.0
-            t0 = w0 * q[k]
-            t1 = w1 * q[k]
-            t2 = w2 * q[k]
-        else:
-            c = math.cos(q[k])
-            s = math.sin(q[k])
-            v = 1.0 - c
-            M[0, 0] = c + v * w0 * w0
-            M[0, 1] = v * w0 * w1 - s * w2
-            M[0, 2] = v * w0 * w2 + s * w1
-            M[1, 0] = v * w1 * w0 + s * w2
-            M[1, 1] = c + v * w1 * w1
-            M[1, 2] = v * w1 * w2 - s * w0
-            M[2, 0] = v * w2 * w0 - s * w1
-            M[2, 1] = v * w2 * w1 + s * w0
-            M[2, 2] = c + v * w2 * w2
-        # local = placement · motion
-        PR = place_R[k]
-        L = np.empty((3, 3))
-        lp = np.empty(3)
-        for i in range(3):
-            for j in range(3):
-                L[i, j] = PR[i, 0] * M[0, j] + PR[i, 1] * M[1, j] + PR[i, 2] * M[2, j]
-            lp[i] = place_p[k, i] + PR[i, 0] * t0 + PR[i, 1] * t1 + PR[i, 2] * t2
-        a = parent[k]
-        if a < 0:
-            for i in range(3):
-                for j in range(3):
-                    R[k, i, j] = L[i, j]
-                p[k, i] = lp[i]
-        else:
-            for i in range(3):
-                for j in range(3):
-                    R[k, i, j] = R[a, i, 0] * L[0, j] + R[a, i, 1] * L[1, j] + R[a, i, 2] * L[2, j]
-                p[k, i] = R[a, i, 0] * lp[0] + R[a, i, 1] * lp[1] + R[a, i, 2] * lp[2] + p[a, i]
-    return R, p
 
 
 @njit
@@ -104,9 +45,9 @@ def damper_cycle(
     prev_pose: FloatArray,
     use_prev: bool,
     chain: tuple[Any, ...],
-    shapes: tuple[Any, ...],
-    prisms: tuple[Any, ...],
-    damper: tuple[float, float, float, float, float, float, float],
+    shapes: KernelShapes,
+    prisms: PrismTables,
+    damper: DamperParams,
     ddq_max: FloatArray,
     n_fixed: int,
 ) -> tuple[
@@ -127,20 +68,16 @@ def damper_cycle(
     v_obs used), all in the base frame. The rows kept are `select_rows`' (the first `n_fixed`
     and those within influence).
 
-    chain = (parent, place_R, place_p, axis, prismatic, support) of `SerialChain`;
-    shapes = (joint, a, b, radius, features) of the measured shapes (end points in the joint
-    frame), the robot's shapes first and their features after them; features (S0, 3): the rows of
-    each shape's end sphere a, end sphere b and nearest prism edge (−1: none), see _measure_pairs;
-    prisms = (V, Eh, L, N, c, x0, x1, tiny) of `PrismSet`;
-    damper = (d_s, δ, influence, Δt, max platform speed, braking share, min accel);
+    chain = `SerialChain.arrays` (parent, place_R, place_p, axis, prismatic, support);
+    prisms = `PrismSet.tables`;
     ddq_max: the joints' acceleration limits for planner/safety/damper.py's profile (empty: no
     profile).
     """
     parent, place_R, place_p, axis, prismatic, _ = chain
-    shape_joint = shapes[0]
-    ck = prisms[4]
-    dt = damper[3]
-    max_platform_speed = damper[4]
+    shape_joint = shapes.joint
+    ck = prisms.c
+    dt = damper.dt
+    max_platform_speed = damper.max_platform_speed
     n = q.shape[0]
     S = shape_joint.shape[0]
     P = ck.shape[0]
@@ -175,7 +112,7 @@ def damper_cycle(
         if lin > max_platform_speed or ang > max_platform_speed:
             feed = False
     status, min_clr = _measure_pairs(
-        Rj, pj, Rb, pb, shapes, prisms, damper[2], dist, normal, rpt, opt
+        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
     )
     if status == OK:
         _damper_rows(
@@ -197,7 +134,7 @@ def damper_cycle(
             G,
             h,
         )
-    idx, Gs, hs, ds = select_rows(G, h, dist.reshape(-1), damper[2], n_fixed)
+    idx, Gs, hs, ds = select_rows(G, h, dist.reshape(-1), damper.influence, n_fixed)
     return status, dist, normal, rpt, opt, idx, Gs, hs, ds, min_clr, feed
 
 
@@ -207,8 +144,8 @@ def _measure_pairs(
     pj: FloatArray,
     Rb: FloatArray,
     pb: FloatArray,
-    shapes: tuple[Any, ...],
-    prisms: tuple[Any, ...],
+    shapes: KernelShapes,
+    prisms: PrismTables,
     influence: float,
     dist: FloatArray,
     normal: FloatArray,
@@ -222,8 +159,15 @@ def _measure_pairs(
     search: end a against the edges, end b against the edges, the vertices against the segment.
     A feature of a pair beyond `influence` is not measured, nor one at the pair's own nearest
     point (`_same_witness`: its row would be the pair's): distance inf, vectors 0."""
-    shape_joint, shape_a, shape_b, radius, features = shapes
-    V, Eh, Lk, Nk, ck, x0, x1, tiny = prisms
+    shape_joint, shape_a, shape_b, radius, features = (
+        shapes.joint,
+        shapes.a,
+        shapes.b,
+        shapes.radius,
+        shapes.features,
+    )
+    V, Eh, Lk, Nk, ck = prisms.V, prisms.Eh, prisms.L, prisms.N, prisms.c
+    x0, x1, tiny = prisms.x0, prisms.x1, prisms.tiny
     S0 = features.shape[0]
     P, K = ck.shape
     Aw = np.empty(3)
@@ -444,14 +388,15 @@ def _damper_rows(
     normal: FloatArray,
     rpt: FloatArray,
     opt: FloatArray,
-    damper: tuple[float, float, float, float, float, float, float],
+    damper: DamperParams,
     ddq_max: FloatArray,
     G: FloatArray,
     h: FloatArray,
 ) -> None:
     """Fill G (zeroed by the caller) and h."""
     axis, prismatic, support = chain[3], chain[4], chain[5]
-    d_s, delta, influence, dt, _, braking_share, min_accel = damper
+    d_s, delta, influence, dt = damper.d_s, damper.delta, damper.influence, damper.dt
+    braking_share, min_accel = damper.braking_share, damper.min_accel
     n = axis.shape[0]
     S, P = dist.shape
     seg = np.empty(3)

@@ -31,11 +31,8 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 DEFAULT_BRAKING_SHARE = 0.1
-"""κ: the share of a row's achievable normal acceleration given to braking the approach.
-Measured on the 7 rows-on sweep runs that broke the acceleration limit (tests/safety/SWEEP.md):
-κ = 0.5, 0.25 barely change them (the braking part then starts at g₁ = κ a_n/δ² ≈ 0.1–0.3 m,
-inside the region where the classic profile binds anyway); κ = 0.1 cuts their violating cycles
-from 706 to 238 and their below-floor cycles from 65 to 0; κ = 0.05 made one of them collide."""
+"""κ: the share of a row's achievable normal acceleration given to braking the approach (chosen
+by the safety sweep, tests/safety/SWEEP.md)."""
 DEFAULT_MIN_ACCEL = 1e-3
 """m/s²: rows with κ a_n below this keep the classic damper δ (d − d_s)."""
 

@@ -1,1 +1,1 @@
-"""Closed-loop simulation of a planner on a scenario, the run description, run metrics, warm-up."""
+"""Closed-loop simulation of a planner on a scenario, the run description, warm-up."""

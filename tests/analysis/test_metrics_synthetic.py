@@ -166,7 +166,8 @@ def test_tracking_error_pairs_reference_with_the_next_measurement() -> None:
 def test_clearance_of_a_known_box_and_a_collision() -> None:
     """A box beside the robot: the clearance equals a direct capsule computation, and a box
     through the robot counts every cycle as a collision."""
-    from planner.geometry.polytope_distance import ConvexPolytope, capsule_polytope_distance
+    from planner.geometry.polytope import ConvexPolytope
+    from planner.geometry.polytope_distance import capsule_polytope_distance
 
     n = 5
     q = rest_q(n)

@@ -9,15 +9,14 @@ import numpy as np
 import pytest
 
 import birm_logs
+from birm_logs.analysis.clearance import clearance_pairs, min_clearance
 from birm_logs.analysis.metrics import (
     METRIC_KEYS,
-    clearance_pairs,
     compare_frame,
     compare_metrics,
     cycle_series,
     iter_series,
     logged_model,
-    min_clearance,
 )
 from tests.analysis.conftest import CYCLES
 
@@ -59,9 +58,9 @@ def test_compare_from_file_equals_from_frame(sim_logs: dict[str, Path]) -> None:
 
 
 def test_kinetic_energy_agrees_with_planner_metrics(sim_logs: dict[str, Path]) -> None:
-    """The same definitions as planner.sim.metrics (used by the baseline comparison)."""
+    """The same definitions as tests/oracles/metrics.py (used by the baseline comparison)."""
     from planner.robot.model import JointLimits, RobotModel
-    from planner.sim import metrics
+    from tests.oracles import metrics
 
     path = sim_logs["wpinv"]
     df = birm_logs.read_cycles(path)

@@ -9,7 +9,7 @@ paper's claims, with the numbers behind it.
 
 Every number comes from the closed-loop simulator's per-cycle records (measured
 q, q̇ of the simulated servos; the planner's own solve time) through the pure
-functions of planner/sim/metrics.py.
+functions of tests/oracles/metrics.py.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from planner.errors import PlannerError  # noqa: E402
 from planner.planners.cycle_record import CycleRecord, ListSink  # noqa: E402
 from planner.planners.registry import make_planner  # noqa: E402
-from planner.sim import metrics  # noqa: E402
 from planner.sim.simulator import simulate  # noqa: E402
 from planner.world.scenario import Scenario, builtin_scenario_names, load_scenario  # noqa: E402
+from tests.oracles import metrics  # noqa: E402
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
 # Controls that isolate a cause (a planner spec is NAME or NAME:key=value,...):

@@ -8,9 +8,9 @@ import pytest
 import planner.planners.builtin as builtin
 from planner.planners.cycle_record import ListSink
 from planner.planners.registry import make_planner
-from planner.sim import metrics
 from planner.sim.simulator import simulate
 from planner.world.scenario import Scenario
+from tests.oracles import metrics
 
 PLANNERS = ("ke-alm", "ke-qp", "wpinv", "pnn")
 

@@ -1,4 +1,4 @@
-"""planner/sim/metrics.py: the run metrics the comparison uses, on cases with known answers."""
+"""tests/oracles/metrics.py: the run metrics the comparison uses, on cases with known answers."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from planner.robot.model import JointLimits, RobotModel
-from planner.sim import metrics
 from planner.world.scenario import Scenario
+from tests.oracles import metrics
 
 
 def test_kinetic_energy_series_matches_the_model(model: RobotModel, scenario: Scenario) -> None:

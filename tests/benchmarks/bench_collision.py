@@ -75,7 +75,7 @@ def bench_distances(repeat: int) -> None:
     except ImportError:  # pragma: no cover
         print("  coal not installed")
         return
-    from planner.geometry.polytope_distance import ConvexPolytope
+    from planner.geometry.polytope import ConvexPolytope
 
     hulls = []
     for m in sc.bridge:

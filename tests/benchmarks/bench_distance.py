@@ -16,14 +16,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from planner.geometry.polytope import ConvexPolytope, PolytopeSet
 from planner.geometry.polytope_distance import (
-    ConvexPolytope,
-    PolytopeSet,
-    PrismPolytope,
     capsule_polytope_distance,
     capsules_polytopes_distance,
     point_polytope_distance,
 )
+from planner.geometry.prism import PrismPolytope
 from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
 from planner.safety.collision import CollisionAvoidance
 from planner.world.scenario import load_scenario

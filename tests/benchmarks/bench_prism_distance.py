@@ -29,7 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from planner.geometry.polytope_distance import PolytopeSet, capsules_polytopes_distance
+from planner.geometry.polytope import PolytopeSet
+from planner.geometry.polytope_distance import capsules_polytopes_distance
 from planner.geometry.prism_distance import PrismSet
 from planner.robot.frames import pose_from_xy_yaw, pose_rotation_translation
 from planner.world.bridge import prism

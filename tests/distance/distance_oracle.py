@@ -6,7 +6,7 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.geometry.polytope_distance import ConvexPolytope
+from planner.geometry.polytope import ConvexPolytope
 
 FloatArray = NDArray[np.float64]
 

@@ -7,18 +7,17 @@ import pytest
 from distance_oracle import random_query_point, random_rotation, random_vertices
 
 from planner.errors import PlannerError
+from planner.geometry.polytope import ConvexPolytope, GeometryError, PolytopeSet
 from planner.geometry.polytope_distance import (
-    ConvexPolytope,
-    GeometryError,
-    PolytopeSet,
-    PrismPolytope,
     capsule_polytope_distance,
     capsules_polytopes_distance,
-    eq16_distance,
     point_polytope_distance,
     points_polytopes_distance,
     sphere_polytope_distance,
 )
+from planner.geometry.prism import PrismPolytope
+from tests.oracles.eq16 import eq16_distance
+from tests.oracles.prism_scalar import ScalarPrism
 
 TOL = 1e-9
 
@@ -191,7 +190,7 @@ def test_prism_2d_equals_3d() -> None:
         pr = _random_prism(rng)
         for _ in range(10):
             p = random_query_point(rng, pr.polytope)
-            a, b = pr.point_distance(p), point_polytope_distance(p, pr.polytope)
+            a, b = ScalarPrism(pr).point_distance(p), point_polytope_distance(p, pr.polytope)
             assert a.distance == pytest.approx(b.distance, abs=1e-12)
             assert a.inside == b.inside
             assert (
@@ -202,7 +201,7 @@ def test_prism_2d_equals_3d() -> None:
             assert abs(np.linalg.norm(a.normal) - 1.0) < 1e-12
             # capsules along or across the bridge
             q = p + rng.normal(size=3) * rng.uniform(0.1, 2.0)
-            ca = pr.capsule_distance(p, q, 0.05)
+            ca = ScalarPrism(pr).capsule_distance(p, q, 0.05)
             cb = capsule_polytope_distance(p, q, 0.05, pr.polytope)
             assert ca.distance == pytest.approx(cb.distance, abs=1e-12)
             inside_x = pr.x_min <= min(p[0], q[0]) and max(p[0], q[0]) <= pr.x_max

@@ -19,15 +19,14 @@ from distance_oracle import (
     request,
 )
 
+from planner.geometry.polytope import ConvexPolytope, PolytopeSet
 from planner.geometry.polytope_distance import (
-    ConvexPolytope,
-    PolytopeSet,
     capsule_polytope_distance,
     capsules_polytopes_distance,
-    eq16_distance,
     point_polytope_distance,
     points_polytopes_distance,
 )
+from tests.oracles.eq16 import eq16_distance
 
 TOL = 1e-9
 N_POINT_PAIRS = 10_000

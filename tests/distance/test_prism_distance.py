@@ -16,13 +16,9 @@ import pytest
 from distance_oracle import coal_capsule, coal_polytope, random_rotation, request
 from scipy.spatial import ConvexHull
 
-from planner.geometry.polytope_distance import (
-    GeometryError,
-    PolytopeSet,
-    PrismPolytope,
-    capsules_polytopes_distance,
-    point_polytope_distance,
-)
+from planner.geometry.polytope import GeometryError, PolytopeSet
+from planner.geometry.polytope_distance import capsules_polytopes_distance, point_polytope_distance
+from planner.geometry.prism import PrismPolytope
 from planner.geometry.prism_distance import PrismSet
 
 TOL = 1e-9

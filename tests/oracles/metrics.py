@@ -1,4 +1,6 @@
-"""Run metrics as small pure functions over per-cycle arrays (no I/O).
+"""Run metrics as small pure functions over whole per-cycle arrays: the numpy reference for
+the streaming production path (birm_logs/analysis/metrics.py), and the baseline comparison's
+metrics (tests/baselines).
 
 Conventions (SI units; N cycles, n joints; arrays are cycle-major):
 * `q`, `dq` are the *measured* joint states of cycles 0..N−1 (what the record's

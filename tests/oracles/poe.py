@@ -1,5 +1,5 @@
 """Table I of the paper as a product of exponentials: the independent oracle for
-the URDF's kinematics (tests compare pinocchio's FK and Jacobian with this).
+the URDF's kinematics (tests/planner/test_model.py compares pinocchio's FK and Jacobian with it).
 
 T(q) = e^[S1]q1 · … · e^[S5]q5 · M, with screw axes S_i = (ω_i, v_i) in the base frame.
 """

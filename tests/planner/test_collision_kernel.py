@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from planner.robot.chain_frames import chain_frames
 from planner.robot.frames import pose_from_xy_yaw
 from planner.robot.model import RobotModel
 from planner.safety.collision import CollisionAvoidance
-from planner.safety.collision_kernel import chain_frames
 from planner.world.scenario import load_scenario
 
 

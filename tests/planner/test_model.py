@@ -8,7 +8,7 @@ import pytest
 
 from planner.errors import ModelError
 from planner.robot.model import RobotModel
-from planner.robot.poe import poe_fk, poe_position_jacobian
+from tests.oracles.poe import poe_fk, poe_position_jacobian
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from planner.errors import PlannerError, ScenarioError
-from planner.geometry.polytope_distance import ConvexPolytope
+from planner.geometry.polytope import ConvexPolytope
 from planner.robot.frames import IDENTITY_POSE, pose_from_xy_yaw, pose_rotation_translation
 from planner.safety.collision import CollisionAvoidance, check_scenario_geometry
 from planner.world.bridge import build_bridge

@@ -1,0 +1,268 @@
+"""Per-cycle series of one logged run, chunk by chunk: from the cycle columns (`RawChunk`) to
+kinetic energy, mechanical power, accelerations, FK in the world frame, tracking error and
+clearance (`ChunkSeries`). A chunk sees the last row of the previous chunk and the first of the
+next, so the series do not depend on where chunks end. Definitions: docs/analysis.md."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from birm_logs.analysis.clearance import min_clearance
+from birm_logs.analysis.logged_model import (
+    DQ_COLS,
+    POSE_COLS,
+    Q_COLS,
+    XREF_COLS,
+    LoggedModel,
+)
+from birm_logs.analysis.metric_spec import N_JOINTS
+from birm_logs.format.names import STATUS_NAMES
+from planner.robot.frames import quat_to_matrices
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+GAP_TOLERANCE = 0.5
+"""A time step outside (1 ± GAP_TOLERANCE)·Δt, or an index jump ≠ 1, is a gap."""
+
+
+@dataclass
+class RawChunk:
+    """The needed columns of a run of consecutive cycles, as arrays."""
+
+    t: FloatArray
+    index: NDArray[np.int64]
+    q: FloatArray
+    dq: FloatArray
+    x_ref: FloatArray
+    pose: FloatArray
+    status: NDArray[np.object_]
+    iterations: FloatArray
+    solve_time: FloatArray
+    logged_clearance: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def row(self, i: int) -> RawChunk:
+        s = slice(i, i + 1) if i >= 0 else slice(len(self) + i, len(self) + i + 1)
+        return RawChunk(*(getattr(self, f)[s] for f in _RAW_FIELDS))
+
+
+_RAW_FIELDS = (
+    "t",
+    "index",
+    "q",
+    "dq",
+    "x_ref",
+    "pose",
+    "status",
+    "iterations",
+    "solve_time",
+    "logged_clearance",
+)
+
+
+def _status_strings(col: pd.Series) -> NDArray[np.object_]:
+    if pd.api.types.is_numeric_dtype(col):
+        return np.array([STATUS_NAMES.get(int(v), str(v)) for v in col.to_numpy()], dtype=object)
+    return col.astype(str).to_numpy(dtype=object)
+
+
+def _raw_from_frame(df: pd.DataFrame) -> RawChunk:
+    def arr(cols: Sequence[str]) -> FloatArray:
+        return np.ascontiguousarray(df[list(cols)].to_numpy(dtype=float))
+
+    n = len(df)
+    return RawChunk(
+        t=df["t"].to_numpy(dtype=float),
+        index=(
+            df["index"].to_numpy(dtype=np.int64) if "index" in df else np.arange(n, dtype=np.int64)
+        ),
+        q=arr(Q_COLS),
+        dq=arr(DQ_COLS),
+        x_ref=arr(XREF_COLS),
+        pose=(
+            arr(POSE_COLS)
+            if all(c in df for c in POSE_COLS)
+            else np.tile([0.0, 0, 0, 0, 0, 0, 1], (n, 1))
+        ),
+        status=_status_strings(df["status"]) if "status" in df else np.full(n, "ok", object),
+        iterations=(df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)),
+        solve_time=(df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)),
+        logged_clearance=(
+            df["min_clearance"].to_numpy(dtype=float)
+            if "min_clearance" in df
+            else np.full(n, np.inf)
+        ),
+    )
+
+
+@dataclass
+class ChunkSeries:
+    """Per-cycle results of one chunk (arrays of its length)."""
+
+    t: FloatArray
+    index: NDArray[np.int64]
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    """q̈_k = (q̇_{k+1} − q̇_k)/(t_{k+1} − t_k), the quantity of eq. (11c); NaN when undefined."""
+    kinetic_energy: FloatArray
+    mechanical_power: FloatArray
+    """Σ|τ_i q̇_i| (W)."""
+    tracking_error: FloatArray
+    x: FloatArray
+    """FK(q) in the world frame (N, 3)."""
+    x_ref_now: FloatArray
+    """x_ref(t_k) (N, 3) (the previous record's target), NaN when undefined."""
+    clearance: FloatArray
+    valid: BoolArray
+    interval_ok: BoolArray
+    """The interval (k, k+1) is usable (both ends valid, Δt > 0): q̈_k and τ_k are defined."""
+    joint_H: FloatArray
+    pose: FloatArray
+
+    def frame(self) -> pd.DataFrame:
+        data: dict[str, Any] = {"index": self.index, "t": self.t}
+        for name, a in (("q", self.q), ("dq", self.dq), ("ddq", self.ddq), ("x", self.x)):
+            for i in range(a.shape[1]):
+                data[f"{name}_{i}"] = a[:, i]
+        for i in range(3):
+            data[f"x_ref_{i}"] = self.x_ref_now[:, i]
+        data["kinetic_energy"] = self.kinetic_energy
+        data["mechanical_power"] = self.mechanical_power
+        data["tracking_error"] = self.tracking_error
+        data["clearance"] = self.clearance
+        return pd.DataFrame(data)
+
+
+def _finite_rows(*arrays: FloatArray) -> BoolArray:
+    ok = np.ones(arrays[0].shape[0], dtype=bool)
+    for a in arrays:
+        ok &= np.isfinite(a).all(axis=1)
+    return ok
+
+
+def _chunk_series(
+    lm: LoggedModel, raw: RawChunk, prev: RawChunk | None, nxt: RawChunk | None
+) -> ChunkSeries:
+    """Everything per cycle for `raw`, with the last row of the previous chunk and the first of
+    the next one as context (None at the ends of the log)."""
+    n = len(raw)
+    dt = lm.dt
+    valid = _finite_rows(raw.q, raw.dq, raw.x_ref, raw.pose) & np.isfinite(raw.t)
+    # the neighbours of each row
+    t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
+    t_next = np.concatenate([raw.t[1:], nxt.t if nxt else [np.nan]])
+    dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, N_JOINTS), np.nan)])
+    valid_prev = np.concatenate(
+        [
+            (_finite_rows(prev.q, prev.dq, prev.x_ref, prev.pose) & np.isfinite(prev.t))
+            if prev
+            else [False],
+            valid[:-1],
+        ]
+    )
+    xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
+    idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
+
+    dt_back = raw.t - t_prev
+    dt_fwd = t_next - raw.t
+    valid_next = np.concatenate(
+        [
+            valid[1:],
+            (_finite_rows(nxt.q, nxt.dq, nxt.x_ref, nxt.pose) & np.isfinite(nxt.t))
+            if nxt
+            else [False],
+        ]
+    )
+    interval_ok = valid & valid_next & (dt_fwd > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ddq = np.where(interval_ok[:, None], (dq_next - raw.dq) / dt_fwd[:, None], np.nan)
+
+    model, data = lm.robot.model, lm.robot.data
+    ee = lm.robot.ee_frame_id
+    M = np.full((n, N_JOINTS, N_JOINTS), np.nan)
+    power = np.full(n, np.nan)
+    x_base = np.full((n, 3), np.nan)
+    H = np.full((n, N_JOINTS, 4, 4), np.nan)
+    oMi = data.oMi
+    frames = range(1, N_JOINTS + 1)
+    fk, upd, crba, rnea = pin.forwardKinematics, pin.updateFramePlacement, pin.crba, pin.rnea
+    for i in np.flatnonzero(valid):
+        q = raw.q[i]
+        fk(model, data, q)
+        upd(model, data, ee)
+        x_base[i] = data.oMf[ee].translation
+        H[i] = [oMi[j].homogeneous for j in frames]
+        M[i] = crba(model, data, q)  # upper triangle filled (pinocchio), mirrored below
+        if interval_ok[i]:
+            tau = rnea(model, data, q, raw.dq[i], ddq[i])
+            power[i] = np.abs(tau * raw.dq[i]).sum()
+    iu, ju = np.triu_indices(N_JOINTS, 1)
+    M[:, ju, iu] = M[:, iu, ju]
+    ke = 0.5 * np.einsum("ki,kij,kj->k", raw.dq, M, raw.dq)  # ½ q̇ᵀ M q̇
+    Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
+    x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
+    step_ok = (
+        valid
+        & valid_prev
+        & (raw.index - idx_prev == 1)
+        & (np.abs(dt_back - dt) <= GAP_TOLERANCE * dt)
+    )
+    x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
+    err = np.linalg.norm(x_ref_now - x_world, axis=1)
+    clearance = np.full(n, np.nan)
+    vi = np.flatnonzero(valid)
+    if vi.size:
+        clearance[vi] = min_clearance(lm, H[vi], raw.pose[vi])
+    return ChunkSeries(
+        t=raw.t,
+        index=raw.index,
+        q=raw.q,
+        dq=raw.dq,
+        ddq=ddq,
+        kinetic_energy=ke,
+        mechanical_power=power,
+        tracking_error=err,
+        x=x_world,
+        x_ref_now=x_ref_now,
+        clearance=clearance,
+        valid=valid,
+        interval_ok=interval_ok,
+        joint_H=H,
+        pose=raw.pose,
+    )
+
+
+def _windows(
+    chunks: Iterable[RawChunk],
+) -> Iterator[tuple[RawChunk | None, RawChunk, RawChunk | None]]:
+    """(last row of the previous chunk, chunk, first row of the next chunk)."""
+    prev_row: RawChunk | None = None
+    cur: RawChunk | None = None
+    for c in chunks:
+        if len(c) == 0:
+            continue
+        if cur is not None:
+            yield prev_row, cur, c.row(0)
+            prev_row = cur.row(-1)
+        cur = c
+    if cur is not None:
+        yield prev_row, cur, None
+
+
+def iter_series(
+    lm: LoggedModel, chunks: Iterable[pd.DataFrame]
+) -> Iterator[tuple[ChunkSeries, RawChunk]]:
+    """Per-cycle series of consecutive DataFrame chunks of one log (in order)."""
+    for prev, raw, nxt in _windows(_raw_from_frame(c) for c in chunks):
+        yield _chunk_series(lm, raw, prev, nxt), raw

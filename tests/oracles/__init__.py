@@ -1,0 +1,1 @@
+"""Reference implementations that the tests check the production (fast) paths against."""
