@@ -1,0 +1,31 @@
+"""No production module over 500 lines (one clear job each); generated protobuf code aside."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MAX_LINES = 500
+PENDING = {
+    "birm_logs/io/log_reader.py",
+    "birm_logs/runs/fleet.py",
+    "birm_logs/viz/report.py",
+}
+"""Over the limit while other branches edit them; to be split when those are merged."""
+
+
+def module_lines() -> dict[str, int]:
+    out = {}
+    for pkg in ("planner", "birm_logs", "cli"):
+        for p in (ROOT / pkg).rglob("*.py"):
+            if "proto" not in p.parts:
+                out[p.relative_to(ROOT).as_posix()] = len(p.read_text().splitlines())
+    return out
+
+
+def test_no_module_is_over_the_limit() -> None:
+    lines = module_lines()
+    assert len(lines) > 50
+    over = {m: n for m, n in lines.items() if n > MAX_LINES and m not in PENDING}
+    assert over == {}
+    assert set(lines) >= PENDING  # a split or renamed module leaves this list
