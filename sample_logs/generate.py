@@ -2,6 +2,10 @@
 
     python sample_logs/generate.py            # rewrite sample_logs/ in place
     python sample_logs/generate.py --out DIR  # write a fresh set elsewhere (the drift test does)
+    python sample_logs/generate.py --full --out DIR  # the same runs over the whole path
+
+The committed logs are the first SAMPLE_CYCLES cycles of each run (the directory stays within
+BUDGET_BYTES); `--full` runs every sample over the whole path P1–P4 (about 120 s, 30 MB in all).
 
 Every log is made by the project's own simulator; see sample_logs/README.md for what each is for.
 """
@@ -13,10 +17,18 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from birm_logs.analysis import metric_spec
+
 HERE = Path(__file__).resolve().parent
 
-MACHINE_DEPENDENT_KEYS = ("log", "solve_time_p50", "solve_time_p99", "solve_time_max")
+MACHINE_DEPENDENT_KEYS = metric_spec.MACHINE_DEPENDENT_KEYS
 """Keys of `compare --json` that depend on the machine or the path, not on the run."""
+
+
+SAMPLE_CYCLES = 1250
+"""Cycles of a committed sample (25 s at Δt = 0.02 s: the start of the path P1 → P2)."""
+BUDGET_BYTES = 8_000_000
+"""The committed sample_logs/ directory stays within this (tests/test_sample_logs.py)."""
 
 
 @dataclass(frozen=True)
@@ -26,12 +38,17 @@ class Sample:
     planner: str
     seed: int = 0
     drift_m: float | None = None
+    cycles: int = SAMPLE_CYCLES
     truncate_fraction: float | None = None
     """Keep this fraction of the file's bytes (a log cut mid-chunk, for `birm recover`)."""
 
 
 SAMPLES: tuple[Sample, ...] = (
-    *(Sample(f"bridge-i.{p}", "bridge-i", p) for p in ("ke-alm", "ke-qp", "wpinv", "pnn")),
+    Sample("bridge-i.ke-alm", "bridge-i", "ke-alm"),
+    Sample("bridge-i.ke-qp", "bridge-i", "ke-qp"),
+    # long enough for Method (1)'s first acceleration violation (cycle 1744)
+    Sample("bridge-i.wpinv", "bridge-i", "wpinv", cycles=1800),
+    Sample("bridge-i.pnn", "bridge-i", "pnn"),
     *(Sample(f"bridge-ii.{p}", "bridge-ii", p) for p in ("ke-alm", "ke-qp", "wpinv", "pnn")),
     Sample("bridge-i.ke-alm.drift-0.2", "bridge-i", "ke-alm", seed=1, drift_m=0.2),
     Sample("bridge-i.ke-alm.truncated", "bridge-i", "ke-alm", truncate_fraction=0.55),
@@ -46,7 +63,7 @@ def expected_compare(log: Path) -> dict[str, object]:
     return row
 
 
-def generate(out: Path, only: list[str] | None = None) -> list[Path]:
+def generate(out: Path, only: list[str] | None = None, *, full: bool = False) -> list[Path]:
     from birm_logs.io.integrity import recover
     from birm_logs.runs.recorded_runs import record_simulation
     from planner.world.scenario import load_scenario
@@ -58,7 +75,12 @@ def generate(out: Path, only: list[str] | None = None) -> list[Path]:
             continue
         path = out / f"{s.name}.mcap"
         record_simulation(
-            load_scenario(s.scenario), s.planner, path, seed=s.seed, platform_drift_m=s.drift_m
+            load_scenario(s.scenario),
+            s.planner,
+            path,
+            cycles=None if full else s.cycles,
+            seed=s.seed,
+            platform_drift_m=s.drift_m,
         )
         if s.truncate_fraction is not None:
             data = path.read_bytes()
@@ -80,8 +102,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=HERE)
     parser.add_argument("--only", nargs="*", help="sample names to regenerate")
+    parser.add_argument(
+        "--full", action="store_true", help="whole-path runs (not for sample_logs/)"
+    )
     args = parser.parse_args()
-    for p in generate(args.out, args.only):
+    if args.full and args.out.resolve() == HERE:
+        parser.error("--full logs exceed the sample budget; write them elsewhere with --out DIR")
+    for p in generate(args.out, args.only, full=args.full):
         print(f"{p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 

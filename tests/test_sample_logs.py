@@ -94,3 +94,8 @@ def test_regenerated_samples_have_the_committed_cycles(tmp_path: Path) -> None:
                 ), (name, col)
             else:
                 assert [repr(x) for x in a] == [repr(x) for x in b], (name, col)
+
+
+def test_the_samples_fit_their_budget() -> None:
+    total = sum(p.stat().st_size for p in ROOT.iterdir() if p.is_file())
+    assert total <= GEN.BUDGET_BYTES, f"sample_logs/ holds {total / 1e6:.1f} MB"
