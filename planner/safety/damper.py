@@ -1,26 +1,10 @@
 """The acceleration-aware approach-speed profile of the velocity damper (17).
 
-The classic damper lets a pair's gap g = d − d_s close at s(g) = δ g. Followed along its
-boundary that profile asks the arm to slow its approach at ṡ = δ ġ = −δ² g: at the damper's
-gain δ = 0.2 /s and g = 0.5 m that is 0.02 m/s² of normal acceleration, more than the BIRM can
-give with the literal 0.25 deg/s² joint limit (a_n = Σ_i |nᵀJ_p,i| q̈_max,i ≈ 0.02 m/s² for the
-boom, far less for the shapes near the base). The QP then has no point inside the acceleration
-band and the planner's second fallback drops the acceleration limit (planner/planners/ke.py).
-
-With an acceleration budget `a` (m/s²) for the arm's braking of the approach, the profile here is
-
-    s(g) = δ g                          for g ≤ g₁ = a / δ²
-    s(g) = √(2 a g − a² / δ²)           for g > g₁           (a braking curve, C¹ at g₁)
-
-Along s(g) the approach slows at s·s′ = δ² g ≤ a (linear part) and exactly a (braking part).
-s(g) ≤ δ g for every g ((δ g − a/δ)² ≥ 0), so every guarantee of the classic damper (the gap
-decays no faster than e^{−δ t}) still holds; below d_s (g < 0) the profile is the classic δ g.
-
-The budget is a share of the row's own achievable normal acceleration, a = κ a_n (κ =
-`braking_share`): the rest, (1 − κ) a_n, is left for the obstacle's own acceleration in the base
-frame (platform drift, fed forward as nᵀv_obs) and for the other rows and the task. A row the arm
-can barely move along (κ a_n < `min_accel`: the shapes turned only by joint 1 about their own
-normal) keeps the classic profile — a tighter row would be no easier to meet.
+`approach_speed_limit(gap, δ, a)` is s(g): δ g for g ≤ a/δ², √(2 a g − a²/δ²) beyond (a braking
+curve, C¹ at the joint), never above δ g, so the classic damper's guarantee (the gap decays no
+faster than e^{−δ t}) still holds; below d_s (g < 0) it is δ g. The budget is a = κ a_n with
+a_n = Σ_i |G_i| q̈_max,i (`normal_acceleration`, m/s²) and κ = `braking_share`; rows with
+κ a_n < `min_accel` keep δ g. Why and how it was chosen: docs/safety.md, tests/safety/SWEEP.md.
 """
 
 from __future__ import annotations
