@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from birm_logs.analysis.logged_model import LoggedModel
 from planner.geometry.polytope import ConvexPolytope
 from planner.geometry.polytope_distance import capsules_polytopes_distance
-from planner.robot.frames import quat_to_matrices
+from planner.robot.quaternion import quat_to_matrices
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -24,7 +24,7 @@ from birm_logs.analysis.logged_model import NEEDED_COLUMNS, LoggedModel, logged_
 from birm_logs.analysis.metric_spec import METRIC_KEYS, N_JOINTS
 from birm_logs.analysis.series import GAP_TOLERANCE, ChunkSeries, RawChunk, iter_series
 from planner.planners.cycle_record import RunInfo
-from planner.robot.frames import quat_to_matrices
+from planner.robot.quaternion import quat_to_matrices
 
 __all__ = [
     "DEFAULT_CHUNK_ROWS",

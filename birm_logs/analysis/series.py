@@ -24,7 +24,7 @@ from birm_logs.analysis.logged_model import (
 )
 from birm_logs.analysis.metric_spec import N_JOINTS
 from birm_logs.format.names import STATUS_NAMES
-from planner.robot.frames import quat_to_matrices
+from planner.robot.quaternion import quat_to_matrices
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

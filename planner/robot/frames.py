@@ -1,7 +1,7 @@
 """Platform pose handling: world (bridge) frame ↔ robot-base frame.
 
 A pose is a length-7 array: position xyz (m) and quaternion xyzw, world frame. The quaternion to
-rotation matrix formula lives here once (`quat_matrix`, compiled); the other forms call it.
+rotation matrix formula is planner/robot/quaternion.py's; `quat_matrix` is it compiled.
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_inline
+from planner.robot.quaternion import rotation_entries
 
 FloatArray = NDArray[np.float64]
 
@@ -27,30 +28,24 @@ def quat_to_matrix(qxyzw: FloatArray) -> FloatArray:
     return quat_matrix(np.asarray(qxyzw, dtype=float))
 
 
+_rotation_entries = njit_inline(rotation_entries)
+
+
 @njit
 def quat_matrix(q: FloatArray) -> FloatArray:
-    """Rotation matrix of a unit quaternion xyzw, float array (compiled: planner/jit.py)."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
+    """Rotation matrix of a unit quaternion xyzw, float array (`rotation_entries` compiled:
+    planner/jit.py)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(q[0], q[1], q[2], q[3])
     R = np.empty((3, 3))
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-    return R
-
-
-@njit
-def quat_to_matrices(qxyzw: FloatArray) -> FloatArray:
-    """(N, 4) unit quaternions xyzw → (N, 3, 3) rotation matrices (`quat_matrix` row by row)."""
-    n = qxyzw.shape[0]
-    R = np.empty((n, 3, 3))
-    for i in range(n):
-        R[i] = quat_matrix(qxyzw[i])
+    R[0, 0] = r00
+    R[0, 1] = r01
+    R[0, 2] = r02
+    R[1, 0] = r10
+    R[1, 1] = r11
+    R[1, 2] = r12
+    R[2, 0] = r20
+    R[2, 1] = r21
+    R[2, 2] = r22
     return R
 
 
