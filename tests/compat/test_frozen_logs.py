@@ -92,8 +92,8 @@ def tolerance(key: str) -> tuple[float, float]:
 
 
 EXIT_CHANGES = {
-    ("info", 1, 0): "0.2.0: `info` on a damaged or truncated log reports its readable cycles and the "
-    "lost ranges instead of refusing it (CHANGELOG.md, issue 14); `check` still fails on it",
+    ("info", 1, 0): "0.2.0: `info` on a damaged or truncated log reports its readable cycles and "
+    "the lost ranges instead of refusing it (CHANGELOG.md, issue 14); `check` still fails on it",
 }
 """Exit-code changes of commands other than `check` that a release made on purpose, with the
 release and the reason (the `check` verdict itself may never change)."""
