@@ -4,9 +4,22 @@ where the three cannot all hold.
 
 Per joint, from the measured q_k, q̇_k and the control period Δt:
 
-    acceleration (11c):  q̇_k − q̈_max Δt   ≤ q̇ ≤ q̇_k + q̈_max Δt
+    acceleration (11c):  q̇_a − q̈_max Δt   ≤ q̇ ≤ q̇_a + q̈_max Δt
     velocity     (11b):  −q̇_max            ≤ q̇ ≤ q̇_max
     position     (11a):  (q_min − q_k)/Δt  ≤ q̇ ≤ (q_max − q_k)/Δt
+
+The acceleration band's anchor q̇_a is the measured q̇_k in the paper's form
+(the `accel_band = "measured"` setting). A position servo makes the measured velocity lag the
+command (first order, τ = 30 ms against Δt = 20 ms in the scenarios): a band
+centred on the lagging measurement lets the command ramp by only about
+a·Δt/(Δt+τ) ≈ 0.4 a per cycle, so the arm never uses its limit. With
+`accel_band = "command"` the band is centred on the previous command q̇_{k} sent to
+the servos instead: the command then ramps at a, and for any servo whose
+velocity response to a command step is monotone (a first-order lag, the
+simulator's model) the measured velocity is a weighted mean of past commands
+with non-negative weights summing to one, so its change per period is at most
+the commands' — the measured acceleration stays within a as well. The braking
+position term below always uses the measured state (where the joint is).
 
 The paper's position term lets a joint arrive at its limit at a speed it can
 no longer shed with the acceleration limit, so the next cycle's bounds cross.
@@ -78,11 +91,17 @@ def velocity_bounds(
     dt: float,
     braking: bool = True,
     margin_s: float = 0.0,
+    band_anchor: FloatArray | None = None,
 ) -> VelocityBounds:
-    """Ω⁻, Ω⁺ for the next command from the measured state (eq. 12/24)."""
+    """Ω⁻, Ω⁺ for the next command from the measured state (eq. 12/24).
+
+    `band_anchor` is the velocity the acceleration band is centred on (the previous command,
+    see the module docstring); None centres it on the measured `dq` (the paper's form)."""
+    dq_arr = np.asarray(dq, dtype=float)
     lower, upper, crossed, pv_lo, pv_hi = _bounds(
         np.asarray(q, dtype=float),
-        np.asarray(dq, dtype=float),
+        dq_arr,
+        dq_arr if band_anchor is None else np.asarray(band_anchor, dtype=float),
         limits.q_min,
         limits.q_max,
         limits.dq_max,
@@ -98,6 +117,7 @@ def velocity_bounds(
 def _bounds(
     q: FloatArray,
     dq: FloatArray,
+    anchor: FloatArray,
     q_min: FloatArray,
     q_max: FloatArray,
     dq_max: FloatArray,
@@ -116,8 +136,8 @@ def _bounds(
     lead = dt + margin_s
     for i in range(n):
         a = ddq_max[i]
-        acc_lo = dq[i] - a * dt
-        acc_hi = dq[i] + a * dt
+        acc_lo = anchor[i] - a * dt
+        acc_hi = anchor[i] + a * dt
         to_upper = q_max[i] - q[i]
         to_lower = q[i] - q_min[i]
         if braking:

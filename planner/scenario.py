@@ -29,6 +29,10 @@ FloatArray = NDArray[np.float64]
 
 BUILTIN_URDF = "builtin:birm"
 
+ACCEL_BANDS = ("measured", "command")
+"""Where the acceleration band of Ω± is centred (planner/bounds.py): on the measured velocity
+(the paper's form) or on the previous command (servo-aware)."""
+
 
 def builtin_scenario_names() -> list[str]:
     folder = resources.files("planner").joinpath("scenarios")
@@ -56,6 +60,9 @@ class ControllerSettings:
     """Weight (kg·s²/… relative to M) of the task term when tracking is given up for safety."""
     braking_margin_s: float = 0.0
     """Lead time (s) for the servo lag in the braking-aware position bound."""
+    accel_band: str | None = None
+    """Centre of the acceleration band: "measured" (the paper's form) or "command" (the previous
+    command, servo-aware; planner/bounds.py); None lets each planner use its own default."""
 
 
 @dataclass(frozen=True)
@@ -207,7 +214,10 @@ def parse_scenario(
         braking_margin_s=_number(c, "braking_margin_s", "controller.")
         if "braking_margin_s" in c
         else 0.0,
+        accel_band=str(c["accel_band"]) if "accel_band" in c else None,
     )
+    if controller.accel_band is not None and controller.accel_band not in ACCEL_BANDS:
+        raise ScenarioError("controller.accel_band", f"must be one of {', '.join(ACCEL_BANDS)}")
     if controller.kp < 0:
         raise ScenarioError("controller.kp", "must be ≥ 0")
 

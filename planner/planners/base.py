@@ -15,11 +15,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import VelocityBounds, velocity_bounds
-from planner.errors import InvalidStateError, SolverError, UnknownPlannerError
+from planner.errors import InvalidStateError, ScenarioError, SolverError, UnknownPlannerError
 from planner.frames import IDENTITY_POSE, pose_rotation_translation
 from planner.jit import njit
 from planner.model import JointLimits, Kinematics, RobotModel
 from planner.record import CycleRecord, Status
+from planner.scenario import ACCEL_BANDS
 
 FloatArray = NDArray[np.float64]
 
@@ -153,15 +154,29 @@ class CycleSettings:
     kp: float = 2.0
     braking_bounds: bool = True
     braking_margin_s: float = 0.0
+    accel_band: str = "measured"
+
+    def __post_init__(self) -> None:
+        if self.accel_band not in ACCEL_BANDS:
+            raise ScenarioError(
+                "controller.accel_band",
+                f"must be one of {', '.join(ACCEL_BANDS)}, got {self.accel_band!r}",
+            )
 
     @classmethod
-    def from_scenario(cls, scenario: Any, overrides: dict[str, Any]) -> CycleSettings:
-        """The scenario's `[controller]` values; keys in `overrides` win and are removed."""
+    def from_scenario(
+        cls, scenario: Any, overrides: dict[str, Any], accel_band: str = "measured"
+    ) -> CycleSettings:
+        """The scenario's `[controller]` values; keys in `overrides` win and are removed.
+
+        `accel_band` is the planner's own default, used when the scenario does not set one."""
         c = scenario.controller
+        band = c.accel_band if c.accel_band is not None else accel_band
         return cls(
             kp=overrides.pop("kp", c.kp),
             braking_bounds=overrides.pop("braking_bounds", c.braking_bounds),
             braking_margin_s=overrides.pop("braking_margin_s", c.braking_margin_s),
+            accel_band=str(overrides.pop("accel_band", band)),
         )
 
 
@@ -194,11 +209,16 @@ class VelocityPlannerBase:
         self.kp = float(cycle.kp)
         self.braking_bounds = bool(cycle.braking_bounds)
         self.braking_margin_s = float(cycle.braking_margin_s)
+        self.accel_band = cycle.accel_band
+        self._last_command: FloatArray | None = None
+        """The command of the previous cycle (the acceleration band's anchor with
+        `accel_band = "command"`); None before the first cycle of a run."""
         self.constraints = list(constraints or [])
         self.use_constraint_rows = use_constraint_rows
 
     def reset(self) -> None:
         """Forget warm-start state and the constraints' memory (a new run)."""
+        self._last_command = None
         for c in self.constraints:
             reset = getattr(c, "reset", None)
             if callable(reset):
@@ -209,6 +229,7 @@ class VelocityPlannerBase:
             "kp": self.kp,
             "braking_bounds": self.braking_bounds,
             "braking_margin_s": self.braking_margin_s,
+            "accel_band": self.accel_band,
             "collision_rows": self.use_constraint_rows and bool(self.constraints),
         }
 
@@ -227,10 +248,23 @@ class VelocityPlannerBase:
         # t_k (x_ref(t_{k+1}) − ẋ_ref Δt, first order), so the arm neither leads nor lags by a cycle
         xdot_task = xdot_ref_base + self.kp * (x_ref_base - xdot_ref_base * self.dt - kin.x)
         bounds = velocity_bounds(
-            q, dq, self.limits, self.dt, self.braking_bounds, self.braking_margin_s
+            q,
+            dq,
+            self.limits,
+            self.dt,
+            self.braking_bounds,
+            self.braking_margin_s,
+            self._band_anchor(),
         )
         rows = self._constraint_rows(kin, pose)
         return CycleContext(inp, kin, bounds, xdot_task, rows, R, p)
+
+    def _band_anchor(self) -> FloatArray | None:
+        """The acceleration band's centre: the previous command (servo-aware), or None for the
+        measured velocity (the paper's form, and the first cycle of a run)."""
+        if self.accel_band == "command":
+            return self._last_command
+        return None
 
     def _constraint_rows(self, kin: Kinematics, pose: FloatArray) -> ConstraintRows:
         if not self.constraints:
@@ -266,6 +300,7 @@ class VelocityPlannerBase:
             # never hand a NaN to the servos: hold the safest command the bounds allow
             dq_cmd = np.clip(np.zeros(self.model.n), ctx.bounds.lower, ctx.bounds.upper)
             status = "error"
+        self._last_command = dq_cmd
         M = ctx.kin.M
         ke = (
             sol.kinetic_energy

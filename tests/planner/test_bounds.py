@@ -124,3 +124,45 @@ def test_compiled_bounds_equal_the_numpy_formulas() -> None:
             np.testing.assert_allclose(g, w, rtol=1e-14, atol=1e-15)
         crossed_seen += int(got.relaxed_joints.sum())
     assert crossed_seen > 1000  # the crossed-bounds rule was exercised, not only the easy case
+
+
+def _ramp_ratio(anchor_on_command: bool, tau: float = 0.03, cycles: int = 150) -> np.ndarray:
+    """Command the top of the acceleration band every cycle through a first-order servo and
+    return the measured |Δq̇|/(q̈_max Δt) per cycle (the realised ramp ratio)."""
+    from planner.simulator import FirstOrderServo
+
+    servo = FirstOrderServo(np.full(5, tau), DT)
+    q, dq = np.zeros(5), np.zeros(5)
+    last: np.ndarray | None = None
+    ratios = []
+    for _ in range(cycles):
+        b = velocity_bounds(q, dq, LIM, DT, band_anchor=last if anchor_on_command else None)
+        last = b.upper
+        q_new, dq_new = servo.step(q, dq, b.upper)
+        ratios.append(np.abs(dq_new - dq) / (LIM.ddq_max * DT))
+        q, dq = q_new, dq_new
+    return np.array(ratios)
+
+
+def test_band_on_the_measured_velocity_lets_a_lagging_servo_ramp_at_under_half_the_limit() -> None:
+    r = _ramp_ratio(anchor_on_command=False)
+    assert r.max() <= 0.5  # the steady ramp is a·(1 − e^{−Δt/τ}) ≈ 0.49 a per period
+
+
+def test_band_on_the_previous_command_ramps_at_the_limit_and_never_beyond() -> None:
+    r = _ramp_ratio(anchor_on_command=True)
+    assert r.max() <= 1.0 + 1e-9  # the measured change is a mean of the commands' changes
+    assert r[-1].min() >= 0.99
+
+
+def test_band_anchor_moves_only_the_acceleration_band() -> None:
+    q = np.array([0.0, 0.5, -0.5, 0.0, 0.9])
+    dq = np.array([0.01, 0.02, -0.02, 0.0, 0.1])
+    anchor = dq + np.array([0.001, -0.001, 0.0, 0.002, -0.001])
+    a = velocity_bounds(q, dq, LIM, DT, band_anchor=anchor)
+    b = velocity_bounds(q, dq, LIM, DT)
+    np.testing.assert_allclose(a.safe_lower, b.safe_lower)
+    np.testing.assert_allclose(a.safe_upper, b.safe_upper)
+    acc = LIM.ddq_max * DT
+    np.testing.assert_allclose(a.upper, np.minimum(b.safe_upper, anchor + acc))
+    np.testing.assert_allclose(a.lower, np.maximum(b.safe_lower, anchor - acc))

@@ -71,6 +71,7 @@ def _edit(old: str, new: str) -> str:
         ("d_s = ", "d_s = -1.0 #", "safety.d_s"),
         ("ddq_max = [", "ddq_max = [-1.0, ", "limits.ddq_max"),
         ('urdf = "builtin:birm"', 'urdf = "missing.urdf"', "robot.urdf"),
+        ("kp = 2.0", 'kp = 2.0\naccel_band = "servo"', "controller.accel_band"),
     ],
 )
 def test_bad_values_name_their_key(old: str, new: str, key: str) -> None:
