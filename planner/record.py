@@ -64,6 +64,15 @@ class CycleRecord:
     )
     min_clearance: float = float("inf")
     """Smallest robot↔bridge distance of this cycle over all pairs (m), inf if none measured."""
+    plan_velocity: FloatArray = field(default_factory=lambda: _zeros(0))
+    """u, the velocity the cycle layer of a two-layer planner (`ke-plan`) was pulled toward
+    (rad/s; m/s for a prismatic joint); NaN when it had no usable plan; empty for a planner
+    without a plan layer."""
+    plan_version: int = 0
+    """The plan followed (1, 2, … in the order plans were made); 0: none."""
+    plan_status: str = ""
+    """`ok` / `none` / `stale` / `failed` (planner/planners/ke_plan.py); empty without a plan
+    layer."""
 
 
 @dataclass(frozen=True)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
+
+import numpy as np
 
 from planner.model import RobotModel
 from planner.planners.base import CycleConstraint, CycleSettings, register_planner
 from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.ke_plan import FixedPlan, PlanTrackingPlanner, TrackingSettings
 from planner.planners.pnn import PDNNPlanner
 from planner.planners.wpinv import WeightedPinvPlanner
 from planner.solvers.base import make_solver
@@ -74,3 +78,40 @@ def pnn(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PDNN
     model = model or scenario.model()
     common = _baseline_common(scenario, model, settings)
     return PDNNPlanner(model, scenario.limits, scenario.dt, **common, **settings)
+
+
+@register_planner(
+    "ke-plan",
+    "kinetic-energy plan over the whole known path (SQP), tracked by the paper's QP (ours)",
+)
+def ke_plan(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PlanTrackingPlanner:
+    from planner.frames import IDENTITY_POSE
+    from planner.planners.path_plan import PathPlanner, PathPlanSettings
+
+    model = model or scenario.model()
+    solver_settings = settings.pop("solver_settings", {})
+    plan_settings = PathPlanSettings.from_settings(settings)
+    tracking = TrackingSettings(
+        plan_weight=float(settings.pop("plan_weight", TrackingSettings.plan_weight)),
+        plan_position_gain=float(
+            settings.pop("plan_position_gain", TrackingSettings.plan_position_gain)
+        ),
+    )
+    cycle = CycleSettings.from_scenario(scenario, settings, accel_band="command")
+    relax_weight = settings.pop("relax_weight", scenario.controller.relax_weight)
+    collision = bool(settings.pop("collision", True))
+    path_planner = PathPlanner.from_scenario(scenario, plan_settings)
+    plan = path_planner.plan(0.0, scenario.q0, np.zeros(model.n), IDENTITY_POSE)
+    return PlanTrackingPlanner(
+        model,
+        scenario.limits,
+        scenario.dt,
+        make_solver("alm", **solver_settings),
+        FixedPlan(replace(plan, version=1)),
+        tracking,
+        cycle=cycle,
+        relax_weight=relax_weight,
+        constraints=scenario_constraints(scenario, model),
+        use_constraint_rows=collision,
+        **settings,
+    )

@@ -93,7 +93,7 @@ class KineticEnergyPlanner(VelocityPlannerBase):
             upper=upper,
             A=qp.A,
             b=qp.b,
-            f=-w * (J.T @ xdot),
+            f=qp.linear - w * (J.T @ xdot),  # keeps a planner's own linear cost term (ke-plan)
         )
 
     @staticmethod

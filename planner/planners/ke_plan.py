@@ -1,0 +1,169 @@
+"""`ke-plan`: the cycle layer of the two-layer look-ahead planner.
+
+Every cycle solves the paper's QP (21) — the same task equality, the same Ω± and the same
+damper rows, so the safety guarantee does not depend on the plan — with the cost
+
+    ½ q̇ᵀ M q̇ + ½ φ (q̇ − u)ᵀ W (q̇ − u),   u = v_plan(t_{k+1}) + k_q (q_plan(t_k) − q_k)
+
+where (q_plan, v_plan) is the path layer's plan (planner/planners/path_plan.py) and W the
+diagonal of each joint's self-motion inertia: the kinetic energy it costs to move joint i at
+1 rad/s while the end effector stands still (`self_motion_inertia`). With W = M the plan would
+be ignored: joint 5's deviation from it costs almost nothing (M₅₅ = 8e-4 kg·m²), and joint 5 is
+exactly the joint the plan must hold back. Without a usable plan (none yet, stale, failed) the
+cycle is the paper's QP alone and the record says so (`plan_status`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.model import JointLimits, RobotModel
+from planner.planners.base import (
+    CycleConstraint,
+    CycleContext,
+    CycleInput,
+    CycleSettings,
+)
+from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.path_plan import PathPlan
+from planner.qp import VelocityQP
+from planner.record import CycleRecord
+from planner.solvers.base import QPSolver
+
+FloatArray = NDArray[np.float64]
+
+SELF_MOTION_INERTIA_MAX = 1.0e6
+"""kg·m² (kg for a prismatic joint): the weight of a joint that cannot move without moving the
+end effector (its self-motion inertia is unbounded); large enough to pin it to the plan."""
+
+
+def self_motion_inertia(M: FloatArray, J: FloatArray) -> FloatArray:
+    """m_i = min q̇ᵀ M q̇ subject to J q̇ = 0, q̇_i = 1, for every joint i.
+
+    With P = M⁻¹ − M⁻¹Jᵀ(J M⁻¹ Jᵀ)⁻¹ J M⁻¹ (the M⁻¹-projector onto J's null space), m_i = 1/P_ii
+    (the Schur complement of the 2-constraint problem)."""
+    Minv = np.linalg.inv(M)
+    JMi = J @ Minv
+    K = JMi @ J.T
+    P = Minv - JMi.T @ np.linalg.solve(K, JMi)
+    d = np.diag(P)
+    with np.errstate(divide="ignore"):
+        m = np.where(d > 1.0 / SELF_MOTION_INERTIA_MAX, 1.0 / np.maximum(d, 1e-300), np.inf)
+    return np.minimum(m, SELF_MOTION_INERTIA_MAX)
+
+
+@dataclass(frozen=True)
+class PlanView:
+    """What the cycle layer sees of the plan source at one cycle."""
+
+    plan: PathPlan | None
+    status: str
+    """`ok`: the plan is followed; `none`: no plan yet; `stale`: the newest plan is older than
+    allowed; `failed`: the last planning attempt failed and no valid plan is left."""
+
+
+class PlanSource(Protocol):
+    """Where the cycle layer gets its plan (a fixed plan, or a re-planner)."""
+
+    def view(self, inp: CycleInput) -> PlanView: ...
+
+    def reset(self) -> None: ...
+
+    def settings(self) -> dict[str, Any]: ...
+
+
+class FixedPlan:
+    """One plan made before the run (`replan = "off"`)."""
+
+    def __init__(self, plan: PathPlan) -> None:
+        self.plan = plan
+
+    def view(self, inp: CycleInput) -> PlanView:
+        return PlanView(self.plan, "ok")
+
+    def reset(self) -> None:
+        pass
+
+    def settings(self) -> dict[str, Any]:
+        return {"replan": "off"}
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    plan_weight: float = 10.0
+    """φ (dimensionless): the weight of following the plan against ½ q̇ᵀMq̇ (10 and 1000 gave the
+    same run on Bridge-I in the prototype: W already dwarfs M in the directions that matter)."""
+    plan_position_gain: float = 0.5
+    """k_q (1/s): how fast a deviation from the plan's positions is corrected."""
+
+
+class PlanTrackingPlanner(KineticEnergyPlanner):
+    """The paper's QP with the plan-following cost (module docstring)."""
+
+    def __init__(
+        self,
+        model: RobotModel,
+        limits: JointLimits,
+        dt: float,
+        solver: QPSolver,
+        source: PlanSource,
+        tracking: TrackingSettings | None = None,
+        name: str = "ke-plan",
+        cycle: CycleSettings | None = None,
+        relax_weight: float = 1.0e4,
+        constraints: list[CycleConstraint] | None = None,
+        use_constraint_rows: bool = True,
+    ) -> None:
+        super().__init__(
+            model, limits, dt, solver, name, cycle, relax_weight, constraints, use_constraint_rows
+        )
+        self.source = source
+        self.tracking = tracking or TrackingSettings()
+        self._view = PlanView(None, "none")
+        self._u: FloatArray | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self.source.reset()
+
+    def settings(self) -> dict[str, Any]:
+        out = super().settings()
+        out["plan_weight"] = self.tracking.plan_weight
+        out["plan_position_gain"] = self.tracking.plan_position_gain
+        out["plan_source"] = self.source.settings()
+        return out
+
+    def plan_velocity(self, ctx: CycleContext) -> FloatArray | None:
+        """u for this cycle, or None without a usable plan."""
+        plan = self._view.plan
+        if plan is None or self._view.status != "ok":
+            return None
+        t = float(ctx.inp.t)
+        v_next, _ = plan.sample(t + self.dt)
+        _, q_now = plan.sample(t)
+        return v_next + self.tracking.plan_position_gain * (q_now - ctx.kin.q)
+
+    def build_qp(self, ctx: CycleContext) -> VelocityQP:
+        qp = super().build_qp(ctx)
+        u = self.plan_velocity(ctx)
+        self._u = u
+        if u is None:
+            return qp
+        w = self.tracking.plan_weight * self_motion_inertia(ctx.kin.M, ctx.kin.J)
+        return replace(qp, H=qp.H + np.diag(w), f=qp.linear - w * u)
+
+    def step(self, inp: CycleInput) -> CycleRecord:
+        self._view = self.source.view(inp)
+        self._u = None
+        record = super().step(inp)
+        plan = self._view.plan
+        record.plan_status = self._view.status
+        record.plan_version = 0 if plan is None else plan.version
+        record.plan_velocity = (
+            np.full(self.model.n, np.nan) if self._u is None else np.asarray(self._u, float)
+        )
+        return record
