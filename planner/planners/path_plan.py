@@ -87,7 +87,7 @@ class PathPlanSettings:
     trust_radius_min: float = 1.0e-4
     trust_radius_max: float = 0.8
     max_iterations: int = 60
-    tolerance: float = 1.0e-6
+    tolerance: float = 1.0e-5
     """Stop when the QP predicts a merit decrease below tolerance × (1 + φ)."""
     armijo: float = 1.0e-4
     """Sufficient-decrease share of the predicted decrease in the line search."""
