@@ -167,7 +167,7 @@ def test_the_cycle_cost_pulls_toward_the_plan_in_the_self_motion(short: Scenario
         True,
         1,
     )
-    x_ref, xdot_ref = short.path.sample(short.dt)
+    _, xdot_ref = short.path.sample(short.dt)
     inp = CycleInput(0.0, 0, q, u.copy(), kin.x + xdot_ref * short.dt, xdot_ref)
     minimiser = {}
     for phi in (0.0, 10.0):
