@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -10,7 +9,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.planners.base import CycleConstraint, CycleSettings, register_planner
 from planner.planners.ke import KineticEnergyPlanner
-from planner.planners.ke_plan import FixedPlan, PlanTrackingPlanner, TrackingSettings
+from planner.planners.ke_plan import PlanTrackingPlanner, TrackingSettings
 from planner.planners.pnn import PDNNPlanner
 from planner.planners.wpinv import WeightedPinvPlanner
 from planner.solvers.base import make_solver
@@ -87,10 +86,12 @@ def pnn(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PDNN
 def ke_plan(scenario: Any, model: RobotModel | None = None, **settings: Any) -> PlanTrackingPlanner:
     from planner.frames import IDENTITY_POSE
     from planner.planners.path_plan import PathPlanner, PathPlanSettings
+    from planner.planners.replan import Replanner, ReplanSettings
 
     model = model or scenario.model()
     solver_settings = settings.pop("solver_settings", {})
     plan_settings = PathPlanSettings.from_settings(settings)
+    replan_settings = ReplanSettings.from_settings(settings)
     tracking = TrackingSettings(
         plan_weight=float(settings.pop("plan_weight", TrackingSettings.plan_weight)),
         plan_position_gain=float(
@@ -107,7 +108,7 @@ def ke_plan(scenario: Any, model: RobotModel | None = None, **settings: Any) -> 
         scenario.limits,
         scenario.dt,
         make_solver("alm", **solver_settings),
-        FixedPlan(replace(plan, version=1)),
+        Replanner(scenario, path_planner, plan, replan_settings),
         tracking,
         cycle=cycle,
         relax_weight=relax_weight,

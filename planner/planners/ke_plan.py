@@ -76,22 +76,6 @@ class PlanSource(Protocol):
     def settings(self) -> dict[str, Any]: ...
 
 
-class FixedPlan:
-    """One plan made before the run (`replan = "off"`)."""
-
-    def __init__(self, plan: PathPlan) -> None:
-        self.plan = plan
-
-    def view(self, inp: CycleInput) -> PlanView:
-        return PlanView(self.plan, "ok")
-
-    def reset(self) -> None:
-        pass
-
-    def settings(self) -> dict[str, Any]:
-        return {"replan": "off"}
-
-
 @dataclass(frozen=True)
 class TrackingSettings:
     plan_weight: float = 10.0
@@ -129,6 +113,12 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
     def reset(self) -> None:
         super().reset()
         self.source.reset()
+
+    def close(self) -> None:
+        """Stops the plan source's worker, if it has one."""
+        close = getattr(self.source, "close", None)
+        if callable(close):
+            close()
 
     def settings(self) -> dict[str, Any]:
         out = super().settings()

@@ -124,6 +124,8 @@ class PathPlan:
     """Σ_j h ½ v_jᵀ M(q_j) v_j (J·s) of the plan."""
     task_error_max_m: float
     """Largest node position error ‖x(q_j) − x_ref(t_j)‖ (m)."""
+    task_error_m: FloatArray
+    """(N + 1,) node position errors (m); node 0, the start, is not planned (0)."""
     clearance_min_m: float
     """Smallest robot↔bridge distance over the nodes (m)."""
     iterations: int
@@ -423,7 +425,7 @@ class PathPlanner:
                 radius = min(2.0 * radius, s.trust_radius_max)
             elif alpha < 1.0 or ratio < 0.25:
                 radius = max(0.5 * radius, s.trust_radius_min)
-        err = float(np.linalg.norm(ev.x_err, axis=1).max())
+        errors = np.concatenate([[0.0], np.linalg.norm(ev.x_err, axis=1)])
         return PathPlan(
             t0=float(t0),
             h=h,
@@ -431,7 +433,8 @@ class PathPlanner:
             v=np.vstack([v0, V]),
             base_pose=pose,
             kinetic_energy_integral=ev.kinetic,
-            task_error_max_m=err,
+            task_error_max_m=float(errors.max()),
+            task_error_m=errors,
             clearance_min_m=ev.clearance,
             iterations=iterations,
             solve_time_s=time.perf_counter() - start,

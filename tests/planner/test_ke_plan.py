@@ -161,6 +161,7 @@ def test_the_cycle_cost_pulls_toward_the_plan_in_the_self_motion(short: Scenario
         IDENTITY_POSE,
         0.0,
         0.0,
+        np.zeros(2),
         1.0,
         1,
         0.0,
@@ -191,3 +192,54 @@ def test_a_plan_with_a_different_setting_differs(short: Scenario, plan: PathPlan
     dv = np.abs(np.diff(slow.v, axis=0))
     assert np.all(dv <= 0.3 * short.limits.ddq_max * slow.h * (1 + 1e-6))
     assert not np.allclose(slow.v, plan.v)
+
+
+def _offset_run(short: Scenario, **settings: object) -> tuple[list[CycleRecord], object]:
+    """The short path with the platform 3 cm off its nominal pose from the start."""
+    pose = IDENTITY_POSE.copy()
+    pose[1] = 0.03
+    planner = make_planner("ke-plan", short, **settings)
+    sink = ListSink()
+    simulate(short, planner, sink, base_poses=lambda _k, _t: pose)
+    planner.close()  # type: ignore[attr-defined]
+    return sink.records, planner
+
+
+def test_replan_from_the_measured_pose_is_synchronous_and_reproducible(short: Scenario) -> None:
+    a, planner = _offset_run(short, replan="sync")
+    b, _ = _offset_run(short, replan="sync")
+    events = planner.source.events  # type: ignore[attr-defined]
+    assert events and events[0].accepted and events[0].reason == "pose"
+    assert events[0].t_request == events[0].t_done == 0.0
+    assert max(r.plan_version for r in a) >= 2
+    assert [r.dq_cmd.tolist() for r in a] == [r.dq_cmd.tolist() for r in b]
+    # the arm starts 3 cm off the path and takes it up within its acceleration limit
+    settled = [(x, y) for x, y in itertools.pairwise(a) if x.t > 10.0]
+    assert {y.status for _, y in settled} == {"ok"}
+    assert max(np.linalg.norm(y.x - x.x_ref) for x, y in settled) < 1e-3
+
+
+def test_a_plan_that_keeps_failing_degrades_to_the_cycle_layer_flagged(short: Scenario) -> None:
+    records, planner = _offset_run(
+        short, replan="sync", replan_accept_clearance_m=10.0, replan_max_age_s=4.0
+    )
+    events = planner.source.events  # type: ignore[attr-defined]
+    assert events and not any(e.accepted for e in events)
+    late = [r for r in records if r.t > 4.0 + short.dt]
+    assert late and {r.plan_status for r in late} == {"failed"}
+    assert all(np.all(np.isnan(r.plan_velocity)) for r in late)
+    assert {r.plan_version for r in late} == {0}
+    # the paper's QP alone: every bound still holds, and the path once the offset is taken up
+    assert {r.status for r in late if r.t > 10.0} == {"ok"}
+    assert all(
+        np.all(r.dq_cmd >= r.lower - 1e-9) and np.all(r.dq_cmd <= r.upper + 1e-9) for r in records
+    )
+
+
+def test_a_background_thread_replans_without_being_waited_for(short: Scenario) -> None:
+    records, planner = _offset_run(short, replan="thread")
+    events = planner.source.events  # type: ignore[attr-defined]
+    # the cycle that asked did not wait: the plan arrived in a later cycle
+    assert events and events[0].t_done > events[0].t_request
+    assert {r.status for r in records if r.t > 10.0} == {"ok"}
+    assert any(r.plan_version >= 2 for r in records)
