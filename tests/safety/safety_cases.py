@@ -66,6 +66,9 @@ class CaseResult:
     tracking_error_max: float
     worst_pair: str
     seconds: float
+    planner: str = "ke-alm"
+    kinetic_energy_integral: float = float("nan")
+    """∫ ½ q̇ᵀM(q)q̇ dt of the measured motion (J·s)."""
 
 
 def run_case(
@@ -91,6 +94,10 @@ def run_case(
     t0 = time.perf_counter()
     simulate(sc, p, sink, cycles=cycles, seed=seed, base_poses=lambda _k, t: dist.pose(t))
     seconds = time.perf_counter() - t0
+    close = getattr(p, "close", None)
+    if callable(close):
+        close()
+    model = sc.model()
     recs = sink.records
     lim = sc.limits
     q = np.array([r.q for r in recs])
@@ -140,11 +147,13 @@ def run_case(
         tracking_error_max=float(err.max()),
         worst_pair=f"{recs[k].distance_points[i]}/{recs[k].distance_obstacles[i]}@t={recs[k].t:.1f}",
         seconds=seconds,
+        planner=planner,
+        kinetic_energy_integral=sc.dt * sum(model.kinetic_energy(r.q, r.dq) for r in recs),
     )
 
 
-def _run(args: tuple[str, float, int, bool]) -> CaseResult:
-    return run_case(args[0], args[1], args[2], args[3])
+def _run(args: tuple[str, float, int, bool, str]) -> CaseResult:
+    return run_case(args[0], args[1], args[2], args[3], planner=args[4])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,12 +163,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", nargs="+", default=["bridge-i", "bridge-ii"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None, help="write every case's result here")
+    ap.add_argument(
+        "--planner",
+        default="ke-alm",
+        help="planner to sweep; only ke-alm is also run without its collision rows",
+    )
     ns = ap.parse_args(argv)
+    row_modes = (True, False) if ns.planner == "ke-alm" else (True,)
     jobs = [
-        (s, d, seed, rows)
+        (s, d, seed, rows, ns.planner)
         for s in ns.scenarios
         for d in ns.drifts
-        for rows in (True, False)
+        for rows in row_modes
         for seed in range(ns.seeds)  # the servo's time constants are seeded too (drift 0)
     ]
     results: list[CaseResult] = []
