@@ -39,8 +39,8 @@ DOUBLE_SCALARS = {
     24: "min_clearance",
 }
 FIXED64_SCALARS = {2: "index"}
-FIXED32_SCALARS = {18: "iterations"}
-VARINT_SCALARS = {21: "status"}
+FIXED32_SCALARS = {18: "iterations", 26: "plan_version"}
+VARINT_SCALARS = {21: "status", 27: "plan_status"}
 DOUBLE_LISTS = {
     3: "q",
     4: "dq",
@@ -55,6 +55,7 @@ DOUBLE_LISTS = {
     13: "b",
     14: "distances",
     23: "base_pose",
+    25: "plan_velocity",
 }
 UINT_LISTS = {15: "distance_points", 16: "distance_obstacles", 17: "active"}
 PAD = 16  # zero bytes after the data so that bounded over-reads stay in the buffer
@@ -92,8 +93,10 @@ def _empty() -> Columns:
     for name in DOUBLE_SCALARS.values():
         c.scalars[name] = np.zeros(0)
     c.scalars["index"] = np.zeros(0, np.uint64)
-    c.scalars["iterations"] = np.zeros(0, np.uint32)
-    c.scalars["status"] = np.zeros(0, np.int32)
+    for name in FIXED32_SCALARS.values():
+        c.scalars[name] = np.zeros(0, np.uint32)
+    for name in VARINT_SCALARS.values():
+        c.scalars[name] = np.zeros(0, np.int32)
     for name in DOUBLE_LISTS.values():
         c.lists[name] = (np.zeros(1, np.int64), np.zeros(0))
     for name in UINT_LISTS.values():
@@ -112,8 +115,10 @@ def decode_reference(payloads: list[bytes]) -> Columns:
     for name in DOUBLE_SCALARS.values():
         c.scalars[name] = np.array([getattr(m, name) for m in msgs], dtype=np.float64)
     c.scalars["index"] = np.array([m.index for m in msgs], dtype=np.uint64)  # fixed64
-    c.scalars["iterations"] = np.array([m.iterations for m in msgs], dtype=np.uint32)
-    c.scalars["status"] = np.array([m.status for m in msgs], dtype=np.int32)
+    for name in FIXED32_SCALARS.values():
+        c.scalars[name] = np.array([getattr(m, name) for m in msgs], dtype=np.uint32)
+    for name in VARINT_SCALARS.values():
+        c.scalars[name] = np.array([getattr(m, name) for m in msgs], dtype=np.int32)
     for names, dtype in ((DOUBLE_LISTS, np.float64), (UINT_LISTS, np.uint32)):
         for name in names.values():
             seqs = [getattr(m, name) for m in msgs]
@@ -156,6 +161,9 @@ WIRE = {
     22: 1,
     23: 2,
     24: 1,
+    25: 2,
+    26: 5,
+    27: 0,
 }
 """Wire type of each field in the canonical (packed) encoding."""
 PREFIX_FIELDS = (
@@ -163,8 +171,9 @@ PREFIX_FIELDS = (
     | frozenset(FIXED64_SCALARS)
     | frozenset(FIXED32_SCALARS)
     | frozenset(VARINT_SCALARS)
-    | frozenset({3, 4, 5, 6, 7, 8, 9, 10, 11, 23})
+    | frozenset({3, 4, 5, 6, 7, 8, 9, 10, 11, 23, 25})
 )
+MAX_FIELD = max(WIRE)
 
 
 def _varint(buf: np.ndarray, pos: I64) -> tuple[np.ndarray, I64]:
@@ -390,8 +399,10 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
     for name in DOUBLE_SCALARS.values():
         out.scalars[name] = np.zeros(n)
     out.scalars["index"] = np.zeros(n, np.uint64)
-    out.scalars["iterations"] = np.zeros(n, np.uint32)
-    out.scalars["status"] = np.zeros(n, np.int32)
+    for name in FIXED32_SCALARS.values():
+        out.scalars[name] = np.zeros(n, np.uint32)
+    for name in VARINT_SCALARS.values():
+        out.scalars[name] = np.zeros(n, np.int32)
     for name in DOUBLE_LISTS.values():
         out.lists[name] = (np.zeros(n + 1, np.int64), np.zeros(0))
     for name in UINT_LISTS.values():
@@ -399,8 +410,8 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
     if M.size == 0:
         return out
     by_field = np.argsort(F, kind="stable")
-    bounds = np.searchsorted(F[by_field], np.arange(26))
-    for f in range(1, 25):
+    bounds = np.searchsorted(F[by_field], np.arange(MAX_FIELD + 2))
+    for f in range(1, MAX_FIELD + 1):
         sel = by_field[bounds[f] : bounds[f + 1]]
         if sel.size == 0:
             continue
@@ -418,12 +429,12 @@ def _assemble(n: int, buf: np.ndarray, occ: Occ) -> Columns:
                 raise _Malformed
             o = Off[sel]
             raw = buf[o[:, None] + np.arange(4, dtype=np.int64)]
-            out.scalars["iterations"][M[sel]] = np.ascontiguousarray(raw).view("<u4")[:, 0]
+            out.scalars[FIXED32_SCALARS[f]][M[sel]] = np.ascontiguousarray(raw).view("<u4")[:, 0]
         elif f in VARINT_SCALARS:
             if (w != 0).any():
                 raise _Malformed
             u = Off[sel].view(np.uint64)
-            out.scalars["status"][M[sel]] = (
+            out.scalars[VARINT_SCALARS[f]][M[sel]] = (
                 (u & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
             )
         elif f in DOUBLE_LISTS:

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from birm_logs.errors import RecordError
-from birm_logs.well_known import N_JOINTS, STATUS_VALUES
+from birm_logs.well_known import N_JOINTS, PLAN_STATUS_VALUES, STATUS_VALUES
 from planner.record import CycleRecord
 
 _D = struct.Struct("<d")
@@ -48,7 +48,9 @@ _T_SOLVE = _tag(20, 1)
 _T_STATUS = _tag(21, 0)
 _T_KE = _tag(22, 1)
 _T_MINCL = _tag(24, 1)
-_T_PACKED = {f: _tag(f, 2) for f in range(3, 24)}
+_T_PLAN_VERSION = _tag(26, 5)  # fixed32
+_T_PLAN_STATUS = _tag(27, 0)
+_T_PACKED = {f: _tag(f, 2) for f in range(3, 26)}
 _Q = struct.Struct("<Q")
 _I = struct.Struct("<I")
 
@@ -95,6 +97,22 @@ def _uint32(v: object) -> int:
 
 
 _STATUS_BYTES = {name: _T_STATUS + varint(v) for name, v in STATUS_VALUES.items()}
+_PLAN_STATUS_BYTES = {name: _T_PLAN_STATUS + varint(v) for name, v in PLAN_STATUS_VALUES.items()}
+
+
+def _plan_fields(rec: CycleRecord) -> bytes:
+    """Fields 25–27 of a planner with a plan layer (``plan_status`` set), else nothing: the
+    messages of every other planner stay byte for byte what they were."""
+    if not rec.plan_status:
+        return b""
+    try:
+        status = _PLAN_STATUS_BYTES[rec.plan_status]
+    except KeyError:
+        raise RecordError(f"unknown plan status {rec.plan_status!r}") from None
+    version = int(rec.plan_version)
+    if not 0 <= version < 1 << 32:
+        raise RecordError(f"plan_version {version} does not fit in uint32")
+    return packed_doubles(25, rec.plan_velocity) + _T_PLAN_VERSION + _I.pack(version) + status
 
 
 def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
@@ -144,6 +162,7 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
             _D.pack(rec.kinetic_energy),
             _T_MINCL,
             _D.pack(rec.min_clearance),
+            _plan_fields(rec),
             packed_doubles(12, a_rows),
             packed_doubles(13, rec.b),
             packed_doubles(14, rec.distances),

@@ -53,6 +53,7 @@ from birm_logs.well_known import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
     N_JOINTS,
+    PLAN_STATUS_NAMES,
     SCHEMA_ENCODING,
     STATUS_NAMES,
     Attachment,
@@ -466,6 +467,17 @@ def columns_to_arrow(cols: Columns, names: _NameTable, path: Path, schema_versio
         else:
             out.append((name, pa.array(cols.scalars[name])))
     out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
+    plan_status = cols.scalars["plan_status"]
+    if plan_status.size and (plan_status != 0).any():
+        # a planner with a plan layer (ke-plan): its columns, absent from every other log
+        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, N_JOINTS)
+        out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
+        out.append(
+            (
+                "plan_status",
+                pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
+            )
+        )
     table = pa.table(dict(out))
     return table.replace_schema_metadata(
         {"birm.schema_version": str(schema_version), "birm.source": str(path)}
@@ -515,6 +527,7 @@ def _records(cols: Columns, names: _NameTable, path: Path) -> Iterator[CycleReco
         s["min_clearance"].tolist(),
     )
     status = s["status"].tolist()
+    plan_version, plan_status = s["plan_version"].tolist(), s["plan_status"].tolist()
     for i in range(cols.n):
 
         def arr(name: str, i: int = i) -> np.ndarray:
@@ -556,6 +569,9 @@ def _records(cols: Columns, names: _NameTable, path: Path) -> Iterator[CycleReco
             kinetic_energy=ke[i],
             base_pose=arr("base_pose"),
             min_clearance=mc[i],
+            plan_velocity=arr("plan_velocity"),
+            plan_version=plan_version[i],
+            plan_status=PLAN_STATUS_NAMES.get(plan_status[i], "unknown"),
         )
 
 

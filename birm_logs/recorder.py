@@ -32,6 +32,7 @@ from birm_logs.well_known import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
     PROFILE,
+    REPLAN_EVENT_PREFIX,
     SCHEMA_ENCODING,
     SCHEMA_VERSION,
     Attachment,
@@ -177,6 +178,8 @@ class Recorder:
             self._count += 1
             if now - self._chunk_born >= self._max_age:
                 self._flush_locked()
+        for text in record.plan_events:
+            self.event(REPLAN_EVENT_PREFIX + text, t=record.t, index=int(record.index))
 
     def event(
         self, text: str, level: str = "info", *, t: float | None = None, index: int | None = None

@@ -86,3 +86,14 @@ STATUS_NAMES: Final[dict[int, str]] = {
     cycle_pb2.STATUS_ERROR: "error",
 }
 STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in STATUS_NAMES.items()}
+
+PLAN_STATUS_NAMES: Final[dict[int, str]] = {
+    cycle_pb2.PLAN_STATUS_UNSPECIFIED: "",  # the planner has no plan layer
+    cycle_pb2.PLAN_STATUS_OK: "ok",
+    cycle_pb2.PLAN_STATUS_NONE: "none",
+    cycle_pb2.PLAN_STATUS_STALE: "stale",
+    cycle_pb2.PLAN_STATUS_FAILED: "failed",
+}
+PLAN_STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in PLAN_STATUS_NAMES.items() if v}
+REPLAN_EVENT_PREFIX: Final = "replan "
+"""/birm/event texts of re-plan events start with this, then a JSON object."""

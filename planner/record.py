@@ -73,6 +73,9 @@ class CycleRecord:
     plan_status: str = ""
     """`ok` / `none` / `stale` / `failed` (planner/planners/ke_plan.py); empty without a plan
     layer."""
+    plan_events: list[str] = field(default_factory=list)
+    """Re-plan attempts that finished in this cycle, one JSON object each (a recorder writes
+    them as events, not as cycle fields)."""
 
 
 @dataclass(frozen=True)

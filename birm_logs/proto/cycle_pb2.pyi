@@ -19,6 +19,14 @@ class Status(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     STATUS_RELAXED: _ClassVar[Status]
     STATUS_INFEASIBLE: _ClassVar[Status]
     STATUS_ERROR: _ClassVar[Status]
+
+class PlanStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    PLAN_STATUS_UNSPECIFIED: _ClassVar[PlanStatus]
+    PLAN_STATUS_OK: _ClassVar[PlanStatus]
+    PLAN_STATUS_NONE: _ClassVar[PlanStatus]
+    PLAN_STATUS_STALE: _ClassVar[PlanStatus]
+    PLAN_STATUS_FAILED: _ClassVar[PlanStatus]
 SCHEMA_VERSION_UNSPECIFIED: SchemaVersion
 SCHEMA_VERSION_CURRENT: SchemaVersion
 STATUS_UNSPECIFIED: Status
@@ -26,9 +34,14 @@ STATUS_OK: Status
 STATUS_RELAXED: Status
 STATUS_INFEASIBLE: Status
 STATUS_ERROR: Status
+PLAN_STATUS_UNSPECIFIED: PlanStatus
+PLAN_STATUS_OK: PlanStatus
+PLAN_STATUS_NONE: PlanStatus
+PLAN_STATUS_STALE: PlanStatus
+PLAN_STATUS_FAILED: PlanStatus
 
 class Cycle(_message.Message):
-    __slots__ = ("t", "index", "q", "dq", "dq_cmd", "lower", "upper", "x", "x_ref", "xdot_ref", "xdot_task", "a_rows", "b", "distances", "distance_points", "distance_obstacles", "active", "iterations", "residual", "solve_time", "status", "kinetic_energy", "base_pose", "min_clearance")
+    __slots__ = ("t", "index", "q", "dq", "dq_cmd", "lower", "upper", "x", "x_ref", "xdot_ref", "xdot_task", "a_rows", "b", "distances", "distance_points", "distance_obstacles", "active", "iterations", "residual", "solve_time", "status", "kinetic_energy", "base_pose", "min_clearance", "plan_velocity", "plan_version", "plan_status")
     T_FIELD_NUMBER: _ClassVar[int]
     INDEX_FIELD_NUMBER: _ClassVar[int]
     Q_FIELD_NUMBER: _ClassVar[int]
@@ -53,6 +66,9 @@ class Cycle(_message.Message):
     KINETIC_ENERGY_FIELD_NUMBER: _ClassVar[int]
     BASE_POSE_FIELD_NUMBER: _ClassVar[int]
     MIN_CLEARANCE_FIELD_NUMBER: _ClassVar[int]
+    PLAN_VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    PLAN_VERSION_FIELD_NUMBER: _ClassVar[int]
+    PLAN_STATUS_FIELD_NUMBER: _ClassVar[int]
     t: float
     index: int
     q: _containers.RepeatedScalarFieldContainer[float]
@@ -77,7 +93,10 @@ class Cycle(_message.Message):
     kinetic_energy: float
     base_pose: _containers.RepeatedScalarFieldContainer[float]
     min_clearance: float
-    def __init__(self, t: _Optional[float] = ..., index: _Optional[int] = ..., q: _Optional[_Iterable[float]] = ..., dq: _Optional[_Iterable[float]] = ..., dq_cmd: _Optional[_Iterable[float]] = ..., lower: _Optional[_Iterable[float]] = ..., upper: _Optional[_Iterable[float]] = ..., x: _Optional[_Iterable[float]] = ..., x_ref: _Optional[_Iterable[float]] = ..., xdot_ref: _Optional[_Iterable[float]] = ..., xdot_task: _Optional[_Iterable[float]] = ..., a_rows: _Optional[_Iterable[float]] = ..., b: _Optional[_Iterable[float]] = ..., distances: _Optional[_Iterable[float]] = ..., distance_points: _Optional[_Iterable[int]] = ..., distance_obstacles: _Optional[_Iterable[int]] = ..., active: _Optional[_Iterable[int]] = ..., iterations: _Optional[int] = ..., residual: _Optional[float] = ..., solve_time: _Optional[float] = ..., status: _Optional[_Union[Status, str]] = ..., kinetic_energy: _Optional[float] = ..., base_pose: _Optional[_Iterable[float]] = ..., min_clearance: _Optional[float] = ...) -> None: ...
+    plan_velocity: _containers.RepeatedScalarFieldContainer[float]
+    plan_version: int
+    plan_status: PlanStatus
+    def __init__(self, t: _Optional[float] = ..., index: _Optional[int] = ..., q: _Optional[_Iterable[float]] = ..., dq: _Optional[_Iterable[float]] = ..., dq_cmd: _Optional[_Iterable[float]] = ..., lower: _Optional[_Iterable[float]] = ..., upper: _Optional[_Iterable[float]] = ..., x: _Optional[_Iterable[float]] = ..., x_ref: _Optional[_Iterable[float]] = ..., xdot_ref: _Optional[_Iterable[float]] = ..., xdot_task: _Optional[_Iterable[float]] = ..., a_rows: _Optional[_Iterable[float]] = ..., b: _Optional[_Iterable[float]] = ..., distances: _Optional[_Iterable[float]] = ..., distance_points: _Optional[_Iterable[int]] = ..., distance_obstacles: _Optional[_Iterable[int]] = ..., active: _Optional[_Iterable[int]] = ..., iterations: _Optional[int] = ..., residual: _Optional[float] = ..., solve_time: _Optional[float] = ..., status: _Optional[_Union[Status, str]] = ..., kinetic_energy: _Optional[float] = ..., base_pose: _Optional[_Iterable[float]] = ..., min_clearance: _Optional[float] = ..., plan_velocity: _Optional[_Iterable[float]] = ..., plan_version: _Optional[int] = ..., plan_status: _Optional[_Union[PlanStatus, str]] = ...) -> None: ...
 
 class NameTable(_message.Message):
     __slots__ = ("robot_points", "obstacles")

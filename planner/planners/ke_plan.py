@@ -15,7 +15,8 @@ cycle is the paper's QP alone and the record says so (`plan_status`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import json
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -109,10 +110,12 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         self.tracking = tracking or TrackingSettings()
         self._view = PlanView(None, "none")
         self._u: FloatArray | None = None
+        self._events_seen = 0
 
     def reset(self) -> None:
         super().reset()
         self.source.reset()
+        self._events_seen = 0
 
     def close(self) -> None:
         """Stops the plan source's worker, if it has one."""
@@ -156,4 +159,8 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         record.plan_velocity = (
             np.full(self.model.n, np.nan) if self._u is None else np.asarray(self._u, float)
         )
+        events = getattr(self.source, "events", [])
+        if len(events) > self._events_seen:
+            record.plan_events = [json.dumps(asdict(e)) for e in events[self._events_seen :]]
+            self._events_seen = len(events)
         return record
