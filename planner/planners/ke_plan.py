@@ -22,18 +22,18 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.model import JointLimits, RobotModel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
     CycleInput,
     CycleSettings,
 )
+from planner.planners.cycle_record import CycleRecord
 from planner.planners.ke import KineticEnergyPlanner
 from planner.planners.path_plan import PathPlan
-from planner.qp import VelocityQP
-from planner.record import CycleRecord
-from planner.solvers.base import QPSolver
+from planner.qp.problem import VelocityQP
+from planner.qp.solvers.base import QPSolver
+from planner.robot.model import JointLimits, RobotModel
 
 FloatArray = NDArray[np.float64]
 

@@ -42,16 +42,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.collision import CollisionAvoidance
-from planner.frames import pose_rotation_translation
-from planner.model import JointLimits, RobotModel
-from planner.planners.horizon_qp import (
+from planner.qp.horizon import (
     DEFAULT_SOLVER,
     INFINITY,
     HorizonQP,
     HorizonSolveError,
     solve_horizon_qp,
 )
+from planner.robot.frames import pose_rotation_translation
+from planner.robot.model import JointLimits, RobotModel
+from planner.safety.collision import CollisionAvoidance
 
 FloatArray = NDArray[np.float64]
 

@@ -113,7 +113,7 @@ _LOCAL = threading.local()
 
 def _worker_init(scenario_text: str, urdf_text: str, settings: dict[str, Any]) -> None:
     """Builds the worker's own path planner (pinocchio data is not shared between threads)."""
-    from planner.scenario import parse_scenario
+    from planner.world.scenario import parse_scenario
 
     scenario = parse_scenario(scenario_text, urdf_text=urdf_text)
     _LOCAL.planner = PathPlanner.from_scenario(scenario, PathPlanSettings(**settings))

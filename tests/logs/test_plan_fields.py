@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 import birm_logs
-from birm_logs._encode import encode_cycle
-from birm_logs.proto import cycle_pb2
+from birm_logs.format.cycle_encoder import encode_cycle
+from birm_logs.format.names import REPLAN_EVENT_PREFIX
+from birm_logs.format.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
-from birm_logs.well_known import REPLAN_EVENT_PREFIX
 
 STATUSES = ["ok", "ok", "none", "stale", "failed", "ok"]
 

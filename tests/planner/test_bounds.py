@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.bounds import position_speed_limit, velocity_bounds
-from planner.model import JointLimits
+from planner.robot.model import JointLimits
+from planner.robot.velocity_bounds import position_speed_limit, velocity_bounds
 
 LIM = JointLimits(
     q_min=np.full(5, -1.0), q_max=np.full(5, 1.0), dq_max=np.full(5, 0.5), ddq_max=np.full(5, 0.1)
@@ -129,7 +129,7 @@ def test_compiled_bounds_equal_the_numpy_formulas() -> None:
 def _ramp_ratio(anchor_on_command: bool, tau: float = 0.03, cycles: int = 150) -> np.ndarray:
     """Command the top of the acceleration band every cycle through a first-order servo and
     return the measured |Δq̇|/(q̈_max Δt) per cycle (the realised ramp ratio)."""
-    from planner.simulator import FirstOrderServo
+    from planner.sim.simulator import FirstOrderServo
 
     servo = FirstOrderServo(np.full(5, tau), DT)
     q, dq = np.zeros(5), np.zeros(5)

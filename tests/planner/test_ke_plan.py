@@ -12,13 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.frames import IDENTITY_POSE
-from planner.planners.base import CycleInput, make_planner, planner_names
+from planner.planners.base import CycleInput
+from planner.planners.cycle_record import CycleRecord, ListSink
 from planner.planners.ke_plan import self_motion_inertia
 from planner.planners.path_plan import PathPlan, PathPlanner, PathPlanSettings
-from planner.record import CycleRecord, ListSink
-from planner.scenario import Scenario, builtin_scenario_text, load_scenario, parse_scenario
-from planner.simulator import simulate
+from planner.planners.registry import make_planner, planner_names
+from planner.robot.frames import IDENTITY_POSE
+from planner.sim.simulator import simulate
+from planner.world.scenario import Scenario, builtin_scenario_text, load_scenario, parse_scenario
 
 SETTINGS = PathPlanSettings()
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
