@@ -157,6 +157,7 @@ class Replanner:
         self._last_failed = False
         self._away_since: float | None = None
         """Cycle time at which the world first moved away from the current plan."""
+        self._last_t = 0.0
 
     def settings(self) -> dict[str, Any]:
         return {"replan": self.config.mode} | {
@@ -166,6 +167,7 @@ class Replanner:
     def view(self, inp: CycleInput) -> PlanView:
         s = self.config
         t = float(inp.t)
+        self._last_t = t
         if s.mode == "off":
             return PlanView(self.plan, "ok")
         self._collect(t)
@@ -181,6 +183,16 @@ class Replanner:
         if self._away_since is not None and t - self._away_since > s.max_age_s:
             return PlanView(None, "failed" if self._last_failed else "stale")
         return PlanView(self.plan, "ok")
+
+    def wait_for_pending(self, timeout_s: float) -> bool:
+        """Blocks until a pending re-plan is taken (tests, benchmarks; never a cycle). True when
+        nothing is pending any more."""
+        pending = self._pending
+        if pending is None:
+            return True
+        cf.wait([pending[0]], timeout=timeout_s)
+        self._collect(self._last_t)
+        return self._pending is None
 
     def close(self) -> None:
         """Stops the worker (a pending plan is dropped)."""

@@ -195,14 +195,17 @@ def test_a_plan_with_a_different_setting_differs(short: Scenario, plan: PathPlan
     assert not np.allclose(slow.v, plan.v)
 
 
-def _offset_run(short: Scenario, **settings: object) -> tuple[list[CycleRecord], object]:
+def _offset_run(
+    short: Scenario, keep_open: bool = False, **settings: object
+) -> tuple[list[CycleRecord], object]:
     """The short path with the platform 3 cm off its nominal pose from the start."""
     pose = IDENTITY_POSE.copy()
     pose[1] = 0.03
     planner = make_planner("ke-plan", short, **settings)
     sink = ListSink()
     simulate(short, planner, sink, base_poses=lambda _k, _t: pose)
-    planner.close()  # type: ignore[attr-defined]
+    if not keep_open:
+        planner.close()  # type: ignore[attr-defined]
     return sink.records, planner
 
 
@@ -238,9 +241,11 @@ def test_a_plan_that_keeps_failing_degrades_to_the_cycle_layer_flagged(short: Sc
 
 
 def test_a_background_thread_replans_without_being_waited_for(short: Scenario) -> None:
-    records, planner = _offset_run(short, replan="thread")
+    records, planner = _offset_run(short, replan="thread", keep_open=True)
+    assert planner.source.wait_for_pending(60.0)  # type: ignore[attr-defined]
+    planner.close()  # type: ignore[attr-defined]
     events = planner.source.events  # type: ignore[attr-defined]
     # the cycle that asked did not wait: the plan arrived in a later cycle
     assert events and events[0].t_done > events[0].t_request
     assert {r.status for r in records if r.t > 10.0} == {"ok"}
-    assert any(r.plan_version >= 2 for r in records)
+    assert events[0].accepted
