@@ -168,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         default="ke-alm",
         help="planner to sweep; only ke-alm is also run without its collision rows",
     )
+    ap.add_argument("--rows-only", action="store_true", help="ke-alm with its rows only")
     ns = ap.parse_args(argv)
-    row_modes = (True, False) if ns.planner == "ke-alm" else (True,)
+    row_modes = (True, False) if ns.planner == "ke-alm" and not ns.rows_only else (True,)
     jobs = [
         (s, d, seed, rows, ns.planner)
         for s in ns.scenarios
