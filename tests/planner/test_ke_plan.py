@@ -249,3 +249,17 @@ def test_a_background_thread_replans_without_being_waited_for(short: Scenario) -
     assert events and events[0].t_done > events[0].t_request
     assert {r.status for r in records if r.t > 10.0} == {"ok"}
     assert events[0].accepted
+
+
+def test_the_path_layer_plans_a_path_nobody_tuned_it_on() -> None:
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    sc = load_scenario(root / "soffit_sweep_slow.toml")
+    coarse = replace(SETTINGS, node_spacing_s=4.0)  # 34 nodes: a quarter of the QP's cost
+    plan = PathPlanner.from_scenario(sc, coarse).plan(0.0, sc.q0, np.zeros(5), IDENTITY_POSE)
+    assert plan.converged
+    assert plan.task_error_max_m < 1e-4
+    assert plan.clearance_min_m >= SETTINGS.collision_margin_m - 1e-3
+    assert np.all(
+        np.abs(np.diff(plan.v, axis=0))
+        <= SETTINGS.accel_share * sc.limits.ddq_max * plan.h * (1 + 1e-6)
+    )
