@@ -6,7 +6,15 @@ can be handed to.
 
 The path layer eliminates the positions (q_j is a fixed linear map of the velocities), so the
 problem is dense: ~315 velocities plus one slack per node on Bridge-I, ~700 two-sided rows.
-Which solver, measured (tests/benchmarks/RESULTS.md "Path layer"): see `DEFAULT_SOLVER`.
+Which solver, measured (tests/benchmarks/RESULTS.md, "ke-plan"): daqp (a runtime dependency
+already) plans Bridge-I's whole path in 10–16 SQP iterations, 2.5 s on an idle core. proxsuite
+(dense, a test dependency) did not solve these QPs as set up here: it reports them primal
+infeasible (daqp solves the same QP), and the SQP then rejects every step. The first
+formulation kept the positions as
+variables (sparse, ~950 variables, equality dynamics, L1 task slacks): one QP took 15–30 s with
+proxsuite sparse, 50 s with proxsuite dense and 8 s or failed with daqp, so the positions are
+eliminated and the task is a stiff least-squares term. OSQP, Clarabel and HPIPM would be new
+dependencies and were not tried: daqp already plans the whole path in seconds.
 """
 
 from __future__ import annotations
@@ -82,6 +90,8 @@ def _proxsuite_dense(qp: HorizonQP, tol: float, max_iter: int) -> FloatArray:
         eps_abs=tol,
         max_iter=max_iter,
     )
+    if res.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        raise HorizonSolveError(f"proxsuite dense: {res.info.status}")
     return np.asarray(res.x, dtype=float)
 
 
