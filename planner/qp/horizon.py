@@ -10,8 +10,8 @@ Which solver, measured (tests/benchmarks/RESULTS.md, "ke-plan"): daqp (a runtime
 already) plans Bridge-I's whole path in 10–16 SQP iterations, 2.5 s on an idle core. proxsuite
 (dense, a test dependency) did not solve these QPs as set up here: it reports them primal
 infeasible (daqp solves the same QP), and the SQP then rejects every step. The first
-formulation kept the positions as
-variables (sparse, ~950 variables, equality dynamics, L1 task slacks): one QP took 15–30 s with
+formulation kept the positions as variables (sparse, ~950 variables, equality dynamics, L1 task
+slacks): one QP took 15–30 s with
 proxsuite sparse, 50 s with proxsuite dense and 8 s or failed with daqp, so the positions are
 eliminated and the task is a stiff least-squares term. OSQP, Clarabel and HPIPM would be new
 dependencies and were not tried: daqp already plans the whole path in seconds.
