@@ -19,8 +19,8 @@ DOUBLE_SCALARS = {
     24: "min_clearance",
 }
 FIXED64_SCALARS = {2: "index"}
-FIXED32_SCALARS = {18: "iterations"}
-VARINT_SCALARS = {21: "status"}
+FIXED32_SCALARS = {18: "iterations", 26: "plan_version"}
+VARINT_SCALARS = {21: "status", 27: "plan_status"}
 DOUBLE_LISTS = {
     3: "q",
     4: "dq",
@@ -35,6 +35,7 @@ DOUBLE_LISTS = {
     13: "b",
     14: "distances",
     23: "base_pose",
+    25: "plan_velocity",
 }
 UINT_LISTS = {15: "distance_points", 16: "distance_obstacles", 17: "active"}
 
@@ -71,8 +72,10 @@ def empty_columns() -> Columns:
     for name in DOUBLE_SCALARS.values():
         c.scalars[name] = np.zeros(0)
     c.scalars["index"] = np.zeros(0, np.uint64)
-    c.scalars["iterations"] = np.zeros(0, np.uint32)
-    c.scalars["status"] = np.zeros(0, np.int32)
+    for name in FIXED32_SCALARS.values():
+        c.scalars[name] = np.zeros(0, np.uint32)
+    for name in VARINT_SCALARS.values():
+        c.scalars[name] = np.zeros(0, np.int32)
     for name in DOUBLE_LISTS.values():
         c.lists[name] = (np.zeros(1, np.int64), np.zeros(0))
     for name in UINT_LISTS.values():

@@ -65,6 +65,9 @@ class ControllerSettings:
     """Weight (kg·s²/… relative to M) of the task term when tracking is given up for safety."""
     braking_margin_s: float = 0.0
     """Lead time (s) for the servo lag in the braking-aware position bound."""
+    accel_band: str | None = None
+    """Centre of the acceleration band: "measured" (the paper's form) or "command" (the previous
+    command, servo-aware; planner/bounds.py); None lets each planner use its own default."""
 
 
 @dataclass(frozen=True)
@@ -222,6 +225,7 @@ def parse_scenario(
         braking_margin_s=_number(c, "braking_margin_s", "controller.")
         if "braking_margin_s" in c
         else 0.0,
+        accel_band=str(c["accel_band"]) if "accel_band" in c else None,
     )
     if controller.kp < 0:
         raise ScenarioError("controller.kp", "must be ≥ 0")

@@ -24,6 +24,9 @@ from planner.errors import RunLimitError, ScenarioError
 MAX_RUN_CYCLES = 5_000_000
 """Upper bound on one run's cycles (27.8 h at the built-ins' 50 Hz; a log of about 15 GB)."""
 MAX_SEED = 2**32 - 1
+ACCEL_BANDS = ("measured", "command")
+"""Where the acceleration band of Ω± is centred (planner/robot/velocity_bounds.py): on the
+measured velocity (the paper's form) or on the previous command (servo-aware)."""
 MAX_WAYPOINTS = 1_000
 MAX_MEMBERS = 100
 """Bridge members of one scenario (and obstacles of one log's run description): the built-ins
@@ -168,6 +171,7 @@ CONTROLLER = {
     "braking_bounds": Bool(),
     "relax_weight": Num(0.0, 1.0e12, open_lo=True),
     "braking_margin_s": Num(0.0, 10.0, "s"),
+    "accel_band": Str(ACCEL_BANDS),
 }
 SAFETY = {
     "d_s": Num(0.0, 10.0, "m"),

@@ -41,7 +41,8 @@ def test_cycle_fields_named_as_the_issue() -> None:
     from planner.planners.cycle_record import CycleRecord
 
     proto = set(cycle_pb2.Cycle.DESCRIPTOR.fields_by_name)
-    record = set(CycleRecord.__dataclass_fields__)
+    # re-plan events are written as /birm/event messages, not as a cycle field
+    record = set(CycleRecord.__dataclass_fields__) - {"plan_events"}
     assert proto == record
 
 
