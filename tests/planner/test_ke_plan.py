@@ -5,7 +5,6 @@ states, not the planner's claims)."""
 from __future__ import annotations
 
 import itertools
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,7 +21,6 @@ from planner.sim.simulator import simulate
 from planner.world.scenario import Scenario, builtin_scenario_text, load_scenario, parse_scenario
 
 SETTINGS = PathPlanSettings()
-SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 
 def _short_scenario() -> Scenario:
@@ -136,9 +134,11 @@ def test_bridge_i_spends_less_kinetic_energy_than_both_baselines(
     sc, records, plan = bridge_i
     model = sc.model()
     realised = sc.dt * sum(model.kinetic_energy(r.q, r.dq) for r in records)
-    for baseline in ("wpinv", "pnn"):
-        expected = json.loads((SAMPLES / f"bridge-i.{baseline}.compare.json").read_text())
-        assert realised < expected["kinetic_energy_integral"], baseline
+    for baseline in ("wpinv", "pnn"):  # the same whole path, run here (sample logs are cut)
+        sink = ListSink()
+        simulate(sc, make_planner(baseline, sc), sink)
+        spent = sc.dt * sum(model.kinetic_energy(r.q, r.dq) for r in sink.records)
+        assert realised < spent, baseline
     # the plan is what the arm does: its ∫K is realised, and so is its joint motion
     assert realised == pytest.approx(plan.kinetic_energy_integral, rel=0.05)
     q_plan = np.array([plan.sample(r.t)[1] for r in records])
