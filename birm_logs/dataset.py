@@ -215,7 +215,7 @@ def export_run(log: Path, out_dir: Path) -> ExportedRun:
     import pyarrow.parquet as pq
 
     from birm_logs import read_cycles_arrow, read_run
-    from birm_logs.runs import atomic_output
+    from birm_logs.outputs import atomic_output, refuse_inputs_as_outputs
 
     log = Path(log).absolute()
     out_dir = Path(out_dir).absolute()
@@ -226,6 +226,7 @@ def export_run(log: Path, out_dir: Path) -> ExportedRun:
     row = runs_row(log, rid, sha)
     cpath = cycles_path(out_dir, info.scenario, rid, info.planner)
     rpath = runs_path(out_dir, rid)
+    refuse_inputs_as_outputs([log], [cpath, rpath])
     try:
         with atomic_output(cpath) as tmp:
             pq.write_table(cycles, tmp, compression="zstd")

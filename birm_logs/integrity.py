@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from google.protobuf.message import DecodeError
 from mcap.records import Channel, Schema
 
 from birm_logs import __version__
@@ -30,7 +31,9 @@ from birm_logs._scan import (
     read_map,
     read_string,
 )
-from birm_logs.errors import CorruptLogError, LogError
+from birm_logs.errors import CorruptChunkError, CorruptLogError, LogError, NotBirmLogError
+from birm_logs.outputs import atomic_output, refuse_inputs_as_outputs
+from birm_logs.proto import cycle_pb2
 from birm_logs.reader import (
     _iter_columns,
     _Log,
@@ -225,6 +228,8 @@ class RecoverReport:
     cycles: int = 0
     chunks_recovered: int = 0
     chunks_lost: int = 0
+    chunks_cut: int = 0
+    """Chunks whose checksum held but a record did not parse: kept up to that record."""
     bytes_lost: list[tuple[int, int]] = field(default_factory=list)
     """Byte ranges [start, end) of the source that held nothing salvageable."""
     missing_indexes: list[tuple[int, int]] = field(default_factory=list)
@@ -237,7 +242,9 @@ class RecoverReport:
 
     @property
     def lossless(self) -> bool:
-        return not (self.chunks_lost or self.missing_indexes or self.lost_run_records)
+        return not (
+            self.chunks_lost or self.chunks_cut or self.missing_indexes or self.lost_run_records
+        )
 
     def summary(self) -> str:
         lines = [
@@ -248,6 +255,10 @@ class RecoverReport:
             lines.append("  the source had a valid summary")
         if self.chunks_lost:
             lines.append(f"  {self.chunks_lost} damaged chunk(s) dropped")
+        if self.chunks_cut:
+            lines.append(
+                f"  {self.chunks_cut} chunk(s) with a malformed record kept up to that record"
+            )
         if self.bytes_lost:
             total = sum(b - a for a, b in self.bytes_lost)
             lines.append(f"  {total} bytes in {len(self.bytes_lost)} range(s) unreadable")
@@ -259,6 +270,33 @@ class RecoverReport:
         for name in self.lost_run_records:
             lines.append(f"  lost: {name}")
         return "\n".join(lines)
+
+
+def _valid_records(cd: ChunkData, src: Path) -> tuple[list[tuple[int, int, int]], bool]:
+    """The records of a chunk up to the first malformed one (after it the rest of the chunk
+    cannot be framed), and whether one was malformed."""
+    good: list[tuple[int, int, int]] = []
+    try:
+        for op, a, b in chunk_records(cd, src):
+            body = cd.data[a:b]
+            if op == OP_SCHEMA:
+                parse_body(Schema, body, src, cd.offset)
+            elif op == OP_CHANNEL:
+                parse_body(Channel, body, src, cd.offset)
+            elif op == OP_MESSAGE and len(body) < 22:
+                raise CorruptChunkError("message record too short", src, offset=cd.offset)
+            good.append((op, a, b))
+    except LogError:
+        return good, True
+    return good, False
+
+
+def _parses(payload: bytes, names: bool) -> bool:
+    try:
+        (cycle_pb2.NameTable if names else cycle_pb2.Cycle).FromString(payload)
+    except DecodeError:
+        return False
+    return True
 
 
 _MARKERS = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4")
@@ -283,8 +321,7 @@ def recover(path: str | Path, out: str | Path) -> RecoverReport:
     touches: birm chunks carry their own schema, channel and name-table records.
     """
     src, dst = Path(path), Path(out)
-    if src.resolve() == dst.resolve():
-        raise LogError("recover needs a different output path", path)
+    refuse_inputs_as_outputs([src], [dst])
     rep = RecoverReport(src, dst)
     summary_start = None
     with McapFile(src) as f:
@@ -297,7 +334,15 @@ def recover(path: str | Path, out: str | Path) -> RecoverReport:
                 rep.had_summary = False
         sv = _salvage(f)
         size = f.size
-    _write_salvage(sv, rep, src, dst)
+    with atomic_output(dst) as tmp:
+        _write_salvage(sv, rep, src, tmp)
+        if rep.cycles == 0:
+            # an empty "recovered" log would pass for data; the previous `out`, if any, stays
+            raise NotBirmLogError(
+                "no birm cycle could be salvaged (not a birm log, or every chunk is damaged); "
+                "nothing written",
+                src,
+            )
     rep.bytes_lost = _gaps(sv.covered, size, summary_start)
     return rep
 
@@ -408,7 +453,9 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
         for cd in sv.chunks:
             local_schema: dict[int, int] = {}
             local_channel: dict[int, int] = {}
-            for op, a, b in chunk_records(cd, src):
+            records, cut = _valid_records(cd, src)
+            rep.chunks_cut += cut
+            for op, a, b in records:
                 body = cd.data[a:b]
                 if op == OP_SCHEMA:
                     sc = parse_body(Schema, body, src, cd.offset)
@@ -435,6 +482,10 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
                     if new is None:
                         continue  # its channel record was lost with an earlier chunk
                     payload = body[22:]
+                    if new in (names_new, cycle_new) and not _parses(payload, new == names_new):
+                        # checksum-valid but meaningless: it and the rest of its chunk go
+                        rep.chunks_cut += 1
+                        break
                     if new == names_new:
                         w.set_prologue(new, payload)
                         if w.chunk_open:

@@ -606,6 +606,9 @@ def export_parquet(path: str | Path, out: str | Path) -> Path:
     description in the file's key-value metadata (``birm.run.*``). Returns ``out``."""
     import pyarrow.parquet as pq
 
+    from birm_logs.outputs import atomic_output, refuse_inputs_as_outputs
+
+    refuse_inputs_as_outputs([path], [out])
     table = read_cycles_arrow(path)
     meta = dict(table.schema.metadata or {})
     with _Log(path) as log:
@@ -615,9 +618,10 @@ def export_parquet(path: str | Path, out: str | Path) -> Path:
     table = table.replace_schema_metadata(meta)
     out = Path(out)
     try:
-        pq.write_table(table, out, compression="zstd")
+        with atomic_output(out) as tmp:
+            pq.write_table(table, tmp, compression="zstd")
     except OSError as exc:
-        raise LogError(f"cannot write {out}: {exc}", path) from None
+        raise LogError(f"cannot write {out}: {exc.strerror or exc}", path) from None
     return out
 
 

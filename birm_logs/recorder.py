@@ -13,6 +13,7 @@ name table, so every complete chunk of a truncated file is readable on its own a
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 import threading
@@ -34,6 +35,8 @@ from birm_logs.well_known import (
     PROFILE,
     SCHEMA_ENCODING,
     SCHEMA_VERSION,
+    STATUS_INTERRUPTED,
+    STATUS_PREFIX,
     Attachment,
     Metadata,
     SchemaName,
@@ -225,7 +228,22 @@ class Recorder:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
+        if exc is not None:
+            self._note_status(exc)
         self.close()
+
+    def _note_status(self, exc: BaseException) -> None:
+        # a run cut short says so in the log itself (`birm info` shows it); a normal end
+        # needs no event: the summary is there
+        if isinstance(exc, OSError) or self._w.error is not None:
+            return  # the file cannot take more (disk full): nothing to add
+        if isinstance(exc, KeyboardInterrupt):
+            how = f"{STATUS_INTERRUPTED} by {exc}" if str(exc) else STATUS_INTERRUPTED
+            text, level = f"{STATUS_PREFIX}{how} after {self._count} cycles", "warning"
+        else:
+            text, level = f"{STATUS_PREFIX}failed after {self._count} cycles: {exc!r}", "error"
+        with contextlib.suppress(LogError, OSError):
+            self.event(text, level)
 
     @property
     def cycles_written(self) -> int:
@@ -285,4 +303,7 @@ class Recorder:
                 if self._closed:
                     return
                 if time.monotonic() - self._chunk_born >= self._max_age:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except BaseException:
+                        return

@@ -43,6 +43,7 @@ from birm_logs.analysis import (
     quat_to_matrices,
     read_run,
 )
+from birm_logs.outputs import atomic_output, refuse_inputs_as_outputs
 
 FloatArray = NDArray[np.float64]
 
@@ -230,11 +231,23 @@ def summarize_log(
 
 
 # ------------------------------------------------------------------------------ figures
+FIGURES = ("fig6b_cross_section", "fig7_joints", "fig8b_kinetic_energy", "fig8c_tracking_error")
+FIGURE_FORMATS = ("png", "pdf")
+TABLES = ("metrics.md", "metrics.csv")
+
+
+def report_files(out_dir: str | Path) -> list[Path]:
+    """Every file `write_report` writes into ``out_dir``."""
+    out = Path(out_dir)
+    return [out / f"{s}.{e}" for s in FIGURES for e in FIGURE_FORMATS] + [out / t for t in TABLES]
+
+
 def _save(fig: Figure, out_dir: Path, stem: str) -> list[Path]:
     files = []
-    for ext in ("png", "pdf"):
+    for ext in FIGURE_FORMATS:
         p = out_dir / f"{stem}.{ext}"
-        fig.savefig(p, bbox_inches="tight")
+        with atomic_output(p) as tmp:
+            fig.savefig(tmp, bbox_inches="tight", format=ext)
         files.append(p)
     plt.close(fig)
     return files
@@ -510,18 +523,19 @@ def write_report(
     if not paths:
         raise ValueError("write_report needs at least one log")
     out = Path(out_dir)
+    refuse_inputs_as_outputs(paths, report_files(out))
     out.mkdir(parents=True, exist_ok=True)
     summaries = [summarize_log(p, chunk_rows=chunk_rows) for p in paths]
     _labels(summaries)
     files: list[Path] = []
     with plt.rc_context(STYLE):
-        files += _save(fig6b(summaries), out, "fig6b_cross_section")
-        files += _save(fig7(summaries), out, "fig7_joints")
-        files += _save(fig8b(summaries), out, "fig8b_kinetic_energy")
-        files += _save(fig8c(summaries), out, "fig8c_tracking_error")
+        for stem, draw in zip(FIGURES, (fig6b, fig7, fig8b, fig8c), strict=True):
+            files += _save(draw(summaries), out, stem)
     rows = [s.metrics for s in summaries]
-    md = out / "metrics.md"
-    md.write_text(metrics_markdown(rows), encoding="utf-8")
-    csv_path = out / "metrics.csv"
-    write_metrics_csv(rows, csv_path)
+    md = out / TABLES[0]
+    with atomic_output(md) as tmp:
+        tmp.write_text(metrics_markdown(rows), encoding="utf-8")
+    csv_path = out / TABLES[1]
+    with atomic_output(csv_path) as tmp:
+        write_metrics_csv(rows, tmp)
     return [*files, md, csv_path]

@@ -9,15 +9,15 @@ and records what that planner would have commanded.
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from birm_logs.errors import LogError
+from birm_logs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
+from birm_logs.outputs import KeepPartial, atomic_output
 from planner.planners.base import CycleInput, Planner, make_planner
 from planner.record import CycleRecord, CycleSink, RunInfo
 from planner.runinfo import run_info_for
@@ -25,6 +25,7 @@ from planner.scenario import Scenario, parse_scenario
 from planner.simulator import SimulationResult, simulate
 
 Progress = Callable[[int, int], None]
+R = TypeVar("R")
 
 
 class TeeSink:
@@ -38,18 +39,59 @@ class TeeSink:
             s.write(record)
 
 
-@contextmanager
-def atomic_output(path: Path) -> Iterator[Path]:
-    """Write to a temporary name beside `path`, rename onto it when complete."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+def record_to(
+    out: Path,
+    info: RunInfo,
+    body: Callable[[CycleSink], R],
+    *,
+    live: CycleSink | None = None,
+    keep: bool = True,
+) -> R:
+    """Record ``body(sink)`` to ``out`` through a temporary file renamed onto ``out`` when done.
+
+    SIGINT/SIGTERM stop the run after a whole cycle; the log is then finished (summary, index,
+    a ``status: interrupted`` event) and, with ``keep`` (a recording: the data cannot be made
+    again), renamed onto ``out`` like a complete one before `Interrupted` is re-raised. With
+    ``keep`` a failure (a full disk, a planner error) leaves the temporary file with the cycles
+    flushed before it, named in the error; without ``keep`` (a replay, which can be re-run) any
+    failure leaves no new file. Either way an older ``out`` survives every failure."""
+    from birm_logs.recorder import Recorder
+
+    cycles = 0
     try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+        with (
+            atomic_output(out, commit_on=(Interrupted,) if keep else ()) as tmp,
+            deferred_interrupts(),
+        ):
+            try:
+                with Recorder(tmp, info) as rec:
+                    sink = InterruptibleSink(rec if live is None else TeeSink(rec, live))
+                    try:
+                        return body(sink)
+                    finally:
+                        cycles = rec.cycles_written
+            except Interrupted:
+                raise
+            except OSError as exc:
+                if not keep:
+                    raise
+                raise KeepPartial(
+                    LogError(
+                        f"{exc.strerror or exc} while recording; the cycles flushed before it "
+                        f"are kept in {tmp} (`birm recover` makes a valid log of it)",
+                        out,
+                    )
+                ) from None
+            except Exception as exc:
+                if not keep or cycles == 0:
+                    raise
+                raise KeepPartial(exc) from None
+    except Interrupted as exc:
+        if keep:
+            exc.note = f"wrote {out} ({cycles} cycles, status interrupted)"
+        else:
+            exc.note = f"{out} not written"
+        raise
 
 
 def record_simulation(
@@ -66,8 +108,6 @@ def record_simulation(
     planner_settings: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate `planner_name` on `scenario`, recording every cycle to `out` (MCAP)."""
-    from birm_logs.recorder import Recorder
-
     planner = make_planner(planner_name, scenario, collision=collision, **(planner_settings or {}))
     drift = scenario.drift.lateral_m if platform_drift_m is None else platform_drift_m
     info = run_info_for(
@@ -75,9 +115,10 @@ def record_simulation(
         planner,
         {"seed": seed, "platform_drift_m": drift, "mode": "simulate"},
     )
-    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
-        sink: CycleSink = rec if live is None else TeeSink(rec, live)
-        return simulate(
+    return record_to(
+        out,
+        info,
+        lambda sink: simulate(
             scenario,
             planner,
             sink,
@@ -85,7 +126,9 @@ def record_simulation(
             seed=seed,
             platform_drift_m=drift,
             progress=progress,
-        )
+        ),
+        live=live,
+    )
 
 
 def scenario_of_log(run: RunInfo) -> Scenario:
@@ -122,20 +165,22 @@ def replay_closed_loop(
     def base_pose(k: int, _t: float) -> np.ndarray:
         return poses[min(k, len(poses) - 1)]
 
-    from birm_logs.recorder import Recorder
-
-    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
-        return simulate(
+    return record_to(
+        out,
+        info,
+        lambda sink: simulate(
             scenario,
             planner,
-            rec,
+            sink,
             cycles=len(frame),
             seed=_seed(run),
             base_poses=base_pose,
             q0=q0,
             dq0=dq0,
             progress=progress,
-        )
+        ),
+        keep=False,
+    )
 
 
 def replay_open_loop(
@@ -143,7 +188,6 @@ def replay_open_loop(
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
     from birm_logs import read_cycles, read_run
-    from birm_logs.recorder import Recorder
 
     run = read_run(log)
     scenario = scenario_of_log(run)
@@ -161,7 +205,8 @@ def replay_open_loop(
     total = len(frame)
     every = max(1, total // 200)
     planner.reset()
-    with atomic_output(out) as tmp, Recorder(tmp, info) as rec:
+
+    def body(rec: CycleSink) -> None:
         for k in range(total):
             rec.write(
                 planner.step(
@@ -178,6 +223,8 @@ def replay_open_loop(
             )
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
+
+    record_to(out, info, body, keep=False)
     return total
 
 

@@ -47,6 +47,13 @@ class Metadata:
     """The run description, once per file."""
 
 
+STATUS_PREFIX: Final = "status: "
+"""Start of the /birm/event text a recording cut short ends with (``status: interrupted by
+SIGINT after N cycles``, ``status: failed after N cycles: ...``); a log without one ended
+normally, or (no summary) was cut by a crash."""
+STATUS_INTERRUPTED: Final = "interrupted"
+
+
 class RunKey:
     """Keys of the ``birm.run`` metadata record (all values are strings)."""
 

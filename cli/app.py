@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import CliError, handle_errors
+from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
 from cli.options import (
     Drift,
     LogPath,
@@ -77,6 +78,7 @@ def simulate(
     from birm_logs.runs import record_simulation
     from planner.scenario import load_scenario
 
+    refuse_overwrite(scenario_inputs(scenario), [output])
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
     live = None
@@ -127,8 +129,9 @@ def replay(
     for name in planner:
         if name not in known:
             raise UnknownPlannerError(name, known)
-    output.mkdir(parents=True, exist_ok=True)
     tasks = plan_replays(logs, planner, output, mode.value)
+    refuse_overwrite(logs, [t.out for t in tasks])
+    output.mkdir(parents=True, exist_ok=True)
     prepare_planner_code()
     with progress_bar(f"{mode.value} replay", len(tasks)) as update:
         results = run_replays(tasks, workers=workers, scheduler=scheduler, progress=update)
@@ -187,21 +190,29 @@ def planners() -> None:
 @handle_errors
 def info(log: LogPath) -> None:
     """Duration, cycles, channels, scenario, planner and integrity of a log."""
-    require_log(log)
+    log = find_log(log)
     from birm_logs import read_run
     from birm_logs.integrity import check as check_log
 
     report = check_log(log)
-    run = read_run(log)
+    status = recording_status(log)
     rows = [
         ("log", str(log)),
+        ("status", status),
         ("duration", f"{report.duration_s:.3f} s"),
         ("cycles", str(report.cycles)),
-        ("scenario", run.scenario),
-        ("planner", f"{run.planner} (solver {run.solver})"),
-        ("dt", f"{run.dt} s"),
-        ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
     ]
+    if status.startswith("unfinished"):
+        # the run description is read through the summary, which an unfinished file lacks
+        rows.append(("recover", f"birm recover {log} -o OUT.mcap"))
+    else:
+        run = read_run(log)
+        rows += [
+            ("scenario", run.scenario),
+            ("planner", f"{run.planner} (solver {run.solver})"),
+            ("dt", f"{run.dt} s"),
+            ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
+        ]
     rows += [(f"channel {topic}", f"{count} messages") for topic, count in _channel_counts(log)]
     rows.append(("integrity", "clean" if report.ok else f"{len(report.problems)} problem(s)"))
     for problem in report.problems[:10]:
@@ -209,24 +220,6 @@ def info(log: LogPath) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         typer.echo(f"{key:<{width}}  {value}")
-
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-def require_log(path: Path) -> Path:
-    """The log exists and starts like MCAP; otherwise one clear error."""
-    from birm_logs.errors import NotMcapError
-
-    if not path.exists():
-        raise CliError(f"no such log: {path}")
-    if not path.is_file():
-        raise CliError(f"not a file: {path}")
-    with path.open("rb") as f:
-        head = f.read(len(MCAP_MAGIC))
-    if head != MCAP_MAGIC:
-        raise NotMcapError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
-    return path
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:
@@ -248,7 +241,7 @@ def _channel_counts(log: Path) -> list[tuple[str, int]]:
 @handle_errors
 def check(log: LogPath) -> None:
     """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
-    require_log(log)
+    log = find_log(log)
     from birm_logs.integrity import check as check_log
 
     report = check_log(log)
@@ -261,7 +254,8 @@ def check(log: LogPath) -> None:
 @handle_errors
 def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
-    require_log(log)
+    log = find_log(log)
+    refuse_overwrite([log], [output])
     from birm_logs.integrity import recover as recover_log
 
     typer.echo(recover_log(log, output).summary())
@@ -292,6 +286,7 @@ def export(
 ) -> None:
     """One Parquet row per cycle: a file for one log, or a dataset of many (--dataset)."""
     _check_many(logs, workers, scheduler)
+    refuse_overwrite(logs, [output])
     if not dataset:
         if len(logs) != 1:
             raise CliError("several logs need --dataset (a Parquet file holds one log)")
@@ -349,7 +344,9 @@ def report(logs: LogPaths, output: OutDir) -> None:
     """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
     for log in logs:
         require_log(log)
-    from birm_logs.report import write_report
+    from birm_logs.report import report_files, write_report
+
+    refuse_overwrite(logs, report_files(output))
 
     with progress_bar("report", 1) as update:
         files = write_report(logs, output)
@@ -368,6 +365,8 @@ def view(
 ) -> None:
     """Stream a log to a Rerun viewer, or write an .rrd when headless (--save)."""
     require_log(log)
+    if save is not None:
+        refuse_overwrite([log], [save])
     from birm_logs.rerun_view import log_to_rerun
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
@@ -397,6 +396,9 @@ def demo(
 
 
 def main() -> None:
+    from birm_logs.interrupts import install_handlers
+
+    install_handlers()
     app()
 
 

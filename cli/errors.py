@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -16,6 +17,7 @@ from typing import Any, TypeVar
 import typer
 
 from birm_logs.errors import LogError
+from birm_logs.interrupts import Interrupted, received_signal
 from planner.errors import PlannerError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -30,6 +32,14 @@ def fail(message: str, code: int = 1) -> typer.Exit:
     return typer.Exit(code)
 
 
+def _interrupted(exc: BaseException) -> typer.Exit:
+    """SIGINT/SIGTERM: one line saying what was kept, exit 128 + the signal number."""
+    signum = exc.signum if isinstance(exc, Interrupted) else received_signal() or signal.SIGINT
+    name = signal.Signals(signum).name
+    note = exc.note if isinstance(exc, Interrupted) else ""
+    return fail(f"interrupted by {name}" + (f"; {note}" if note else ""), 128 + signum)
+
+
 def handle_errors(func: F) -> F:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -42,9 +52,11 @@ def handle_errors(func: F) -> F:
         except OSError as exc:
             where = f" {exc.filename}" if exc.filename else ""
             raise fail(f"{exc.strerror or exc}:{where}") from None
-        except KeyboardInterrupt:
-            raise fail("interrupted", 130) from None
+        except KeyboardInterrupt as exc:
+            raise _interrupted(exc) from None
         except Exception as exc:
+            if received_signal() is not None:  # e.g. SystemError out of compiled code it hit
+                raise _interrupted(exc) from None
             if os.environ.get("BIRM_DEBUG"):
                 raise
             raise fail(
