@@ -24,7 +24,7 @@ tasks; after all have run, `FleetError` lists the failed ones and carries the re
 others. A worker process that dies mid-task (SIGKILL, out of memory) is not an error: Dask
 reschedules the task on another worker (up to ``distributed.scheduler.allowed-failures`` times),
 and the local pool is restarted and runs the unfinished tasks again (up to ``restarts`` times).
-Tasks are idempotent: each writes its output through `birm_logs.runs.atomic_output` (a temporary
+Tasks are idempotent: each writes its output through `birm_logs.outputs.atomic_output` (a temporary
 name, renamed onto the final one when complete), so a killed task leaves no half-written output,
 and running it again replaces the output whole. Temporary files left by killed workers are
 removed when the run finishes.

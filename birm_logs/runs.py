@@ -45,22 +45,22 @@ def record_to(
     body: Callable[[CycleSink], R],
     *,
     live: CycleSink | None = None,
-    keep: bool = True,
 ) -> R:
-    """Record ``body(sink)`` to ``out`` through a temporary file renamed onto ``out`` when done.
+    """Record ``body(sink)`` (a simulation or a replay) to ``out`` through a temporary file that
+    is renamed onto ``out`` when done.
 
     SIGINT/SIGTERM stop the run after a whole cycle; the log is then finished (summary, index,
-    a ``status: interrupted`` event) and, with ``keep`` (a recording: the data cannot be made
-    again), renamed onto ``out`` like a complete one before `Interrupted` is re-raised. With
-    ``keep`` a failure (a full disk, a planner error) leaves the temporary file with the cycles
-    flushed before it, named in the error; without ``keep`` (a replay, which can be re-run) any
-    failure leaves no new file. Either way an older ``out`` survives every failure."""
+    a ``status: interrupted`` event) and renamed onto ``out`` like a complete one before
+    `Interrupted` is re-raised: the user asked for that recording, and it is valid. Any other
+    failure (a full disk, a planner error) leaves the temporary file with the cycles flushed
+    before it, named in the error, and an older ``out`` as it was; so does SIGKILL, and
+    ``birm info/check/recover OUT`` then find the temporary file."""
     from birm_logs.recorder import Recorder
 
     cycles = 0
     try:
         with (
-            atomic_output(out, commit_on=(Interrupted,) if keep else ()) as tmp,
+            atomic_output(out, commit_on=(Interrupted,)) as tmp,
             deferred_interrupts(),
         ):
             try:
@@ -73,8 +73,6 @@ def record_to(
             except Interrupted:
                 raise
             except OSError as exc:
-                if not keep:
-                    raise
                 raise KeepPartial(
                     LogError(
                         f"{exc.strerror or exc} while recording; the cycles flushed before it "
@@ -83,14 +81,11 @@ def record_to(
                     )
                 ) from None
             except Exception as exc:
-                if not keep or cycles == 0:
+                if cycles == 0:
                     raise
                 raise KeepPartial(exc) from None
     except Interrupted as exc:
-        if keep:
-            exc.note = f"wrote {out} ({cycles} cycles, status interrupted)"
-        else:
-            exc.note = f"{out} not written"
+        exc.note = f"wrote {out} ({cycles} cycles, status interrupted)"
         raise
 
 
@@ -179,7 +174,6 @@ def replay_closed_loop(
             dq0=dq0,
             progress=progress,
         ),
-        keep=False,
     )
 
 
@@ -224,7 +218,7 @@ def replay_open_loop(
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 
-    record_to(out, info, body, keep=False)
+    record_to(out, info, body)
     return total
 
 

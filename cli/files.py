@@ -31,11 +31,23 @@ def require_log(path: Path) -> Path:
 def find_log(path: Path) -> Path:
     """`require_log`, except that a name whose recording never finished (the writer was killed,
     or kept its data after a failure) means the newest unfinished recording of that name: it
-    is named on stderr and read instead."""
+    is named on stderr and read instead. When the name exists and a newer unfinished
+    recording sits beside it, the name is read and the other one pointed out."""
     from birm_logs.outputs import find_partials
 
+    partials = find_partials(path)
+    if partials and path.exists():
+        try:
+            newer = partials[0].stat().st_mtime_ns > path.stat().st_mtime_ns
+        except OSError:
+            newer = False
+        if newer:
+            print(
+                f"birm: note: an unfinished recording of {path}, newer than it, is at "
+                f"{partials[0]} (name it to read it)",
+                file=sys.stderr,
+            )
     if not path.exists():
-        partials = find_partials(path)
         if partials:
             others = f" ({len(partials) - 1} older one(s) beside it)" if len(partials) > 1 else ""
             print(

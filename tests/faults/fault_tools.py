@@ -1,0 +1,105 @@
+"""Helpers of the fault-injection suite: real `birm` processes, signals timed by watching their
+output grow, and what a file holds (cycle indexes salvageable from a copy taken at that moment)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import birm_logs
+from birm_logs.outputs import find_partials, lock_path
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLES = ROOT / "sample_logs"
+EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGKILL: -signal.SIGKILL}
+
+
+def birm(*args: str | Path, cwd: Path, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    """Start `birm ARGS` (the console script's `main`, with its signal handlers)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", "from cli.app import main; main()", *map(str, args)],
+        cwd=cwd,
+        env={**os.environ, **(env or {})},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def finish(proc: subprocess.Popen[str], timeout: float = 60) -> tuple[int, str]:
+    """Exit code and stderr of a started process."""
+    _, err = proc.communicate(timeout=timeout)
+    return proc.returncode, err
+
+
+def wait_until(
+    cond: Callable[[], bool],
+    proc: subprocess.Popen[str],
+    timeout: float = 60,
+    period: float = 0.005,
+) -> bool:
+    """Poll ``cond`` until true; False when ``proc`` ended first (or on timeout)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        if proc.poll() is not None:
+            return cond()
+        time.sleep(period)
+    return False
+
+
+def partial_of(out: Path) -> Path | None:
+    found = find_partials(out)
+    return found[0] if found else None
+
+
+def indexes(path: Path) -> set[int]:
+    """Cycle indexes salvageable from ``path`` as it is now (a copy is recovered, so a file
+    still being written can be looked at)."""
+    with tempfile.TemporaryDirectory() as d:
+        snap = Path(d) / "snap.mcap"
+        try:
+            shutil.copyfile(path, snap)
+        except FileNotFoundError:
+            return set()
+        try:
+            birm_logs.recover(snap, Path(d) / "rec.mcap")
+        except birm_logs.LogError:
+            return set()
+        return set(birm_logs.read_cycles(Path(d) / "rec.mcap")["index"].tolist())
+
+
+def cycles_of(path: Path) -> set[int]:
+    return set(birm_logs.read_cycles(path)["index"].tolist())
+
+
+def one_line(err: str) -> bool:
+    """stderr is one `birm: error:` line (notes allowed before it), no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("birm: note:")]
+    return len(lines) == 1 and lines[0].startswith("birm: error: ") and "Traceback" not in err
+
+
+def leftovers(out: Path) -> list[Path]:
+    """Temporary and lock files beside ``out``."""
+    lp = lock_path(out)
+    return find_partials(out) + ([lp] if lp.exists() else [])
+
+
+def tree_bytes(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def complete_figure(data: bytes, ext: str) -> bool:
+    if ext == "png":
+        return data.startswith(b"\x89PNG") and data[-12:-4] == b"\x00\x00\x00\x00IEND"
+    return data.startswith(b"%PDF") and data.rstrip().endswith(b"%%EOF")

@@ -1,0 +1,222 @@
+"""SIGINT, SIGTERM and SIGKILL at several moments of `simulate`, `replay`, `export --dataset` and
+`report`, in real processes. After each: the user's file (or, after SIGKILL, the unfinished
+recording `birm recover NAME` finds) holds every cycle flushed before the signal, and no earlier
+output was destroyed. Signals are timed by watching the output grow, not by sleeping."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from fault_tools import (
+    EXIT,
+    SAMPLES,
+    birm,
+    complete_figure,
+    cycles_of,
+    finish,
+    indexes,
+    leftovers,
+    one_line,
+    partial_of,
+    tree_bytes,
+    wait_until,
+)
+
+import birm_logs
+from birm_logs.report import report_files
+from birm_logs.status import recording_status
+
+pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+
+EARLIER = b"an earlier output, to be kept\n"
+INT, TERM, KILL = signal.SIGINT, signal.SIGTERM, signal.SIGKILL
+
+
+def _flushed(out: Path, proc: subprocess.Popen[str], at_least: int = 1) -> set[int]:
+    """Wait until the recording of ``out`` holds ``at_least`` cycles; those cycles. (A copy is
+    salvaged only when the file grew: chunks land a few times a second.)"""
+    got: set[int] = set()
+    size = -1
+
+    def enough() -> bool:
+        nonlocal got, size
+        p = partial_of(out)
+        now = p.stat().st_size if p is not None else -1
+        if now != size and p is not None:
+            size = now
+            got = indexes(p)
+        return len(got) >= at_least
+
+    assert wait_until(enough, proc, period=0.02), f"{out}: never reached {at_least} cycles"
+    return got
+
+
+def _check_interrupted(out: Path, sig: int, rc: int, err: str, before: set[int]) -> None:
+    assert rc == EXIT[sig], err
+    assert one_line(err) and f"interrupted by {signal.Signals(sig).name}" in err, err
+    assert birm_logs.check(out).ok, birm_logs.check(out).summary()
+    assert before <= cycles_of(out), "cycles flushed before the signal are missing"
+    assert recording_status(out).startswith(f"interrupted by {signal.Signals(sig).name}")
+    assert leftovers(out) == []
+
+
+def test_signals_during_simulate(tmp_path: Path) -> None:
+    # (signal, flushes seen before it, an earlier output at the name)
+    cases = [(INT, 1, True), (TERM, 3, True), (KILL, 1, False), (KILL, 3, True)]
+    runs = []
+    for i, (sig, flushes, earlier) in enumerate(cases):
+        d = tmp_path / f"case{i}"
+        d.mkdir()
+        if earlier:
+            (d / "run.mcap").write_bytes(EARLIER)
+        proc = birm("simulate", "bridge-i", "-o", "run.mcap", "--cycles", "100000", cwd=d)
+        runs.append((sig, flushes, earlier, d, proc))
+    flushed = []
+    for sig, flushes, _, d, proc in runs:
+        first = _flushed(d / "run.mcap", proc)
+        flushed.append(first if flushes == 1 else _flushed(d / "run.mcap", proc, 3 * len(first)))
+        proc.send_signal(sig)
+    recovers = []
+    for (sig, _, earlier, d, proc), before in zip(runs, flushed, strict=True):
+        rc, err = finish(proc)
+        out = d / "run.mcap"
+        if sig != KILL:
+            _check_interrupted(out, sig, rc, err, before)
+            continue
+        assert rc == EXIT[KILL]
+        part = partial_of(out)
+        assert part is not None
+        if earlier:  # a killed run never replaces the earlier output; its data is beside it
+            assert out.read_bytes() == EARLIER
+            assert before <= indexes(part)
+        else:  # `recover NAME` finds and names the unfinished recording of NAME
+            recovers.append((birm("recover", "run.mcap", "-o", "rec.mcap", cwd=d), d, before))
+    for proc, d, before in recovers:
+        rc, err = finish(proc)
+        assert rc == 0, err
+        assert before <= cycles_of(d / "rec.mcap")
+
+
+def test_signals_during_the_first_compile(tmp_path: Path) -> None:
+    """A cold numba cache: the signal lands while the planner's code is being compiled (or runs
+    compiled code in the warm-up); never a SystemError, nothing half-written."""
+    cache = tmp_path / "numba-cache"
+    cache.mkdir()
+    runs = []
+    for sig in (INT, TERM, KILL):
+        d = tmp_path / signal.Signals(sig).name
+        d.mkdir()
+        (d / "run.mcap").write_bytes(EARLIER)
+        env = {"NUMBA_CACHE_DIR": str(cache)}
+        proc = birm("simulate", "bridge-i", "-o", "run.mcap", "--cycles", "50", cwd=d, env=env)
+        runs.append((sig, d, proc))
+    for sig, _, proc in runs:
+        assert wait_until(lambda: any(cache.rglob("*.nbi")), proc), "no compile seen"
+        proc.send_signal(sig)
+    for sig, d, proc in runs:
+        rc, err = finish(proc)
+        assert rc == EXIT[sig], err
+        if sig != KILL:
+            assert one_line(err) and "interrupted by" in err and "SystemError" not in err, err
+        assert (d / "run.mcap").read_bytes() == EARLIER
+        assert leftovers(d / "run.mcap") == [] or sig == KILL
+
+
+def test_signals_during_replay(tmp_path: Path) -> None:
+    from birm_logs.fleet import plan_replays
+
+    log = SAMPLES / "bridge-i.ke-alm.mcap"
+    cases = [(INT, 1), (TERM, 1), (KILL, 1), (INT, 3)]
+    runs = []
+    for i, (sig, flushes) in enumerate(cases):
+        d = tmp_path / f"case{i}"
+        (out,) = [t.out for t in plan_replays([log], ["ke-qp"], d / "replays", "closed-loop")]
+        out.parent.mkdir(parents=True)
+        out.write_bytes(EARLIER)
+        proc = birm("replay", log, "-p", "ke-qp", "-o", d / "replays", cwd=d)
+        runs.append((sig, flushes, out, proc))
+    flushed = []
+    for sig, flushes, out, proc in runs:
+        first = _flushed(out, proc)
+        flushed.append(first if flushes == 1 else _flushed(out, proc, 3 * len(first)))
+        proc.send_signal(sig)
+    for (sig, _, out, proc), before in zip(runs, flushed, strict=True):
+        rc, err = finish(proc)
+        if sig == KILL:
+            assert rc == EXIT[KILL]
+            assert out.read_bytes() == EARLIER
+            p = partial_of(out)
+            assert p is not None and before <= indexes(p)
+        else:
+            _check_interrupted(out, sig, rc, err, before)
+
+
+def _busy(root: Path) -> bool:
+    return any(".partial-" in p.name or p.name.endswith(".lock") for p in root.rglob(".*"))
+
+
+def test_signals_during_export_dataset(tmp_path: Path) -> None:
+    from birm_logs.dataset import export_dataset
+
+    earlier = tmp_path / "earlier"
+    export_dataset([SAMPLES / "bridge-i.wpinv.mcap"], earlier)
+    before = tree_bytes(earlier)
+    logs = [SAMPLES / f"bridge-ii.{p}.mcap" for p in ("ke-alm", "ke-qp", "pnn", "wpinv")]
+    runs = []
+    for sig in (INT, TERM, KILL):
+        d = tmp_path / signal.Signals(sig).name
+        shutil.copytree(earlier, d / "ds")
+        runs.append((sig, d / "ds", birm("export", *logs, "--dataset", "-o", d / "ds", cwd=d)))
+    hit = 0
+    for sig, ds, proc in runs:
+        if wait_until(lambda ds=ds: _busy(ds), proc):  # type: ignore[misc]
+            proc.send_signal(sig)
+            hit += 1
+    assert hit >= 2, "the exports finished before any signal could land"
+    for sig, ds, proc in runs:
+        rc, err = finish(proc)
+        assert rc in (0, EXIT[sig]), err
+        now = tree_bytes(ds)
+        for name, data in before.items():
+            assert now[name] == data, f"{name} of the earlier dataset changed"
+        for p in ds.rglob("*.parquet"):
+            if not p.name.startswith("."):
+                pq.read_table(p)  # every part in place is complete
+        if sig != KILL:
+            assert not _busy(ds), "temporary or lock files left behind"
+            assert rc == 0 or one_line(err), err
+
+
+def test_signals_during_report(tmp_path: Path) -> None:
+    log = SAMPLES / "bridge-i.ke-alm.mcap"
+    runs = []
+    for sig in (INT, TERM, KILL):
+        d = tmp_path / signal.Signals(sig).name
+        for f in report_files(d / "report"):
+            f.parent.mkdir(exist_ok=True)
+            f.write_bytes(EARLIER)
+        runs.append((sig, d / "report", birm("report", log, "-o", d / "report", cwd=d)))
+    hit = 0
+    for sig, rep, proc in runs:
+        if wait_until(lambda rep=rep: _busy(rep), proc):  # type: ignore[misc]
+            proc.send_signal(sig)
+            hit += 1
+    assert hit >= 2, "the reports finished before any signal could land"
+    for sig, rep, proc in runs:
+        rc, err = finish(proc)
+        assert rc in (0, EXIT[sig]), err
+        for f in report_files(rep):
+            data = f.read_bytes()
+            ext = f.suffix[1:]
+            if ext in ("png", "pdf"):
+                assert data == EARLIER or complete_figure(data, ext), f"{f.name} is half-written"
+            else:
+                assert data == EARLIER or data.endswith(b"\n"), f"{f.name} is half-written"
+        if sig != KILL:
+            assert not _busy(rep), "temporary or lock files left behind"
