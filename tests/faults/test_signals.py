@@ -144,7 +144,7 @@ def test_signals_during_replay(tmp_path: Path) -> None:
     flushed = []
     for sig, flushes, out, proc in runs:
         first = _flushed(out, proc)
-        flushed.append(first if flushes == 1 else _flushed(out, proc, 3 * len(first)))
+        flushed.append(first if flushes == 1 else _flushed(out, proc, len(first) + 1))
         proc.send_signal(sig)
     for (sig, _, out, proc), before in zip(runs, flushed, strict=True):
         rc, err = finish(proc)
@@ -199,7 +199,7 @@ def test_signals_during_report(tmp_path: Path) -> None:
     for sig in (INT, TERM, KILL):
         d = tmp_path / signal.Signals(sig).name
         for f in report_files(d / "report"):
-            f.parent.mkdir(exist_ok=True)
+            f.parent.mkdir(parents=True, exist_ok=True)
             f.write_bytes(EARLIER)
         runs.append((sig, d / "report", birm("report", log, "-o", d / "report", cwd=d)))
     hit = 0
