@@ -116,9 +116,12 @@ def test_atomic_output_keeps_the_earlier_file_on_failure(tmp_path: Path) -> None
 
 def test_a_second_writer_is_refused_and_a_stale_lock_does_not_block(tmp_path: Path) -> None:
     out = tmp_path / "out.bin"
-    with output_lock(out), pytest.raises(OutputBusyError, match=f"pid {os.getpid()}"):
-        with atomic_output(out):
-            pass
+    with (
+        output_lock(out),
+        pytest.raises(OutputBusyError, match=f"pid {os.getpid()}"),
+        atomic_output(out),
+    ):
+        pass
     lock_path(out).write_text("12345\n")  # left by a killed writer: its flock died with it
     with atomic_output(out) as tmp:
         tmp.write_bytes(b"x")
