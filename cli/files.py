@@ -47,15 +47,14 @@ def find_log(path: Path) -> Path:
                 f"{partials[0]} (name it to read it)",
                 file=sys.stderr,
             )
-    if not path.exists():
-        if partials:
-            others = f" ({len(partials) - 1} older one(s) beside it)" if len(partials) > 1 else ""
-            print(
-                f"birm: note: {path} was never finished; reading its unfinished recording "
-                f"{partials[0]}{others}",
-                file=sys.stderr,
-            )
-            return require_log(partials[0])
+    if not path.exists() and partials:
+        others = f" ({len(partials) - 1} older one(s) beside it)" if len(partials) > 1 else ""
+        print(
+            f"birm: note: {path} was never finished; reading its unfinished recording "
+            f"{partials[0]}{others}",
+            file=sys.stderr,
+        )
+        return require_log(partials[0])
     return require_log(path)
 
 
