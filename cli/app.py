@@ -371,9 +371,14 @@ def view(
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise CliError("no display to open a Rerun viewer on; use --save OUT.rrd")
-    log_to_rerun(log, save=save, spawn=save is None)
-    if save is not None:
-        out.print(f"wrote {save}")
+    if save is None:
+        log_to_rerun(log, spawn=True)
+        return
+    from birm_logs.outputs import atomic_output
+
+    with atomic_output(save) as tmp:
+        log_to_rerun(log, save=tmp)
+    out.print(f"wrote {save}")
 
 
 # ------------------------------------------------------------------ the main job

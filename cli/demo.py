@@ -12,6 +12,7 @@ from cli.progress import prepare_planner_code, progress_bar
 
 def run_demo(output: Path, cycles: int | None, console: Console) -> None:
     from birm_logs.analysis import compare_metrics
+    from birm_logs.outputs import atomic_output
     from birm_logs.report import write_report
     from birm_logs.rerun_view import log_to_rerun
     from birm_logs.runs import record_simulation
@@ -37,7 +38,8 @@ def run_demo(output: Path, cycles: int | None, console: Console) -> None:
             rows.append(compare_metrics(p))
             update(i + 1, len(logs))
     compare_path = output / "compare.json"
-    compare_path.write_text(json.dumps(rows, indent=2) + "\n")
+    with atomic_output(compare_path) as tmp:
+        tmp.write_text(json.dumps(rows, indent=2) + "\n")
     console.print(f"compare  {compare_path}")
     for r in rows:
         console.print(
@@ -52,5 +54,6 @@ def run_demo(output: Path, cycles: int | None, console: Console) -> None:
         update(1, 1)
     console.print(f"report   {output / 'report'}  ({len(files)} files)")
     rrd = output / "bridge-i.ke-alm.rrd"
-    log_to_rerun(logs_dir / "bridge-i.ke-alm.mcap", save=rrd)
+    with atomic_output(rrd) as tmp:
+        log_to_rerun(logs_dir / "bridge-i.ke-alm.mcap", save=tmp)
     console.print(f"rerun    {rrd}  (open with: rerun {rrd})")
