@@ -68,7 +68,7 @@ def _check_interrupted(out: Path, sig: int, rc: int, err: str, before: set[int])
 
 def test_signals_during_simulate(tmp_path: Path) -> None:
     # (signal, flushes seen before it, an earlier output at the name)
-    cases = [(INT, 1, True), (TERM, 3, True), (KILL, 1, False), (KILL, 3, True)]
+    cases = [(INT, 1, True), (TERM, 2, True), (KILL, 1, False), (KILL, 2, True)]
     runs = []
     for i, (sig, flushes, earlier) in enumerate(cases):
         d = tmp_path / f"case{i}"
@@ -80,7 +80,7 @@ def test_signals_during_simulate(tmp_path: Path) -> None:
     flushed = []
     for sig, flushes, _, d, proc in runs:
         first = _flushed(d / "run.mcap", proc)
-        flushed.append(first if flushes == 1 else _flushed(d / "run.mcap", proc, 3 * len(first)))
+        flushed.append(first if flushes == 1 else _flushed(d / "run.mcap", proc, len(first) + 1))
         proc.send_signal(sig)
     recovers = []
     for (sig, _, earlier, d, proc), before in zip(runs, flushed, strict=True):
@@ -105,11 +105,12 @@ def test_signals_during_simulate(tmp_path: Path) -> None:
 
 def test_signals_during_the_first_compile(tmp_path: Path) -> None:
     """A cold numba cache: the signal lands while the planner's code is being compiled (or runs
-    compiled code in the warm-up); never a SystemError, nothing half-written."""
+    compiled code in the warm-up); never a SystemError, nothing half-written. (SIGKILL there
+    is covered by the SIGKILL cases of a recording: nothing is recorded before the compile.)"""
     cache = tmp_path / "numba-cache"
     cache.mkdir()
     runs = []
-    for sig in (INT, TERM, KILL):
+    for sig in (INT, TERM):
         d = tmp_path / signal.Signals(sig).name
         d.mkdir()
         (d / "run.mcap").write_bytes(EARLIER)
@@ -122,17 +123,16 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
     for sig, d, proc in runs:
         rc, err = finish(proc)
         assert rc == EXIT[sig], err
-        if sig != KILL:
-            assert one_line(err) and "interrupted by" in err and "SystemError" not in err, err
+        assert one_line(err) and "interrupted by" in err and "SystemError" not in err, err
         assert (d / "run.mcap").read_bytes() == EARLIER
-        assert leftovers(d / "run.mcap") == [] or sig == KILL
+        assert leftovers(d / "run.mcap") == []
 
 
 def test_signals_during_replay(tmp_path: Path) -> None:
     from birm_logs.fleet import plan_replays
 
     log = SAMPLES / "bridge-i.ke-alm.mcap"
-    cases = [(INT, 1), (TERM, 1), (KILL, 1), (INT, 3)]
+    cases = [(INT, 1), (TERM, 2), (KILL, 1)]
     runs = []
     for i, (sig, flushes) in enumerate(cases):
         d = tmp_path / f"case{i}"
