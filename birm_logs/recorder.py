@@ -8,7 +8,10 @@ Hence every cycle written more than ``flush_interval_s`` ago is in the file even
 process is then killed with SIGKILL: the OS keeps what was written. Against power loss, pass
 ``fsync=True`` (each chunk is then fsync'ed). Each chunk repeats the schemas, channels and
 name table, so every complete chunk of a truncated file is readable on its own and
-``birm_logs.recover`` turns such a file back into a valid indexed log.
+``birm_logs.recover`` turns such a file back into a valid indexed log. A ``with`` block left by
+an exception finishes the file too, after an event ``status: interrupted by SIGINT after N
+cycles`` (KeyboardInterrupt) or ``status: failed ...`` (`birm info` shows it); the CLI's
+temporary names, renaming and signal handling are in ``birm_logs.runs.record_to``.
 """
 
 from __future__ import annotations

@@ -161,6 +161,24 @@ def _busy(root: Path) -> bool:
     return any(".partial-" in p.name or p.name.endswith(".lock") for p in root.rglob(".*"))
 
 
+def _signal_when_busy(runs: list[tuple[int, Path, subprocess.Popen[str]]]) -> None:
+    """Send each its signal once a temporary or lock file shows it writing under its root; then
+    each ended well or as that signal, in one line, leaving nothing temporary (but SIGKILL)."""
+    hit = 0
+    for sig, root, proc in runs:
+        if wait_until(lambda root=root: _busy(root), proc):  # type: ignore[misc]
+            proc.send_signal(sig)
+            hit += 1
+    assert hit >= 2, "the commands finished before any signal could land"
+    print(f"signals landed while writing: {hit} of {len(runs)}")
+    for sig, root, proc in runs:
+        rc, err = finish(proc)
+        assert rc in (0, EXIT[sig]), err
+        if sig != KILL:
+            assert not _busy(root), "temporary or lock files left behind"
+            assert rc == 0 or one_line(err), err
+
+
 def test_signals_during_export_dataset(tmp_path: Path) -> None:
     from birm_logs.dataset import export_dataset
 
@@ -173,24 +191,14 @@ def test_signals_during_export_dataset(tmp_path: Path) -> None:
         d = tmp_path / signal.Signals(sig).name
         shutil.copytree(earlier, d / "ds")
         runs.append((sig, d / "ds", birm("export", *logs, "--dataset", "-o", d / "ds", cwd=d)))
-    hit = 0
-    for sig, ds, proc in runs:
-        if wait_until(lambda ds=ds: _busy(ds), proc):  # type: ignore[misc]
-            proc.send_signal(sig)
-            hit += 1
-    assert hit >= 2, "the exports finished before any signal could land"
-    for sig, ds, proc in runs:
-        rc, err = finish(proc)
-        assert rc in (0, EXIT[sig]), err
+    _signal_when_busy(runs)
+    for _, ds, _ in runs:
         now = tree_bytes(ds)
         for name, data in before.items():
             assert now[name] == data, f"{name} of the earlier dataset changed"
         for p in ds.rglob("*.parquet"):
             if not p.name.startswith("."):
                 pq.read_table(p)  # every part in place is complete
-        if sig != KILL:
-            assert not _busy(ds), "temporary or lock files left behind"
-            assert rc == 0 or one_line(err), err
 
 
 def test_signals_during_report(tmp_path: Path) -> None:
@@ -202,15 +210,8 @@ def test_signals_during_report(tmp_path: Path) -> None:
             f.parent.mkdir(parents=True, exist_ok=True)
             f.write_bytes(EARLIER)
         runs.append((sig, d / "report", birm("report", log, "-o", d / "report", cwd=d)))
-    hit = 0
-    for sig, rep, proc in runs:
-        if wait_until(lambda rep=rep: _busy(rep), proc):  # type: ignore[misc]
-            proc.send_signal(sig)
-            hit += 1
-    assert hit >= 2, "the reports finished before any signal could land"
-    for sig, rep, proc in runs:
-        rc, err = finish(proc)
-        assert rc in (0, EXIT[sig]), err
+    _signal_when_busy(runs)
+    for _, rep, _ in runs:
         for f in report_files(rep):
             data = f.read_bytes()
             ext = f.suffix[1:]
@@ -218,5 +219,3 @@ def test_signals_during_report(tmp_path: Path) -> None:
                 assert data == EARLIER or complete_figure(data, ext), f"{f.name} is half-written"
             else:
                 assert data == EARLIER or data.endswith(b"\n"), f"{f.name} is half-written"
-        if sig != KILL:
-            assert not _busy(rep), "temporary or lock files left behind"
