@@ -75,15 +75,15 @@ def simulate(
     ] = False,
 ) -> None:
     """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
-    from birm_logs.runs import record_simulation
-    from planner.scenario import load_scenario
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner.world.scenario import load_scenario
 
     refuse_overwrite(scenario_inputs(scenario), [output])
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
     live = None
     if rerun:
-        from birm_logs.rerun_view import RerunLiveSink
+        from birm_logs.viz.rerun_view import RerunLiveSink
 
         live = RerunLiveSink.for_scenario(sc, planner)
     prepare_planner_code()
@@ -121,9 +121,9 @@ def replay(
 ) -> None:
     """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
     _check_many(logs, workers, scheduler)
-    from birm_logs.fleet import plan_replays, run_replays
+    from birm_logs.runs.fleet import plan_replays, run_replays
     from planner.errors import UnknownPlannerError
-    from planner.planners.base import planner_names
+    from planner.planners.registry import planner_names
 
     known = planner_names()
     for name in planner:
@@ -154,7 +154,7 @@ def _check_many(logs: list[Path], workers: int, scheduler: str | None) -> None:
 @handle_errors
 def scenario_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
     """Print a built-in scenario as TOML, to copy and edit."""
-    from planner.scenario import builtin_scenario_text
+    from planner.world.scenario import builtin_scenario_text
 
     sys.stdout.write(builtin_scenario_text(name))
 
@@ -163,7 +163,7 @@ def scenario_show(name: Annotated[str, typer.Argument(help="Built-in scenario na
 @handle_errors
 def scenario_list() -> None:
     """List the built-in scenarios."""
-    from planner.scenario import builtin_scenario_names, load_scenario
+    from planner.world.scenario import builtin_scenario_names, load_scenario
 
     names = builtin_scenario_names()
     width = max(len(n) for n in names)
@@ -175,7 +175,7 @@ def scenario_list() -> None:
 @handle_errors
 def planners() -> None:
     """List the planner names."""
-    from planner.planners.base import planner_specs
+    from planner.planners.registry import planner_specs
 
     specs = planner_specs()
     width = max(len(s.name) for s in specs)
@@ -192,7 +192,7 @@ def info(log: LogPath) -> None:
     """Duration, cycles, channels, scenario, planner and integrity of a log."""
     log = find_log(log)
     from birm_logs import read_run
-    from birm_logs.integrity import check as check_log
+    from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
     status = recording_status(log)
@@ -242,7 +242,7 @@ def _channel_counts(log: Path) -> list[tuple[str, int]]:
 def check(log: LogPath) -> None:
     """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
     log = find_log(log)
-    from birm_logs.integrity import check as check_log
+    from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
     typer.echo(report.summary())
@@ -256,7 +256,7 @@ def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
     log = find_log(log)
     refuse_overwrite([log], [output])
-    from birm_logs.integrity import recover as recover_log
+    from birm_logs.io.integrity import recover as recover_log
 
     typer.echo(recover_log(log, output).summary())
 
@@ -295,7 +295,7 @@ def export(
         export_parquet(logs[0], output)
         out.print(f"wrote {output}")
         return
-    from birm_logs.dataset import export_dataset
+    from birm_logs.runs.dataset import export_dataset
 
     with progress_bar("export", len(logs)) as update:
         runs = export_dataset(logs, output, workers=workers, scheduler=scheduler, progress=update)
@@ -317,7 +317,7 @@ def compare(
 ) -> None:
     """Kinetic energy, tracking error, energy, limits, clearance, solver stats: a row per log."""
     _check_many(logs, workers, scheduler)
-    from birm_logs.fleet import compare_logs
+    from birm_logs.runs.fleet import compare_logs
 
     with progress_bar("compare", len(logs)) as update:
         rows = compare_logs(logs, workers=workers, scheduler=scheduler, progress=update)
@@ -344,7 +344,7 @@ def report(logs: LogPaths, output: OutDir) -> None:
     """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
     for log in logs:
         require_log(log)
-    from birm_logs.report import report_files, write_report
+    from birm_logs.viz.report import report_files, write_report
 
     refuse_overwrite(logs, report_files(output))
 
@@ -367,14 +367,14 @@ def view(
     require_log(log)
     if save is not None:
         refuse_overwrite([log], [save])
-    from birm_logs.rerun_view import log_to_rerun
+    from birm_logs.viz.rerun_view import log_to_rerun
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise CliError("no display to open a Rerun viewer on; use --save OUT.rrd")
     if save is None:
         log_to_rerun(log, spawn=True)
         return
-    from birm_logs.outputs import atomic_output
+    from birm_logs.io.outputs import atomic_output
 
     with atomic_output(save) as tmp:
         log_to_rerun(log, save=tmp)
@@ -401,7 +401,7 @@ def demo(
 
 
 def main() -> None:
-    from birm_logs.interrupts import install_handlers
+    from birm_logs.runs.interrupts import install_handlers
 
     install_handlers()
     app()

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 import typer
 
 from birm_logs.errors import LogError
-from birm_logs.interrupts import Interrupted, received_signal
+from birm_logs.runs.interrupts import Interrupted, received_signal
 from planner.errors import PlannerError
 
 F = TypeVar("F", bound=Callable[..., Any])

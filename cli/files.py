@@ -33,7 +33,7 @@ def find_log(path: Path) -> Path:
     or kept its data after a failure) means the newest unfinished recording of that name: it
     is named on stderr and read instead. When the name exists and a newer unfinished
     recording sits beside it, the name is read and the other one pointed out."""
-    from birm_logs.outputs import find_partials
+    from birm_logs.io.outputs import find_partials
 
     partials = find_partials(path)
     if partials and path.exists():
@@ -59,14 +59,14 @@ def find_log(path: Path) -> Path:
 
 
 def recording_status(log: Path) -> str:
-    from birm_logs.status import recording_status as status
+    from birm_logs.io.status import recording_status as status
 
     return status(log)
 
 
 def refuse_overwrite(inputs: Iterable[Path | str], outputs: Iterable[Path | str]) -> None:
     """One clear error when an output would replace an input (path, symlink or hard link)."""
-    from birm_logs.outputs import refuse_inputs_as_outputs
+    from birm_logs.io.outputs import refuse_inputs_as_outputs
 
     refuse_inputs_as_outputs(list(inputs), list(outputs))
 

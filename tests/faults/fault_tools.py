@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import birm_logs
-from birm_logs.outputs import find_partials, lock_path
+from birm_logs.io.outputs import find_partials, lock_path
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"

@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 from fault_tools import SAMPLES, birm, complete_figure, finish, leftovers, one_line
 
 import birm_logs
-from birm_logs.report import report_files
+from birm_logs.viz.report import report_files
 
 LOG = SAMPLES / "bridge-i.ke-alm.mcap"
 DAMAGED = SAMPLES / "bridge-i.ke-alm.truncated.mcap"
@@ -28,7 +28,7 @@ def _judge(results: list[tuple[int, str]]) -> int:
 
 
 def test_two_writers_per_output_command(tmp_path: Path) -> None:
-    from birm_logs.fleet import plan_replays
+    from birm_logs.runs.fleet import plan_replays
 
     replay_dir = tmp_path / "replays"
     (replay_out,) = [t.out for t in plan_replays([LOG], ["wpinv"], replay_dir, "open-loop")]

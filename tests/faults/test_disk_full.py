@@ -13,7 +13,7 @@ import pytest
 from fault_tools import SAMPLES, birm, cycles_of, finish, one_line
 
 import birm_logs
-from birm_logs.outputs import find_partials
+from birm_logs.io.outputs import find_partials
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
 SIZE = "1500k"

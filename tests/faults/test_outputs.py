@@ -12,7 +12,7 @@ import pytest
 from fault_tools import SAMPLES
 from typer.testing import CliRunner
 
-from birm_logs.outputs import (
+from birm_logs.io.outputs import (
     KeepPartial,
     OutputBusyError,
     atomic_output,
@@ -20,9 +20,9 @@ from birm_logs.outputs import (
     lock_path,
     output_lock,
 )
-from birm_logs.report import report_files
+from birm_logs.viz.report import report_files
 from cli.app import app
-from planner.scenario import builtin_scenario_text
+from planner.world.scenario import builtin_scenario_text
 
 LOG = SAMPLES / "bridge-i.wpinv.mcap"
 LINKS: dict[str, Callable[[Path, Path], None]] = {
@@ -73,7 +73,7 @@ def test_every_command_refuses_to_replace_its_input(tmp_path: Path, how: str) ->
 
 def test_a_scenario_cannot_overwrite_its_urdf(tmp_path: Path) -> None:
     urdf = tmp_path / "robot.urdf"
-    from planner.model import default_urdf_text
+    from planner.robot.model import default_urdf_text
 
     urdf.write_text(default_urdf_text())
     toml = tmp_path / "s.toml"
@@ -84,7 +84,7 @@ def test_a_scenario_cannot_overwrite_its_urdf(tmp_path: Path) -> None:
 
 
 def test_replay_and_dataset_refuse_a_log_at_their_output(tmp_path: Path) -> None:
-    from birm_logs.fleet import plan_replays
+    from birm_logs.runs.fleet import plan_replays
 
     log = tmp_path / "in.mcap"
     log.write_bytes(LOG.read_bytes())

@@ -12,7 +12,10 @@ import zstandard
 from mcap.records import Channel
 
 import birm_logs
-from birm_logs._scan import (
+from birm_logs.format.names import Topic
+from birm_logs.format.proto import cycle_pb2
+from birm_logs.io.outputs import find_partials
+from birm_logs.mcap.reader import (
     OP_CHANNEL,
     OP_MESSAGE,
     McapFile,
@@ -20,10 +23,7 @@ from birm_logs._scan import (
     decode_chunk,
     parse_body,
 )
-from birm_logs.outputs import find_partials
-from birm_logs.proto import cycle_pb2
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
-from birm_logs.well_known import Topic
 
 CHUNKS = 4
 PER_CHUNK = 50

@@ -29,8 +29,8 @@ from fault_tools import (
 )
 
 import birm_logs
-from birm_logs.report import report_files
-from birm_logs.status import recording_status
+from birm_logs.io.status import recording_status
+from birm_logs.viz.report import report_files
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 
@@ -129,7 +129,7 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
 
 
 def test_signals_during_replay(tmp_path: Path) -> None:
-    from birm_logs.fleet import plan_replays
+    from birm_logs.runs.fleet import plan_replays
 
     log = SAMPLES / "bridge-i.ke-alm.mcap"
     cases = [(INT, 1), (TERM, 2), (KILL, 1)]
@@ -180,7 +180,7 @@ def _signal_when_busy(runs: list[tuple[int, Path, subprocess.Popen[str]]]) -> No
 
 
 def test_signals_during_export_dataset(tmp_path: Path) -> None:
-    from birm_logs.dataset import export_dataset
+    from birm_logs.runs.dataset import export_dataset
 
     earlier = tmp_path / "earlier"
     export_dataset([SAMPLES / "bridge-i.wpinv.mcap"], earlier)
