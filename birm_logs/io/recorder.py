@@ -11,7 +11,7 @@ name table, so every complete chunk of a truncated file is readable on its own a
 ``birm_logs.recover`` turns such a file back into a valid indexed log. A ``with`` block left by
 an exception finishes the file too, after an event ``status: interrupted by SIGINT after N
 cycles`` (KeyboardInterrupt) or ``status: failed ...`` (`birm info` shows it); the CLI's
-temporary names, renaming and signal handling are in ``birm_logs.runs.record_to``.
+temporary names, renaming and signal handling are in ``birm_logs.runs.recorded_runs.record_to``.
 """
 
 from __future__ import annotations
