@@ -33,8 +33,9 @@ def birm(*args: str | Path, cwd: Path, env: dict[str, str] | None = None) -> sub
     )
 
 
-def finish(proc: subprocess.Popen[str], timeout: float = 60) -> tuple[int, str]:
-    """Exit code and stderr of a started process."""
+def finish(proc: subprocess.Popen[str], timeout: float = 600) -> tuple[int, str]:
+    """Exit code and stderr of a started process (the timeout only guards against a hang: a
+    loaded machine runs these slowly)."""
     _, err = proc.communicate(timeout=timeout)
     return proc.returncode, err
 
@@ -42,7 +43,7 @@ def finish(proc: subprocess.Popen[str], timeout: float = 60) -> tuple[int, str]:
 def wait_until(
     cond: Callable[[], bool],
     proc: subprocess.Popen[str],
-    timeout: float = 60,
+    timeout: float = 600,
     period: float = 0.005,
 ) -> bool:
     """Poll ``cond`` until true; False when ``proc`` ended first (or on timeout)."""
