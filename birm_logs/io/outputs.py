@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import signal
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -96,6 +97,22 @@ def output_lock(path: str | Path) -> Iterator[None]:
     """Hold the exclusive writer's lock of ``path``; `OutputBusyError` when another process
     holds it. The lock file is removed on release."""
     lp = lock_path(path)
+    fd = -1
+    mask = _hold_signals()  # a Ctrl-C between open and try/finally would leave the lock behind
+    try:
+        fd = _take_lock(lp, path)
+        _release_signals(mask)  # a signal that came meanwhile is raised here, inside the try
+        yield
+    finally:
+        mask = _hold_signals()
+        if fd >= 0:
+            with contextlib.suppress(OSError):
+                os.unlink(lp)  # while still holding the lock, see _take_lock
+            os.close(fd)
+        _release_signals(mask)
+
+
+def _take_lock(lp: Path, path: str | Path) -> int:
     while True:
         try:
             fd = os.open(lp, os.O_RDWR | os.O_CREAT, 0o644)
@@ -114,17 +131,24 @@ def output_lock(path: str | Path) -> Iterator[None]:
         # the holder before us may have removed the file between our open and our lock:
         # then we hold a lock nobody else can see, and must take the new file's lock instead
         if _identity(lp) == _fd_identity(fd):
-            break
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+            return fd
         os.close(fd)
-    try:
-        with contextlib.suppress(OSError):
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-        yield
-    finally:
-        with contextlib.suppress(OSError):
-            os.unlink(lp)  # while still holding the lock, see the check above
-        os.close(fd)
+
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _hold_signals() -> set[int | signal.Signals]:
+    """Block SIGINT/SIGTERM in this thread: they wait (pending) instead of raising in the
+    middle of taking or dropping a lock or a temporary file. Returns the mask to restore."""
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+
+
+def _release_signals(mask: set[int | signal.Signals]) -> None:
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def _fd_identity(fd: int) -> tuple[int, int]:
@@ -180,6 +204,8 @@ def atomic_output(
         else:
             os.replace(tmp, path)
         finally:
+            mask = _hold_signals()  # the clean-up must not itself be cut short
             if not keep:
                 with contextlib.suppress(FileNotFoundError):
                     tmp.unlink()
+            _release_signals(mask)
