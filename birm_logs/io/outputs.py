@@ -99,12 +99,15 @@ def output_lock(path: str | Path) -> Iterator[None]:
     lp = lock_path(path)
     fd = -1
     mask = _hold_signals()  # a Ctrl-C between open and try/finally would leave the lock behind
+    held = True
     try:
         fd = _take_lock(lp, path)
+        held = False
         _release_signals(mask)  # a signal that came meanwhile is raised here, inside the try
         yield
     finally:
-        mask = _hold_signals()
+        if not held:  # (held: _take_lock failed, and ``mask`` is still the caller's)
+            mask = _hold_signals()
         if fd >= 0:
             with contextlib.suppress(OSError):
                 os.unlink(lp)  # while still holding the lock, see _take_lock

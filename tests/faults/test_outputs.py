@@ -5,6 +5,7 @@ earlier file on failure and refuses a second writer."""
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Callable
 from pathlib import Path
 
@@ -116,12 +117,16 @@ def test_atomic_output_keeps_the_earlier_file_on_failure(tmp_path: Path) -> None
 
 def test_a_second_writer_is_refused_and_a_stale_lock_does_not_block(tmp_path: Path) -> None:
     out = tmp_path / "out.bin"
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
     with (
         output_lock(out),
         pytest.raises(OutputBusyError, match=f"pid {os.getpid()}"),
         atomic_output(out),
     ):
         pass
+    # the signals held while the lock was tried are given back (a process started later
+    # inherits the mask: SIGINT blocked there would make it deaf to Ctrl-C)
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == mask
     lock_path(out).write_text("12345\n")  # left by a killed writer: its flock died with it
     with atomic_output(out) as tmp:
         tmp.write_bytes(b"x")
