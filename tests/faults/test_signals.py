@@ -107,18 +107,18 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
     """A cold numba cache: the signal lands while the planner's code is being compiled (or runs
     compiled code in the warm-up); never a SystemError, nothing half-written. (SIGKILL there
     is covered by the SIGKILL cases of a recording: nothing is recorded before the compile.)"""
-    cache = tmp_path / "numba-cache"
-    cache.mkdir()
     runs = []
     for sig in (INT, TERM):
         d = tmp_path / signal.Signals(sig).name
-        d.mkdir()
+        cache = d / "numba-cache"  # one per process: its own compile, not the other's
+        cache.mkdir(parents=True)
         (d / "run.mcap").write_bytes(EARLIER)
         env = {"NUMBA_CACHE_DIR": str(cache)}
         proc = birm("simulate", "bridge-i", "-o", "run.mcap", "--cycles", "50", cwd=d, env=env)
         runs.append((sig, d, proc))
-    for sig, _, proc in runs:
-        assert wait_until(lambda: any(cache.rglob("*.nbi")), proc), "no compile seen"
+    for sig, d, proc in runs:
+        cache = d / "numba-cache"
+        assert wait_until(lambda cache=cache: any(cache.rglob("*.nbi")), proc), "no compile"  # type: ignore[misc]
         proc.send_signal(sig)
     for sig, d, proc in runs:
         rc, err = finish(proc)
