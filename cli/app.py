@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cli.errors import CliError, handle_errors
+from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
 from cli.options import (
     Drift,
     LogPath,
@@ -106,6 +107,7 @@ def simulate(
     if cycles is not None:
         check_run_cycles(cycles)
     check_seed(seed)
+    refuse_overwrite(scenario_inputs(scenario), [output])
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
     live = None
@@ -156,8 +158,9 @@ def replay(
     for name in planner:
         if name not in known:
             raise UnknownPlannerError(name, known)
-    output.mkdir(parents=True, exist_ok=True)
     tasks = plan_replays(logs, planner, output, mode.value)
+    refuse_overwrite(logs, [t.out for t in tasks])
+    output.mkdir(parents=True, exist_ok=True)
     prepare_planner_code()
     with progress_bar(f"{mode.value} replay", len(tasks)) as update:
         results = run_replays(tasks, workers=workers, scheduler=scheduler, progress=update)
@@ -216,22 +219,33 @@ def planners() -> None:
 @handle_errors
 def info(log: LogPath) -> None:
     """Duration, cycles, channels, scenario, planner and integrity of a log."""
-    require_log(log)
+    log = find_log(log)
     from birm_logs import read_run
     from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
-    run = report.run or read_run(log)  # read_run raises what kept check from reading it
+    status = recording_status(log)
+    unfinished = status.startswith("unfinished")
+    run = report.run
+    if run is None and not unfinished:
+        run = read_run(log)  # raises what kept check from reading it
     lost = f" readable ({report.lost_chunks} chunk(s) lost)" if report.lost_chunks else ""
     rows = [
         ("log", str(log)),
+        ("status", status),
         ("duration", f"{report.duration_s:.3f} s"),
         ("cycles", f"{report.cycles}{lost}"),
-        ("scenario", run.scenario),
-        ("planner", f"{run.planner} (solver {run.solver})"),
-        ("dt", f"{run.dt} s"),
-        ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
     ]
+    if run is not None:
+        rows += [
+            ("scenario", run.scenario),
+            ("planner", f"{run.planner} (solver {run.solver})"),
+            ("dt", f"{run.dt} s"),
+            ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
+        ]
+    if unfinished:
+        # an unfinished file has no summary; recover turns it into a valid log
+        rows.append(("recover", f"birm recover {log} -o OUT.mcap"))
     rows += [(f"channel {topic}", f"{count} messages") for topic, count in _channel_counts(log)]
     rows.append(("integrity", "clean" if report.ok else f"{len(report.problems)} problem(s)"))
     for problem in report.problems[:10]:
@@ -239,22 +253,6 @@ def info(log: LogPath) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         typer.echo(f"{key:<{width}}  {value}")
-
-
-def require_log(path: Path) -> Path:
-    """The log exists and starts like MCAP; otherwise one clear error."""
-    from birm_logs.errors import NotMcapError
-    from birm_logs.mcap.constants import MAGIC
-
-    if not path.exists():
-        raise CliError(f"no such log: {path}")
-    if not path.is_file():
-        raise CliError(f"not a file: {path}")
-    with path.open("rb") as f:
-        head = f.read(len(MAGIC))
-    if head != MAGIC:
-        raise NotMcapError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
-    return path
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:
@@ -276,7 +274,7 @@ def _channel_counts(log: Path) -> list[tuple[str, int]]:
 @handle_errors
 def check(log: LogPath) -> None:
     """Validate a log (CRCs, schema, monotonic time, gaps, NaN); exit 0 only when clean."""
-    require_log(log)
+    log = find_log(log)
     from birm_logs.io.integrity import check as check_log
 
     report = check_log(log)
@@ -289,7 +287,8 @@ def check(log: LogPath) -> None:
 @handle_errors
 def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
-    require_log(log)
+    log = find_log(log)
+    refuse_overwrite([log], [output])
     from birm_logs.io.integrity import recover as recover_log
 
     typer.echo(recover_log(log, output).summary())
@@ -320,6 +319,7 @@ def export(
 ) -> None:
     """One Parquet row per cycle: a file for one log, or a dataset of many (--dataset)."""
     _check_many(logs, workers, scheduler)
+    refuse_overwrite(logs, [output])
     if not dataset:
         if len(logs) != 1:
             raise CliError("several logs need --dataset (a Parquet file holds one log)")
@@ -377,7 +377,9 @@ def report(logs: LogPaths, output: OutDir) -> None:
     """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
     for log in logs:
         require_log(log)
-    from birm_logs.viz.report import write_report
+    from birm_logs.viz.report import report_files, write_report
+
+    refuse_overwrite(logs, report_files(output))
 
     with progress_bar("report", 1) as update:
         files = write_report(logs, output)
@@ -396,13 +398,20 @@ def view(
 ) -> None:
     """Stream a log to a Rerun viewer, or write an .rrd when headless (--save)."""
     require_log(log)
+    if save is not None:
+        refuse_overwrite([log], [save])
     from birm_logs.viz.rerun_view import log_to_rerun
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise CliError("no display to open a Rerun viewer on; use --save OUT.rrd")
-    log_to_rerun(log, save=save, spawn=save is None)
-    if save is not None:
-        out.print(f"wrote {save}")
+    if save is None:
+        log_to_rerun(log, spawn=True)
+        return
+    from birm_logs.io.outputs import atomic_output
+
+    with atomic_output(save) as tmp:
+        log_to_rerun(log, save=tmp)
+    out.print(f"wrote {save}")
 
 
 # ------------------------------------------------------------------ the main job
@@ -425,6 +434,9 @@ def demo(
 
 
 def main() -> None:
+    from birm_logs.runs.interrupts import install_handlers
+
+    install_handlers()
     app()
 
 

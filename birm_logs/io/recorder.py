@@ -8,11 +8,15 @@ Hence every cycle written more than ``flush_interval_s`` ago is in the file even
 process is then killed with SIGKILL: the OS keeps what was written. Against power loss, pass
 ``fsync=True`` (each chunk is then fsync'ed). Each chunk repeats the schemas, channels and
 name table, so every complete chunk of a truncated file is readable on its own and
-``birm_logs.recover`` turns such a file back into a valid indexed log.
+``birm_logs.recover`` turns such a file back into a valid indexed log. A ``with`` block left by
+an exception finishes the file too, after an event ``status: interrupted by SIGINT after N
+cycles`` (KeyboardInterrupt) or ``status: failed ...`` (`birm info` shows it); the CLI's
+temporary names, renaming and signal handling are in ``birm_logs.runs.recorded_runs.record_to``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 import threading
@@ -30,6 +34,8 @@ from birm_logs.format.names import (
     REPLAN_EVENT_PREFIX,
     SCHEMA_ENCODING,
     SCHEMA_VERSION,
+    STATUS_INTERRUPTED,
+    STATUS_PREFIX,
     VERSION,
     Attachment,
     Metadata,
@@ -228,7 +234,22 @@ class Recorder:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
+        if exc is not None:
+            self._note_status(exc)
         self.close()
+
+    def _note_status(self, exc: BaseException) -> None:
+        # a run cut short says so in the log itself (`birm info` shows it); a normal end
+        # needs no event: the summary is there
+        if isinstance(exc, OSError) or self._w.error is not None:
+            return  # the file cannot take more (disk full): nothing to add
+        if isinstance(exc, KeyboardInterrupt):
+            how = f"{STATUS_INTERRUPTED} by {exc}" if str(exc) else STATUS_INTERRUPTED
+            text, level = f"{STATUS_PREFIX}{how} after {self._count} cycles", "warning"
+        else:
+            text, level = f"{STATUS_PREFIX}failed after {self._count} cycles: {exc!r}", "error"
+        with contextlib.suppress(LogError, OSError):
+            self.event(text, level)
 
     @property
     def cycles_written(self) -> int:
@@ -288,4 +309,7 @@ class Recorder:
                 if self._closed:
                     return
                 if time.monotonic() - self._chunk_born >= self._max_age:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except BaseException:
+                        return
