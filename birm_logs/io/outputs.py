@@ -20,6 +20,7 @@ import contextlib
 import fcntl
 import os
 import signal
+import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -98,21 +99,21 @@ def output_lock(path: str | Path) -> Iterator[None]:
     holds it. The lock file is removed on release."""
     lp = lock_path(path)
     fd = -1
-    mask = _hold_signals()  # a Ctrl-C between open and try/finally would leave the lock behind
-    held = True
+    held = _hold_signals()  # a Ctrl-C between open and try/finally would leave the lock behind
+    holding = True
     try:
         fd = _take_lock(lp, path)
-        held = False
-        _release_signals(mask)  # a signal that came meanwhile is raised here, inside the try
+        holding = False
+        _release_signals(held)  # a signal that came meanwhile is raised here, inside the try
         yield
     finally:
-        if not held:  # (held: _take_lock failed, and ``mask`` is still the caller's)
-            mask = _hold_signals()
+        if not holding:  # (holding: _take_lock failed, and ``held`` is not yet given back)
+            held = _hold_signals()
         if fd >= 0:
             with contextlib.suppress(OSError):
                 os.unlink(lp)  # while still holding the lock, see _take_lock
             os.close(fd)
-        _release_signals(mask)
+        _release_signals(held)
 
 
 def _take_lock(lp: Path, path: str | Path) -> int:
@@ -141,17 +142,41 @@ def _take_lock(lp: Path, path: str | Path) -> int:
         os.close(fd)
 
 
-_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def _hold_signals() -> set[int | signal.Signals]:
-    """Block SIGINT/SIGTERM in this thread: they wait (pending) instead of raising in the
-    middle of taking or dropping a lock or a temporary file. Returns the mask to restore."""
-    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+class _HeldSignals:
+    """SIGINT/SIGTERM that arrived while held, and the handlers to give back."""
+
+    def __init__(self) -> None:
+        self.pending: list[int] = []
+        self.handlers: dict[int, object] = {}
+
+    def defer(self, signum: int, _frame: object) -> None:
+        self.pending.append(signum)
 
 
-def _release_signals(mask: set[int | signal.Signals]) -> None:
-    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+def _hold_signals() -> _HeldSignals:
+    """Defer SIGINT/SIGTERM: they are noted instead of raising in the middle of taking or
+    dropping a lock or a temporary file, and handled by `_release_signals`.
+
+    The Python handlers are swapped, not the thread's signal mask: a process-directed signal
+    reaches any thread that leaves it unblocked (pyarrow's and BLAS's threads do), and Python
+    then runs its handler in the main thread whatever the main thread's mask says. Off the
+    main thread handlers cannot be swapped, but signals are handled only there anyway."""
+    held = _HeldSignals()
+    if threading.current_thread() is threading.main_thread():
+        for s in _SIGNALS:
+            held.handlers[s] = signal.signal(s, held.defer)
+    return held
+
+
+def _release_signals(held: _HeldSignals) -> None:
+    """Give back the handlers; a signal that came meanwhile is handled now, here."""
+    for s, handler in held.handlers.items():
+        signal.signal(s, handler)  # type: ignore[arg-type]
+    for s in dict.fromkeys(held.pending):
+        signal.raise_signal(s)
 
 
 def _fd_identity(fd: int) -> tuple[int, int]:
@@ -207,8 +232,8 @@ def atomic_output(
         else:
             os.replace(tmp, path)
         finally:
-            mask = _hold_signals()  # the clean-up must not itself be cut short
+            held = _hold_signals()  # the clean-up must not itself be cut short
             if not keep:
                 with contextlib.suppress(FileNotFoundError):
                     tmp.unlink()
-            _release_signals(mask)
+            _release_signals(held)

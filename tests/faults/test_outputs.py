@@ -118,6 +118,7 @@ def test_atomic_output_keeps_the_earlier_file_on_failure(tmp_path: Path) -> None
 def test_a_second_writer_is_refused_and_a_stale_lock_does_not_block(tmp_path: Path) -> None:
     out = tmp_path / "out.bin"
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    handlers = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
     with (
         output_lock(out),
         pytest.raises(OutputBusyError, match=f"pid {os.getpid()}"),
@@ -125,9 +126,29 @@ def test_a_second_writer_is_refused_and_a_stale_lock_does_not_block(tmp_path: Pa
     ):
         pass
     # the signals held while the lock was tried are given back (a process started later
-    # inherits the mask: SIGINT blocked there would make it deaf to Ctrl-C)
+    # inherits the mask: SIGINT blocked there would make it deaf to Ctrl-C), handlers too
     assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == mask
+    assert [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)] == handlers
     lock_path(out).write_text("12345\n")  # left by a killed writer: its flock died with it
     with atomic_output(out) as tmp:
         tmp.write_bytes(b"x")
     assert out.read_bytes() == b"x" and not lock_path(out).exists()
+
+
+def test_a_signal_that_comes_while_held_is_handled_after_release() -> None:
+    """Held means deferred for the whole process (not one thread's mask: another thread may
+    receive the signal and Python still runs the handler in the main thread)."""
+    from birm_logs.io.outputs import _hold_signals, _release_signals
+
+    got: list[int] = []
+    old = signal.signal(signal.SIGTERM, lambda s, _f: got.append(s))
+    try:
+        held = _hold_signals()
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(100):  # give the interpreter a chance to run a handler
+            pass
+        assert got == []
+        _release_signals(held)
+        assert got == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, old)

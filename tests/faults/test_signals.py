@@ -128,10 +128,23 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
         assert leftovers(d / "run.mcap") == []
 
 
-def test_signals_during_replay(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A Bridge-I run of 25,000 cycles (the path, then holding at P4): its replay is still
+    running when the signals come (a replay of the 1250-cycle sample logs can end before its
+    first flush)."""
+    from birm_logs.runs.recorded_runs import record_simulation
+    from planner.world.scenario import load_scenario
+
+    log = tmp_path_factory.mktemp("long") / "bridge-i.wpinv.mcap"
+    record_simulation(load_scenario("bridge-i"), "wpinv", log, cycles=25_000)
+    return log
+
+
+def test_signals_during_replay(tmp_path: Path, long_log: Path) -> None:
     from birm_logs.runs.fleet import plan_replays
 
-    log = SAMPLES / "bridge-i.ke-alm.mcap"
+    log = long_log
     cases = [(INT, 1), (TERM, 2), (KILL, 1)]
     runs = []
     for i, (sig, flushes) in enumerate(cases):

@@ -271,7 +271,12 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     k = "damaged log counts"
     broken = bytearray(real[1].compressed)
     broken[len(broken) // 2] ^= 0xFF
-    bad = [real[0], RawChunk(real[1].start, real[1].end, real[1].usize, bytes(broken)), real[2]]
+    # the chunk keeps its CRC: a flipped byte that zstd still inflates is caught by it
+    bad = [
+        real[0],
+        RawChunk(real[1].start, real[1].end, real[1].usize, bytes(broken), real[1].crc),
+        real[2],
+    ]
     p = write_mcap(folder / "bad-1-of-3.mcap", base, bad)
     readable = n0 + base.cycles_in(base.chunks[2][2])
     first_lost = n0  # the sample's indexes start at 0
