@@ -208,10 +208,11 @@ class Recorder:
             self._w.add_message(self._ch_event, t_ns, time.time_ns(), msg.SerializeToString())
 
     def flush(self) -> None:
-        """Put everything written so far into the file now."""
+        """Put everything written so far into the file now: on return it is written (the
+        flushes by age in the loop do not wait for the I/O side)."""
         with self._lock:
             if not self._closed:
-                self._flush_locked()
+                self._flush_locked(wait=True)
 
     def close(self) -> None:
         """Finish the file: last chunk, summary, indexes, footer. Idempotent."""
@@ -296,10 +297,12 @@ class Recorder:
             self._w.add_message(self._ch_names, t_ns, time.time_ns(), data)
         self._names_changed = False
 
-    def _flush_locked(self) -> None:
+    def _flush_locked(self, wait: bool = False) -> None:
         if self._w.chunk_open:
-            self._w.flush()
+            self._w.flush(wait=wait)
             self._flushes += 1
+        elif wait:  # a chunk sealed by age may still be on its way to the file
+            self._w.flush(wait=True)
         self._chunk_born = math.inf
 
     def _watch(self) -> None:
