@@ -15,14 +15,9 @@ from mcap.records import Channel, Schema
 from birm_logs.errors import CorruptChunkError, CorruptLogError, LogError, NotBirmLogError
 from birm_logs.format.names import VERSION, Metadata, Topic
 from birm_logs.format.proto import cycle_pb2
-from birm_logs.io.log_reader import (
-    LostChunk,
-    _iter_columns,
-    _Log,
-    _NameTable,
-    _parse_attachment,
-    log_run,
-)
+from birm_logs.io.cycle_columns import NameTable, iter_columns
+from birm_logs.io.log_file import LogFile, LostChunk, parse_attachment
+from birm_logs.io.log_reader import log_run
 from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
 from birm_logs.mcap.reader import (
     OP_ATTACHMENT,
@@ -114,19 +109,19 @@ def _kind(exc: LogError) -> str:
 
 
 def _check(rep: CheckReport) -> None:
-    names = _NameTable()
+    names = NameTable()
     ts: list[np.ndarray] = []
     idx: list[np.ndarray] = []
     nan_counts: dict[str, int] = {}
     lost: list[LostChunk] = []
-    with _Log(rep.path, lost=lost) as log:
+    with LogFile(rep.path, lost=lost) as log:
         if log.truncation is not None:
             rep.problems.append(Problem("truncated", log.truncation.message))
         rep.problems += [Problem("corrupt", msg) for msg in log.index_problems]
         rep.schema_version = log.schema_version
         size = log.f.size
         rep.chunks = len(log.summary.chunk_indexes) if log.summary else 0
-        for cols in _iter_columns(log, names):
+        for cols in iter_columns(log, names):
             ts.append(cols.scalars["t"])
             idx.append(cols.scalars["index"])
             for name, arr in cols.scalars.items():
@@ -460,7 +455,7 @@ def _scan_run_records(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
                 if start + 9 + ln <= f.size:
                     body = bytes(mm[start + 9 : start + 9 + ln])
                     try:
-                        got, data = _parse_attachment(body, f.path, start)
+                        got, data = parse_attachment(body, f.path, start)
                         lt, ct = struct.unpack_from("<QQ", body, 0)
                         _, q = read_string(body, 16)
                         media, _ = read_string(body, q)
@@ -538,9 +533,9 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
     # what the new file holds
     if cycle_new is not None:
         try:
-            names = _NameTable()
-            with _Log(dst) as log:
-                for cols in _iter_columns(log, names):
+            names = NameTable()
+            with LogFile(dst) as log:
+                for cols in iter_columns(log, names):
                     indexes.extend(cols.scalars["index"].tolist())
         except LogError as exc:  # pragma: no cover - the file was just written
             raise CorruptLogError(f"recovered file does not read back: {exc.message}", dst) from exc

@@ -23,7 +23,7 @@ from pathlib import Path
 import zstandard
 
 from birm_logs.format.run_metadata import _checksum
-from birm_logs.io.log_reader import _Log
+from birm_logs.io.log_file import LogFile
 from birm_logs.mcap.reader import OP_CHUNK, OP_MESSAGE, ChunkData, McapFile, chunk_records
 from planner.world.scenario import builtin_scenario_text
 
@@ -110,7 +110,7 @@ class Base:
 
 def load_base(n_chunks: int = 3) -> Base:
     base = Base()
-    with _Log(SAMPLE) as log:
+    with LogFile(SAMPLE) as log:
         base.run, base.attachments = log.run_records()  # type: ignore[assignment]
         base.cycle_channel = log.cycle_channel
         assert log.summary is not None

@@ -311,7 +311,7 @@ def test_empty_log_has_the_columns(tmp_path: Path) -> None:
 
 
 def test_iter_cycles_arrow_pieces_concatenate_to_the_table(tmp_path: Path) -> None:
-    import birm_logs.io.log_reader as reader
+    import birm_logs.io.log_file as reader
 
     path = tmp_path / "big.mcap"
     with birm_logs.Recorder(path, synthetic_run_info(), chunk_size=8 << 10) as rec:

@@ -1,0 +1,283 @@
+"""A birm log's cycles as decoded columns (bounded batches of chunks), then as an Arrow table
+or as ``CycleRecord`` objects."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from google.protobuf.message import DecodeError
+
+from birm_logs.errors import CorruptLogError, LogError
+from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
+from birm_logs.format.names import N_JOINTS, PLAN_STATUS_NAMES, STATUS_NAMES
+from birm_logs.format.proto import cycle_pb2
+from birm_logs.io import log_file
+from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
+from planner.planners.cycle_record import CycleRecord
+
+VECTOR_WIDTHS = {
+    "q": N_JOINTS,
+    "dq": N_JOINTS,
+    "dq_cmd": N_JOINTS,
+    "lower": N_JOINTS,
+    "upper": N_JOINTS,
+    "x": 3,
+    "x_ref": 3,
+    "xdot_ref": 3,
+    "xdot_task": 3,
+}
+POSE_WIDTH = 7
+LIST_FIELDS = ("a_rows", "b", "distances", "distance_points", "distance_obstacles", "active")
+SCALARS_AFTER = (
+    "iterations",
+    "residual",
+    "solve_time",
+    "status",
+    "kinetic_energy",
+    "min_clearance",
+)
+STATUS_CATEGORIES = [*STATUS_NAMES.values(), "unknown"]
+
+
+class NameTable:
+    """The robot-point and obstacle names the cycles' distance indexes refer to, grown from
+    the log's birm.NameTable messages (which must agree with each other)."""
+
+    def __init__(self) -> None:
+        self.points: list[str] = []
+        self.obstacles: list[str] = []
+
+    def update(self, payloads: list[bytes], path: Path) -> None:
+        for p in payloads:
+            try:
+                t = cycle_pb2.NameTable.FromString(p)
+            except DecodeError:
+                raise CorruptLogError("a birm.NameTable does not parse", path) from None
+            for mine, theirs in (
+                (self.points, list(t.robot_points)),
+                (self.obstacles, list(t.obstacles)),
+            ):
+                k = min(len(mine), len(theirs))
+                if mine[:k] != theirs[:k]:
+                    raise CorruptLogError("birm.NameTable messages disagree", path)
+                mine.extend(theirs[k:])
+
+
+def _decode_batch(batch: list[ChunkContent], path: Path) -> Columns:
+    datas = [c.data for c in batch]
+    base = np.cumsum([0] + [len(d) for d in datas[:-1]])
+    starts = np.concatenate(
+        [np.asarray(c.starts, np.int64) + b for c, b in zip(batch, base, strict=True)]
+    )
+    ends = np.concatenate(
+        [np.asarray(c.ends, np.int64) + b for c, b in zip(batch, base, strict=True)]
+    )
+    buf = np.frombuffer(b"".join([*datas, bytes(PAD)]), np.uint8)
+    cols = decode_fast(buf, starts, ends)
+    if cols is None:
+        payloads = [bytes(buf[s:e]) for s, e in zip(starts, ends, strict=True)]
+        try:
+            cols = decode_reference(payloads)
+        except DecodeError:
+            raise CorruptLogError("a birm.Cycle message does not parse", path) from None
+    return cols
+
+
+def iter_columns(
+    log: LogFile, names: NameTable, events: list[bytes] | None = None
+) -> Iterator[Columns]:
+    """The cycles of an open log as ``Columns``, a batch of about ``log_file.BATCH_BYTES`` of
+    chunks at a time, updating ``names`` (and collecting event payloads into ``events``) as it
+    goes. A log opened tolerantly costs only its unreadable chunks, each appended to its
+    ``lost`` list with the number of readable cycles before it."""
+    if log.lost is not None:
+        yield from _iter_columns_tolerant(log, names, events, log.lost)
+        return
+    batch: list[ChunkContent] = []
+    size = 0
+    for cc in log.chunk_contents():
+        names.update(cc.names, log.path)
+        if events is not None:
+            events.extend(cc.events)
+        if not cc.starts:
+            continue
+        batch.append(cc)
+        size += len(cc.data)
+        if size >= log_file.BATCH_BYTES:
+            yield _decode_batch(batch, log.path)
+            batch, size = [], 0
+    if batch:
+        yield _decode_batch(batch, log.path)
+
+
+def _iter_columns_tolerant(
+    log: LogFile, names: NameTable, events: list[bytes] | None, lost: list[LostChunk]
+) -> Iterator[Columns]:
+    """One chunk at a time, so a chunk whose records do not parse costs only itself and each
+    loss knows how many cycles came before it."""
+    cycles = 0
+    for cc in log.chunk_contents():
+        for loss in lost:
+            if loss.cycles_before < 0:
+                loss.cycles_before = cycles
+        try:
+            names.update(cc.names, log.path)
+            cols = _decode_batch([cc], log.path) if cc.starts else None
+        except LogError as exc:
+            lost.append(LostChunk(cc.offset, cc.offset + cc.length, exc.message, cycles))
+            continue
+        if events is not None:
+            events.extend(cc.events)
+        if cols is not None:
+            cycles += cols.n
+            yield cols
+    for loss in lost:
+        if loss.cycles_before < 0:
+            loss.cycles_before = cycles
+
+
+def read_columns(path: str | Path) -> tuple[Columns, NameTable, int]:
+    """All cycles of a log read strictly, with its name table and schema version."""
+    names = NameTable()
+    with LogFile(path) as log:
+        parts = list(iter_columns(log, names))
+        version = log.schema_version
+    return Columns.concat(parts), names, version
+
+
+def _fixed_columns(
+    name: str, offsets: np.ndarray, values: np.ndarray, n: int, nominal: int
+) -> list[tuple[str, pa.Array]]:
+    counts = np.diff(offsets)
+    width = max(nominal, int(counts.max()) if n else 0)
+    if n and (counts == width).all():
+        mat = values.reshape(n, width)
+        return [(f"{name}_{i}", pa.array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
+    mat = np.full((n, width), np.nan)
+    mask = np.ones((n, width), bool)
+    rows = np.repeat(np.arange(n), counts)
+    cols = np.arange(values.size) - np.repeat(offsets[:-1], counts)
+    mat[rows, cols] = values
+    mask[rows, cols] = False
+    return [(f"{name}_{i}", pa.array(mat[:, i], mask=mask[:, i])) for i in range(width)]
+
+
+def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
+    if offsets[-1] < 2**31 - 1:
+        return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)), values)
+    return pa.LargeListArray.from_arrays(pa.array(offsets), values)
+
+
+def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa.Array:
+    if ids.size and int(ids.max()) >= len(table):
+        raise CorruptLogError(f"a {what} index is outside the name table", path)
+    return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
+
+
+def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version: int) -> pa.Table:
+    n = cols.n
+    out: list[tuple[str, pa.Array]] = [
+        ("t", pa.array(cols.scalars["t"])),
+        ("index", pa.array(cols.scalars["index"])),
+    ]
+    for name, width in VECTOR_WIDTHS.items():
+        out += _fixed_columns(name, *cols.lists[name], n, width)
+    for name in LIST_FIELDS:
+        offsets, values = cols.lists[name]
+        if name == "distance_points":
+            arr = _names_array(values, names.points, "robot point", path)
+        elif name == "distance_obstacles":
+            arr = _names_array(values, names.obstacles, "obstacle", path)
+        else:
+            arr = pa.array(values)
+        out.append((name, _list_array(offsets, arr)))
+    status = cols.scalars["status"]
+    codes = np.where(
+        (status >= 0) & (status < len(STATUS_NAMES)), status, len(STATUS_NAMES)
+    ).astype(np.int8)
+    for name in SCALARS_AFTER:
+        if name == "status":
+            out.append(
+                (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
+            )
+        else:
+            out.append((name, pa.array(cols.scalars[name])))
+    out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
+    plan_status = cols.scalars["plan_status"]
+    if plan_status.size and (plan_status != 0).any():
+        # a planner with a plan layer (ke-plan): its columns, absent from every other log
+        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, N_JOINTS)
+        out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
+        out.append(
+            (
+                "plan_status",
+                pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
+            )
+        )
+    table = pa.table(dict(out))
+    return table.replace_schema_metadata(
+        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
+    )
+
+
+def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord]:
+    """The cycles of ``cols`` as ``CycleRecord`` objects, names resolved through ``names``."""
+    s = cols.scalars
+    lists = {k: (o.tolist(), v) for k, (o, v) in cols.lists.items()}
+    t, index, it = s["t"].tolist(), s["index"].tolist(), s["iterations"].tolist()
+    res, st, ke, mc = (
+        s["residual"].tolist(),
+        s["solve_time"].tolist(),
+        s["kinetic_energy"].tolist(),
+        s["min_clearance"].tolist(),
+    )
+    status = s["status"].tolist()
+    plan_version, plan_status = s["plan_version"].tolist(), s["plan_status"].tolist()
+    for i in range(cols.n):
+
+        def arr(name: str, i: int = i) -> np.ndarray:
+            o, v = lists[name]
+            return v[o[i] : o[i + 1]].copy()
+
+        a = arr("a_rows")
+        if a.size % N_JOINTS:
+            raise CorruptLogError(
+                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {N_JOINTS}", path
+            )
+        try:
+            dp = [names.points[j] for j in arr("distance_points").tolist()]
+            do = [names.obstacles[j] for j in arr("distance_obstacles").tolist()]
+        except IndexError:
+            raise CorruptLogError("a distance name index is outside the name table", path) from None
+        yield CycleRecord(
+            t=t[i],
+            index=index[i],
+            q=arr("q"),
+            dq=arr("dq"),
+            dq_cmd=arr("dq_cmd"),
+            lower=arr("lower"),
+            upper=arr("upper"),
+            x=arr("x"),
+            x_ref=arr("x_ref"),
+            xdot_ref=arr("xdot_ref"),
+            xdot_task=arr("xdot_task"),
+            a_rows=a.reshape(-1, N_JOINTS),
+            b=arr("b"),
+            distances=arr("distances"),
+            distance_points=dp,
+            distance_obstacles=do,
+            active=arr("active").astype(int).tolist(),
+            iterations=it[i],
+            residual=res[i],
+            solve_time=st[i],
+            status=STATUS_NAMES.get(status[i], "unknown"),  # type: ignore[arg-type]
+            kinetic_energy=ke[i],
+            base_pose=arr("base_pose"),
+            min_clearance=mc[i],
+            plan_velocity=arr("plan_velocity"),
+            plan_version=plan_version[i],
+            plan_status=PLAN_STATUS_NAMES.get(plan_status[i], "unknown"),
+        )

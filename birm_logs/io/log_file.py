@@ -1,0 +1,411 @@
+"""A birm log opened for reading: footer, summary, channels, schema version and the embedded
+birm.Cycle descriptor checked; its chunks yielded one decompressed chunk at a time and its run
+records (metadata and attachments) CRC-checked.
+
+Strict by default (damage raises a ``LogError`` subclass); opened with a ``lost`` list it reads
+tolerantly, which is what ``check`` uses.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
+from google.protobuf.message import DecodeError
+from mcap.records import Channel, ChunkIndex, Schema
+
+from birm_logs.errors import (
+    CorruptChunkError,
+    CorruptLogError,
+    LogError,
+    MissingChannelError,
+    NotBirmLogError,
+    SchemaVersionError,
+    TruncatedLogError,
+)
+from birm_logs.format.names import (
+    CHANNEL_SCHEMA_VERSION_KEY,
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    Metadata,
+    SchemaName,
+    Topic,
+)
+from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.run_metadata import MAX_RUN_BYTES, check_schema_version
+from birm_logs.mcap.reader import (
+    OP_ATTACHMENT,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_SCHEMA,
+    ChunkData,
+    McapFile,
+    Summary,
+    chunk_records,
+    decode_chunk,
+    parse_body,
+    read_map,
+    read_string,
+)
+
+_MSG = struct.Struct("<HIQQ")
+BATCH_BYTES = 4 << 20
+"""About how many bytes of chunks are decoded together (and loose messages grouped)."""
+
+
+@dataclass
+class ChunkContent:
+    """One decompressed chunk: its bytes, where each cycle payload starts and ends in them,
+    the name-table and event payloads, and the chunk's byte range in the file."""
+
+    data: bytes
+    starts: list[int] = field(default_factory=list)
+    ends: list[int] = field(default_factory=list)
+    names: list[bytes] = field(default_factory=list)
+    events: list[bytes] = field(default_factory=list)
+    offset: int = 0
+    length: int = 0
+
+
+@dataclass
+class LostChunk:
+    """A chunk a tolerant read could not use: its byte range, why, and how many readable cycles
+    came before it in file order (to name the cycle indexes it took with it)."""
+
+    start: int
+    end: int
+    reason: str
+    cycles_before: int = -1
+
+
+class LogFile:
+    """A birm log opened strictly: footer, summary, channels and schema version checked."""
+
+    def __init__(self, path: str | Path, lost: list[LostChunk] | None = None) -> None:
+        """``lost``: read tolerantly, appending each unusable chunk there instead of raising."""
+        self.path = Path(path)
+        self.lost = lost
+        self.index_problems: list[str] = []
+        """Read tolerantly: what is wrong with the summary's chunk index (chunks skipped)."""
+        self.f = McapFile(path)
+        self.truncation: TruncatedLogError | None = None
+        """Read tolerantly: the file ends early (its complete records before are read)."""
+        self.truncated_at: int | None = None
+        """Read tolerantly: the offset of the record the end of the file cuts."""
+        try:
+            footer = self.f.footer()
+            if footer is None:
+                end = TruncatedLogError(
+                    "the file ends without a footer (a crashed or unfinished recording); "
+                    "`birm recover` salvages its complete cycles",
+                    path,
+                )
+                if lost is None:
+                    raise end
+                self.truncation = end
+            self.summary: Summary | None = None
+            if footer is not None:
+                try:
+                    self.summary = self.f.summary(footer)
+                except LogError as exc:
+                    if lost is None:
+                        raise
+                    self.index_problems.append(f"{exc.message}; the records were scanned instead")
+            self.schemas: dict[int, Schema] = {}
+            self.channels: dict[int, Channel] = {}
+            self.attachments: dict[str, bytes] = {}
+            self.metadata: dict[str, dict[str, str]] = {}
+            if self.summary is not None:
+                self.schemas = dict(self.summary.schemas)
+                self.channels = dict(self.summary.channels)
+            self._linear: list[tuple[int, int, int]] | None = None
+            if self.summary is None or not self.summary.chunk_indexes:
+                self._linear_scan()
+            else:
+                self._chunk_order = self._check_chunk_index(self.summary.chunk_indexes)
+            self.cycle_channel = self._find_channel(Topic.CYCLE, SchemaName.CYCLE)
+            self.names_channel = self._optional_channel(Topic.NAMES)
+            self.event_channel = self._optional_channel(Topic.EVENT)
+        except BaseException:
+            self.f.close()
+            raise
+
+    def close(self) -> None:
+        self.f.close()
+
+    def __enter__(self) -> LogFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- structure --------------------------------------------------------------------------
+    def _linear_scan(self) -> None:
+        """A file without chunk index: learn channels from the records themselves, keeping only
+        where each chunk and message is (chunks are decompressed again, one at a time, when
+        read: holding them all would take the file's inflated size in memory)."""
+        self._linear = []
+        for op, body, off in self._scan():
+            if op == OP_CHUNK:
+                try:
+                    self._learn_chunk(decode_chunk(body, self.path, off))
+                except LogError:
+                    if self.lost is None:
+                        raise  # read tolerantly, it fails again in its place in chunk_contents
+                self._linear.append((op, off, len(body)))
+            elif op in (OP_SCHEMA, OP_CHANNEL):
+                self._learn(op, body, off)
+            elif op == OP_MESSAGE:
+                self._linear.append((op, off, len(body)))
+
+    def _scan(self) -> Iterator[tuple[int, bytes, int]]:
+        try:
+            yield from self.f.scan()
+        except TruncatedLogError as exc:
+            if self.lost is None:
+                raise
+            self.truncated_at = exc.offset
+            if self.truncation is None:
+                self.truncation = exc
+
+    def _check_chunk_index(self, indexes: list[ChunkIndex]) -> list[ChunkIndex]:
+        """The summary's chunks in file order; a chunk listed twice or overlapping another
+        (a forged or damaged index) would return its cycles twice, so it is refused (or, read
+        tolerantly, reported and skipped)."""
+        order: list[ChunkIndex] = []
+        end = 0
+        for ci in sorted(indexes, key=lambda c: c.chunk_start_offset):
+            if ci.chunk_start_offset < end:
+                msg = (
+                    f"the summary lists the chunk at byte {ci.chunk_start_offset} twice or "
+                    "overlapping another"
+                )
+                if self.lost is None:
+                    raise CorruptLogError(msg, self.path, offset=ci.chunk_start_offset)
+                self.index_problems.append(msg)
+                continue
+            order.append(ci)
+            end = ci.chunk_start_offset + ci.chunk_length
+        return order
+
+    def _learn(self, op: int, body: bytes, off: int) -> None:
+        if op == OP_SCHEMA:
+            sc = parse_body(Schema, body, self.path, off)
+            assert isinstance(sc, Schema)
+            self.schemas.setdefault(sc.id, sc)
+        else:
+            ch = parse_body(Channel, body, self.path, off)
+            assert isinstance(ch, Channel)
+            self.channels.setdefault(ch.id, ch)
+
+    def _learn_chunk(self, cd: ChunkData) -> None:
+        for op, a, b in chunk_records(cd, self.path):
+            if op in (OP_SCHEMA, OP_CHANNEL):
+                self._learn(op, cd.data[a:b], cd.offset)
+
+    def _find_channel(self, topic: str, schema_name: str) -> int:
+        found = [c for c in self.channels.values() if c.topic == topic]
+        if not found:
+            raise MissingChannelError(
+                f"no {topic} channel: not a birm log, or no cycles", self.path, topic=topic
+            )
+        ch = found[0]
+        sc = self.schemas.get(ch.schema_id)
+        if (
+            sc is None
+            or sc.name != schema_name
+            or sc.encoding != SCHEMA_ENCODING
+            or ch.message_encoding != MESSAGE_ENCODING
+        ):
+            raise NotBirmLogError(f"channel {topic} is not {schema_name} in protobuf", self.path)
+        self.schema_version = check_schema_version(
+            ch.metadata.get(CHANNEL_SCHEMA_VERSION_KEY), self.path
+        )
+        _check_descriptor(sc.data, self.path)
+        return ch.id
+
+    def _optional_channel(self, topic: str) -> int | None:
+        for c in self.channels.values():
+            if c.topic == topic:
+                return c.id
+        return None
+
+    # -- chunks -----------------------------------------------------------------------------
+    def chunk_contents(self) -> Iterator[ChunkContent]:
+        """Each chunk's messages in file order, one decompressed chunk held at a time (messages
+        outside chunks come last, grouped into pieces of about BATCH_BYTES)."""
+        if self._linear is None:
+            for ci in self._chunk_order:
+                got = self._tolerate(
+                    ci.chunk_start_offset,
+                    ci.chunk_length,
+                    lambda ci=ci: self._split(self.f.chunk(ci)),  # type: ignore[misc]
+                )
+                if got is not None:
+                    yield got
+            return
+        loose: list[bytes] = []
+        size = 0
+        for op, off, ln in self._linear:
+            if op == OP_CHUNK:
+                got = self._tolerate(
+                    off,
+                    9 + ln,
+                    lambda off=off, ln=ln: self._split(  # type: ignore[misc]
+                        decode_chunk(self.f.read_at(off + 9, ln), self.path, off)
+                    ),
+                )
+                if got is not None:
+                    yield got
+            else:  # a message outside chunks: framed as a record of a synthetic chunk
+                loose.append(b"\x05" + struct.pack("<Q", ln) + self.f.read_at(off + 9, ln))
+                size += ln
+                if size >= BATCH_BYTES:
+                    yield self._split(ChunkData(0, b"".join(loose), 0, 0))
+                    loose, size = [], 0
+        if loose:
+            yield self._split(ChunkData(0, b"".join(loose), 0, 0))
+
+    def _tolerate(
+        self, offset: int, length: int, read: Callable[[], ChunkContent]
+    ) -> ChunkContent | None:
+        try:
+            cc = read()
+        except LogError as exc:
+            if self.lost is None:
+                raise
+            self.lost.append(LostChunk(offset, offset + length, exc.message))
+            return None
+        cc.offset, cc.length = offset, length
+        return cc
+
+    def _split(self, cd: ChunkData) -> ChunkContent:
+        cc = ChunkContent(cd.data)
+        data = cd.data
+        cyc, names, events = self.cycle_channel, self.names_channel, self.event_channel
+        unpack = _MSG.unpack_from
+        for op, a, b in chunk_records(cd, self.path):
+            if op == OP_MESSAGE:
+                if b - a < 22:
+                    raise CorruptChunkError("message record too short", self.path, offset=cd.offset)
+                ch = unpack(data, a)[0]
+                if ch == cyc:
+                    cc.starts.append(a + 22)
+                    cc.ends.append(b)
+                elif ch == names:
+                    cc.names.append(data[a + 22 : b])
+                elif ch == events:
+                    cc.events.append(data[a + 22 : b])
+                elif ch not in self.channels:
+                    raise CorruptChunkError(
+                        f"message on unknown channel {ch}", self.path, offset=cd.offset
+                    )
+            elif op in (OP_SCHEMA, OP_CHANNEL) and self._linear is None:
+                pass  # per-chunk copies of the summary's definitions
+        return cc
+
+    # -- run description --------------------------------------------------------------------
+    def run_records(self) -> tuple[dict[str, str] | None, dict[str, bytes]]:
+        """The birm.run metadata and the attachments (CRC-checked)."""
+        meta: dict[str, str] | None = None
+        atts: dict[str, bytes] = {}
+        if self.summary is not None and (
+            self.summary.metadata_indexes or self.summary.attachment_indexes
+        ):
+            for mi in self.summary.metadata_indexes:
+                if mi.name == Metadata.RUN:
+                    _check_run_size(mi.length, self.path, mi.offset)
+                    body = self.f.read_record(mi.offset, OP_METADATA, mi.length)
+                    meta = _parse_metadata(body, self.path, mi.offset)[1]
+            for ai in self.summary.attachment_indexes:
+                body = self.f.read_record(ai.offset, OP_ATTACHMENT, ai.length)
+                name, data = parse_attachment(body, self.path, ai.offset)
+                atts[name] = data
+            return meta, atts
+        for op, body, off in self._scan():
+            if op == OP_METADATA:
+                name, items = _parse_metadata(body, self.path, off)
+                if name == Metadata.RUN:
+                    _check_run_size(len(body), self.path, off)
+                    meta = items
+            elif op == OP_ATTACHMENT:
+                name, data = parse_attachment(body, self.path, off)
+                atts[name] = data
+        return meta, atts
+
+
+def _check_run_size(length: int, path: Path, off: int) -> None:
+    if length > MAX_RUN_BYTES:
+        raise CorruptLogError(
+            f"the {Metadata.RUN} metadata record is {length} bytes, over the limit of "
+            f"{MAX_RUN_BYTES}",
+            path,
+            offset=off,
+        )
+
+
+def _parse_metadata(body: bytes, path: Path, off: int) -> tuple[str, dict[str, str]]:
+    try:
+        name, p = read_string(body, 0)
+        items, p = read_map(body, p)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise CorruptLogError(f"malformed metadata record: {exc}", path, offset=off) from None
+    return name, items
+
+
+def parse_attachment(body: bytes, path: Path, off: int) -> tuple[str, bytes]:
+    """The name and data of an Attachment record's body, its CRC checked (``CorruptLogError``
+    if malformed or failing it)."""
+    try:
+        name, p = read_string(body, 16)
+        _media, p = read_string(body, p)
+        (n,) = struct.unpack_from("<Q", body, p)
+        p += 8
+        if p + n + 4 != len(body):
+            raise struct.error("attachment length mismatch")
+        data = body[p : p + n]
+        (crc,) = struct.unpack_from("<I", body, p + n)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise CorruptLogError(f"malformed attachment: {exc}", path, offset=off) from None
+    if crc != 0 and zlib.crc32(body[:-4]) != crc:
+        raise CorruptLogError(f"attachment {name!r} fails its CRC", path, offset=off)
+    return name, data
+
+
+def _expected_fields() -> dict[str, tuple[int, int, int]]:
+    fdp = FileDescriptorProto()
+    cycle_pb2.DESCRIPTOR.CopyToProto(fdp)
+    (mt,) = [m for m in fdp.message_type if m.name == "Cycle"]
+    return {f.name: (f.number, f.type, f.label) for f in mt.field}
+
+
+_EXPECTED_FIELDS = _expected_fields()
+
+
+def _check_descriptor(data: bytes, path: Path) -> None:
+    """The log's embedded birm.Cycle must agree with ours on every field both define."""
+    try:
+        fds = FileDescriptorSet.FromString(data)
+    except DecodeError:
+        raise CorruptLogError("the birm.Cycle schema does not parse", path) from None
+    for fd in fds.file:
+        if fd.package != "birm":
+            continue
+        for mt in fd.message_type:
+            if mt.name != "Cycle":
+                continue
+            for fld in mt.field:
+                want = _EXPECTED_FIELDS.get(fld.name)
+                got = (fld.number, fld.type, fld.label)
+                if want is not None and want != got:
+                    raise SchemaVersionError(
+                        f"birm.Cycle field {fld.name!r} is {got} in the log, {want} here", path
+                    )
+            return
+    raise NotBirmLogError("the schema data does not define birm.Cycle", path)
