@@ -29,13 +29,7 @@ from birm_logs.errors import (
     TruncatedLogError,
 )
 from birm_logs.format.names import SCHEMA_VERSION, VERSION
-from birm_logs.io.integrity import (
-    CheckReport,
-    Problem,
-    RecoverReport,
-    check,
-    recover,
-)
+from birm_logs.io.integrity import CheckReport, Problem, check
 from birm_logs.io.log_reader import (
     export_parquet,
     iter_cycles,
@@ -46,6 +40,7 @@ from birm_logs.io.log_reader import (
     read_run,
 )
 from birm_logs.io.recorder import Recorder
+from birm_logs.io.recovery import RecoverReport, recover
 
 __version__ = VERSION
 

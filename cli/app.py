@@ -289,7 +289,7 @@ def recover(log: LogPath, output: OutFile) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
     log = find_log(log)
     refuse_overwrite([log], [output])
-    from birm_logs.io.integrity import recover as recover_log
+    from birm_logs.io.recovery import recover as recover_log
 
     typer.echo(recover_log(log, output).summary())
 

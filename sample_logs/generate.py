@@ -64,7 +64,7 @@ def expected_compare(log: Path) -> dict[str, object]:
 
 
 def generate(out: Path, only: list[str] | None = None, *, full: bool = False) -> list[Path]:
-    from birm_logs.io.integrity import recover
+    from birm_logs.io.recovery import recover
     from birm_logs.runs.recorded_runs import record_simulation
     from planner.world.scenario import load_scenario
 
