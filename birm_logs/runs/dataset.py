@@ -227,11 +227,11 @@ def export_dataset(
     progress: Any = None,
 ) -> list[ExportedRun]:
     """Export ``logs`` into the dataset ``out_dir`` (created; existing runs of other logs are
-    left untouched). One task per log on the backend of `birm_logs.runs.fleet.map_tasks`
+    left untouched). One task per log on the backend of `birm_logs.runs.task_executor.map_tasks`
     (``workers``/``scheduler``); ``progress(done, total)`` per log. Raises FleetError when some
     logs failed (after the others were written). Copies of one log have one run id: they are
     one run, and the runs row names the copy exported last."""
-    from birm_logs.runs.fleet import map_tasks
+    from birm_logs.runs.task_executor import map_tasks
 
     out_dir = Path(out_dir).absolute()
     paths = [Path(p).absolute() for p in logs]

@@ -32,8 +32,9 @@ sys.path.insert(0, str(HERE.parent / "fleet"))  # fleet_cluster: the test suite'
 
 from fleet_cluster import DaskCluster, make_logs  # noqa: E402
 
-from birm_logs.runs import fleet  # noqa: E402
-from birm_logs.runs.fleet import cycle_differences, plan_replays, run_replays  # noqa: E402
+from birm_logs.runs import fleet, task_executor  # noqa: E402
+from birm_logs.runs.fleet import plan_replays, run_replays  # noqa: E402
+from birm_logs.runs.log_diff import cycle_differences  # noqa: E402
 
 PLANNER = "ke-qp"
 
@@ -166,7 +167,9 @@ def main(argv: list[str] | None = None) -> int:
 def _pool(tasks: list[fleet.ReplayTask], n: int) -> list[fleet.ReplayResult]:
     """A process pool of ``n`` workers even for n = 1 (`run_replays` runs 1 worker in-process)."""
     tasks[0].out.parent.mkdir(parents=True, exist_ok=True)
-    outcomes = fleet._run_pool(fleet.replay_task, tasks, n, None, fleet.DEFAULT_RESTARTS)
+    outcomes = task_executor._run_pool(
+        fleet.replay_task, tasks, n, None, task_executor.DEFAULT_RESTARTS
+    )
     return [o.value for o in outcomes if o.value is not None]
 
 

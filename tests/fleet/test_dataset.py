@@ -27,7 +27,7 @@ from birm_logs.runs.dataset import (
     run_id,
     runs_path,
 )
-from birm_logs.runs.fleet import FleetError
+from birm_logs.runs.task_executor import FleetError
 
 KE_QUERY = """
 SELECT c.planner, c.scenario, avg(c.kinetic_energy) AS ke_mean, count(*) AS cycles

@@ -13,16 +13,16 @@ import pytest
 from fleet_cluster import DaskCluster
 
 from birm_logs.runs.fleet import (
-    FleetError,
     ReplayResult,
     ReplayTask,
     compare_logs,
-    cycle_differences,
     plan_replays,
     replay_output_name,
     run_replays,
 )
+from birm_logs.runs.log_diff import cycle_differences
 from birm_logs.runs.recorded_runs import record_simulation
+from birm_logs.runs.task_executor import FleetError
 from planner.world.scenario import load_scenario
 
 PLANNERS = ["ke-qp", "wpinv"]
@@ -216,8 +216,10 @@ def test_dask_survives_a_killed_worker(
     assert int(redone.worker.rsplit(":", 1)[1]) in survivor
 
 
-PRETEND = "import birm_logs.runs.fleet as f; f.code_fingerprint = lambda: '0123456789abcdef'"
-RESTORE = "import importlib, birm_logs.runs.fleet as f; importlib.reload(f)"
+PRETEND = (
+    "import birm_logs.runs.task_executor as f; f.code_fingerprint = lambda: '0123456789abcdef'"
+)
+RESTORE = "import importlib, birm_logs.runs.task_executor as f; importlib.reload(f)"
 
 
 def test_results_of_other_code_are_refused(
