@@ -6,12 +6,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 500
-PENDING = {
-    "birm_logs/io/log_reader.py",
-    "birm_logs/runs/fleet.py",
-    "birm_logs/viz/report.py",
-}
-"""Over the limit while other branches edit them; to be split when those are merged."""
 
 
 def module_lines() -> dict[str, int]:
@@ -26,6 +20,5 @@ def module_lines() -> dict[str, int]:
 def test_no_module_is_over_the_limit() -> None:
     lines = module_lines()
     assert len(lines) > 50
-    over = {m: n for m, n in lines.items() if n > MAX_LINES and m not in PENDING}
+    over = {m: n for m, n in lines.items() if n > MAX_LINES}
     assert over == {}
-    assert set(lines) >= PENDING  # a split or renamed module leaves this list

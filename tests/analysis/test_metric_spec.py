@@ -8,7 +8,7 @@ import numpy as np
 from birm_logs.analysis import metric_spec as spec
 from birm_logs.analysis.metrics import compare_frame
 from birm_logs.runs import dataset
-from birm_logs.viz import report
+from birm_logs.viz import metrics_table
 from tests.analysis.test_metrics_synthetic import BOX, frame, info
 
 DESIGN_KEYS = (
@@ -56,8 +56,8 @@ def test_the_promised_keys_come_first_unchanged() -> None:
 
 
 def test_views_are_generated_from_the_spec() -> None:
-    assert report.TABLE_COLUMNS == spec.REPORT_TABLE
-    assert all(spec.BY_KEY[k].header for k, _, _ in report.TABLE_COLUMNS)
+    assert metrics_table.TABLE_COLUMNS == spec.REPORT_TABLE
+    assert all(spec.BY_KEY[k].header for k, _, _ in metrics_table.TABLE_COLUMNS)
     assert (
         tuple(k for k in spec.DATASET_KEYS if spec.BY_KEY[k].kind == "int") == dataset.INT_METRICS
     )

@@ -111,7 +111,7 @@ def test_report_writes_readable_figures(sim_logs: dict[str, Path], tmp_path: Pat
 
 
 def test_envelope_keeps_peaks() -> None:
-    from birm_logs.viz.report import Envelope
+    from birm_logs.viz.log_summary import Envelope
 
     rng = np.random.default_rng(0)
     x = rng.normal(0, 1, (100_003, 2))
