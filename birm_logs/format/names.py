@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Final
 
 from birm_logs.format.proto import cycle_pb2
+from planner.planners.cycle_record import STATUSES
 from planner.version import __version__
 
 SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
@@ -89,13 +90,17 @@ class Attachment:
 CHANNEL_SCHEMA_VERSION_KEY: Final = "schema_version"
 """Key in the metadata of every birm channel."""
 
-STATUS_NAMES: Final[dict[int, str]] = {
-    cycle_pb2.STATUS_UNSPECIFIED: "unspecified",
-    cycle_pb2.STATUS_OK: "ok",
-    cycle_pb2.STATUS_RELAXED: "relaxed",
-    cycle_pb2.STATUS_INFEASIBLE: "infeasible",
-    cycle_pb2.STATUS_ERROR: "error",
-}
+STATUS_NAMES: Final[dict[int, str]] = dict(
+    sorted(
+        {
+            cycle_pb2.STATUS_UNSPECIFIED: "unspecified",
+            # a planner status without a `birm.Status` value fails here, at import
+            **{cycle_pb2.Status.Value(f"STATUS_{s.upper()}"): s for s in STATUSES},
+        }.items()
+    )
+)
+"""``birm.Status`` value -> name: the planner's ``STATUSES`` plus ``unspecified`` (a writer
+left it unset), in value order (the readers use the value as the category code)."""
 STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in STATUS_NAMES.items()}
 
 PLAN_STATUS_NAMES: Final[dict[int, str]] = {
