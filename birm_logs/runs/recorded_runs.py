@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from planner.planners.registry import make_planner
 from planner.sim.run_info import run_info_for
 from planner.sim.simulator import SimulationResult, simulate
 from planner.world.scenario import Scenario, parse_scenario
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Progress = Callable[[int, int], None]
 R = TypeVar("R")
@@ -137,26 +140,35 @@ def _seed(run: RunInfo) -> int:
     return int(value) if isinstance(value, int | float) else 0
 
 
-def replay_closed_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
-) -> SimulationResult:
-    """Re-run the log's scenario, platform poses and seed with another planner."""
+def _replay_inputs(
+    log: Path, planner_name: str, mode: str, *, require_cycles: bool
+) -> tuple[RunInfo, Scenario, pd.DataFrame, Planner, RunInfo]:
+    """The recorded run, its scenario and cycles, the planner to replay them with, and the
+    replay's own run description."""
     from birm_logs.io.log_reader import read_cycles, read_run
 
     run = read_run(log)
     scenario = scenario_of_log(run)
     frame = read_cycles(log)
-    if len(frame) == 0:
+    if require_cycles and len(frame) == 0:
         raise LogError(f"{log}: no cycles to replay", log)
+    planner = make_planner(planner_name, scenario)
+    info = run_info_for(
+        scenario, planner, {"seed": _seed(run), "mode": mode, "source_log": str(log)}
+    )
+    return run, scenario, frame, planner, info
+
+
+def replay_closed_loop(
+    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+) -> SimulationResult:
+    """Re-run the log's scenario, platform poses and seed with another planner."""
+    run, scenario, frame, planner, info = _replay_inputs(
+        log, planner_name, "replay-closed-loop", require_cycles=True
+    )
     poses = frame[[f"base_pose_{i}" for i in range(7)]].to_numpy(dtype=float)
     q0 = frame[[f"q_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
     dq0 = frame[[f"dq_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
-    planner = make_planner(planner_name, scenario)
-    info = run_info_for(
-        scenario,
-        planner,
-        {"seed": _seed(run), "mode": "replay-closed-loop", "source_log": str(log)},
-    )
 
     def base_pose(k: int, _t: float) -> np.ndarray:
         return poses[min(k, len(poses) - 1)]
@@ -182,14 +194,8 @@ def replay_open_loop(
     log: Path, planner_name: str, out: Path, progress: Progress | None = None
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
-    from birm_logs.io.log_reader import read_cycles, read_run
-
-    run = read_run(log)
-    scenario = scenario_of_log(run)
-    frame = read_cycles(log)
-    planner: Planner = make_planner(planner_name, scenario)
-    info = run_info_for(
-        scenario, planner, {"seed": _seed(run), "mode": "replay-open-loop", "source_log": str(log)}
+    _run, _scenario, frame, planner, info = _replay_inputs(
+        log, planner_name, "replay-open-loop", require_cycles=False
     )
     cols = {
         key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
