@@ -9,6 +9,7 @@ and after the last. Positions in metres, world (bridge) frame; time in seconds.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,7 +55,16 @@ class WaypointPath:
             raise ScenarioError("path.hold", "hold times must be ≥ 0 s")
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "durations", d)
-        object.__setattr__(self, "_starts", self.hold_start + np.concatenate(([0.0], np.cumsum(d))))
+        starts = self.hold_start + np.concatenate(([0.0], np.cumsum(d)))
+        object.__setattr__(self, "_starts", starts)
+        # the per-cycle lookup in plain floats: `sample` is called every control cycle, and each
+        # numpy call on a 3-vector costs about a microsecond, the arithmetic a few nanoseconds
+        object.__setattr__(self, "_start_list", starts.tolist())
+        object.__setattr__(
+            self,
+            "_segments",
+            [(w[i].tolist(), (w[i + 1] - w[i]).tolist(), float(d[i])) for i in range(d.size)],
+        )
 
     @property
     def duration(self) -> float:
@@ -62,23 +72,25 @@ class WaypointPath:
         return float(self.hold_start + self.durations.sum() + self.hold_end)
 
     def segment_at(self, t: float) -> int:
-        starts: FloatArray = self._starts  # type: ignore[attr-defined]
-        return int(
-            np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.durations) - 1)
-        )
+        starts: list[float] = self._start_list  # type: ignore[attr-defined]
+        return min(max(bisect_right(starts, t) - 1, 0), len(starts) - 2)
 
     def sample(self, t: float) -> tuple[FloatArray, FloatArray]:
         """x_ref(t) (m) and ẋ_ref(t) (m/s)."""
-        starts: FloatArray = self._starts  # type: ignore[attr-defined]
+        starts: list[float] = self._start_list  # type: ignore[attr-defined]
         if t <= starts[0]:
             return self.waypoints[0].copy(), np.zeros(3)
         if t >= starts[-1]:
             return self.waypoints[-1].copy(), np.zeros(3)
         i = self.segment_at(t)
-        T = float(self.durations[i])
+        w, delta, T = self._segments[i]  # type: ignore[attr-defined]
         s, ds, _ = quintic((t - starts[i]) / T)
-        delta = self.waypoints[i + 1] - self.waypoints[i]
-        return self.waypoints[i] + s * delta, (ds / T) * delta
+        v = ds / T
+        # the same IEEE operations, element by element, as w_i + s (w_{i+1} − w_i) on arrays
+        return (
+            np.array([w[0] + s * delta[0], w[1] + s * delta[1], w[2] + s * delta[2]]),
+            np.array([v * delta[0], v * delta[1], v * delta[2]]),
+        )
 
     def peak_speed(self) -> float:
         """Largest reference speed (m/s): 1.875 L/T for the quintic law."""
