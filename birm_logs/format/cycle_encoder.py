@@ -115,42 +115,6 @@ def _plan_fields(rec: CycleRecord) -> bytes:
     return packed_doubles(25, rec.plan_velocity) + _T_PLAN_VERSION + _I.pack(version) + status
 
 
-def _prefix(b: bytes) -> str:
-    return f"{len(b)}s"
-
-
-_FIXED = ((3, N_JOINTS), (4, N_JOINTS), (5, N_JOINTS), (6, N_JOINTS), (7, N_JOINTS))
-_FIXED += ((8, 3), (9, 3), (10, 3), (11, 3), (23, 7))
-"""(field, size) of the fixed-size arrays, in message order: q, dq, dq_cmd, lower, upper, x,
-x_ref, xdot_ref, xdot_task, base_pose."""
-_FIXED_TAG = [_T_PACKED[f] + _VARINT1[8 * n] for f, n in _FIXED]
-(_STATUS_LEN,) = {len(b) for b in _STATUS_BYTES.values()}
-_HEAD = struct.Struct(
-    "<"
-    + _prefix(_T_T)
-    + "d"
-    + _prefix(_T_INDEX)
-    + "Q"
-    + "".join(_prefix(tag) + f"{n}d" for tag, (_, n) in zip(_FIXED_TAG, _FIXED, strict=True))
-    + _prefix(_T_ITER)
-    + "I"
-    + _prefix(_T_RESID)
-    + "d"
-    + _prefix(_T_SOLVE)
-    + "d"
-    + f"{_STATUS_LEN}s"
-    + _prefix(_T_KE)
-    + "d"
-    + _prefix(_T_MINCL)
-    + "d"
-)
-"""Fields 1–11, 18–24 of a record whose fixed-size arrays are float64 of their sizes (the
-record of every planner), packed by one struct call: the same bytes as `_encode_general`
-(``tolist`` keeps every bit of a float64, NaN payloads included), at a tenth of the calls."""
-_TQ, _TDQ, _TCMD, _TLO, _THI, _TX, _TXR, _TXDR, _TXT, _TPOSE = _FIXED_TAG
-_NJ = N_JOINTS
-
-
 def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
     """Serialize a CycleRecord as ``birm.Cycle`` in the birm layout (see cycle.proto): every
     scalar, then the fixed-size arrays, then the variable-length ones.
@@ -158,59 +122,6 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
     ``points``/``obstacles`` are the payloads of the packed ``distance_points`` /
     ``distance_obstacles`` fields (the recorder maps names to indexes).
     """
-    try:
-        status = _STATUS_BYTES[rec.status]
-        index = rec.index
-        iterations = rec.iterations
-        a_rows = rec.a_rows
-        fixed = (rec.q, rec.dq, rec.dq_cmd, rec.lower, rec.upper)
-        small = (rec.x, rec.x_ref, rec.xdot_ref, rec.xdot_task)
-        pose = rec.base_pose
-        for a in fixed:
-            if a.dtype is not F64 or a.shape != (_NJ,):
-                return _encode_general(rec, points, obstacles)
-        for a in small:
-            if a.dtype is not F64 or a.shape != (3,):
-                return _encode_general(rec, points, obstacles)
-        if (
-            pose.dtype is not F64
-            or pose.shape != (7,)
-            or type(index) is not int
-            or type(iterations) is not int
-            or not 0 <= index < 1 << 64
-            or not 0 <= iterations < 1 << 32
-            or a_rows.dtype is not F64
-            or a_rows.size % _NJ
-        ):
-            return _encode_general(rec, points, obstacles)
-        q, dq, cmd, lo, hi = (a.tolist() for a in fixed)
-        x, xr, xdr, xt = (a.tolist() for a in small)
-        head = _HEAD.pack(
-            _T_T, rec.t, _T_INDEX, index,
-            _TQ, *q, _TDQ, *dq, _TCMD, *cmd, _TLO, *lo, _THI, *hi,
-            _TX, *x, _TXR, *xr, _TXDR, *xdr, _TXT, *xt, _TPOSE, *pose.tolist(),
-            _T_ITER, iterations, _T_RESID, rec.residual, _T_SOLVE, rec.solve_time,
-            status, _T_KE, rec.kinetic_energy, _T_MINCL, rec.min_clearance,
-        )  # fmt: skip
-    except (KeyError, TypeError, AttributeError, struct.error):
-        return _encode_general(rec, points, obstacles)
-    plan = _plan_fields(rec) if rec.plan_status else b""
-    return b"".join(
-        (
-            head,
-            plan,
-            packed_doubles(12, a_rows),
-            packed_doubles(13, rec.b),
-            packed_doubles(14, rec.distances),
-            packed_uints(15, points),
-            packed_uints(16, obstacles),
-            packed_uints(17, rec.active),
-        )
-    )
-
-
-def _encode_general(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
-    """`encode_cycle` for any record (arrays of any float-convertible type and any size)."""
     try:
         status = _STATUS_BYTES[rec.status]
     except (KeyError, TypeError):

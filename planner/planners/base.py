@@ -14,7 +14,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import InvalidStateError, ScenarioError, SolverError
-from planner.jit import njit
 from planner.planners.cycle_record import CycleRecord, Status
 from planner.robot.frames import IDENTITY_POSE, pose_rotation_translation
 from planner.robot.model import JointLimits, Kinematics, RobotModel
@@ -102,35 +101,53 @@ def _check_vector(name: str, value: FloatArray, n: int) -> FloatArray:
     return arr
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _check_inputs(inp: CycleInput, n: int) -> tuple[FloatArray, ...]:
     """q, q̇, x_ref, ẋ_ref, base pose as float arrays; one finiteness test for all (the
     per-field message only on the failure path)."""
-    fields = [
-        ("q", inp.q, n),
-        ("dq", inp.dq, n),
-        ("x_ref", inp.x_ref, 3),
-        ("xdot_ref", inp.xdot_ref, 3),
-        ("base_pose", inp.base_pose, 7),
-    ]
-    arrays = tuple(_check_vector(name, value, size) for name, value, size in fields)
-    if not _vectors_finite(*arrays):
-        for (name, _, _), arr in zip(fields, arrays, strict=True):
+    q, dq, x_ref, xdot_ref, pose = inp.q, inp.dq, inp.x_ref, inp.xdot_ref, inp.base_pose
+    arrays: tuple[FloatArray, ...]
+    if (
+        # the usual cycle: float64 vectors of the right sizes, which np.asarray would return as
+        # they are; the general path below costs ~3 µs a cycle in generator and call overhead
+        type(q) is np.ndarray
+        and type(dq) is np.ndarray
+        and type(x_ref) is np.ndarray
+        and type(xdot_ref) is np.ndarray
+        and type(pose) is np.ndarray
+        and q.dtype == _F64
+        and dq.dtype == _F64
+        and x_ref.dtype == _F64
+        and xdot_ref.dtype == _F64
+        and pose.dtype == _F64
+        and q.shape == (n,)
+        and dq.shape == (n,)
+        and x_ref.shape == (3,)
+        and xdot_ref.shape == (3,)
+        and pose.shape == (7,)
+    ):
+        arrays = (q, dq, x_ref, xdot_ref, pose)
+    else:
+        arrays = (
+            _check_vector("q", q, n),
+            _check_vector("dq", dq, n),
+            _check_vector("x_ref", x_ref, 3),
+            _check_vector("xdot_ref", xdot_ref, 3),
+            _check_vector("base_pose", pose, 7),
+        )
+    # one finiteness test for all: a NaN or inf anywhere makes the sum non-finite (a sum of
+    # finite entries that overflows only sends the check down the per-field path, which then
+    # finds nothing); plain floats cost a third of a compiled call with five array arguments
+    a, b, c, d, e = arrays
+    if not math.isfinite(
+        sum(a.tolist()) + sum(b.tolist()) + sum(c.tolist()) + sum(d.tolist()) + sum(e.tolist())
+    ):
+        for name, arr in zip(("q", "dq", "x_ref", "xdot_ref", "base_pose"), arrays, strict=True):
             if not np.all(np.isfinite(arr)):
                 raise InvalidStateError(name, f"contains NaN or inf: {arr.tolist()}")
     return arrays
-
-
-@njit
-def _vectors_finite(
-    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray
-) -> bool:
-    return bool(
-        np.isfinite(a).all()
-        and np.isfinite(b).all()
-        and np.isfinite(c).all()
-        and np.isfinite(d).all()
-        and np.isfinite(e).all()
-    )
 
 
 @dataclass(frozen=True)
@@ -232,7 +249,17 @@ class VelocityPlannerBase:
             xdot_ref_base = R.T @ xdot_ref
         # x_ref is the target at t_{k+1}; the feedback compares the arm with the reference at
         # t_k (x_ref(t_{k+1}) − ẋ_ref Δt, first order), so the arm neither leads nor lags by a cycle
-        xdot_task = xdot_ref_base + self.kp * (x_ref_base - xdot_ref_base * self.dt - kin.x)
+        # (in plain floats: the same IEEE operations element by element as the array expression
+        # ẋ_ref + kp (x_ref − ẋ_ref Δt − x), without five numpy calls on 3-vectors)
+        xr, xd, x = x_ref_base.tolist(), xdot_ref_base.tolist(), kin.x.tolist()
+        kp, dt = self.kp, self.dt
+        xdot_task = np.array(
+            [
+                xd[0] + kp * (xr[0] - xd[0] * dt - x[0]),
+                xd[1] + kp * (xr[1] - xd[1] * dt - x[1]),
+                xd[2] + kp * (xr[2] - xd[2] * dt - x[2]),
+            ]
+        )
         bounds = velocity_bounds(
             q,
             dq,
@@ -282,7 +309,9 @@ class VelocityPlannerBase:
         solve_time = time.perf_counter() - t0
         dq_cmd = sol.dq
         status = sol.status
-        if not math.isfinite(float(dq_cmd.sum())):
+        # a NaN or inf entry makes the sum non-finite either way; the sum of the list costs a
+        # fifth of ndarray.sum (the two differ only for finite entries summing past 1e308)
+        if not math.isfinite(sum(dq_cmd.tolist())):
             # never hand a NaN to the servos: hold the safest command the bounds allow
             dq_cmd = np.clip(np.zeros(self.model.n), ctx.bounds.lower, ctx.bounds.upper)
             status = "error"

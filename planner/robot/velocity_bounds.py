@@ -70,7 +70,7 @@ class VelocityBounds:
 
     @property
     def relaxed(self) -> bool:
-        return bool(self.relaxed_joints.any())
+        return any(self.relaxed_joints.tolist())  # ndarray.any's truth, without its ~1 µs
 
 
 def position_speed_limit(

@@ -3,7 +3,6 @@ waits on a compile)."""
 
 from __future__ import annotations
 
-from planner.planners import base
 from planner.qp.solvers import alm_kkt, residuals
 from planner.robot import velocity_bounds as bounds
 from planner.safety import collision_kernel
@@ -15,7 +14,6 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
     kernels = [
         collision_kernel.damper_cycle,
         bounds._bounds,
-        base._vectors_finite,
         residuals.point_residuals,
         residuals.mu_from_signed,
         residuals.qp_data_finite,

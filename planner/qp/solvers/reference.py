@@ -44,12 +44,14 @@ _DAQP_FLAGS = {
 }
 
 
-def _check_finite(qp: VelocityQP) -> None:
+def _check_finite(qp: VelocityQP, linear: FloatArray | None = None) -> None:
     """NaN anywhere or inf in H, J, A, ẋ, f → SolverError; ±inf bounds and b = +inf mean "no
-    constraint"; b = −inf or lower = +inf / upper = −inf → InfeasibleQPError."""
-    if qp_data_finite(qp.H, qp.linear, qp.J, qp.xdot, qp.A, qp.b, qp.lower, qp.upper):
+    constraint"; b = −inf or lower = +inf / upper = −inf → InfeasibleQPError. `linear` is
+    `qp.linear` when the caller has it already."""
+    f = qp.linear if linear is None else linear
+    if qp_data_finite(qp.H, f, qp.J, qp.xdot, qp.A, qp.b, qp.lower, qp.upper):
         return  # the usual cycle: one compiled pass, no per-array numpy tests
-    parts = [qp.H, qp.J, qp.A, qp.xdot, qp.linear]
+    parts = [qp.H, qp.J, qp.A, qp.xdot, f]
     if not math.isfinite(sum(float(a.sum()) for a in parts)):
         for name, a in zip(("H", "J", "A", "xdot", "f"), parts, strict=True):
             if not np.all(np.isfinite(a)):
@@ -97,7 +99,8 @@ class DaqpSolver:
 
     def solve(self, qp: VelocityQP, warm_start: FloatArray | None = None) -> SolveResult:
         t0 = time.perf_counter()
-        _check_finite(qp)
+        linear = qp.linear  # a new zero vector on every access when f is None
+        _check_finite(qp, linear)
         n, m, p = qp.n, qp.J.shape[0], qp.A.shape[0]
         key = (n, m, p)
         sense = self._sense.get(key)
@@ -112,13 +115,12 @@ class DaqpSolver:
         A = np.concatenate((qp.J, qp.A)) if p else qp.J
         bupper = np.concatenate((qp.upper, qp.xdot, qp.b))
         blower = np.concatenate((qp.lower, qp.xdot, lo_rows))
-        x, _fval, flag, info = self._solve(
-            qp.H, qp.linear, A, bupper, blower, sense, **self.settings
-        )
+        x, _fval, flag, info = self._solve(qp.H, linear, A, bupper, blower, sense, **self.settings)
         elapsed = time.perf_counter() - t0
         lam = np.asarray(info["lam"], dtype=np.float64)
         x = np.asarray(x, dtype=np.float64)
-        finite = math.isfinite(float(x.sum()))
+        # NaN or inf in x makes either sum non-finite; the list's costs a fifth of ndarray.sum
+        finite = math.isfinite(sum(x.tolist()))
         if flag in _DAQP_OK and finite:
             eq, bnd, ineq, active = point_residuals(
                 x, qp.lower, qp.upper, qp.J, qp.xdot, qp.A, qp.b, ACTIVE_TOL
