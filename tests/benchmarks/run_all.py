@@ -78,6 +78,12 @@ BENCHES = (
         ["--quick"],
         ["--profile"],
     ),
+    Bench(
+        "loop",
+        "bench_loop.py",
+        "whole closed loop (simulate / closed-loop replay) vs pink solve_ik and a direct daqp call",
+        ["--quick"],
+    ),
     Bench("distance", "bench_distance.py", "point/capsule-polytope distances vs coal", ["--quick"]),
     Bench("collision", "bench_collision.py", "collision rows", ["--quick"]),
     Bench(
@@ -493,13 +499,63 @@ def scale_details(data: dict[str, Any]) -> str:
     )
 
 
+def loop_details(data: dict[str, Any]) -> str:
+    cfg = data["config"]
+    rows = []
+    for r in data["rows"]:
+        rec = r.get("recorder")
+        rows.append(
+            [
+                r["name"],
+                _fmt(r["median_us"], 4),
+                _fmt(r.get("p99_us", float("nan")), 4),
+                _fmt(r.get("raw_p99_us", float("nan")), 4),
+                _fmt(r["cycles_per_s"], 4),
+                "" if rec is None else f"{_fmt(rec['median_us'], 3)} / {_fmt(rec['p99_us'], 3)}",
+            ]
+        )
+    return "\n".join(
+        [
+            f"`simulate` on `{cfg['scenario']}` with collision rows, {cfg['cycles']} cycles, "
+            f"{cfg['repeats']} repeats interleaved with the baselines; per cycle the best repeat "
+            "(median and p99 of that; raw p99 over all samples); cycles/s = 1 / median, one core. "
+            "`drop`: a sink that keeps nothing; `log`: the MCAP Recorder as `birm simulate` uses "
+            "it (its `write` time in the last column). pink and daqp run on the states of the "
+            "recorded `ke-qp` run.",
+            "",
+            md_table(
+                (
+                    "loop",
+                    "median µs",
+                    "p99 µs",
+                    "raw p99 µs",
+                    "cycles/s",
+                    "Recorder.write median / p99 µs",
+                ),
+                rows,
+            ),
+        ]
+    )
+
+
 DETAILS: dict[str, Callable[[dict[str, Any]], str]] = {
+    "loop": loop_details,
     "planner": planner_details,
     "scale": scale_details,
 }
 
 
-def results_markdown(outcomes: Sequence[Outcome], command: str, quick: bool, total_s: float) -> str:
+def load_average() -> str:
+    """`uptime`'s load averages (1, 5, 15 min): the machine is shared, so say how busy it was."""
+    try:
+        return "{:.2f}, {:.2f}, {:.2f}".format(*os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def results_markdown(
+    outcomes: Sequence[Outcome], command: str, quick: bool, total_s: float, load: str = ""
+) -> str:
     m = machine()
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     out = [
@@ -514,6 +570,8 @@ def results_markdown(outcomes: Sequence[Outcome], command: str, quick: bool, tot
         f"- CPU: {m['cpu']}, {m['cores']}, {m['memory']} RAM",
         f"- OS: {m['os']}; Python: {m['python']}",
         f"- packages: {m['packages']}",
+        f"- machine load (`uptime` load averages, 1/5/15 min, on {os.cpu_count()} cores): "
+        f"{load or 'n/a'} at the start, {load_average()} at the end",
         "",
         "## Summary",
         "",
@@ -573,6 +631,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     only = {s for s in args.only.split(",") if s}
     skip = {s for s in args.skip.split(",") if s}
     t0 = time.perf_counter()
+    load = load_average()
     chosen = [b for b in BENCHES if not ((only and b.key not in only) or b.key in skip)]
     early: dict[str, Started | None] = {}
     if args.overlap_scale:
@@ -597,7 +656,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     target = args.results
     if target is None:
         target = (Path(tempfile.gettempdir()) / "birm-RESULTS-quick.md") if args.quick else RESULTS
-    text = results_markdown(outcomes, command, args.quick, total)
+    text = results_markdown(outcomes, command, args.quick, total, load)
     target.write_text(text + kept_notes(target), encoding="utf-8")
     print(f"\nresults written to {target}")
     return 0 if all(o.returncode == 0 for o in outcomes) else 1

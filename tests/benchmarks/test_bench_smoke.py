@@ -68,6 +68,33 @@ def test_pink_and_floor_solve(bench_planner: ModuleType) -> None:
         assert daqp.solve(*args)[2] in (1, 2)
 
 
+def test_loop_bench_runs(run_all: ModuleType) -> None:
+    """The whole-loop benchmark at minimal size: every loop, the replay and both baselines are
+    timed cycle by cycle, the recorder's own time is inside the loop's, and run_all renders it."""
+    bench_loop = _load("bench_loop")
+    res = bench_loop.run(quick=True, cycles=20, repeats=1, planners=("ke-qp",))
+    by = {r["name"]: r for r in res["rows"]}
+    assert set(by) >= {
+        "ke-qp (drop)",
+        "ke-qp (log)",
+        "ke-qp closed-loop replay (log)",
+        "pink solve_ik (no rows)",
+        "daqp floor (rows)",
+    }
+    for key in ("ke-qp (drop)", "ke-qp (log)", "ke-qp closed-loop replay (log)"):
+        r = by[key]
+        assert 0 < r["median_us"] <= r["p99_us"] and r["cycles_per_s"] > 0
+    for key in ("ke-qp (log)", "ke-qp closed-loop replay (log)"):
+        assert 0 < by[key]["recorder"]["median_us"] < by[key]["median_us"]
+    names = {q["name"] for q in res["ratios"]}
+    assert "pink / ke-qp (log) whole loop" in names
+    assert "ke-qp (log) whole loop / daqp floor" in names
+    assert {t["name"] for t in res["targets"]} >= {"ke-qp (log) whole loop median µs"}
+    md = run_all.loop_details(res)
+    assert "ke-qp (log)" in md and "Recorder.write" in md
+    bench_loop.print_report(res, out=open("/dev/null", "w"))  # noqa: SIM115
+
+
 @pytest.mark.slow
 def test_scale_bench_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("BIRM_BENCH_CACHE", str(tmp_path))
@@ -162,6 +189,7 @@ def test_run_all_tables_and_options(run_all: ModuleType, tmp_path: Path) -> None
     )
     md = run_all.results_markdown([o], "python tests/benchmarks/run_all.py", False, 1.0)
     assert "## Summary" in md and "CPU:" in md and "Python" in md and "plain writer" in md
+    assert "machine load" in md
     m = run_all.machine()
     assert set(m) >= {"cpu", "cores", "python", "packages"}
     assert "numpy" in m["packages"]
