@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
+import numpy as np
 from numba import njit as _numba_njit
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -31,3 +32,51 @@ def njit_inline(fn: F) -> F:
     """`njit`, and inlined into its compiled callers (numba IR inlining): a small helper called
     per pair would otherwise pay a call with a reference-count update per array argument."""
     return cast(F, _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn))
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _plain_vector(a: object) -> bool:
+    """A float64, 1-D, C-contiguous, aligned, writeable ndarray: one numba type whatever its
+    length (Array(float64, 1, 'C'))."""
+    if type(a) is not np.ndarray or a.dtype != _F64 or a.ndim != 1:
+        return False
+    f = a.flags
+    return bool(f.c_contiguous and f.aligned and f.writeable)
+
+
+class BoundKernel:
+    """A compiled function called every cycle whose arguments other than those at `vectors`
+    keep their numba types from call to call (the caller's contract: the same tables and
+    namedtuples of arrays, Python bools and ints); those at `vectors` are float64 vectors.
+
+    Why: numba's dispatcher types every argument on every call, and for namedtuples of arrays
+    that costs microseconds (the collision kernel: ~5 µs of a ~10 µs call, measured). After one
+    call through the dispatcher this calls the overload it chose directly (the entry point the
+    dispatcher itself calls) as long as the vectors are plain, and goes back to the dispatcher
+    otherwise, so a vector of another layout or dtype is still typed and compiled for."""
+
+    def __init__(self, dispatcher: Any, vectors: tuple[int, ...]) -> None:
+        self._dispatcher = dispatcher
+        self._vectors = vectors
+        self._entry: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any) -> Any:
+        entry = self._entry
+        if entry is not None:
+            for i in self._vectors:
+                if not _plain_vector(args[i]):
+                    return self._dispatcher(*args)
+            return entry(*args)
+        out = self._dispatcher(*args)
+        disp = self._dispatcher
+        if hasattr(disp, "overloads") and all(_plain_vector(args[i]) for i in self._vectors):
+            # (no `overloads` under NUMBA_DISABLE_JIT=1: a plain function, called as it is)
+            cres = disp.overloads.get(tuple(disp.typeof_pyval(a) for a in args))
+            self._entry = None if cres is None else cres.entry_point
+        return out
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # a copy or a pickle (a planner sent to a worker) resolves its own entry point
+        return (BoundKernel, (self._dispatcher, self._vectors))

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from planner.errors import ScenarioError
 from planner.geometry.polytope import ConvexPolytope, GeometryError, PolytopeSet
 from planner.geometry.polytope_distance import capsules_polytopes_distance, point_polytope_distance
+from planner.jit import BoundKernel
 from planner.robot.frames import pose_rotation_translation
 from planner.robot.model import CollisionShape, Kinematics, RobotModel, SerialChain
 from planner.safety import collision_kernel
@@ -132,7 +133,9 @@ class CollisionAvoidance:
         self._prev_pose: FloatArray | None = None
         """The platform pose (xyz + quat xyzw) of the last cycle, for v_obs."""
         self._chains: dict[int, SerialChain | None] = {}
-        # the compiled path's inputs (planner/safety/collision_kernel.damper_cycle)
+        # the compiled path's inputs (planner/safety/collision_kernel.damper_cycle), and the
+        # kernel called without retyping its constant tables every cycle
+        self._damper_cycle = BoundKernel(collision_kernel.damper_cycle, (0, 1, 2, 8))
         self._kernel_shapes = ms.kernel()
         self._kernel_damper = DamperParams(
             d_s=self.d_s,
@@ -328,11 +331,11 @@ class CollisionAvoidance:
         if chain is None:
             return None
         prev = self._prev_pose
-        out = collision_kernel.damper_cycle(
+        out = self._damper_cycle(
             q,
             pose,
             pose if prev is None else prev,
-            prev is not None and self.platform_feedforward,
+            bool(prev is not None and self.platform_feedforward),
             chain.arrays,
             self._kernel_shapes,
             prisms.tables,
