@@ -13,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cli.errors import CliError, handle_errors
+from cli.errors import CliError, handle_errors, usage_error_line
 from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
 from cli.options import (
     Drift,
@@ -437,7 +437,16 @@ def main() -> None:
     from birm_logs.runs.interrupts import install_handlers
 
     install_handlers()
-    app()
+    try:
+        # not standalone: click would draw usage errors as a multi-line box
+        exit_code = app(standalone_mode=False)
+    except typer.TyperException as exc:
+        print(f"birm: error: {usage_error_line(exc)}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        print("birm: error: aborted", file=sys.stderr)
+        sys.exit(1)
+    sys.exit(exit_code if isinstance(exit_code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,23 @@ def _interrupted(exc: BaseException) -> typer.Exit:
     return fail(f"interrupted by {name}" + (f"; {note}" if note else ""), 128 + signum)
 
 
+def _reader_went_away() -> typer.Exit:
+    """`birm info LOG | head`: the reader closed the pipe, which is not an error of ours. Exit
+    quietly as the shell's own tools do (128 + SIGPIPE), with stdout pointed at /dev/null so
+    the interpreter's final flush does not fail again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return typer.Exit(128 + signal.SIGPIPE)
+
+
+def usage_error_line(exc: typer.TyperException) -> str:
+    """A usage error (unknown option, missing argument) as the one line every other error is,
+    with the command whose --help explains it."""
+    ctx = getattr(exc, "ctx", None)
+    command = ctx.command_path if ctx is not None else "birm"
+    return f"{exc.format_message()} (see '{command} --help')"
+
+
 def handle_errors(func: F) -> F:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -49,6 +66,8 @@ def handle_errors(func: F) -> F:
             raise
         except (PlannerError, LogError, CliError) as exc:
             raise fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+        except BrokenPipeError:
+            raise _reader_went_away() from None
         except OSError as exc:
             where = f" {exc.filename}" if exc.filename else ""
             raise fail(f"{exc.strerror or exc}:{where}") from None

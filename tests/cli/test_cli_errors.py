@@ -129,3 +129,33 @@ def test_installed_script_help_lists_every_command() -> None:
         "replay", "compare", "report", "view", "export", "demo",
     ]:  # fmt: skip
         assert command in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "command"),
+    [
+        (["info", "--bogus"], "birm info"),
+        (["info"], "birm info"),
+        (["simulate", "bridge-i", "-p", "ke-qp"], "birm simulate"),
+        (["nosuch"], "birm"),
+    ],
+)
+def test_installed_script_usage_errors_are_one_line(args: list[str], command: str) -> None:
+    """Usage errors keep click's exit code 2 but are one line like every other error."""
+    proc = subprocess.run([*_birm(), *args], capture_output=True, text=True, timeout=120)
+    line = _assert_one_line_error(ProcResult(proc), code=2)
+    assert f"(see '{command} --help')" in line
+
+
+def test_a_closed_pipe_ends_birm_quietly() -> None:
+    """`birm scenario show bridge-i | head -1`: the reader leaving is not an error of ours."""
+    proc = subprocess.Popen(
+        [*_birm(), "scenario", "show", "bridge-i"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before birm writes anything
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, stderr
+    assert stderr == ""
