@@ -2,7 +2,10 @@
 
 Public API::
 
+    RunInfo(urdf=..., dt=..., limits=...)                  # what a log carries once
+    CycleRecord(t=..., index=..., q=..., dq=..., ...)        # one control cycle
     Recorder(path, run_info, *, flush_interval_s=1.0, ...)   # the planner's CycleSink
+    compare(path) -> dict                                    # the metrics of `birm compare --json`
     read_cycles(path) -> pandas.DataFrame
     read_cycles_arrow(path) -> pyarrow.Table
     iter_cycles(path) -> Iterator[CycleRecord]
@@ -15,6 +18,9 @@ Public API::
 """
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
 
 from birm_logs.errors import (
     CorruptChunkError,
@@ -41,14 +47,26 @@ from birm_logs.io.log_reader import (
 )
 from birm_logs.io.recorder import Recorder
 from birm_logs.io.recovery import RecoverReport, recover
+from planner.planners.cycle_record import CycleRecord, RunInfo
 
 __version__ = VERSION
+
+
+def compare(path: str | Path) -> dict[str, Any]:
+    """The metrics of one log, as one object of ``birm compare --json`` (keys, units and order
+    of birm_logs/analysis/metric_spec.py; undefined values None). Computed from the logged
+    data with the logged URDF, never from a planner's own claims."""
+    from birm_logs.analysis.metrics import compare_metrics
+
+    return compare_metrics(path)
+
 
 __all__ = [
     "SCHEMA_VERSION",
     "CheckReport",
     "CorruptChunkError",
     "CorruptLogError",
+    "CycleRecord",
     "LogError",
     "MissingChannelError",
     "NotBirmLogError",
@@ -58,9 +76,11 @@ __all__ = [
     "Recorder",
     "RecorderClosedError",
     "RecoverReport",
+    "RunInfo",
     "SchemaVersionError",
     "TruncatedLogError",
     "check",
+    "compare",
     "export_parquet",
     "iter_cycles",
     "iter_cycles_arrow",

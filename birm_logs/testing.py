@@ -7,6 +7,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from planner.planners.cycle_record import CycleRecord, RunInfo
+from planner.robot.model import default_urdf_text
 
 POINTS = ("link2", "link3", "link4", "ee")
 OBSTACLES = ("deck", "girder_left", "girder_right")
@@ -35,7 +36,7 @@ def synthetic_run_info(planner: str = "ke-alm") -> RunInfo:
         delta=0.01,
         scenario="synthetic",
         scenario_toml='name = "synthetic"\n# test data\n',
-        urdf='<?xml version="1.0"?>\n<robot name="birm"/>\n',
+        urdf=default_urdf_text(),  # the records are the BIRM's five joints
         software_version="0.1.0",
         settings={"tol": 1e-8, "max_iter": 50},
     )

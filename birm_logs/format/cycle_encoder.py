@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from birm_logs.errors import RecordError
-from birm_logs.format.names import N_JOINTS, PLAN_STATUS_VALUES, STATUS_VALUES
+from birm_logs.format.names import PLAN_STATUS_VALUES, STATUS_VALUES
 from planner.planners.cycle_record import CycleRecord
 
 _D = struct.Struct("<d")
@@ -115,6 +115,42 @@ def _plan_fields(rec: CycleRecord) -> bytes:
     return packed_doubles(25, rec.plan_velocity) + _T_PLAN_VERSION + _I.pack(version) + status
 
 
+_JOINT_FIELDS = ("q", "dq")
+_OPTIONAL_JOINT_FIELDS = ("dq_cmd", "lower", "upper", "plan_velocity")
+_OPTIONAL_FIXED = {"x": 3, "x_ref": 3, "xdot_ref": 3, "xdot_task": 3, "base_pose": 7}
+
+
+def check_lengths(rec: CycleRecord, n_joints: int) -> None:
+    """Refuse a record whose arrays do not fit a robot of ``n_joints`` joints: q and q̇ have one
+    entry per joint; the planner's vectors (command, bounds, plan velocity) one per joint or
+    none (a measured-only record); x, x_ref, ẋ_ref, ẋ_task three or none, the base pose seven
+    or none; a_rows n_joints columns, with b one entry per row and the distance arrays of
+    equal length."""
+    bad: list[str] = []
+    for name in _JOINT_FIELDS:
+        if np.size(getattr(rec, name)) != n_joints:
+            bad.append(f"{name} has {np.size(getattr(rec, name))} entries")
+    for name in _OPTIONAL_JOINT_FIELDS:
+        if np.size(getattr(rec, name)) not in (0, n_joints):
+            bad.append(f"{name} has {np.size(getattr(rec, name))} entries")
+    for name, width in _OPTIONAL_FIXED.items():
+        if np.size(getattr(rec, name)) not in (0, width):
+            bad.append(f"{name} has {np.size(getattr(rec, name))} entries, not {width} or 0")
+    rows, rem = divmod(int(np.size(rec.a_rows)), max(n_joints, 1))
+    if rem:
+        bad.append(f"a_rows has {np.size(rec.a_rows)} entries, not {n_joints} per row")
+    elif np.size(rec.b) != rows:
+        bad.append(f"b has {np.size(rec.b)} entries for {rows} rows of a_rows")
+    nd = int(np.size(rec.distances))
+    if len(rec.distance_points) != nd or len(rec.distance_obstacles) != nd:
+        bad.append(
+            f"{nd} distances with {len(rec.distance_points)} points and "
+            f"{len(rec.distance_obstacles)} obstacles"
+        )
+    if bad:
+        raise RecordError(f"does not fit the run's {n_joints}-joint URDF: {'; '.join(bad)}")
+
+
 def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
     """Serialize a CycleRecord as ``birm.Cycle`` in the birm layout (see cycle.proto): every
     scalar, then the fixed-size arrays, then the variable-length ones.
@@ -132,9 +168,7 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
         raise RecordError(f"index {index} does not fit in uint64")
     if not 0 <= iterations < 1 << 32:
         raise RecordError(f"iterations {iterations} does not fit in uint32")
-    a_rows = rec.a_rows
-    if np.size(a_rows) % N_JOINTS:
-        raise RecordError(f"a_rows has {np.size(a_rows)} entries, not {N_JOINTS} per row")
+    a_rows = rec.a_rows  # its width is the robot's: checked by check_lengths, which knows it
     return b"".join(
         [
             _T_T,

@@ -17,9 +17,6 @@ SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
 VERSION: Final[str] = __version__
 """birm's version (the installed distribution's), written into every log it makes."""
 
-N_JOINTS: Final[int] = 5
-"""Columns of ``Cycle.a_rows`` (one per joint)."""
-
 
 class Topic:
     CYCLE: Final = "/birm/cycle"
@@ -78,6 +75,15 @@ class RunKey:
     SETTINGS: Final = "settings"  # JSON object
     START_TIME_NS: Final = "start_time_ns"  # wall clock (ns since epoch) of t = 0
     CHECKSUM: Final = "checksum"  # crc32 (hex) of the other keys, see birm_logs.format.run_metadata
+
+
+class SchemaKey:
+    """Keys of the schema metadata of the cycles table (Arrow / Parquet)."""
+
+    SCHEMA_VERSION: Final = "birm.schema_version"
+    SOURCE: Final = "birm.source"
+    JOINT_NAMES: Final = "birm.joint_names"
+    """JSON list of the URDF's joint names, in the order of the ``_0`` … ``_{n-1}`` columns."""
 
 
 class Attachment:

@@ -48,14 +48,16 @@ def run_metadata(info: RunInfo, start_time_ns: int) -> dict[str, str]:
         RunKey.DT: _num(info.dt),
         RunKey.LIMITS: json.dumps(info.limits),
         RunKey.OBSTACLES: json.dumps(info.obstacles),
-        RunKey.D_S: _num(info.d_s),
-        RunKey.DELTA: _num(info.delta),
         RunKey.SCENARIO: info.scenario,
         RunKey.SOFTWARE_VERSION: info.software_version,
         RunKey.SCHEMA_VERSION: str(SCHEMA_VERSION),
         RunKey.SETTINGS: json.dumps(info.settings),
         RunKey.START_TIME_NS: str(start_time_ns),
     }
+    if info.d_s is not None:
+        items[RunKey.D_S] = _num(info.d_s)
+    if info.delta is not None:
+        items[RunKey.DELTA] = _num(info.delta)
     items[RunKey.CHECKSUM] = _checksum(items)
     return items
 
@@ -171,10 +173,9 @@ _METRES_LOG = Num(-MAX_COORD_M, MAX_COORD_M, "m")
 _VERTICES = Nums(_METRES_LOG, MAX_OBSTACLE_VERTICES, depth=2)
 
 
-_REQUIRED = (
-    *(RunKey.PLANNER, RunKey.SOLVER, RunKey.EE_FRAME, RunKey.DT, RunKey.LIMITS),
-    *(RunKey.OBSTACLES, RunKey.D_S, RunKey.DELTA, RunKey.SCENARIO, RunKey.SOFTWARE_VERSION),
-)
+_REQUIRED = (RunKey.EE_FRAME, RunKey.DT, RunKey.LIMITS, RunKey.SOFTWARE_VERSION)
+"""The robot's keys; the planner's (planner, solver, scenario, obstacles, d_s, delta, settings)
+may be absent, as in a log of a loop that is not a birm planner."""
 
 
 def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = None) -> RunInfo:
@@ -196,21 +197,21 @@ def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = 
     limits = _json(items, RunKey.LIMITS, "", path)
     _check_limits(limits, path)
     _check_urdf(urdf, path)
-    obstacles = _json(items, RunKey.OBSTACLES, "", path)
+    obstacles = _json(items, RunKey.OBSTACLES, "[]", path)
     _check_obstacles(obstacles, path)
     settings = _json(items, RunKey.SETTINGS, "{}", path)
     if not isinstance(settings, dict):
         raise CorruptLogError("birm.run settings must be a JSON object", path)
     return RunInfo(
-        planner=items[RunKey.PLANNER],
-        solver=items[RunKey.SOLVER],
+        planner=items.get(RunKey.PLANNER, ""),
+        solver=items.get(RunKey.SOLVER, ""),
         ee_frame=items[RunKey.EE_FRAME],
         dt=_float(items, RunKey.DT, TOP["dt"], path),
         limits=limits,
         obstacles=obstacles,
-        d_s=_float(items, RunKey.D_S, SAFETY["d_s"], path),
-        delta=_float(items, RunKey.DELTA, SAFETY["delta"], path),
-        scenario=items[RunKey.SCENARIO],
+        d_s=_float(items, RunKey.D_S, SAFETY["d_s"], path) if RunKey.D_S in items else None,
+        delta=_float(items, RunKey.DELTA, SAFETY["delta"], path) if RunKey.DELTA in items else None,
+        scenario=items.get(RunKey.SCENARIO, ""),
         scenario_toml=scenario_toml,
         urdf=urdf,
         software_version=items[RunKey.SOFTWARE_VERSION],

@@ -3,6 +3,7 @@ or as ``CycleRecord`` objects."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,18 +13,17 @@ from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
-from birm_logs.format.names import N_JOINTS, PLAN_STATUS_NAMES, STATUS_NAMES
+from birm_logs.format.names import PLAN_STATUS_NAMES, STATUS_NAMES, Attachment, SchemaKey
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
+from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord
+from planner.robot.model import urdf_joints
 
+JOINT_FIELDS = ("q", "dq", "dq_cmd", "lower", "upper")
+"""Vector fields with one entry per joint of the log's URDF (columns ``q_0`` … ``q_{n-1}``)."""
 VECTOR_WIDTHS = {
-    "q": N_JOINTS,
-    "dq": N_JOINTS,
-    "dq_cmd": N_JOINTS,
-    "lower": N_JOINTS,
-    "upper": N_JOINTS,
     "x": 3,
     "x_ref": 3,
     "xdot_ref": 3,
@@ -139,13 +139,28 @@ def _iter_columns_tolerant(
             loss.cycles_before = cycles
 
 
-def read_columns(path: str | Path) -> tuple[Columns, NameTable, int]:
-    """All cycles of a log read strictly, with its name table and schema version."""
+Joints = tuple[tuple[str, str], ...]
+"""(name, type) of each joint of a log's URDF, in the order of q."""
+
+
+def log_joints(log: LogFile) -> Joints | None:
+    """The joints of the log's robot.urdf attachment; None when it is missing or does not
+    build a model (the per-joint columns are then as wide as the data; ``check`` reports it)."""
+    try:
+        _, atts = log.run_records()
+        return urdf_joints(atts[Attachment.URDF].decode("utf-8"))
+    except (LogError, ModelError, KeyError, UnicodeDecodeError):
+        return None
+
+
+def read_columns(path: str | Path) -> tuple[Columns, NameTable, int, Joints | None]:
+    """All cycles of a log read strictly, with its name table, schema version and joints."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         parts = list(iter_columns(log, names))
         version = log.schema_version
-    return Columns.concat(parts), names, version
+    return Columns.concat(parts), names, version, joints
 
 
 def _fixed_columns(
@@ -177,12 +192,19 @@ def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa
     return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
 
 
-def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version: int) -> pa.Table:
+def columns_to_arrow(
+    cols: Columns, names: NameTable, path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
+    widest record when the log's URDF is unusable."""
     n = cols.n
+    n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
         ("t", pa.array(cols.scalars["t"])),
         ("index", pa.array(cols.scalars["index"])),
     ]
+    for name in JOINT_FIELDS:
+        out += _fixed_columns(name, *cols.lists[name], n, n_joints)
     for name, width in VECTOR_WIDTHS.items():
         out += _fixed_columns(name, *cols.lists[name], n, width)
     for name in LIST_FIELDS:
@@ -209,7 +231,7 @@ def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
         # a planner with a plan layer (ke-plan): its columns, absent from every other log
-        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, N_JOINTS)
+        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, n_joints)
         out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
         out.append(
             (
@@ -218,13 +240,17 @@ def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version
             )
         )
     table = pa.table(dict(out))
-    return table.replace_schema_metadata(
-        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
-    )
+    meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
+    if joints:
+        meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
+    return table.replace_schema_metadata(meta)
 
 
-def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord]:
-    """The cycles of ``cols`` as ``CycleRecord`` objects, names resolved through ``names``."""
+def records(
+    cols: Columns, names: NameTable, path: Path, joints: Joints | None
+) -> Iterator[CycleRecord]:
+    """The cycles of ``cols`` as ``CycleRecord`` objects, names resolved through ``names``;
+    ``a_rows`` has one column per joint of ``joints`` (per entry of q without them)."""
     s = cols.scalars
     lists = {k: (o.tolist(), v) for k, (o, v) in cols.lists.items()}
     t, index, it = s["t"].tolist(), s["index"].tolist(), s["iterations"].tolist()
@@ -242,10 +268,11 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
             o, v = lists[name]
             return v[o[i] : o[i + 1]].copy()
 
-        a = arr("a_rows")
-        if a.size % N_JOINTS:
+        a, q = arr("a_rows"), arr("q")
+        width = len(joints) if joints else max(q.size, 1)
+        if a.size % width:
             raise CorruptLogError(
-                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {N_JOINTS}", path
+                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {width}", path
             )
         try:
             dp = [names.points[j] for j in arr("distance_points").tolist()]
@@ -255,7 +282,7 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
         yield CycleRecord(
             t=t[i],
             index=index[i],
-            q=arr("q"),
+            q=q,
             dq=arr("dq"),
             dq_cmd=arr("dq_cmd"),
             lower=arr("lower"),
@@ -264,7 +291,7 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
             x_ref=arr("x_ref"),
             xdot_ref=arr("xdot_ref"),
             xdot_task=arr("xdot_task"),
-            a_rows=a.reshape(-1, N_JOINTS),
+            a_rows=a.reshape(-1, width),
             b=arr("b"),
             distances=arr("distances"),
             distance_points=dp,

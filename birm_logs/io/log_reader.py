@@ -22,6 +22,7 @@ from birm_logs.io.cycle_columns import (
     NameTable,
     columns_to_arrow,
     iter_columns,
+    log_joints,
     read_columns,
     records,
 )
@@ -30,9 +31,10 @@ from planner.planners.cycle_record import CycleRecord, RunInfo
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
-    """One row per cycle: ``t``, ``index``, ``q_0``…``q_4``, … (see the module docs)."""
-    cols, names, version = read_columns(path)
-    return columns_to_arrow(cols, names, Path(path), version)
+    """One row per cycle: ``t``, ``index``, ``q_0`` … ``q_{n-1}`` (n: the joints of the log's
+    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs)."""
+    cols, names, version, joints = read_columns(path)
+    return columns_to_arrow(cols, names, Path(path), version, joints)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -48,8 +50,9 @@ def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
     (except that a ragged vector field may be wider in some pieces than in others)."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         for cols in iter_columns(log, names):
-            yield columns_to_arrow(cols, names, log.path, log.schema_version)
+            yield columns_to_arrow(cols, names, log.path, log.schema_version, joints)
 
 
 def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
@@ -57,8 +60,9 @@ def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
     Damage is raised when the stream reaches it, after the cycles before it."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         for cols in iter_columns(log, names):
-            yield from records(cols, names, log.path)
+            yield from records(cols, names, log.path, joints)
 
 
 def read_run(path: str | Path) -> RunInfo:
@@ -74,12 +78,12 @@ def log_run(log: LogFile) -> RunInfo:
     meta, atts = log.run_records()
     if meta is None:
         raise NotBirmLogError(f"no {Metadata.RUN} metadata record", path)
-    for name in (Attachment.URDF, Attachment.SCENARIO):
-        if name not in atts:
-            raise NotBirmLogError(f"no {name} attachment", path)
+    if Attachment.URDF not in atts:
+        raise NotBirmLogError(f"no {Attachment.URDF} attachment", path)
     try:
         urdf = atts[Attachment.URDF].decode("utf-8")
-        scenario = atts[Attachment.SCENARIO].decode("utf-8")
+        # a log of a loop that is not a birm planner may have no scenario
+        scenario = atts.get(Attachment.SCENARIO, b"").decode("utf-8")
     except UnicodeDecodeError:
         raise CorruptLogError("an attachment is not UTF-8 text", path) from None
     return parse_run(meta, urdf, scenario, path)

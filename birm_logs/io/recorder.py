@@ -26,7 +26,7 @@ from pathlib import Path
 from types import TracebackType
 
 from birm_logs.errors import LogError, RecorderClosedError, RecordError
-from birm_logs.format.cycle_encoder import encode_cycle, uint_bytes
+from birm_logs.format.cycle_encoder import check_lengths, encode_cycle, uint_bytes
 from birm_logs.format.names import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
@@ -46,7 +46,9 @@ from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import run_metadata
 from birm_logs.format.schema import file_descriptor_set
 from birm_logs.mcap.writer import McapFileWriter
+from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord, RunInfo
+from planner.robot.model import urdf_joints
 
 LIBRARY = f"birm_logs/{VERSION}"
 _LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
@@ -83,6 +85,10 @@ class Recorder:
             raise ValueError("flush_interval_s must be > 0 (math.inf disables time flushing)")
         self.path = Path(path)
         self.run_info = run_info
+        try:
+            self.joint_names = [name for name, _ in urdf_joints(run_info.urdf)]
+        except ModelError as exc:
+            raise LogError(f"the run's URDF: {exc}", path) from None
         self.flush_interval_s = float(flush_interval_s)
         self._max_age = self.flush_interval_s / 2
         self._t0_ns = time.time_ns() if start_time_ns is None else int(start_time_ns)
@@ -154,7 +160,8 @@ class Recorder:
 
     # -- the sink ---------------------------------------------------------------------------
     def write(self, record: CycleRecord) -> None:
-        """Append one cycle. Raises RecordError for a record that cannot be encoded."""
+        """Append one cycle. Raises RecordError (and writes nothing of it) for a record that
+        cannot be encoded or whose lengths do not fit the run's URDF."""
         dp = record.distance_points
         do = record.distance_obstacles
         with self._lock:
@@ -167,9 +174,10 @@ class Recorder:
                 self._last_do_bytes = self._ids(do, self._obstacles)
                 self._last_do = list(do)
             try:
+                check_lengths(record, len(self.joint_names))
                 data = encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
-            except RecordError:
-                raise
+            except RecordError as exc:
+                raise RecordError(f"cycle {record.index!r} {exc.message}", self.path) from None
             except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
                 raise RecordError(
                     f"cycle {record.index!r} cannot be encoded: {exc}", self.path

@@ -14,6 +14,8 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.version import __version__
+
 FloatArray = NDArray[np.float64]
 Status = Literal["ok", "relaxed", "infeasible", "error"]
 STATUSES: tuple[Status, ...] = ("ok", "relaxed", "infeasible", "error")
@@ -28,7 +30,7 @@ class CycleRecord:
     """Everything needed to rebuild one cycle's QP exactly (with the logged model).
 
     `active` convention: i = lower bound Ω⁻ of joint i active, n + i = upper bound
-    Ω⁺ of joint i active, 2n + r = row r of `a_rows` active (n = 5).
+    Ω⁺ of joint i active, 2n + r = row r of `a_rows` active (n: the URDF's joint count).
     `a_rows` is (j, n); `b`, `distances`, `distance_points`, `distance_obstacles`
     have one entry per damper row / measured distance pair (j entries).
     `x`, `x_ref` are in the world (bridge) frame; `xdot_ref` in the world frame,
@@ -41,14 +43,16 @@ class CycleRecord:
     index: int
     q: FloatArray
     dq: FloatArray
-    dq_cmd: FloatArray
-    lower: FloatArray
-    upper: FloatArray
-    x: FloatArray
-    x_ref: FloatArray
-    xdot_ref: FloatArray
-    xdot_task: FloatArray
-    a_rows: FloatArray = field(default_factory=lambda: np.zeros((0, 5)))
+    # what a planner adds: empty in a measured-only record (a field robot's, a user's loop)
+    dq_cmd: FloatArray = field(default_factory=lambda: _zeros(0))
+    lower: FloatArray = field(default_factory=lambda: _zeros(0))
+    upper: FloatArray = field(default_factory=lambda: _zeros(0))
+    x: FloatArray = field(default_factory=lambda: _zeros(0))
+    x_ref: FloatArray = field(default_factory=lambda: _zeros(0))
+    """The task-space reference; empty when the loop tracks none (tracking error undefined)."""
+    xdot_ref: FloatArray = field(default_factory=lambda: _zeros(0))
+    xdot_task: FloatArray = field(default_factory=lambda: _zeros(0))
+    a_rows: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     b: FloatArray = field(default_factory=lambda: _zeros(0))
     distances: FloatArray = field(default_factory=lambda: _zeros(0))
     distance_points: list[str] = field(default_factory=list)
@@ -78,25 +82,33 @@ class CycleRecord:
     them as events, not as cycle fields)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunInfo:
-    """What a log carries once: the model, the scenario and the settings of the run."""
+    """What a log carries once: the model, the scenario and the settings of the run.
 
-    planner: str
-    solver: str
-    ee_frame: str
+    Only the robot is required (``urdf``, ``dt``, ``limits``; ``ee_frame`` if not ``ee``): the
+    planner's fields (planner, solver, scenario, bridge, d_s, δ, settings) are optional, for a
+    log of a loop that is not a birm planner (a field robot, a user's own controller)."""
+
+    urdf: str
+    """The robot's URDF text; its moving joints, in pinocchio's order, are the order of q."""
     dt: float
+    """The control period (s): the nominal spacing of the cycles' stamps."""
     limits: dict[str, list[float]]
     """`q_min`, `q_max`, `dq_max`, `ddq_max` per joint: rad, rad/s, rad/s² (m, m/s, m/s² for
-    the prismatic joint 3)."""
-    obstacles: list[dict[str, object]]
+    a prismatic joint)."""
+    ee_frame: str = "ee"
+    planner: str = ""
+    solver: str = ""
+    obstacles: list[dict[str, object]] = field(default_factory=list)
     """`{"name": str, "vertices": [[x, y, z], ...]}` in the world frame, metres."""
-    d_s: float
-    delta: float
-    scenario: str
-    scenario_toml: str
-    urdf: str
-    software_version: str
+    d_s: float | None = None
+    """Safety distance (m) of the planner's collision rows; None without a birm planner."""
+    delta: float | None = None
+    """Damper gain δ (1/s) of the collision rows; None without a birm planner."""
+    scenario: str = ""
+    scenario_toml: str = ""
+    software_version: str = field(default_factory=lambda: __version__)
     settings: dict[str, object] = field(default_factory=dict)
     """Planner and solver settings (tolerances, gains), JSON-serialisable."""
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from importlib import resources
 
 import numpy as np
@@ -44,6 +44,23 @@ def check_urdf_text(text: str) -> None:
         ET.fromstring(text)
     except ET.ParseError as exc:
         raise ModelError(f"cannot parse URDF: not well-formed XML: {exc}") from None
+
+
+@lru_cache(maxsize=32)
+def urdf_joints(text: str) -> tuple[tuple[str, str], ...]:
+    """(name, type) of each moving joint of a URDF, in pinocchio's order, which is the order of
+    q in every record and column (readers size their per-joint columns by it). Cached: every
+    reader of a log asks for its URDF's joints."""
+    check_urdf_text(text)
+    try:
+        model = pin.buildModelFromXML(text)
+    except Exception as exc:  # pinocchio raises bare RuntimeError/ValueError
+        raise ModelError(f"cannot parse URDF: {exc}") from exc
+    if model.nq != model.nv:
+        raise ModelError("only revolute/prismatic joints are supported (nq != nv)")
+    types = {j.get("name"): j.get("type", "") for j in ET.fromstring(text).iter("joint")}
+    names = [str(name) for name in list(model.names)[1:]]
+    return tuple((name, str(types.get(name, ""))) for name in names)
 
 
 @dataclass(frozen=True)

@@ -24,18 +24,18 @@ BOX = [[x, y, z] for x in (-1.0, 1.0) for y in (5.0, 6.0) for z in (-1.0, 1.0)]
 
 def info(obstacles: list[dict[str, object]] | None = None) -> RunInfo:
     return RunInfo(
-        "synthetic",
-        "none",
-        "ee",
-        DT,
-        LIMITS,
-        obstacles or [],
-        0.05,
-        0.5,
-        "synthetic",
-        "",
-        default_urdf_text(),
-        "test",
+        planner="synthetic",
+        solver="none",
+        ee_frame="ee",
+        dt=DT,
+        limits=LIMITS,
+        obstacles=obstacles or [],
+        d_s=0.05,
+        delta=0.5,
+        scenario="synthetic",
+        scenario_toml="",
+        urdf=default_urdf_text(),
+        software_version="test",
     )
 
 

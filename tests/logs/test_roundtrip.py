@@ -30,28 +30,41 @@ def arrays(max_size: int = 9) -> st.SearchStrategy[np.ndarray]:
 names = st.text(min_size=0, max_size=6)
 
 
+def sized(*sizes: int) -> st.SearchStrategy[np.ndarray]:
+    return st.sampled_from(sizes).flatmap(
+        lambda n: st.lists(floats, min_size=n, max_size=n).map(
+            lambda v: np.array(v, dtype=np.float64)
+        )
+    )
+
+
 @st.composite
-def records(draw: st.DrawFn) -> CycleRecord:
+def records(draw: st.DrawFn, fitting: bool = False) -> CycleRecord:
+    """Any shapes (the codec's concern), or with ``fitting`` the shapes a Recorder of the
+    synthetic run's 5-joint URDF accepts (each optional vector present or empty)."""
     j = draw(st.integers(0, 4))
     dist_names = draw(st.lists(names, min_size=j, max_size=j))
     obs_names = draw(st.lists(names, min_size=j, max_size=j))
+    joint, opt_joint, opt3 = (
+        (sized(5), sized(0, 5), sized(0, 3)) if fitting else (arrays(), arrays(), arrays(4))
+    )
     return CycleRecord(
         t=draw(floats),
         index=draw(st.integers(0, 2**64 - 1)),
-        q=draw(arrays()),
-        dq=draw(arrays()),
-        dq_cmd=draw(arrays()),
-        lower=draw(arrays()),
-        upper=draw(arrays()),
-        x=draw(arrays(4)),
-        x_ref=draw(arrays(4)),
-        xdot_ref=draw(arrays(4)),
-        xdot_task=draw(arrays(4)),
+        q=draw(joint),
+        dq=draw(joint),
+        dq_cmd=draw(opt_joint),
+        lower=draw(opt_joint),
+        upper=draw(opt_joint),
+        x=draw(opt3),
+        x_ref=draw(opt3),
+        xdot_ref=draw(opt3),
+        xdot_task=draw(opt3),
         a_rows=np.array(
             draw(st.lists(floats, min_size=5 * j, max_size=5 * j)), dtype=np.float64
         ).reshape(j, 5),
-        b=draw(arrays(j)),
-        distances=draw(arrays(j)),
+        b=draw(sized(j) if fitting else arrays(j)),
+        distances=draw(sized(j) if fitting else arrays(j)),
         distance_points=dist_names,
         distance_obstacles=obs_names,
         active=draw(st.lists(st.integers(0, 2**32 - 1), max_size=6)),
@@ -60,7 +73,7 @@ def records(draw: st.DrawFn) -> CycleRecord:
         solve_time=draw(floats),
         status=draw(st.sampled_from(STATUSES)),
         kinetic_energy=draw(floats),
-        base_pose=draw(arrays(8)),
+        base_pose=draw(sized(0, 7) if fitting else arrays(8)),
         min_clearance=draw(floats),
     )
 
@@ -102,7 +115,7 @@ def assert_record_equal(got: CycleRecord, want: CycleRecord) -> None:
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(records(), min_size=1, max_size=6), st.integers(1, 3))
+@given(st.lists(records(fitting=True), min_size=1, max_size=6), st.integers(1, 3))
 def test_round_trip_every_field(recs: list[CycleRecord], flush_every: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "r.mcap"
