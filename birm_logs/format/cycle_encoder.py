@@ -120,12 +120,58 @@ _OPTIONAL_JOINT_FIELDS = ("dq_cmd", "lower", "upper", "plan_velocity")
 _OPTIONAL_FIXED = {"x": 3, "x_ref": 3, "xdot_ref": 3, "xdot_task": 3, "base_pose": 7}
 
 
+def _lengths_fit(rec: CycleRecord, n: int) -> bool:
+    """`check_lengths`'s verdict for a record of ndarrays (every planner's), at a fifth of the
+    cost of its ~15 np.size calls per cycle; False sends it down the general path."""
+    nd = np.ndarray
+    q, dq, cmd, lo, hi, plan = rec.q, rec.dq, rec.dq_cmd, rec.lower, rec.upper, rec.plan_velocity
+    x, xr, xdr, xt, pose = rec.x, rec.x_ref, rec.xdot_ref, rec.xdot_task, rec.base_pose
+    a, b, d = rec.a_rows, rec.b, rec.distances
+    if not (
+        type(q) is nd
+        and type(dq) is nd
+        and type(cmd) is nd
+        and type(lo) is nd
+        and type(hi) is nd
+        and type(plan) is nd
+        and type(x) is nd
+        and type(xr) is nd
+        and type(xdr) is nd
+        and type(xt) is nd
+        and type(pose) is nd
+        and type(a) is nd
+        and type(b) is nd
+        and type(d) is nd
+        and n > 0
+    ):
+        return False
+    nd_ = d.size
+    return (
+        q.size == n
+        and dq.size == n
+        and cmd.size in (0, n)
+        and lo.size in (0, n)
+        and hi.size in (0, n)
+        and plan.size in (0, n)
+        and x.size in (0, 3)
+        and xr.size in (0, 3)
+        and xdr.size in (0, 3)
+        and xt.size in (0, 3)
+        and pose.size in (0, 7)
+        and a.size == n * b.size
+        and len(rec.distance_points) == nd_
+        and len(rec.distance_obstacles) == nd_
+    )
+
+
 def check_lengths(rec: CycleRecord, n_joints: int) -> None:
     """Refuse a record whose arrays do not fit a robot of ``n_joints`` joints: q and q̇ have one
     entry per joint; the planner's vectors (command, bounds, plan velocity) one per joint or
     none (a measured-only record); x, x_ref, ẋ_ref, ẋ_task three or none, the base pose seven
     or none; a_rows n_joints columns, with b one entry per row and the distance arrays of
     equal length."""
+    if _lengths_fit(rec, n_joints):
+        return
     bad: list[str] = []
     for name in _JOINT_FIELDS:
         if np.size(getattr(rec, name)) != n_joints:
