@@ -112,7 +112,7 @@ def simulate(
     n = sc.cycles if cycles is None else cycles
     live = None
     if rerun:
-        from birm_logs.viz.rerun_view import RerunLiveSink
+        from birm_logs.viz.rerun_live import RerunLiveSink
 
         live = RerunLiveSink.for_scenario(sc, planner)
     prepare_planner_code()

@@ -157,16 +157,20 @@ def test_rrd_reads_back(sim_logs: dict[str, Path], tmp_path: Path) -> None:
         "/plots/energy/kinetic",
         "/plots/clearance/min",
         "/plots/solver/iterations",
-        "/plots/solver/status",
+        "/constraints/active",
     ):
         assert rows[path] == CYCLES, path
     assert static["/world/ee/reference"] and static["/world/ee/actual"]
+    assert rows["/log/status"] >= 1 and "/plots/solver/status" not in rows  # a name, not a code
+    # the drift run's collision rows: every measured pair has a distance and a damper row
+    assert rows["/plots/distance/platform/deck"] == CYCLES
+    assert rows["/plots/damper/platform/deck/b"] == CYCLES
 
 
 def test_live_sink_writes_the_same_entities(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from birm_logs.viz.rerun_view import RerunLiveSink
+    from birm_logs.viz.rerun_live import RerunLiveSink
     from planner.planners.registry import make_planner
     from planner.sim.simulator import simulate
     from planner.world.scenario import load_scenario
