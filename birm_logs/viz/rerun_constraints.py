@@ -21,6 +21,7 @@ of joint i − n, 2n + r damper row r, and row r belongs to distance pair r.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -327,26 +328,15 @@ class ConstraintLogger:
 
 
 def _take(c: ConstraintChunk, rows: NDArray[np.intp]) -> ConstraintChunk:
-    def pick(seq: Sequence[Any]) -> list[Any]:
-        return [seq[int(i)] for i in rows]
-
-    def mat(m: FloatArray | None) -> FloatArray | None:
-        return None if m is None else m[rows]
-
-    return ConstraintChunk(
-        t=c.t[rows],
-        index=c.index[rows],
-        status=pick(c.status),
-        active=pick(c.active),
-        distances=pick(c.distances),
-        points=pick(c.points),
-        obstacles=pick(c.obstacles),
-        a_rows=pick(c.a_rows),
-        b=pick(c.b),
-        dq_cmd=mat(c.dq_cmd),
-        lower=mat(c.lower),
-        upper=mat(c.upper),
-    )
+    """The cycles ``rows`` of ``c`` (arrays indexed, per-cycle lists picked, None kept)."""
+    parts: dict[str, Any] = {}
+    for f in dataclasses.fields(c):
+        v = getattr(c, f.name)
+        if v is None or isinstance(v, np.ndarray):
+            parts[f.name] = None if v is None else v[rows]
+        else:
+            parts[f.name] = [v[int(i)] for i in rows]
+    return ConstraintChunk(**parts)
 
 
 def log_events(

@@ -186,4 +186,7 @@ def test_live_sink_writes_the_same_entities(tmp_path: Path) -> None:
         "/plots/q/j3",
         "/plots/dq/j1/upper",
         "/world/bridge/deck",
+        "/constraints/active",
+        "/log/status",
+        "/plots/distance/platform/deck",
     } <= paths

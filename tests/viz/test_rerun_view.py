@@ -166,6 +166,7 @@ STATUSES = ["ok"] * 10 + ["relaxed"] * 5 + ["infeasible"] * 2 + ["ok"] * 13
 
 
 def chain_log(path: Path, n: int, cycles: int = len(STATUSES)) -> list[CycleRecord]:
+    """A log of the n-joint chain robot: statuses, active bounds and rows, one event."""
     box = [[x, y, z] for x in (1.0, 2.0) for y in (-1.0, 1.0) for z in (0.0, 1.0)]
     info = dataclasses.replace(
         synthetic_run_info(),
@@ -181,6 +182,16 @@ def chain_log(path: Path, n: int, cycles: int = len(STATUSES)) -> list[CycleReco
         obstacles=[{"name": "box", "vertices": box}],
         scenario="chain",
     )
+    records = chain_records(n, cycles)
+    with birm_logs.Recorder(path, info) as rec:
+        for r in records:
+            rec.write(r)
+            if r.index == 12:
+                rec.event("operator note: gust", "warning")
+    return records
+
+
+def chain_records(n: int, cycles: int) -> list[CycleRecord]:
     rng = np.random.default_rng(n)
     records = []
     for k in range(cycles):
@@ -209,11 +220,6 @@ def chain_log(path: Path, n: int, cycles: int = len(STATUSES)) -> list[CycleReco
                 iterations=3,
             )
         )
-    with birm_logs.Recorder(path, info) as rec:
-        for r in records:
-            rec.write(r)
-            if r.index == 12:
-                rec.event("operator note: gust", "warning")
     return records
 
 
@@ -298,3 +304,28 @@ def test_reading_a_log_never_needs_rerun() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+def test_cycles_without_a_time_are_left_out(tmp_path: Path) -> None:
+    import rerun as rr
+
+    from birm_logs.viz.rerun_constraints import ConstraintChunk, ConstraintLogger
+
+    records = chain_records(3, 6)[3:]
+    records[1].t = float("nan")
+    rec = rr.RecordingStream("birm-test")
+    rrd = tmp_path / "c.rrd"
+    rec.save(rrd)
+    log = ConstraintLogger(rec, ["a", "b", "c"], timeline="time", sequence="cycle")
+    for r in records:
+        log.send(ConstraintChunk.from_record(r))
+    rec.flush()
+    rec.disconnect()
+    assert log.rows == 2
+    rows = entity_rows(rrd)
+    docs = [(r["cycle"], r["TextDocument:text"][0]) for r in rows["/constraints/active"]]
+    assert docs == [
+        (3, "status: ok\nactive: Ω⁻ j3 (c)"),
+        (5, "status: ok\nactive: row 1 c3 ↔ box; Ω⁻ j1 (a)"),
+    ]
+    assert scalars(rows["/plots/dq/j3/lower_active"]) == ([3], [-0.5])
