@@ -264,6 +264,12 @@ def test_any_robot_through_birm_view(tmp_path: Path, n: int) -> None:
     assert [(e["cycle"], e["TextLog:text"], e["TextLog:level"]) for e in events] == [
         (12, ["operator note: gust"], ["WARN"])
     ]
+    names = {
+        p["ViewBlueprint:space_origin"][0]: p["ViewBlueprint:display_name"][0]
+        for p in _blueprint_tree(rrd).values()
+        if "ViewBlueprint:display_name" in p
+    }
+    assert names["/plots/q"] == "q (rad; m for j2)"  # units from the URDF's joint types
 
 
 # ---------------------------------------------------------------------- nothing to show
