@@ -167,6 +167,8 @@ def log_static(rec: rr.RecordingStream, lm: LoggedModel, d_s: float | None = Non
 
 
 def _scalar(rec: rr.RecordingStream, path: str, idx: list[Any], values: FloatArray) -> None:
+    if not np.isfinite(values).any():
+        return  # a field this log does not carry (a measured-only log has no command or band)
     rec.send_columns(
         path, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(values, float))
     )

@@ -335,3 +335,19 @@ def test_cycles_without_a_time_are_left_out(tmp_path: Path) -> None:
         (5, "status: ok\nactive: row 1 c3 ↔ box; Ω⁻ j1 (a)"),
     ]
     assert scalars(rows["/plots/dq/j3/lower_active"]) == ([3], [-0.5])
+
+
+def test_measured_only_log_views_without_planner_series(tmp_path: Path) -> None:
+    """A user's own loop (tests/any_robot/own_loop.py): no command, band, rows or bridge."""
+    from tests.any_robot.own_loop import record
+
+    log = record(tmp_path / "arm7.mcap", 7, cycles=25)
+    rrd = tmp_path / "arm7.rrd"
+    view(log, rrd)
+    rows = entity_rows(rrd)
+    assert len(rows["/world/robot/link1/link2/link3/link4/link5/link6/link7"]) == 25
+    assert len(rows["/plots/q/j7"]) == len(rows["/plots/energy/kinetic"]) == 25
+    assert len(rows["/plots/tracking/error"]) == 25
+    assert not [p for p in rows if p.endswith(("/command", "/lower", "/upper"))]
+    assert not [p for p in rows if p.startswith(("/plots/distance", "/plots/damper"))]
+    assert len(rows["/constraints/active"]) == 25
