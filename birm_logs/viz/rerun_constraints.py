@@ -35,7 +35,8 @@ from planner.planners.cycle_record import CycleRecord
 
 FloatArray = NDArray[np.float64]
 
-STATUS_LEVELS = {  # rerun TextLogLevel names
+STATUS_LEVELS = {  # rerun TextLogLevel names; any other status (unknown) is WARN
+    "unspecified": "INFO",  # no solver status: a measured-only (field) log
     "ok": "INFO",
     "relaxed": "WARN",
     "infeasible": "ERROR",
