@@ -78,7 +78,7 @@ class ConstraintChunk:
 
         def lists(name: str) -> Sequence[Any]:
             if name in df.columns:
-                return [np.asarray(v) for v in df[name].to_numpy()]
+                return [np.zeros(0) if v is None else np.asarray(v) for v in df[name].to_numpy()]
             return [np.zeros(0)] * rows
 
         def mat(prefix: str) -> FloatArray | None:
@@ -104,8 +104,11 @@ class ConstraintChunk:
 
     @classmethod
     def from_record(cls, r: CycleRecord) -> ConstraintChunk:
-        def row(v: Any) -> FloatArray:
-            return np.asarray(v, dtype=float).reshape(1, -1)
+        n = np.size(r.q)
+
+        def row(v: Any) -> FloatArray | None:  # None: the loop has no such vector
+            a = np.asarray(v, dtype=float)
+            return a.reshape(1, n) if a.size == n else None
 
         return cls(
             t=np.array([float(r.t)]),

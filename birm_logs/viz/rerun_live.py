@@ -90,12 +90,14 @@ class RerunLiveSink:
         self._path.append(x)
         if len(self._path) % 25 == 0:
             rec.log("/world/ee/actual", rr.LineStrips3D([np.array(self._path)], radii=[0.01]))
+        series = {"measured": record.dq, "command": record.dq_cmd}
+        series.update(lower=record.lower, upper=record.upper)
+        vectors = {k: np.asarray(v, dtype=float) for k, v in series.items()}
         for j in range(min(robot.n, q.size)):
             rec.log(f"/plots/q/j{j + 1}", rr.Scalars(float(q[j])))
-            rec.log(f"/plots/dq/j{j + 1}/measured", rr.Scalars(float(record.dq[j])))
-            rec.log(f"/plots/dq/j{j + 1}/command", rr.Scalars(float(record.dq_cmd[j])))
-            rec.log(f"/plots/dq/j{j + 1}/lower", rr.Scalars(float(record.lower[j])))
-            rec.log(f"/plots/dq/j{j + 1}/upper", rr.Scalars(float(record.upper[j])))
+            for name, v in vectors.items():
+                if v.size == q.size:  # a loop without a planner has no command or band
+                    rec.log(f"/plots/dq/j{j + 1}/{name}", rr.Scalars(float(v[j])))
         rec.log("/plots/energy/kinetic", rr.Scalars(float(record.kinetic_energy)))
         if np.isfinite(record.min_clearance):
             rec.log("/plots/clearance/min", rr.Scalars(float(record.min_clearance)))

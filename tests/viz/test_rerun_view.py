@@ -351,3 +351,21 @@ def test_measured_only_log_views_without_planner_series(tmp_path: Path) -> None:
     assert not [p for p in rows if p.endswith(("/command", "/lower", "/upper"))]
     assert not [p for p in rows if p.startswith(("/plots/distance", "/plots/damper"))]
     assert len(rows["/constraints/active"]) == 25
+
+
+def test_live_sink_takes_a_loop_without_planner_vectors(tmp_path: Path) -> None:
+    from birm_logs.viz.rerun_live import RerunLiveSink
+    from tests.any_robot.own_loop import run_info
+
+    rrd = tmp_path / "live3.rrd"
+    sink = RerunLiveSink(run_info(3, 0.01), spawn=False, save=rrd)
+    for k in range(5):
+        q = np.array([0.1 * k, 0.2, -0.1])
+        sink.write(CycleRecord(t=0.01 * k, index=k, q=q, dq=np.zeros(3), x=np.zeros(3)))
+    sink.close()
+    rows = entity_rows(rrd)
+    assert len(rows["/world/robot/link1/link2/link3"]) == len(rows["/plots/dq/j3/measured"]) == 5
+    assert not [p for p in rows if p.endswith(("/command", "/lower", "/upper"))]
+    assert [r["TextDocument:text"][0] for r in rows["/constraints/active"]][-1] == (
+        "status: ok\nactive: none"
+    )
