@@ -70,6 +70,11 @@ def _options(
 out = Console(soft_wrap=True)
 
 
+class XAxis(StrEnum):
+    time = "time"
+    point_index = "index"  # (not `index`: str.index)
+
+
 class Mode(StrEnum):
     closed_loop = "closed-loop"
     open_loop = "open-loop"
@@ -373,8 +378,20 @@ def _fmt(value: object) -> str:
 
 @app.command()
 @handle_errors
-def report(logs: LogPaths, output: OutDir) -> None:
-    """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
+def report(
+    logs: LogPaths,
+    output: OutDir,
+    x_axis: Annotated[
+        XAxis,
+        typer.Option(
+            "--x-axis",
+            help="Time series against time since each log's first cycle (s), or the paper's "
+            "discrete point index k.",
+        ),
+    ] = XAxis.time,
+) -> None:
+    """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, the metrics table (Markdown, CSV) and the
+    series of every log matched by time (series_by_time.csv)."""
     for log in logs:
         require_log(log)
     from birm_logs.viz.report import report_files, write_report
@@ -382,7 +399,7 @@ def report(logs: LogPaths, output: OutDir) -> None:
     refuse_overwrite(logs, report_files(output))
 
     with progress_bar("report", 1) as update:
-        files = write_report(logs, output)
+        files = write_report(logs, output, x_axis=x_axis.value)
         update(1, 1)
     for f in files:
         out.print(f"wrote {f}")

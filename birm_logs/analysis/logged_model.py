@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from birm_logs.analysis.metric_spec import N_JOINTS
 from planner.geometry.polytope import ConvexPolytope, PolytopeSet
 from planner.planners.cycle_record import RunInfo
 from planner.robot.model import JointLimits, RobotModel
@@ -17,27 +16,35 @@ from planner.robot.model import JointLimits, RobotModel
 FloatArray = NDArray[np.float64]
 
 
-def _cols(prefix: str, n: int) -> list[str]:
+def cols(prefix: str, n: int) -> list[str]:
+    """``prefix_0`` … ``prefix_{n-1}``: the one joint-indexing convention of columns and keys."""
     return [f"{prefix}_{i}" for i in range(n)]
 
 
-Q_COLS = _cols("q", N_JOINTS)
-DQ_COLS = _cols("dq", N_JOINTS)
-XREF_COLS = _cols("x_ref", 3)
-POSE_COLS = _cols("base_pose", 7)
-NEEDED_COLUMNS: tuple[str, ...] = (
-    "t",
-    "index",
-    *Q_COLS,
-    *DQ_COLS,
-    *XREF_COLS,
-    *POSE_COLS,
-    "status",
-    "iterations",
-    "solve_time",
-    "min_clearance",
-)
-"""The columns the analysis reads (a reader may load only these)."""
+BIRM_JOINTS = 5
+"""The BIRM's joint count, only for NEEDED_COLUMNS (kept for callers that list columns up
+front); everything else takes the count from the log's URDF (LoggedModel.n)."""
+JOINT_PREFIXES = ("q", "dq")
+XREF_COLS = cols("x_ref", 3)
+POSE_COLS = cols("base_pose", 7)
+SCALAR_COLUMNS = ("t", "index", "status", "iterations", "solve_time", "min_clearance")
+
+
+def needed_columns(n: int) -> tuple[str, ...]:
+    """The columns the analysis reads for a robot of n joints (a reader may load only these)."""
+    return (
+        *SCALAR_COLUMNS[:2],
+        *cols("q", n),
+        *cols("dq", n),
+        *XREF_COLS,
+        *POSE_COLS,
+        *SCALAR_COLUMNS[2:],
+    )
+
+
+NEEDED_COLUMNS: tuple[str, ...] = needed_columns(BIRM_JOINTS)
+"""needed_columns of the BIRM; `iter_log_chunks` widens any ``prefix_i`` family it lists to
+the log's joint count."""
 
 
 @dataclass
@@ -60,6 +67,15 @@ class LoggedModel:
         self.shape_a = np.array([s.a for s in shapes], dtype=float).reshape(-1, 3)
         self.shape_b = np.array([s.b for s in shapes], dtype=float).reshape(-1, 3)
         self.shape_radius = np.array([s.radius for s in shapes], dtype=float)
+
+    @property
+    def n(self) -> int:
+        """Joints of the logged robot."""
+        return self.robot.n
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.robot.joint_names)
 
     @property
     def shape_names(self) -> list[str]:

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 N_JOINTS = 5
-"""Joints of the BIRM (the per-joint violation counts)."""
+"""Joints of the BIRM. Not used by the analysis (which takes the count from the log's URDF);
+kept for birm_logs/viz/rerun_view.py until it does the same."""
 
 Kind = Literal["int", "float", "str"]
 
@@ -38,16 +39,23 @@ class Metric:
     """The report table shows value × scale (e.g. m → mm)."""
 
 
-def _joint_violations() -> tuple[Metric, ...]:
+def joint_key(kind: str, j: int) -> str:
+    """The per-joint violation key of joint j (0-based, as the ``q_j`` columns)."""
+    return f"{kind}_violations_{j}"
+
+
+def joint_metrics(n: int) -> tuple[Metric, ...]:
+    """The per-joint violation counts of a robot of n joints; they follow METRICS in
+    `compare --json`."""
     return tuple(
         Metric(
-            f"{kind}_violations_j{j + 1}",
+            joint_key(kind, j),
             "",
             "int",
-            f"cycles where joint {j + 1} leaves its {kind} limit",
+            f"cycles where joint {j} (column q_{j}) leaves its {kind} limit",
         )
         for kind in ("position", "velocity", "acceleration")
-        for j in range(N_JOINTS)
+        for j in range(n)
     )
 
 
@@ -59,12 +67,19 @@ METRICS: tuple[Metric, ...] = (
         "kinetic_energy_mean", "J", "float", "mean of K_k = ½ q̇ᵀM(q)q̇", True, header="KE mean (J)"
     ),
     Metric("kinetic_energy_max", "J", "float", "max of K_k", True, header="KE max (J)"),
-    Metric("kinetic_energy_integral", "J s", "float", "Σ K_k Δt", True, header="∫KE dt (J·s)"),
+    Metric(
+        "kinetic_energy_integral",
+        "J s",
+        "float",
+        "Σ K_k h_k, h_k = t_{k+1} − t_k (Δt at the end and across a gap)",
+        True,
+        header="∫KE dt (J·s)",
+    ),
     Metric(
         "mechanical_energy",
         "J",
         "float",
-        "Σ_k Σ_i |τ_ik q̇_ik| Δt, τ from inverse dynamics",
+        "Σ_k Σ_i |τ_ik q̇_ik| h_k, τ from inverse dynamics",
         True,
         header="mech. energy (J)",
     ),
@@ -144,8 +159,14 @@ METRICS: tuple[Metric, ...] = (
     Metric("nan_cycles", "", "int", "cycles with a non-finite q, q̇, x_ref or pose"),
     Metric("gaps", "", "int", "index jumps ≠ 1 or time steps outside (1 ± 0.5)·Δt"),
     Metric("missing_cycles", "", "int", "cycles the index skips"),
-    *_joint_violations(),
+    Metric(
+        "tracking_error_reason",
+        "",
+        "str",
+        "why the tracking error is null (no reference, no consecutive cycles); null if defined",
+    ),
 )
+"""The metrics of every log; `joint_metrics(n)` follow them."""
 
 BY_KEY: dict[str, Metric] = {m.key: m for m in METRICS}
 

@@ -20,8 +20,13 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from birm_logs.analysis import metric_spec
-from birm_logs.analysis.logged_model import NEEDED_COLUMNS, LoggedModel, logged_model
-from birm_logs.analysis.metric_spec import METRIC_KEYS, N_JOINTS
+from birm_logs.analysis.logged_model import (
+    NEEDED_COLUMNS,
+    LoggedModel,
+    cols,
+    logged_model,
+)
+from birm_logs.analysis.metric_spec import METRIC_KEYS, N_JOINTS, joint_key
 from birm_logs.analysis.series import GAP_TOLERANCE, ChunkSeries, RawChunk, iter_series
 from planner.planners.cycle_record import RunInfo
 from planner.robot.quaternion import quat_to_matrices
@@ -34,6 +39,7 @@ __all__ = [
     "ChunkSeries",
     "LoggedModel",
     "MetricsAccumulator",
+    "cols",
     "compare_chunks",
     "compare_frame",
     "compare_metrics",
@@ -69,6 +75,9 @@ class MetricsAccumulator:
         self.lm = lm
         self.cycles = 0
         self.nan_cycles = 0
+        self.no_reference_cycles = 0  # valid state, no finite x_ref
+        self.reference_cycles = 0
+        self.solver_cycles = 0  # cycles with a solver status (not "unspecified")
         self.gaps = 0
         self.missing_cycles = 0
         self.t_first = math.nan
@@ -85,7 +94,7 @@ class MetricsAccumulator:
         self.clear_logged_min = math.inf
         self.collisions = 0
         self.viol = {k: 0 for k in ("position", "velocity", "acceleration")}
-        self.viol_joint = {k: np.zeros(N_JOINTS, dtype=np.int64) for k in self.viol}
+        self.viol_joint = {k: np.zeros(lm.n, dtype=np.int64) for k in self.viol}
         self.ratio_max = {k: 0.0 for k in ("velocity", "acceleration")}
         self.status: dict[str, int] = {}
         self.iter_sum = 0.0
@@ -99,6 +108,8 @@ class MetricsAccumulator:
         lim = self.lm.limits
         self.cycles += n
         self.nan_cycles += int((~s.valid).sum())
+        self.no_reference_cycles += int((s.valid & ~s.has_reference).sum())
+        self.reference_cycles += int(s.has_reference.sum())
         if n:
             if math.isnan(self.t_first):
                 self.t_first = float(s.t[0])
@@ -126,9 +137,11 @@ class MetricsAccumulator:
         self.ke_n += int(fin.sum())
         if fin.any():
             self.ke_max = max(self.ke_max, float(ke[fin].max()))
-        # rectangle rule: each cycle's value holds for its period Δt (as tests/oracles/metrics.py)
-        self.ke_int += float(ke[fin].sum()) * self.lm.dt
-        self.mech += float(s.mechanical_power[s.interval_ok].sum()) * self.lm.dt
+        # rectangle rule over the logged stamps: a cycle's value holds until the next stamp
+        # (Δt at the end and across a gap); on uniform stamps Σ K_k Δt, tests/oracles/metrics.py
+        self.ke_int += float((ke[fin] * s.hold[fin]).sum())
+        ok = s.interval_ok
+        self.mech += float((s.mechanical_power[ok] * s.hold[ok]).sum())
         # tracking
         e = s.tracking_error[np.isfinite(s.tracking_error)]
         self.err_sq += float((e * e).sum())
@@ -156,14 +169,17 @@ class MetricsAccumulator:
             r = r[np.isfinite(r)]
             if r.size:
                 self.ratio_max[kind] = max(self.ratio_max[kind], float(r.max()))
-        # solver
-        for name, count in zip(*np.unique(raw.status.astype(str), return_counts=True), strict=True):
+        # solver: only cycles a solver marked (a measured-only record has no status)
+        status = raw.status.astype(str)
+        for name, count in zip(*np.unique(status, return_counts=True), strict=True):
             self.status[str(name)] = self.status.get(str(name), 0) + int(count)
-        it = raw.iterations[np.isfinite(raw.iterations)]
+        solved = status != "unspecified"
+        self.solver_cycles += int(solved.sum())
+        it = raw.iterations[solved & np.isfinite(raw.iterations)]
         self.iter_sum += float(it.sum())
         if it.size:
             self.iter_max = max(self.iter_max, float(it.max()))
-        self.solve_times.append(raw.solve_time[np.isfinite(raw.solve_time)].copy())
+        self.solve_times.append(raw.solve_time[solved & np.isfinite(raw.solve_time)].copy())
 
     def result(self, log: str) -> dict[str, Any]:
         info = self.lm.info
@@ -186,6 +202,7 @@ class MetricsAccumulator:
             "mechanical_energy": self.mech,
             "tracking_error_rms": fin(math.sqrt(self.err_sq / self.err_n)) if self.err_n else None,
             "tracking_error_max": fin(self.err_max),
+            "tracking_error_reason": self._tracking_reason(),
             "min_clearance": fin(self.clear_min),
             "min_clearance_logged": fin(self.clear_logged_min),
             "collision_cycles": self.collisions,
@@ -201,16 +218,26 @@ class MetricsAccumulator:
             "solve_time_p50": float(np.percentile(st, 50)) if st.size else None,
             "solve_time_p99": float(np.percentile(st, 99)) if st.size else None,
             "solve_time_max": float(st.max()) if st.size else None,
-            "iterations_mean": self.iter_sum / self.cycles if self.cycles else None,
-            "iterations_max": int(self.iter_max),
-            "nan_cycles": self.nan_cycles,
+            "iterations_mean": self.iter_sum / self.solver_cycles if self.solver_cycles else None,
+            "iterations_max": int(self.iter_max) if self.solver_cycles else None,
+            # a missing x_ref is a NaN cycle only in a log that has a reference at all
+            "nan_cycles": self.nan_cycles
+            + (self.no_reference_cycles if self.reference_cycles else 0),
             "gaps": self.gaps,
             "missing_cycles": self.missing_cycles,
         }
         for kind in ("position", "velocity", "acceleration"):
-            for j in range(N_JOINTS):
-                out[f"{kind}_violations_j{j + 1}"] = int(self.viol_joint[kind][j])
+            for j in range(self.lm.n):
+                out[joint_key(kind, j)] = int(self.viol_joint[kind][j])
         return metric_spec.ordered(out)
+
+    def _tracking_reason(self) -> str | None:
+        """Why the tracking error is null (None when it is defined)."""
+        if self.err_n:
+            return None
+        if not self.reference_cycles:
+            return "no reference: the log carries no x_ref"
+        return "no two consecutive valid cycles (x_ref(t_k) is the previous record's x_ref)"
 
 
 def _frame_chunks(df: pd.DataFrame, rows: int) -> Iterator[pd.DataFrame]:
@@ -226,7 +253,9 @@ def compare_frame(
     Keys: METRIC_KEYS first, then `solver`, `scenario`, `duration`, `dt`,
     `min_clearance_logged` (the planner's own claim, for cross-checking), `*_limit_ratio_max`,
     `ok_cycles`, `error_cycles`, `solve_time_max`, `nan_cycles`, `gaps`, `missing_cycles` and
-    `{position,velocity,acceleration}_violations_j1..j5`. Undefined values are None (JSON null).
+    `{position,velocity,acceleration}_violations_0..{n-1}` (one per joint of the log's URDF, 0-based
+    as the q_i columns). Undefined values are None (JSON null); `tracking_error_reason` says why
+    the tracking error is.
     """
     return compare_chunks(_frame_chunks(df, chunk_rows), info, log)
 
@@ -266,12 +295,23 @@ def iter_log_chunks(
     columns: Sequence[str] = NEEDED_COLUMNS,
 ) -> Iterator[pd.DataFrame]:
     """Consecutive DataFrame chunks (≤ chunk_rows rows, only `columns`) of a log's cycles,
-    streamed from the reader's decoded pieces (`birm_logs.iter_cycles_arrow`, bounded memory)."""
+    streamed from the reader's decoded pieces (`birm_logs.iter_cycles_arrow`, bounded memory).
+    A per-joint family `columns` lists (``q_0``, ``dq_cmd_2``, …) is read for all the log's
+    joints, however many `columns` names."""
     from birm_logs.io.log_reader import iter_cycles_arrow
 
     for table in iter_cycles_arrow(path):
-        keep = [c for c in columns if c in table.column_names]
+        keep = _widened(columns, table.column_names)
         yield from _frame_chunks(table.select(keep).to_pandas(), chunk_rows)
+
+
+def _widened(columns: Sequence[str], present: Sequence[str]) -> list[str]:
+    families = {c.rsplit("_", 1)[0] for c in columns if c.rsplit("_", 1)[-1].isdigit()}
+    return [
+        c
+        for c in present
+        if c in columns or (c.rsplit("_", 1)[-1].isdigit() and c.rsplit("_", 1)[0] in families)
+    ]
 
 
 def compare_metrics(path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> dict[str, Any]:

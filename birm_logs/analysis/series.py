@@ -15,14 +15,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from birm_logs.analysis.clearance import min_clearance
-from birm_logs.analysis.logged_model import (
-    DQ_COLS,
-    POSE_COLS,
-    Q_COLS,
-    XREF_COLS,
-    LoggedModel,
-)
-from birm_logs.analysis.metric_spec import N_JOINTS
+from birm_logs.analysis.logged_model import POSE_COLS, XREF_COLS, LoggedModel, cols
 from birm_logs.format.names import STATUS_NAMES
 from planner.robot.quaternion import quat_to_matrices
 
@@ -76,24 +69,28 @@ def _status_strings(col: pd.Series) -> NDArray[np.object_]:
     return col.astype(str).to_numpy(dtype=object)
 
 
-def _raw_from_frame(df: pd.DataFrame) -> RawChunk:
-    def arr(cols: Sequence[str]) -> FloatArray:
-        return np.ascontiguousarray(df[list(cols)].to_numpy(dtype=float))
+IDENTITY_POSE = np.array([0.0, 0, 0, 0, 0, 0, 1])
+
+
+def _raw_from_frame(df: pd.DataFrame, n_joints: int) -> RawChunk:
+    def arr(names: Sequence[str]) -> FloatArray:
+        if not all(c in df for c in names):
+            return np.full((n, len(names)), np.nan)
+        return np.ascontiguousarray(df[list(names)].to_numpy(dtype=float))
 
     n = len(df)
+    pose = arr(POSE_COLS)
+    # a record without a platform pose (a fixed robot) stands at the world origin
+    pose[np.isnan(pose).all(axis=1)] = IDENTITY_POSE
     return RawChunk(
         t=df["t"].to_numpy(dtype=float),
         index=(
             df["index"].to_numpy(dtype=np.int64) if "index" in df else np.arange(n, dtype=np.int64)
         ),
-        q=arr(Q_COLS),
-        dq=arr(DQ_COLS),
-        x_ref=arr(XREF_COLS),
-        pose=(
-            arr(POSE_COLS)
-            if all(c in df for c in POSE_COLS)
-            else np.tile([0.0, 0, 0, 0, 0, 0, 1], (n, 1))
-        ),
+        q=arr(cols("q", n_joints)),
+        dq=arr(cols("dq", n_joints)),
+        x_ref=arr(XREF_COLS),  # all NaN when the log has no reference
+        pose=pose,
         status=_status_strings(df["status"]) if "status" in df else np.full(n, "ok", object),
         iterations=(df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)),
         solve_time=(df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)),
@@ -119,12 +116,20 @@ class ChunkSeries:
     mechanical_power: FloatArray
     """Σ|τ_i q̇_i| (W)."""
     tracking_error: FloatArray
+    """NaN where undefined: first cycle, after a gap, or no reference x_ref logged."""
+    has_reference: BoolArray
+    """The record carries a finite x_ref (a measured-only log may carry none)."""
+    hold: FloatArray
+    """How long each cycle's values hold (s), the weight of the time integrals: until the next
+    stamp, t_{k+1} − t_k, when that step is no gap; Δt at the end of the log and across a gap
+    (the data between is missing, nothing is extrapolated over it)."""
     x: FloatArray
     """FK(q) in the world frame (N, 3)."""
     x_ref_now: FloatArray
     """x_ref(t_k) (N, 3) (the previous record's target), NaN when undefined."""
     clearance: FloatArray
     valid: BoolArray
+    """q, q̇, the platform pose and t are finite (the x_ref is not needed)."""
     interval_ok: BoolArray
     """The interval (k, k+1) is usable (both ends valid, Δt > 0): q̈_k and τ_k are defined."""
     joint_H: FloatArray
@@ -151,51 +156,55 @@ def _finite_rows(*arrays: FloatArray) -> BoolArray:
     return ok
 
 
+def _state_ok(raw: RawChunk) -> BoolArray:
+    return _finite_rows(raw.q, raw.dq, raw.pose) & np.isfinite(raw.t)
+
+
+def _steps_ok(
+    index_a: NDArray[np.int64],
+    t_a: FloatArray,
+    index_b: NDArray[np.int64],
+    t_b: FloatArray,
+    dt: float,
+) -> BoolArray:
+    """The steps a → b that are no gap: index + 1 and a time step within (1 ± GAP_TOLERANCE)·Δt."""
+    with np.errstate(invalid="ignore"):
+        return (index_b - index_a == 1) & (np.abs((t_b - t_a) - dt) <= GAP_TOLERANCE * dt)
+
+
 def _chunk_series(
     lm: LoggedModel, raw: RawChunk, prev: RawChunk | None, nxt: RawChunk | None
 ) -> ChunkSeries:
     """Everything per cycle for `raw`, with the last row of the previous chunk and the first of
     the next one as context (None at the ends of the log)."""
     n = len(raw)
+    nj = lm.n
     dt = lm.dt
-    valid = _finite_rows(raw.q, raw.dq, raw.x_ref, raw.pose) & np.isfinite(raw.t)
+    valid = _state_ok(raw)
     # the neighbours of each row
     t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
     t_next = np.concatenate([raw.t[1:], nxt.t if nxt else [np.nan]])
-    dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, N_JOINTS), np.nan)])
-    valid_prev = np.concatenate(
-        [
-            (_finite_rows(prev.q, prev.dq, prev.x_ref, prev.pose) & np.isfinite(prev.t))
-            if prev
-            else [False],
-            valid[:-1],
-        ]
-    )
+    dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, nj), np.nan)])
+    valid_prev = np.concatenate([_state_ok(prev) if prev else [False], valid[:-1]])
     xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
     idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
+    idx_next = np.concatenate([raw.index[1:], nxt.index if nxt else [-(2**62)]])
 
-    dt_back = raw.t - t_prev
     dt_fwd = t_next - raw.t
-    valid_next = np.concatenate(
-        [
-            valid[1:],
-            (_finite_rows(nxt.q, nxt.dq, nxt.x_ref, nxt.pose) & np.isfinite(nxt.t))
-            if nxt
-            else [False],
-        ]
-    )
+    valid_next = np.concatenate([valid[1:], _state_ok(nxt) if nxt else [False]])
     interval_ok = valid & valid_next & (dt_fwd > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         ddq = np.where(interval_ok[:, None], (dq_next - raw.dq) / dt_fwd[:, None], np.nan)
+    hold = np.where(_steps_ok(raw.index, raw.t, idx_next, t_next, dt), dt_fwd, dt)
 
     model, data = lm.robot.model, lm.robot.data
     ee = lm.robot.ee_frame_id
-    M = np.full((n, N_JOINTS, N_JOINTS), np.nan)
+    M = np.full((n, nj, nj), np.nan)
     power = np.full(n, np.nan)
     x_base = np.full((n, 3), np.nan)
-    H = np.full((n, N_JOINTS, 4, 4), np.nan)
+    H = np.full((n, nj, 4, 4), np.nan)
     oMi = data.oMi
-    frames = range(1, N_JOINTS + 1)
+    frames = range(1, nj + 1)  # pinocchio joint ids of q's entries (1-DoF joints only)
     fk, upd, crba, rnea = pin.forwardKinematics, pin.updateFramePlacement, pin.crba, pin.rnea
     for i in np.flatnonzero(valid):
         q = raw.q[i]
@@ -207,17 +216,12 @@ def _chunk_series(
         if interval_ok[i]:
             tau = rnea(model, data, q, raw.dq[i], ddq[i])
             power[i] = np.abs(tau * raw.dq[i]).sum()
-    iu, ju = np.triu_indices(N_JOINTS, 1)
+    iu, ju = np.triu_indices(nj, 1)
     M[:, ju, iu] = M[:, iu, ju]
     ke = 0.5 * np.einsum("ki,kij,kj->k", raw.dq, M, raw.dq)  # ½ q̇ᵀ M q̇
     Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
     x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
-    step_ok = (
-        valid
-        & valid_prev
-        & (raw.index - idx_prev == 1)
-        & (np.abs(dt_back - dt) <= GAP_TOLERANCE * dt)
-    )
+    step_ok = valid & valid_prev & _steps_ok(idx_prev, t_prev, raw.index, raw.t, dt)
     x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
     err = np.linalg.norm(x_ref_now - x_world, axis=1)
     clearance = np.full(n, np.nan)
@@ -233,6 +237,8 @@ def _chunk_series(
         kinetic_energy=ke,
         mechanical_power=power,
         tracking_error=err,
+        has_reference=np.asarray(np.isfinite(raw.x_ref).all(axis=1)),
+        hold=hold,
         x=x_world,
         x_ref_now=x_ref_now,
         clearance=clearance,
@@ -264,5 +270,5 @@ def iter_series(
     lm: LoggedModel, chunks: Iterable[pd.DataFrame]
 ) -> Iterator[tuple[ChunkSeries, RawChunk]]:
     """Per-cycle series of consecutive DataFrame chunks of one log (in order)."""
-    for prev, raw, nxt in _windows(_raw_from_frame(c) for c in chunks):
+    for prev, raw, nxt in _windows(_raw_from_frame(c, lm.n) for c in chunks):
         yield _chunk_series(lm, raw, prev, nxt), raw

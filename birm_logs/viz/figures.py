@@ -20,11 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy.spatial import ConvexHull, QhullError
 
-from birm_logs.analysis.metrics import (
-    N_JOINTS,
-    LoggedModel,
-    quat_to_matrices,
-)
+from birm_logs.analysis.metrics import LoggedModel, quat_to_matrices
 from birm_logs.io.outputs import atomic_output
 from birm_logs.viz.log_summary import FloatArray, LogSummary
 
@@ -33,7 +29,9 @@ PAGE_WIDTH_IN = 7.16
 ROBOT_INSTANTS = (0.0, 1 / 3, 2 / 3, 1.0)
 """Fractions of the run at which Fig. 6(b) draws the robot (of the first log)."""
 
-JOINT_UNITS = ("rad", "rad", "m", "rad", "rad")
+X_AXES = ("time", "index")
+"""`time`: t − t₀ in seconds (default; logs of any rate line up); `index`: the paper's discrete
+point index k."""
 STYLE: Any = {
     "font.size": 8,
     "axes.titlesize": 8,
@@ -48,18 +46,42 @@ STYLE: Any = {
     "pdf.fonttype": 42,
 }
 PLANNER_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
-JOINT_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00")
+JOINT_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+TIME_LABEL = "t − t₀ (s)"
+
+
+def _joint_color(j: int) -> str:
+    return JOINT_COLORS[j % len(JOINT_COLORS)]
+
+
+def _unit_label(symbol: str, lm: LoggedModel, rad: str, m: str) -> str:
+    """e.g. "q (rad; m for lift)": the unit of a revolute joint, and of any prismatic one."""
+    linear = [
+        n for n, t in zip(lm.joint_names, lm.robot.joint_types, strict=True) if t == "prismatic"
+    ]
+    if not linear:
+        return f"{symbol} ({rad})"
+    if len(linear) == lm.n:
+        return f"{symbol} ({m})"
+    return f"{symbol} ({rad}; {m} for {', '.join(linear)})"
+
 
 FIGURES = ("fig6b_cross_section", "fig7_joints", "fig8b_kinetic_energy", "fig8c_tracking_error")
 FIGURE_FORMATS = ("png", "pdf")
 
 
-def write_figures(summaries: Sequence[LogSummary], out_dir: Path) -> list[Path]:
-    """Every figure of ``FIGURES`` for ``summaries``, as PNG and PDF in ``out_dir``."""
+def write_figures(
+    summaries: Sequence[LogSummary], out_dir: Path, *, x_axis: str = "time"
+) -> list[Path]:
+    """Every figure of ``FIGURES`` for ``summaries``, as PNG and PDF in ``out_dir``; the time
+    series against ``x_axis`` (one of X_AXES)."""
+    if x_axis not in X_AXES:
+        raise ValueError(f"x_axis must be one of {', '.join(X_AXES)}, not {x_axis!r}")
     files: list[Path] = []
     with plt.rc_context(STYLE):
-        for stem, draw in zip(FIGURES, (fig6b, fig7, fig8b, fig8c), strict=True):
-            files += _save(draw(summaries), out_dir, stem)
+        figs = (fig6b(summaries), fig7(summaries, x_axis), fig8b(summaries, x_axis))
+        for stem, fig in zip(FIGURES, (*figs, fig8c(summaries, x_axis)), strict=True):
+            files += _save(fig, out_dir, stem)
     return files
 
 
@@ -133,7 +155,7 @@ def fig6b(logs: Sequence[LogSummary]) -> Figure:
     if n_b:
         for j, frac in enumerate(ROBOT_INSTANTS):
             b = min(n_b - 1, round(frac * (n_b - 1)))
-            q = np.array([first.col(f"q_{i}")[b] for i in range(N_JOINTS)])
+            q = np.array([first.col(f"q_{i}")[b] for i in range(lm0.n)])
             pose = np.array([first.col(f"base_pose_{i}")[b] for i in range(7)])
             if not (np.isfinite(q).all() and np.isfinite(pose).all()):
                 continue
@@ -158,7 +180,7 @@ def fig6b(logs: Sequence[LogSummary]) -> Figure:
                 ms=1.8,
                 lw=0.7,
                 zorder=3,
-                label=f"{first.label} at t = {first.col('t')[b]:.0f} s"
+                label=f"{first.label} at t − t₀ = {first.elapsed()[b]:.0f} s"
                 if j in (0, len(ROBOT_INSTANTS) - 1)
                 else None,
             )
@@ -202,19 +224,36 @@ def _limit_ylim(
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def fig7(logs: Sequence[LogSummary]) -> Figure:
-    """Joint position, velocity and acceleration per planner (one column each), five joints,
-    with the logged limits (dashed, joint colours)."""
+def _x(s: LogSummary, x_axis: str, y_name: str) -> tuple[FloatArray, FloatArray]:
+    return s.envelope_xy("elapsed" if x_axis == "time" else "index", y_name)
+
+
+def _x_label(x_axis: str) -> str:
+    return TIME_LABEL if x_axis == "time" else "discrete point index k"
+
+
+def fig7(logs: Sequence[LogSummary], x_axis: str = "time") -> Figure:
+    """Joint position, velocity and acceleration per planner (one column each), every joint of
+    the logged URDF, with the logged limits (dashed, joint colours)."""
     ncol = len(logs)
     fig, axes = plt.subplots(
         3, ncol, figsize=(max(PAGE_WIDTH_IN, 1.9 * ncol), 5.2), sharex="col", squeeze=False
     )
+    lm0 = logs[0].model
     rows = (
-        ("q", "position\nq (rad; m for j3)", lambda lm: (lm.limits.q_min, lm.limits.q_max)),
-        ("dq", "velocity\nq̇ (rad/s; m/s for j3)", lambda lm: (-lm.limits.dq_max, lm.limits.dq_max)),
+        (
+            "q",
+            "position\n" + _unit_label("q", lm0, "rad", "m"),
+            lambda lm: (lm.limits.q_min, lm.limits.q_max),
+        ),
+        (
+            "dq",
+            "velocity\n" + _unit_label("q̇", lm0, "rad/s", "m/s"),
+            lambda lm: (-lm.limits.dq_max, lm.limits.dq_max),
+        ),
         (
             "ddq",
-            "acceleration\nq̈ (rad/s²; m/s² for j3)",
+            "acceleration\n" + _unit_label("q̈", lm0, "rad/s²", "m/s²"),
             lambda lm: (-lm.limits.ddq_max, lm.limits.ddq_max),
         ),
     )
@@ -223,19 +262,20 @@ def fig7(logs: Sequence[LogSummary]) -> Figure:
             ax = axes[r, c]
             lo_all, hi_all = math.inf, -math.inf
             lo_lim, hi_lim = lims(s.model)
-            for j in range(N_JOINTS):
-                x, y = s.envelope_xy("t", f"{name}_{j}")
-                ax.plot(x, y, color=JOINT_COLORS[j], lw=0.8, label=f"joint {j + 1}")
+            names = s.model.joint_names
+            for j in range(s.model.n):
+                x, y = _x(s, x_axis, f"{name}_{j}")
+                ax.plot(x, y, color=_joint_color(j), lw=0.8, label=f"{j}: {names[j]}")
                 fin = y[np.isfinite(y)]
                 if fin.size:
                     lo_all, hi_all = min(lo_all, float(fin.min())), max(hi_all, float(fin.max()))
             drawn: set[float] = set()
-            for j in range(N_JOINTS):
+            for j in range(s.model.n):
                 for v in (lo_lim[j], hi_lim[j]):
                     key = round(float(v), 12)
                     ls = (0, (4, 2)) if key not in drawn else (2, (4, 2))
                     drawn.add(key)
-                    ax.axhline(v, color=JOINT_COLORS[j], ls=ls, lw=0.6, alpha=0.8)
+                    ax.axhline(v, color=_joint_color(j), ls=ls, lw=0.6, alpha=0.8)
             if math.isfinite(lo_all):
                 _limit_ylim(ax, lo_all, hi_all, [*lo_lim, *hi_lim], always=name == "ddq")
             if c == 0:
@@ -243,7 +283,7 @@ def fig7(logs: Sequence[LogSummary]) -> Figure:
             if r == 0:
                 ax.set_title(s.label)
             if r == 2:
-                ax.set_xlabel("t (s)")
+                ax.set_xlabel(_x_label(x_axis))
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles.append(matplotlib.lines.Line2D([], [], color="0.3", ls=(0, (4, 2)), lw=0.6))
@@ -257,36 +297,46 @@ def fig7(logs: Sequence[LogSummary]) -> Figure:
 
 
 def _series_fig(
-    logs: Sequence[LogSummary], name: str, ylabel: str, title: str, scale: float = 1.0
+    logs: Sequence[LogSummary],
+    name: str,
+    ylabel: str,
+    title: str,
+    x_axis: str,
+    scale: float = 1.0,
 ) -> Figure:
     fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.4))
     positive = []
     for i, s in enumerate(logs):
-        x, y = s.envelope_xy("index", name)
+        x, y = _x(s, x_axis, name)
         ax.plot(x, y * scale, color=_color(i), lw=0.8, label=s.label)
         fin = y[np.isfinite(y) & (y > 0)]
         if fin.size:
             positive.append(float(np.median(fin)))
     if len(positive) > 1 and max(positive) / max(min(positive), 1e-300) > 30:
         ax.set_yscale("log")
-    ax.set_xlabel("discrete point index k")
+    ax.set_xlabel(_x_label(x_axis))
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(loc="best", framealpha=0.85)
     return fig
 
 
-def fig8b(logs: Sequence[LogSummary]) -> Figure:
+def fig8b(logs: Sequence[LogSummary], x_axis: str = "time") -> Figure:
     return _series_fig(
-        logs, "kinetic_energy", "kinetic energy K (J)", "Fig. 8(b): kinetic energy ½ q̇ᵀM(q)q̇"
+        logs,
+        "kinetic_energy",
+        "kinetic energy K (J)",
+        "Fig. 8(b): kinetic energy ½ q̇ᵀM(q)q̇",
+        x_axis,
     )
 
 
-def fig8c(logs: Sequence[LogSummary]) -> Figure:
+def fig8c(logs: Sequence[LogSummary], x_axis: str = "time") -> Figure:
     return _series_fig(
         logs,
         "tracking_error",
         "tracking error (mm)",
         "Fig. 8(c): end-effector tracking error ‖x_ref − FK(q)‖",
+        x_axis,
         scale=1e3,
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,6 @@ from numpy.typing import NDArray
 
 from birm_logs.analysis.metrics import (
     DEFAULT_CHUNK_ROWS,
-    N_JOINTS,
     ChunkSeries,
     LoggedModel,
     MetricsAccumulator,
@@ -89,17 +89,17 @@ def _nanreduce(fn: Any, a: FloatArray) -> FloatArray:
         return np.asarray(fn(a, axis=1))
 
 
-# columns the envelope keeps, in order
-_SERIES = (
-    ["index", "t"]
-    + [f"q_{i}" for i in range(N_JOINTS)]
-    + [f"dq_{i}" for i in range(N_JOINTS)]
-    + [f"ddq_{i}" for i in range(N_JOINTS)]
-    + ["x_0", "x_1", "x_2", "x_ref_0", "x_ref_1", "x_ref_2"]
-    + ["kinetic_energy", "tracking_error", "clearance"]
-    + [f"base_pose_{i}" for i in range(7)]
-)
-_COL = {name: i for i, name in enumerate(_SERIES)}
+@cache
+def series_columns(n_joints: int) -> dict[str, int]:
+    """The columns the envelope keeps for a robot of n joints -> their position."""
+    names = (
+        ["index", "t"]
+        + [f"{p}_{i}" for p in ("q", "dq", "ddq") for i in range(n_joints)]
+        + ["x_0", "x_1", "x_2", "x_ref_0", "x_ref_1", "x_ref_2"]
+        + ["kinetic_energy", "tracking_error", "clearance"]
+        + [f"base_pose_{i}" for i in range(7)]
+    )
+    return {name: i for i, name in enumerate(names)}
 
 
 def _series_rows(s: ChunkSeries) -> FloatArray:
@@ -135,11 +135,18 @@ class LogSummary:
 
     def col(self, name: str, which: str = "first") -> FloatArray:
         arr = {"first": self.first, "lo": self.lo, "hi": self.hi}[which]
-        return arr[:, _COL[name]] if arr.size else np.zeros(0)
+        return arr[:, series_columns(self.model.n)[name]] if arr.size else np.zeros(0)
+
+    def elapsed(self) -> FloatArray:
+        """t − t₀ (s) of each bucket's first cycle: time since the log's first cycle, the axis
+        on which logs of any rate and start time line up."""
+        t = self.col("t")
+        return t - t[0] if t.size else t
 
     def envelope_xy(self, x_name: str, y_name: str) -> tuple[FloatArray, FloatArray]:
-        """A polyline through each bucket's min and max (exact when a bucket is one cycle)."""
-        x = self.col(x_name)
+        """A polyline through each bucket's min and max (exact when a bucket is one cycle);
+        ``x_name`` ``elapsed`` is t − t₀."""
+        x = self.elapsed() if x_name == "elapsed" else self.col(x_name)
         if self.bucket == 1:
             return x, self.col(y_name)
         lo, hi = self.col(y_name, "lo"), self.col(y_name, "hi")

@@ -7,6 +7,11 @@ consecutive buckets of cycles, the minimum and the maximum of the bucket (so pea
 violation, stay visible); the paths of Fig. 6(b) use the first cycle of each bucket. Shorter logs
 are drawn cycle by cycle.
 
+The time series are drawn against t − t₀ in seconds (``x_axis="index"``: the paper's discrete
+point index k), and ``series_by_time.csv`` puts every log's kinetic energy, tracking error and
+clearance beside the first log's, matched by time (birm_logs.viz.by_time), so runs at different
+rates compare side by side.
+
 Figures are sized for an IEEE column (3.5 in; Fig. 7 spans both columns), 8-pt text, and written
 as PNG (300 dpi) and PDF with the Agg backend (no display needed).
 """
@@ -18,11 +23,12 @@ from pathlib import Path
 
 from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS
 from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
+from birm_logs.viz.by_time import write_by_time_csv
 from birm_logs.viz.figures import FIGURE_FORMATS, FIGURES, write_figures
 from birm_logs.viz.log_summary import LogSummary, summarize_log
 from birm_logs.viz.metrics_table import metrics_markdown, write_metrics_csv
 
-TABLES = ("metrics.md", "metrics.csv")
+TABLES = ("metrics.md", "metrics.csv", "series_by_time.csv")
 
 
 def report_files(out_dir: str | Path) -> list[Path]:
@@ -39,10 +45,15 @@ def _labels(summaries: list[LogSummary]) -> None:
 
 
 def write_report(
-    paths: Sequence[str | Path], out_dir: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS
+    paths: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    chunk_rows: int = DEFAULT_CHUNK_ROWS,
+    x_axis: str = "time",
 ) -> list[Path]:
-    """Fig. 6(b), 7, 8(b), 8(c) (PNG + PDF) and metrics.md / metrics.csv for `paths` into
-    `out_dir` (created). Returns the written files."""
+    """Fig. 6(b), 7, 8(b), 8(c) (PNG + PDF; time series against ``x_axis``: ``time`` or
+    ``index``), metrics.md / metrics.csv and series_by_time.csv for `paths` into `out_dir`
+    (created). Returns the written files."""
     if not paths:
         raise ValueError("write_report needs at least one log")
     out = Path(out_dir)
@@ -50,7 +61,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     summaries = [summarize_log(p, chunk_rows=chunk_rows) for p in paths]
     _labels(summaries)
-    files = write_figures(summaries, out)
+    files = write_figures(summaries, out, x_axis=x_axis)
     rows = [s.metrics for s in summaries]
     md = out / TABLES[0]
     with atomic_output(md) as tmp:
@@ -58,4 +69,7 @@ def write_report(
     csv_path = out / TABLES[1]
     with atomic_output(csv_path) as tmp:
         write_metrics_csv(rows, tmp)
-    return [*files, md, csv_path]
+    by_time = out / TABLES[2]
+    with atomic_output(by_time) as tmp:
+        write_by_time_csv(summaries, tmp)
+    return [*files, md, csv_path, by_time]

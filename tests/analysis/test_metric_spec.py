@@ -40,9 +40,9 @@ def test_compare_returns_exactly_the_specified_keys_in_order_with_their_kinds() 
     rng = np.random.default_rng(0)
     q = rng.uniform(-0.2, 0.2, (n, 5))
     row = compare_frame(frame(q, np.zeros((n, 5))), info([{"name": "box", "vertices": BOX}]))
-    assert list(row) == [m.key for m in spec.METRICS]
+    assert list(row) == [m.key for m in (*spec.METRICS, *spec.joint_metrics(5))]
     py = {"int": int, "float": float, "str": str}
-    for m in spec.METRICS:
+    for m in (*spec.METRICS, *spec.joint_metrics(5)):
         v = row[m.key]
         assert v is None or isinstance(v, py[m.kind]), (m.key, v)
         if m.kind == "float" and v is not None:

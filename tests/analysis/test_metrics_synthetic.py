@@ -114,11 +114,11 @@ def test_planted_limit_violations_counted_once() -> None:
     dq[90, 0] = 0.25  # one velocity violation of joint 1, which makes two acceleration jumps
     df = frame(q, dq)
     m = compare_frame(df, info())
-    assert m["position_violations"] == 1 and m["position_violations_j2"] == 1
-    assert m["velocity_violations"] == 1 and m["velocity_violations_j1"] == 1
-    assert m["acceleration_violations_j5"] == 1
-    assert m["acceleration_violations_j4"] == 0
-    assert m["acceleration_violations_j1"] == 2
+    assert m["position_violations"] == 1 and m["position_violations_1"] == 1
+    assert m["velocity_violations"] == 1 and m["velocity_violations_0"] == 1
+    assert m["acceleration_violations_4"] == 1
+    assert m["acceleration_violations_3"] == 0
+    assert m["acceleration_violations_0"] == 2
     assert m["acceleration_violations"] == 3
     assert m["acceleration_limit_ratio_max"] == pytest.approx(0.25 / DT / 0.01)
     # at the limit (within the stated tolerance) is not a violation

@@ -79,7 +79,7 @@ def test_kinetic_energy_agrees_with_planner_metrics(sim_logs: dict[str, Path]) -
     )
     assert m["acceleration_violations"] == v.acceleration_cycles
     assert m["position_violations"] == v.position_cycles
-    assert [m[f"acceleration_violations_j{j}"] for j in range(1, 6)] == v.acceleration.tolist()
+    assert [m[f"acceleration_violations_{j}"] for j in range(5)] == v.acceleration.tolist()
 
 
 def test_report_writes_readable_figures(sim_logs: dict[str, Path], tmp_path: Path) -> None:

@@ -91,6 +91,16 @@ def tolerance(key: str) -> tuple[float, float]:
     return changed.get(key, (1e-9, 1e-12))
 
 
+KEY_RENAMES = {
+    f"{kind}_violations_j{j + 1}": f"{kind}_violations_{j}"
+    for kind in ("position", "velocity", "acceleration")
+    for j in range(5)
+}
+"""`compare --json` keys a release renamed on purpose (old -> new; the value must not move).
+0.2.0 (issue 16): one joint-indexing convention, 0-based as the q_0..q_{n-1} columns DESIGN.md
+promises, and one key per joint of the log's URDF (any robot, not five); DESIGN.md lists no
+per-joint key as relied on."""
+
 EXIT_CHANGES = {
     ("info", 1, 0): "0.2.0: `info` on a damaged or truncated log reports its readable cycles and "
     "the lost ranges instead of refusing it (CHANGELOG.md, issue 14); `check` still fails on it",
@@ -142,6 +152,7 @@ def test_frozen_log_reads_the_same(log: Path) -> None:
 
     if frozen["compare"] is not None:
         (old_row,), (new_row,) = frozen["compare"], now["compare"]
+        old_row = {KEY_RENAMES.get(k, k): v for k, v in old_row.items()}
         missing = set(old_row) - set(new_row)
         assert not missing, f"compare --json lost keys {sorted(missing)}"
         drift = {
