@@ -6,10 +6,10 @@ Public API::
     CycleRecord(t=..., index=..., q=..., dq=..., ...)        # one control cycle
     Recorder(path, run_info, *, flush_interval_s=1.0, ...)   # the planner's CycleSink
     compare(path) -> dict                                    # the metrics of `birm compare --json`
-    read_cycles(path) -> pandas.DataFrame
-    read_cycles_arrow(path) -> pyarrow.Table
+    read_cycles(path) -> pandas.DataFrame     # logged columns + measured kinetic_energy, ...
+    read_cycles_arrow(path) -> pyarrow.Table  # the same, units as field metadata
     iter_cycles(path) -> Iterator[CycleRecord]
-    iter_cycles_arrow(path) -> Iterator[pyarrow.Table]   # bounded-memory pieces
+    iter_cycles_arrow(path) -> Iterator[pyarrow.Table]   # bounded-memory pieces, logged only
     read_run(path) -> RunInfo
     read_events(path) -> pandas.DataFrame
     export_parquet(path, out) -> Path
@@ -22,6 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from birm_logs.analysis.cycle_table import export_parquet, read_cycles, read_cycles_arrow
 from birm_logs.errors import (
     CorruptChunkError,
     CorruptLogError,
@@ -36,15 +37,7 @@ from birm_logs.errors import (
 )
 from birm_logs.format.names import SCHEMA_VERSION, VERSION
 from birm_logs.io.integrity import CheckReport, Problem, check
-from birm_logs.io.log_reader import (
-    export_parquet,
-    iter_cycles,
-    iter_cycles_arrow,
-    read_cycles,
-    read_cycles_arrow,
-    read_events,
-    read_run,
-)
+from birm_logs.io.log_reader import iter_cycles, iter_cycles_arrow, read_events, read_run
 from birm_logs.io.recorder import Recorder
 from birm_logs.io.recovery import RecoverReport, recover
 from planner.planners.cycle_record import CycleRecord, RunInfo

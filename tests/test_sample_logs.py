@@ -79,8 +79,8 @@ def test_regenerated_samples_have_the_committed_cycles(tmp_path: Path) -> None:
         old = birm_logs.read_cycles(ROOT / f"{name}.mcap")
         assert len(new) == len(old), name
         for col in old.columns:
-            if col == "solve_time":
-                continue
+            if col in ("solve_time", "timestamp"):
+                continue  # the recording machine's wall clock
             a, b = old[col].to_numpy(), new[col].to_numpy()
             if a.dtype.kind == "f":
                 # round-off may differ between BLAS builds; behaviour changes are far larger

@@ -240,7 +240,7 @@ class MetricsAccumulator:
         return "no two consecutive valid cycles (x_ref(t_k) is the previous record's x_ref)"
 
 
-def _frame_chunks(df: pd.DataFrame, rows: int) -> Iterator[pd.DataFrame]:
+def frame_chunks(df: pd.DataFrame, rows: int) -> Iterator[pd.DataFrame]:
     for s in range(0, len(df), rows):
         yield df.iloc[s : s + rows]
 
@@ -257,7 +257,7 @@ def compare_frame(
     as the q_i columns). Undefined values are None (JSON null); `tracking_error_reason` says why
     the tracking error is.
     """
-    return compare_chunks(_frame_chunks(df, chunk_rows), info, log)
+    return compare_chunks(frame_chunks(df, chunk_rows), info, log)
 
 
 def compare_chunks(chunks: Iterable[pd.DataFrame], info: RunInfo, log: str = "") -> dict[str, Any]:
@@ -276,7 +276,7 @@ def cycle_series(
     x_0..2 (FK in the world frame), x_ref_0..2 (x_ref(t_k)), kinetic_energy (J),
     mechanical_power (W), tracking_error (m), clearance (m)."""
     lm = logged_model(info)
-    parts = [s.frame() for s, _ in iter_series(lm, _frame_chunks(df, chunk_rows))]
+    parts = [s.frame() for s, _ in iter_series(lm, frame_chunks(df, chunk_rows))]
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
@@ -302,7 +302,7 @@ def iter_log_chunks(
 
     for table in iter_cycles_arrow(path):
         keep = _widened(columns, table.column_names)
-        yield from _frame_chunks(table.select(keep).to_pandas(), chunk_rows)
+        yield from frame_chunks(table.select(keep).to_pandas(), chunk_rows)
 
 
 def _widened(columns: Sequence[str], present: Sequence[str]) -> list[str]:

@@ -79,7 +79,7 @@ def _raw_from_frame(df: pd.DataFrame, n_joints: int) -> RawChunk:
         return np.ascontiguousarray(df[list(names)].to_numpy(dtype=float))
 
     n = len(df)
-    pose = arr(POSE_COLS)
+    pose = arr(POSE_COLS).copy()
     # a record without a platform pose (a fixed robot) stands at the world origin
     pose[np.isnan(pose).all(axis=1)] = IDENTITY_POSE
     return RawChunk(

@@ -4,7 +4,7 @@ or as ``CycleRecord`` objects."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,7 @@ from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
 from birm_logs.format.names import PLAN_STATUS_NAMES, STATUS_NAMES, Attachment, SchemaKey
 from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
 from planner.errors import ModelError
@@ -39,6 +40,10 @@ SCALARS_AFTER = (
     "kinetic_energy",
     "min_clearance",
 )
+RENAMED = {"kinetic_energy": "ke_command"}
+"""Cycle fields whose column is named for what it is: the planner's logged kinetic energy is
+that of its command, ½ q̇_cmdᵀM(q)q̇_cmd, not the measured one (birm_logs.read_cycles adds the
+measured ``kinetic_energy``, as compare computes it)."""
 STATUS_CATEGORIES = [*STATUS_NAMES.values(), "unknown"]
 
 
@@ -226,7 +231,7 @@ def columns_to_arrow(
                 (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
             )
         else:
-            out.append((name, pa.array(cols.scalars[name])))
+            out.append((RENAMED.get(name, name), pa.array(cols.scalars[name])))
     out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
@@ -239,11 +244,21 @@ def columns_to_arrow(
                 pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
             )
         )
-    table = pa.table(dict(out))
+    table = with_units(pa.table(dict(out)), [t for _, t in joints or ()])
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
     return table.replace_schema_metadata(meta)
+
+
+def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:
+    """``table`` with each field's SI unit as its metadata ``{"unit": ...}`` (birm_logs.format.
+    units); schema metadata kept."""
+    fields = []
+    for f in table.schema:
+        unit = column_unit(f.name, joint_types)
+        fields.append(f.with_metadata({UNIT_KEY: unit.encode()}) if unit else f)
+    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
 
 
 def records(

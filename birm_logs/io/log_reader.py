@@ -17,7 +17,7 @@ from google.protobuf.message import DecodeError
 from birm_logs.errors import CorruptLogError, LogError, NotBirmLogError
 from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
-from birm_logs.format.run_metadata import parse_run
+from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import (
     NameTable,
     columns_to_arrow,
@@ -113,15 +113,24 @@ def read_events(path: str | Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["t", "index", "level", "text"])
 
 
-def export_parquet(path: str | Path, out: str | Path) -> Path:
-    """Write the cycles table of ``path`` to the Parquet file ``out`` (zstd), with the run
-    description in the file's key-value metadata (``birm.run.*``). Returns ``out``."""
+def read_start_time_ns(path: str | Path) -> int:
+    """The wall clock (ns since the epoch, UTC) of the log's t = 0 (``birm.run``
+    ``start_time_ns``; 0 when the log does not say)."""
+    with LogFile(path) as log:
+        meta, _ = log.run_records()
+    return start_time_ns(meta or {})
+
+
+def export_parquet(path: str | Path, out: str | Path, table: pa.Table | None = None) -> Path:
+    """Write the cycles table of ``path`` (or ``table``, read from it) to the Parquet file
+    ``out`` (zstd), with the run description in the file's key-value metadata
+    (``birm.run.*``). Returns ``out``."""
     import pyarrow.parquet as pq
 
     from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
 
     refuse_inputs_as_outputs([path], [out])
-    table = read_cycles_arrow(path)
+    table = read_cycles_arrow(path) if table is None else table
     meta = dict(table.schema.metadata or {})
     with LogFile(path) as log:
         log_run(log)  # a missing or broken run description is refused, as by every reader

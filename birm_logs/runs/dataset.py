@@ -3,8 +3,10 @@
 Layout of ``DIR`` (hive partitioning, plain Arrow types, no birm extension types)::
 
     DIR/cycles/scenario=<scenario>/run=<run id>/planner=<planner>/part-0.parquet
-        one row per cycle: the columns of `birm_logs.read_cycles_arrow` (``status`` as a
-        string); the partition keys scenario, run, planner come from the directory names
+        one row per cycle: the columns of `birm_logs.read_cycles_arrow` (``status``
+        dictionary-encoded, each field's SI unit in its metadata, the joint names in the schema
+        metadata ``birm.joint_names``); the partition keys scenario, run, planner come from the
+        directory names
     DIR/runs/<run id>.parquet
         one row per log: the run description (planner, scenario, seed, software version,
         start time, ...), the `compare` metrics, and both as JSON (``settings_json``,
@@ -43,6 +45,7 @@ import pyarrow as pa
 
 from birm_logs.analysis.metric_spec import dataset_keys
 from birm_logs.errors import LogError
+from birm_logs.format.names import SchemaKey
 
 CYCLES_DIR = "cycles"
 RUNS_DIR = "runs"
@@ -124,27 +127,29 @@ def runs_path(out_dir: Path, run: str) -> Path:
     return Path(out_dir) / RUNS_DIR / f"{run}.parquet"
 
 
+KEPT_SCHEMA_METADATA = (SchemaKey.JOINT_NAMES.encode(), SchemaKey.SCHEMA_VERSION.encode())
+"""Schema metadata a cycles file keeps (not ``birm.source``: it names a path of this machine)."""
+
+
 def plain_cycles_table(table: pa.Table) -> pa.Table:
-    """``read_cycles_arrow``'s table with plain Arrow types: dictionaries decoded to their
-    values, extension types to their storage, no schema metadata (it names the source path),
-    and no column that clashes with a partition key."""
+    """``read_cycles_arrow``'s table with standard Arrow types only: extension types to their
+    storage, dictionaries (``status``) kept, units (field metadata) and joint names kept, and
+    no column that clashes with a partition key."""
     columns, fields = [], []
     for f, col in zip(table.schema, table.columns, strict=True):
         if f.name in PARTITION_KEYS:
             continue
         col = _plain(col)
         columns.append(col)
-        fields.append(pa.field(f.name, col.type, nullable=f.nullable))
-    return pa.Table.from_arrays(columns, schema=pa.schema(fields))
+        fields.append(pa.field(f.name, col.type, nullable=f.nullable, metadata=f.metadata))
+    meta = {k: v for k, v in (table.schema.metadata or {}).items() if k in KEPT_SCHEMA_METADATA}
+    return pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta))
 
 
 def _plain(col: pa.ChunkedArray) -> pa.ChunkedArray:
     t = col.type
     if isinstance(t, pa.ExtensionType):
         col = pa.chunked_array([c.storage for c in col.chunks], type=t.storage_type)
-        t = col.type
-    if pa.types.is_dictionary(t):
-        col = col.cast(t.value_type)
     return col
 
 
@@ -194,7 +199,8 @@ def export_run(log: Path, out_dir: Path) -> ExportedRun:
     """Write (or replace) one log's cycles file and runs row in the dataset ``out_dir``."""
     import pyarrow.parquet as pq
 
-    from birm_logs.io.log_reader import read_cycles_arrow, read_run
+    from birm_logs.analysis.cycle_table import read_cycles_arrow
+    from birm_logs.io.log_reader import read_run
     from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
 
     log = Path(log).absolute()

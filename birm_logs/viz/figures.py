@@ -308,7 +308,9 @@ def _series_fig(
     positive = []
     for i, s in enumerate(logs):
         x, y = _x(s, x_axis, name)
-        ax.plot(x, y * scale, color=_color(i), lw=0.8, label=s.label)
+        reason = s.metrics.get(f"{name}_reason")  # e.g. no reference logged: nothing to draw
+        label = f"{s.label} (none: {reason})" if reason else s.label
+        ax.plot(x, y * scale, color=_color(i), lw=0.8, label=label)
         fin = y[np.isfinite(y) & (y > 0)]
         if fin.size:
             positive.append(float(np.median(fin)))

@@ -166,5 +166,12 @@ def summarize_log(
         env.add(_series_rows(s))
     first, lo, hi = env.arrays()
     return LogSummary(
-        Path(path), info.planner, lm, acc.result(str(path)), first, lo, hi, env.bucket
+        Path(path),
+        info.planner or Path(path).stem,  # a log of no birm planner: its file name
+        lm,
+        acc.result(str(path)),
+        first,
+        lo,
+        hi,
+        env.bucket,
     )

@@ -61,7 +61,9 @@ class CycleRecord:
     iterations: int = 0
     residual: float = 0.0
     solve_time: float = 0.0
-    status: Status = "ok"
+    status: Status | Literal["unspecified"] = "unspecified"
+    """The solver's verdict; ``unspecified`` for a cycle no solver ran (a measured-only record,
+    a user's own loop): such cycles have no solver statistics."""
     kinetic_energy: float = 0.0
     base_pose: FloatArray = field(
         default_factory=lambda: np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])

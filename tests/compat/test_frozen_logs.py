@@ -101,6 +101,18 @@ KEY_RENAMES = {
 promises, and one key per joint of the log's URDF (any robot, not five); DESIGN.md lists no
 per-joint key as relied on."""
 
+COLUMN_RENAMES = {"kinetic_energy": "ke_command"}
+"""read_cycles columns a release renamed on purpose (old -> new; the data must not move).
+0.2.0 (issue 16): the logged `kinetic_energy` is the planner's ½ q̇_cmdᵀM(q)q̇_cmd, the energy of
+its command; it is now named `ke_command`, and `kinetic_energy` is the measured K_k from q, q̇
+and the URDF, the series behind compare's `kinetic_energy_mean` (SQL avg(kinetic_energy)
+disagreed with compare before). DESIGN.md promises `t`, `q_0..q_4`, not this column."""
+CHANGED_COLUMNS = {
+    "kinetic_energy": "0.2.0 (issue 16): now the measured kinetic energy (see COLUMN_RENAMES); "
+    "test_measured_kinetic_energy_column_is_compares below pins what it is"
+}
+"""read_cycles columns whose data changed on purpose, with the release and the reason."""
+
 EXIT_CHANGES = {
     ("info", 1, 0): "0.2.0: `info` on a damaged or truncated log reports its readable cycles and "
     "the lost ranges instead of refusing it (CHANGELOG.md, issue 14); `check` still fails on it",
@@ -146,7 +158,8 @@ def test_frozen_log_reads_the_same(log: Path) -> None:
         changed = {
             col: digest
             for col, digest in old_cycles["columns"].items()
-            if new_cycles["columns"].get(col) != digest
+            if new_cycles["columns"].get(COLUMN_RENAMES.get(col, col)) != digest
+            and col not in CHANGED_COLUMNS
         }
         assert not changed, f"read_cycles columns changed or gone: {sorted(changed)}"
 
@@ -168,6 +181,14 @@ def test_frozen_log_reads_the_same(log: Path) -> None:
 
 
 READABLE = [p for p in LOG_FILES if read_observations(p)["cycles"]["readable"]]
+
+
+@pytest.mark.parametrize("log", READABLE[:1], ids=_id)
+def test_measured_kinetic_energy_column_is_compares(log: Path) -> None:
+    df = birm_logs.read_cycles(log)
+    (frozen,) = read_observations(log)["compare"]
+    assert math.isclose(df["kinetic_energy"].mean(), frozen["kinetic_energy_mean"], rel_tol=1e-9)
+    assert not np.allclose(df["kinetic_energy"], df["ke_command"])  # a different quantity
 
 
 @pytest.mark.parametrize("log", READABLE, ids=_id)
@@ -201,4 +222,5 @@ def test_recover_salvages_what_the_release_salvaged(log: Path, tmp_path: Path) -
         now = cycles_digest(Path(out.name))
     assert now["rows"] == frozen["rows"]
     for col, digest in frozen["columns"].items():
-        assert now["columns"][col] == digest, col
+        if col not in CHANGED_COLUMNS:
+            assert now["columns"][COLUMN_RENAMES.get(col, col)] == digest, col

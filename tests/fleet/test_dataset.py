@@ -72,9 +72,13 @@ def test_layout_and_plain_types(dataset: Path, fleet_logs: list[Path]) -> None:
         schema = pq.read_schema(f)
         for field in schema:
             assert not isinstance(field.type, pa.ExtensionType), (f, field)
-            assert not pa.types.is_dictionary(field.type), (f, field)
-            assert not (field.metadata or {}), (f, field)
         assert not any(k.startswith(b"ARROW:extension") for k in (schema.metadata or {}))
+        if f.parent.parent.name != "runs" and "cycles" in f.parts:
+            # issue 16: status dictionary-encoded, units per field, joint names, no local path
+            assert pa.types.is_dictionary(schema.field("status").type), f
+            assert schema.field("kinetic_energy").metadata == {b"unit": b"J"}, f
+            assert schema.field("q_2").metadata == {b"unit": b"m"}, f  # the prismatic joint 3
+            assert b"birm.joint_names" in schema.metadata and b"birm.source" not in schema.metadata
         assert not {"scenario", "run", "planner"} & set(schema.names) or f.parent.name == "runs"
     assert pq.read_schema(next((dataset / "runs").glob("*.parquet"))).equals(RUNS_SCHEMA)
 

@@ -13,6 +13,7 @@ import pytest
 
 import birm_logs
 from birm_logs import LogError
+from birm_logs.io.log_reader import read_cycles as read_logged  # the logged columns only
 
 
 def _variants(data: bytes, n: int, seed: int = 5) -> list[tuple[str, bytes]]:
@@ -47,7 +48,7 @@ def _variants(data: bytes, n: int, seed: int = 5) -> list[tuple[str, bytes]]:
 
 def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> None:  # type: ignore[type-arg]
     path, _ = sample_log
-    good = birm_logs.read_cycles(path)
+    good = read_logged(path)
     run = birm_logs.read_run(path)
     data = path.read_bytes()
     outcomes = {"correct": 0, "error": 0}
@@ -57,7 +58,7 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
         p.write_bytes(blob)
         t0 = time.monotonic()
         try:
-            df = birm_logs.read_cycles(p)
+            df = read_logged(p)
         except LogError as exc:
             assert str(exc)
             outcomes["error"] += 1
@@ -75,7 +76,7 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
         else:
             if rec.cycles == 0:  # nothing salvaged: an empty or channel-less file
                 continue
-            back = birm_logs.read_cycles(tmp_path / f"r{i}.mcap")
+            back = read_logged(tmp_path / f"r{i}.mcap")
             # whatever was salvaged is exactly the original rows
             if len(back):
                 idx = back["index"].to_numpy().astype(int)
@@ -95,9 +96,9 @@ def test_recover_cut_mid_chunk_keeps_every_complete_chunk(
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
     with pytest.raises(birm_logs.TruncatedLogError):
-        birm_logs.read_cycles(cut)
+        read_logged(cut)
     rep = birm_logs.recover(cut, tmp_path / "out.mcap")
-    df = birm_logs.read_cycles(tmp_path / "out.mcap")
+    df = read_logged(tmp_path / "out.mcap")
     assert rep.cycles == len(df) > 0
     assert list(df["index"]) == list(range(len(df)))
     assert rep.chunks_lost <= 1 and rep.bytes_lost
@@ -114,11 +115,11 @@ def test_recover_corrupt_middle_chunk_reports_the_gap(
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(b))
     with pytest.raises(birm_logs.CorruptLogError):
-        birm_logs.read_cycles(bad)
+        read_logged(bad)
     rep = birm_logs.recover(bad, tmp_path / "out.mcap")
     assert rep.chunks_lost == 1 and len(rep.missing_indexes) == 1
     a, z = rep.missing_indexes[0]
-    df = birm_logs.read_cycles(tmp_path / "out.mcap")
+    df = read_logged(tmp_path / "out.mcap")
     assert len(df) + (z - a + 1) == len(records)
     report = birm_logs.check(tmp_path / "out.mcap")
     assert not report.ok and any(p.kind == "gap" for p in report.problems)

@@ -297,10 +297,14 @@ def test_dataframe_columns() -> None:
             "residual",
             "solve_time",
             "status",
-            "kinetic_energy",
+            "ke_command",
             "min_clearance",
             *[f"base_pose_{i}" for i in range(7)],
+            "kinetic_energy",
+            "tracking_error",
+            "clearance",
         ]
+        expected.insert(1, "timestamp")
         assert list(df.columns) == expected
         assert len(df) == 50
         assert np.array_equal(df["q_3"].to_numpy(), [r.q[3] for r in recs])
@@ -337,4 +341,7 @@ def test_iter_cycles_arrow_pieces_concatenate_to_the_table(tmp_path: Path) -> No
     finally:
         reader.BATCH_BYTES = old
     assert len(pieces) > 3
-    assert pa.concat_tables(pieces).equals(birm_logs.read_cycles_arrow(path))
+    logged = birm_logs.read_cycles_arrow(path).drop_columns(
+        ["timestamp", "kinetic_energy", "tracking_error", "clearance"]
+    )  # iter_cycles_arrow: the logged columns
+    assert pa.concat_tables(pieces).equals(logged)

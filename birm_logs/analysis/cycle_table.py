@@ -1,0 +1,113 @@
+"""The cycles table users read (`birm_logs.read_cycles`, Parquet export, the dataset): the
+logged columns, plus what the analysis computes per cycle from the measured data and the
+logged URDF, so a query on the table agrees with `birm compare`:
+
+- ``kinetic_energy`` (J): K_k = ½ q̇_kᵀM(q_k)q̇_k of the measured state, the series behind
+  `kinetic_energy_mean` (the planner's logged value, of its command, is ``ke_command``);
+- ``tracking_error`` (m): ‖x_ref(t_k) − FK(q_k)‖, null where undefined (first cycle, after a gap,
+  or no reference logged);
+- ``clearance`` (m): the recomputed minimum robot–obstacle distance, null without obstacles;
+- ``timestamp`` (timestamp[ns, UTC]): the wall clock of t, from the run's ``start_time_ns``.
+
+Undefined values are null, never NaN or 0. A log whose run description or URDF the analysis
+cannot use (damaged, or a model pinocchio cannot build) keeps the logged columns; the derived
+ones are then null and the schema metadata ``birm.derived_unavailable`` says why.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from birm_logs.analysis.logged_model import logged_model, needed_columns
+from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS, frame_chunks
+from birm_logs.analysis.series import iter_series
+from birm_logs.errors import LogError
+from birm_logs.format.units import UNIT_KEY, column_unit
+from birm_logs.io import log_reader
+from planner.errors import PlannerError
+
+DERIVED = ("kinetic_energy", "tracking_error", "clearance")
+TIMESTAMP = "timestamp"
+UNAVAILABLE_KEY = b"birm.derived_unavailable"
+MAX_T_S = 4.0e9
+"""Largest |t| (s) given a timestamp (int64 ns from the start time must not overflow)."""
+
+
+def _measured(table: pa.Table, path: Path) -> tuple[dict[str, np.ndarray], str | None]:
+    n = table.num_rows
+    empty = {name: np.full(n, np.nan) for name in DERIVED}
+    try:
+        lm = logged_model(log_reader.read_run(path))
+    except (LogError, PlannerError) as exc:
+        return empty, str(exc)
+    keep = [c for c in needed_columns(lm.n) if c in table.column_names]
+    df = table.select(keep).to_pandas()
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in DERIVED}
+    try:
+        for s, _ in iter_series(lm, frame_chunks(df, DEFAULT_CHUNK_ROWS)):
+            for name in DERIVED:
+                parts[name].append(getattr(s, name))
+    except (PlannerError, ValueError, ArithmeticError) as exc:
+        # values no model can take (e.g. |q| ~ 1e308): the logged columns still read
+        return empty, f"the measured series cannot be computed: {exc}"
+    return {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}, None
+
+
+def _nullable(values: np.ndarray) -> pa.Array:
+    """Finite values, null elsewhere (NaN: undefined; inf: nothing to measure)."""
+    return pa.array(values, mask=~np.isfinite(values))
+
+
+def _field(name: str, typ: pa.DataType) -> pa.Field:
+    unit = column_unit(name, ())
+    return pa.field(name, typ, metadata={UNIT_KEY: unit.encode()} if unit else None)
+
+
+def with_derived(table: pa.Table, path: str | Path) -> pa.Table:
+    """``table`` (the logged cycles of ``path``, as `birm_logs.io.log_reader`
+    .read_cycles_arrow) with ``timestamp`` after ``t`` and the measured series at the end."""
+    path = Path(path)
+    t = table.column("t").to_numpy()
+    try:
+        start: int | None = log_reader.read_start_time_ns(path)
+        reason = None
+    except LogError as exc:  # a damaged run record: the cycles still read
+        start, reason = None, str(exc)
+    ok = np.isfinite(t) & (np.abs(t) < MAX_T_S) & (start is not None)
+    ns = np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64) + (start or 0)
+    stamps = pa.array(ns, pa.timestamp("ns", tz="UTC"), mask=~ok)
+    out = table.add_column(1, pa.field(TIMESTAMP, stamps.type), stamps)
+    values, why = _measured(table, path)
+    reason = reason or why
+    for name in DERIVED:
+        out = out.append_column(_field(name, pa.float64()), _nullable(values[name]))
+    meta = dict(table.schema.metadata or {})
+    if reason is not None:
+        meta[UNAVAILABLE_KEY] = reason.encode()
+    return out.replace_schema_metadata(meta)
+
+
+def read_cycles_arrow(path: str | Path) -> pa.Table:
+    """One row per cycle: the logged columns (``t``, ``index``, ``q_0`` … ``q_{n-1}`` for the n
+    joints of the log's URDF, …, ``ke_command``), ``timestamp`` and the measured
+    ``kinetic_energy``, ``tracking_error``, ``clearance`` (see the module docs). Each field
+    carries its SI unit as metadata ``{"unit": ...}``; the schema metadata
+    ``birm.joint_names`` names the joints in column order."""
+    return with_derived(log_reader.read_cycles_arrow(path), path)
+
+
+def read_cycles(path: str | Path) -> pd.DataFrame:
+    """`read_cycles_arrow` as a DataFrame; list columns hold numpy arrays, ``status`` is a
+    categorical of ok / relaxed / infeasible / error (unspecified / unknown if a writer
+    left it unset or used a newer value), undefined measured values NaN."""
+    return read_cycles_arrow(path).to_pandas()
+
+
+def export_parquet(path: str | Path, out: str | Path) -> Path:
+    """Write `read_cycles_arrow` of ``path`` to the Parquet file ``out`` (zstd), with the run
+    description in the file's key-value metadata (``birm.run.*``). Returns ``out``."""
+    return log_reader.export_parquet(path, out, read_cycles_arrow(path))
