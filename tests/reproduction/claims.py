@@ -197,7 +197,7 @@ def metrics_table(variants: Sequence[Variant], results: Results) -> str:
                 f"{1e3 * m['tracking_error_rms']:.2f} / {1e3 * m['tracking_error_max']:.2f} | "
                 f"{m['relaxed_cycles']} | {m['position_violations']} / "
                 f"{m['velocity_violations']} / {m['acceleration_violations']} | "
-                f"{m['acceleration_violations_j2']} | {m['collision_cycles']} | "
+                f"{m['acceleration_violations_1']} | {m['collision_cycles']} | "
                 f"{1e3 * m['min_clearance']:.1f} | "
                 f"[{m['q_min'][4]:.2f}, {m['q_max'][4]:.2f}] | "
                 f"{1e3 * m['solve_time_p50']:.3f} |"

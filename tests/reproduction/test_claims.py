@@ -59,8 +59,8 @@ def _run(**over: Any) -> dict[str, Any]:
         "solve_time_p50": 1e-3,
         "q_range": [0.1, 0.1, 1.0, 1.0, 1.0],
     }
-    for j in range(1, 6):
-        m[f"acceleration_violations_j{j}"] = 0
+    for j in range(5):
+        m[f"acceleration_violations_{j}"] = 0
     m.update(over)
     return m
 
@@ -73,9 +73,9 @@ def paper_world() -> dict[str, dict[str, Any]]:
         collision_cycles=3,
         min_clearance=-0.01,
         acceleration_violations=10,
-        acceleration_violations_j2=10,
+        acceleration_violations_1=10,  # the paper's joint 2
     )
-    m2 = _run(collision_cycles=5, acceleration_violations=4, acceleration_violations_j2=4)
+    m2 = _run(collision_cycles=5, acceleration_violations=4, acceleration_violations_1=4)
     return {OURS: ours, OURS_REFERENCE: dict(ours), METHOD_1: m1, METHOD_2: m2}
 
 
@@ -99,7 +99,7 @@ CASES = [
     ("b", OURS, {"relaxed_cycles": 815}, HOLDS),  # the planner's flag alone is not judged
     ("b", OURS, {"acceleration_violations": 2}, PARTLY),
     ("b", METHOD_2, {"velocity_violations": 1}, PARTLY),
-    ("b", METHOD_1, {"acceleration_violations_j2": 0, "acceleration_violations_j5": 9}, PARTLY),
+    ("b", METHOD_1, {"acceleration_violations_1": 0, "acceleration_violations_4": 9}, PARTLY),
     ("c", OURS, {"q_range": [0.1, 0.3, 0.15, 1.0, 1.0]}, PARTLY),
     ("c", OURS, {"q_range": [0.0, 0.3, 0.3, 0.2, 0.1]}, FAILS),
     ("c", OURS, {"q_range": [0.0, 1e-9, 0.3, 0.2, 0.1]}, HOLDS),
@@ -139,8 +139,8 @@ def test_the_project_shape_of_results() -> None:
         "collision_cycles": 0,
         "min_clearance": 0.118,
         "tracking_error_rms": 5e-5,
-        "acceleration_violations_j2": 0,
-        "acceleration_violations_j5": 1822,
+        "acceleration_violations_1": 0,
+        "acceleration_violations_4": 1822,
     }
     m[METHOD_2] |= {"kinetic_energy_integral": 0.77, "tracking_error_rms": 1e-5}
     a = VERDICT["a"].judge(m, OURS)

@@ -120,7 +120,8 @@ def _pos_vel(m: Mapping[str, Any]) -> int:
 
 
 def _accel_joints(m: Mapping[str, Any]) -> str:
-    hit = [f"j{j} {m[f'acceleration_violations_j{j}']}" for j in range(1, 6)]
+    # the paper's joints 1..5 are the keys' 0..4
+    hit = [f"j{j} {m[f'acceleration_violations_{j - 1}']}" for j in range(1, 6)]
     hit = [h for h in hit if not h.endswith(" 0")]
     return ", ".join(hit) if hit else "none"
 
@@ -141,11 +142,11 @@ def limits_and_joint2(m: Metrics, ours: str = OURS) -> Verdict:
         ),
         (
             "M1 exceeds joint 2's acceleration limit",
-            int(m[METHOD_1]["acceleration_violations_j2"]) > 0,
+            int(m[METHOD_1]["acceleration_violations_1"]) > 0,
         ),
         (
             "M2 exceeds joint 2's acceleration limit",
-            int(m[METHOD_2]["acceleration_violations_j2"]) > 0,
+            int(m[METHOD_2]["acceleration_violations_1"]) > 0,
         ),
     )
     pv = "/".join(str(_pos_vel(m[p])) for p in (ours, METHOD_1, METHOD_2))
