@@ -361,11 +361,11 @@ def test_live_sink_takes_a_loop_without_planner_vectors(tmp_path: Path) -> None:
     sink = RerunLiveSink(run_info(3, 0.01), spawn=False, save=rrd)
     for k in range(5):
         q = np.array([0.1 * k, 0.2, -0.1])
-        sink.write(CycleRecord(t=0.01 * k, index=k, q=q, dq=np.zeros(3), x=np.zeros(3)))
+        r = CycleRecord(t=0.01 * k, index=k, q=q, dq=np.zeros(3), x=np.zeros(3))
+        sink.write(r)
     sink.close()
     rows = entity_rows(rrd)
     assert len(rows["/world/robot/link1/link2/link3"]) == len(rows["/plots/dq/j3/measured"]) == 5
     assert not [p for p in rows if p.endswith(("/command", "/lower", "/upper"))]
-    assert [r["TextDocument:text"][0] for r in rows["/constraints/active"]][-1] == (
-        "status: ok\nactive: none"
-    )
+    docs = [row["TextDocument:text"][0] for row in rows["/constraints/active"]]
+    assert docs == [f"status: {r.status}\nactive: none"] * 5
