@@ -18,8 +18,9 @@ import numpy as np
 from birm_logs.errors import LogError
 from birm_logs.io.outputs import KeepPartial, atomic_output
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
-from planner.planners.base import CycleInput, Planner
+from planner.planners.base import Planner
 from planner.planners.cycle_record import CycleRecord, CycleSink, RunInfo
+from planner.planners.open_loop import RecordedStates, open_loop_records
 from planner.planners.registry import make_planner
 from planner.sim.run_info import run_info_for
 from planner.sim.simulator import SimulationResult, simulate
@@ -191,9 +192,17 @@ def replay_closed_loop(
 
 
 def replay_open_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+    log: Path,
+    planner_name: str,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    batched: bool = True,
 ) -> int:
-    """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
+    """Re-solve every recorded cycle from its recorded state; returns the cycle count.
+
+    `batched` solves the cycles in compiled blocks where the planner allows it
+    (planner/planners/open_loop.py; the same records as cycle by cycle)."""
     _run, _scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-open-loop", require_cycles=False
     )
@@ -201,27 +210,21 @@ def replay_open_loop(
         key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
         for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
     }
-    t = frame["t"].to_numpy(dtype=float)
-    index = frame["index"].to_numpy()
-    total = len(frame)
+    states = RecordedStates(
+        frame["t"].to_numpy(dtype=float),
+        frame["index"].to_numpy(),
+        cols["q"],
+        cols["dq"],
+        cols["x_ref"],
+        cols["xdot_ref"],
+        cols["base_pose"],
+    )
+    total = len(states)
     every = max(1, total // 200)
-    planner.reset()
 
     def body(rec: CycleSink) -> None:
-        for k in range(total):
-            rec.write(
-                planner.step(
-                    CycleInput(
-                        float(t[k]),
-                        int(index[k]),
-                        cols["q"][k],
-                        cols["dq"][k],
-                        cols["x_ref"][k],
-                        cols["xdot_ref"][k],
-                        cols["base_pose"][k],
-                    )
-                )
-            )
+        for k, record in enumerate(open_loop_records(planner, states, batched=batched)):
+            rec.write(record)
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 

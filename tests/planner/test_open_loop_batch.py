@@ -1,0 +1,177 @@
+"""Batched open-loop replay (planner/planners/open_loop.py) against the cycle-by-cycle path: every
+field of every record of whole recorded logs equal to 1e-12 (names, statuses, active sets and
+iteration counts exactly), including the cycles the compiled loop hands back to `planner.step`,
+and DAQP's C entry point against the `daqp.solve` wrapper."""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import cache
+from pathlib import Path
+
+import daqp
+import numpy as np
+import pytest
+
+from birm_logs.io.log_reader import read_cycles, read_run
+from birm_logs.runs.recorded_runs import scenario_of_log
+from planner.errors import InvalidStateError
+from planner.planners import open_loop
+from planner.planners.cycle_record import CycleRecord
+from planner.planners.open_loop import RecordedStates, batchable, open_loop_records
+from planner.planners.registry import make_planner
+from planner.qp.solvers import daqp_direct
+from planner.world.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+TOL = 1e-12
+
+
+
+def test_the_installed_daqp_has_the_known_layout() -> None:
+    """The lock pins daqp; a new release needs its structs checked (daqp_direct.py)."""
+    assert daqp_direct.available()
+
+
+@cache
+def _log(name: str) -> tuple[Scenario, RecordedStates]:
+    path = ROOT / "sample_logs" / name
+    frame = read_cycles(path)
+    cols = {
+        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
+        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
+    }
+    states = RecordedStates(
+        frame["t"].to_numpy(dtype=float),
+        frame["index"].to_numpy(),
+        cols["q"],
+        cols["dq"],
+        cols["x_ref"],
+        cols["xdot_ref"],
+        cols["base_pose"],
+    )
+    return scenario_of_log(read_run(path)), states
+
+
+def _assert_same(ref: list[CycleRecord], got: list[CycleRecord]) -> None:
+    assert len(ref) == len(got)
+    for a, b in zip(ref, got, strict=True):
+        for f in dataclasses.fields(CycleRecord):
+            if f.name == "solve_time":  # a wall-clock time, not a result
+                continue
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            where = f"cycle {a.index} field {f.name}"
+            if isinstance(va, np.ndarray):
+                assert va.shape == vb.shape, where
+                np.testing.assert_allclose(vb, va, rtol=0, atol=TOL, err_msg=where)
+            elif isinstance(va, float):
+                assert vb == pytest.approx(va, rel=0, abs=TOL), where
+            else:
+                assert va == vb, where
+
+
+def _both(scenario: Scenario, states: RecordedStates, **settings: object) -> list[CycleRecord]:
+    planner = make_planner("ke-qp", scenario, **settings)
+    assert batchable(planner)
+    ref = list(open_loop_records(planner, states, batched=False))
+    got = list(open_loop_records(planner, states, batched=True))
+    _assert_same(ref, got)
+    return got
+
+
+@pytest.mark.parametrize("log", ["bridge-i.ke-qp.mcap", "bridge-i.ke-alm.drift-0.2.mcap"])
+def test_whole_log_batched_equals_cycle_by_cycle(log: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A recorded Bridge-I log (the drift one moves the platform: the obstacle velocity from the
+    previous pose), in blocks small enough that the previous pose crosses block boundaries."""
+    monkeypatch.setattr(open_loop, "BLOCK_CYCLES", 500)
+    scenario, states = _log(log)
+    got = _both(scenario, states)
+    assert {r.status for r in got} <= {"ok", "relaxed"}
+    assert any(r.base_pose[1] != 0.0 for r in got) == ("drift" in log)
+
+
+def test_without_collision_rows_the_distances_are_still_recorded() -> None:
+    scenario, states = _log("bridge-i.ke-qp.mcap")
+    sub = RecordedStates(*(getattr(states, f.name)[:200] for f in dataclasses.fields(states)))
+    got = _both(scenario, sub, collision=False)
+    assert all(r.a_rows.shape == (0, 5) and r.distances.size > 0 for r in got)
+
+
+def test_cycles_off_the_compiled_path_go_through_step() -> None:
+    """Infeasible tasks (the reference moved far away: daqp's exit is not optimal, the planner's
+    fallbacks relax the cycle) and crossed bounds (a measured velocity outside the band), in the
+    middle of a block: those cycles come from `planner.step`, the others from the compiled loop,
+    and the records are the reference's."""
+    scenario, states = _log("bridge-i.ke-qp.mcap")
+    n = 300
+    fields = {f.name: getattr(states, f.name)[:n].copy() for f in dataclasses.fields(states)}
+    fields["x_ref"][100:110] += 5.0
+    fields["dq"][150] = 10.0
+    sub = RecordedStates(**fields)
+    got = _both(scenario, sub)
+    assert {got[k].status for k in range(100, 110)} != {"ok"}
+    assert got[150].status == "relaxed"
+
+
+def test_a_non_finite_state_fails_at_its_cycle_as_cycle_by_cycle() -> None:
+    scenario, states = _log("bridge-i.ke-qp.mcap")
+    fields = {f.name: getattr(states, f.name)[:50].copy() for f in dataclasses.fields(states)}
+    fields["q"][20, 2] = np.nan
+    sub = RecordedStates(**fields)
+    planner = make_planner("ke-qp", scenario)
+    seen = 0
+    with pytest.raises(InvalidStateError, match="q"):
+        for _ in open_loop_records(planner, sub):
+            seen += 1
+    assert seen == 20
+
+
+def test_planners_with_memory_go_cycle_by_cycle() -> None:
+    scenario, _ = _log("bridge-i.ke-qp.mcap")
+    assert not batchable(make_planner("ke-alm", scenario))
+    assert not batchable(make_planner("wpinv", scenario))
+    assert not batchable(make_planner("ke-qp", scenario, accel_band="command"))
+
+
+def test_daqp_entry_point_equals_the_wrapper() -> None:
+    """Random QPs of the planner's shape (5 variables, 3 equalities, bounds, 0–12 rows), feasible
+    and not: the same exit flag and iteration count, and at an optimum the same point and
+    multipliers, bit for bit."""
+    rng = np.random.default_rng(7)
+    settings = {"primal_tol": 1e-9, "eq_reduction": 1}
+    st = daqp_direct.settings_struct(settings)
+    import ctypes
+
+    address = ctypes.addressof(st)
+    problem = np.zeros(daqp_direct.PROBLEM_WORDS, dtype=np.int64)
+    result = np.zeros(daqp_direct.RESULT_WORDS, dtype=np.int64)
+    flags = set()
+    for trial in range(300):
+        n, p = 5, int(rng.integers(0, 13))
+        B = rng.normal(size=(n, n))
+        H = B @ B.T + 0.1 * np.eye(n)
+        A = np.ascontiguousarray(rng.normal(size=(3 + p, n)))
+        xdot = rng.normal(size=3) * (0.1 if trial % 3 else 3.0)
+        bu = np.concatenate((np.full(n, 1.0), xdot, rng.normal(size=p)))
+        bl = np.concatenate((np.full(n, -1.0), xdot, np.full(p, -1e30)))
+        sense = np.zeros(n + 3 + p, dtype=np.intc)
+        sense[n : n + 3] = 5
+        f = np.zeros(n)
+        x_ref, _, flag_ref, info = daqp.solve(H, f, A, bu, bl, sense, **settings)
+        x = np.empty(n)
+        lam = np.empty(n + 3 + p)
+        flag, iters = daqp_direct.quadprog(
+            H, f, A, bu, bl, sense, n, address, x, lam, problem, result
+        )
+        flags.add(flag)
+        assert (flag, iters) == (flag_ref, info["iterations"])
+        if flag in (1, 2):  # otherwise daqp leaves x and lam unwritten (np.empty in both)
+            np.testing.assert_array_equal(x, x_ref)
+            np.testing.assert_array_equal(lam, info["lam"])
+    assert 1 in flags and -1 in flags
+
+
+def test_settings_the_wrapper_does_not_take_are_refused() -> None:
+    with pytest.raises(TypeError):
+        daqp_direct.settings_struct({"no_such_setting": 1})
+    assert daqp_direct.settings_struct({"iter_limit": 7}).iter_limit == 7  # type: ignore[attr-defined]
