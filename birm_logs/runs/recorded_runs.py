@@ -191,6 +191,23 @@ def replay_closed_loop(
     )
 
 
+def recorded_states(frame: pd.DataFrame) -> RecordedStates:
+    """The measured states and references of a `read_cycles` frame, as open loop feeds them."""
+    cols = {
+        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
+        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
+    }
+    return RecordedStates(
+        frame["t"].to_numpy(dtype=float),
+        frame["index"].to_numpy(),
+        cols["q"],
+        cols["dq"],
+        cols["x_ref"],
+        cols["xdot_ref"],
+        cols["base_pose"],
+    )
+
+
 def replay_open_loop(
     log: Path,
     planner_name: str,
@@ -206,19 +223,7 @@ def replay_open_loop(
     _run, _scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-open-loop", require_cycles=False
     )
-    cols = {
-        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
-        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
-    }
-    states = RecordedStates(
-        frame["t"].to_numpy(dtype=float),
-        frame["index"].to_numpy(),
-        cols["q"],
-        cols["dq"],
-        cols["x_ref"],
-        cols["xdot_ref"],
-        cols["base_pose"],
-    )
+    states = recorded_states(frame)
     total = len(states)
     every = max(1, total // 200)
 

@@ -128,7 +128,8 @@ class _BatchPlan:
             np.zeros(0) if ca.ddq_max is None else ca.ddq_max,
             ca._n_pair_rows if ca.record_all_pairs else 0,
         )
-        self._row_names: dict[bytes, tuple[list[str], list[str]]] = {}
+        self._row_names: dict[int, tuple[list[str], list[str]]] = {}
+        """Record names by row set (`open_loop_block`'s bit set), the sets seen so far."""
         self.max_rows = int(ca._kernel_shapes.joint.shape[0]) * len(ca.member_names)
 
     @classmethod
@@ -166,17 +167,9 @@ class _BatchPlan:
         return cls(planner, ca, settings, solver.check_tol)
 
     def _names(self, idx: NDArray[np.int64]) -> tuple[list[str], list[str]]:
-        """The record names of a row set (as `CollisionAvoidance._rows_named`), cached."""
-        key = idx.tobytes()
-        names = self._row_names.get(key)
-        if names is None:
-            ca = self.ca
-            names = (
-                [ca._names_pts[i] for i in idx.tolist()],
-                [ca._names_obs[i] for i in idx.tolist()],
-            )
-            self._row_names[key] = names
-        return names
+        """The record names of the rows `idx` (as `CollisionAvoidance._rows_named`)."""
+        ca = self.ca
+        return [ca._names_pts[i] for i in idx.tolist()], [ca._names_obs[i] for i in idx.tolist()]
 
     def records(self, states: RecordedStates) -> Iterator[CycleRecord]:
         N = len(states)
@@ -260,17 +253,28 @@ class _BatchPlan:
         solve_s = (blk.solve_ns * 1e-9).tolist()
         min_clr = blk.min_clr.tolist()
         done = blk.done.tolist()
+        row_sets = blk.row_set.tolist() if self.max_rows <= 63 else None
+        names_of = self._row_names
+        G_all, h_all, d_all = list(blk.G), list(blk.h), list(blk.d)
+        active = blk.active.tolist()
+        record = CycleRecord
         for j in range(stop - start):
-            k = start + j
             if not done[j]:
                 # off the compiled path: the planner's own step, with the memory it would have
+                k = start + j
                 ca._prev_pose = None if k == 0 else states.base_pose[k - 1].copy()
                 yield planner.step(states.cycle(k))
                 continue
             r = n_rows[j]
-            G, h = blk.G[j, :r], blk.h[j, :r]
-            points, obstacles = self._names(blk.row_idx[j, :r])
-            yield CycleRecord(
+            G, h = G_all[j][:r], h_all[j][:r]
+            hit = None if row_sets is None else names_of.get(row_sets[j])
+            if hit is None:
+                hit = self._names(blk.row_idx[j, :r])
+                if row_sets is not None:
+                    if len(names_of) > 4096:  # a bound on memory; the sets seen repeat a lot
+                        names_of.clear()
+                    names_of[row_sets[j]] = hit
+            yield record(
                 t=t[j],
                 index=index[j],
                 q=q[j],
@@ -284,10 +288,10 @@ class _BatchPlan:
                 xdot_task=xdot_task[j],
                 a_rows=G if use_rows else no_rows,
                 b=h if use_rows else no_b,
-                distances=blk.d[j, :r],
-                distance_points=points.copy(),
-                distance_obstacles=obstacles.copy(),
-                active=blk.active[j, : n_active[j]].tolist(),
+                distances=d_all[j][:r],
+                distance_points=hit[0].copy(),
+                distance_obstacles=hit[1].copy(),
+                active=active[j][: n_active[j]],
                 iterations=iters[j],
                 residual=residual[j],
                 solve_time=solve_s[j],
@@ -314,6 +318,7 @@ class _Block:
     xdot_task: FloatArray
     n_rows: NDArray[np.int64]
     row_idx: NDArray[np.int64]
+    row_set: NDArray[np.int64]
     G: FloatArray
     h: FloatArray
     d: FloatArray
@@ -337,6 +342,7 @@ class _Block:
             np.empty((b, 3)),
             np.zeros(b, dtype=np.int64),
             np.empty((b, max_rows), dtype=np.int64),
+            np.zeros(b, dtype=np.int64),
             np.empty((b, max_rows, n)),
             np.empty((b, max_rows)),
             np.empty((b, max_rows)),

@@ -47,6 +47,24 @@ def _is_identity(pose: FloatArray) -> bool:
 
 
 @njit
+def _finite(a: FloatArray) -> bool:
+    """Every entry finite (a loop: `np.isfinite(a).all()` allocates a temporary per call)."""
+    ok = True
+    for i in range(a.shape[0]):
+        ok = ok and np.isfinite(a[i])
+    return ok
+
+
+@njit
+def _finite2(a: FloatArray) -> bool:
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not np.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit
 def _ee_kinematics(
     Rj: FloatArray,
     pj: FloatArray,
@@ -106,9 +124,10 @@ def open_loop_block(
     model = (chain arrays (6), ee joint, ee point in its frame);
     cycle = (q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp);
     collision = (use_rows, feedforward, shapes, prisms, damper, ddq_max, n_fixed);
-    out = (done, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, G, h, d, min_clr,
-    n_active, active, iterations, residual, relaxed, kinetic_energy, solve_ns), each with the
-    block's cycles first; returns how many cycles were done."""
+    out = (done, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
+    min_clr, n_active, active, iterations, residual, relaxed, kinetic_energy, solve_ns), each
+    with the block's cycles first (row_set: the kept rows as a bit set, when there are at most 63
+    rows); returns how many cycles were done."""
     chain, ee_joint, ee_p = model
     parent, place_R, place_p, axis, prismatic, support = chain
     q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
@@ -122,6 +141,7 @@ def open_loop_block(
         xdot_task,
         n_rows,
         row_idx,
+        row_set,
         G_out,
         h_out,
         d_out,
@@ -205,25 +225,29 @@ def open_loop_block(
         rows = idx.shape[0]
         n_rows[k] = rows
         min_clr[k] = mc
+        bits = 0
         for r in range(rows):
             row_idx[k, r] = idx[r]
+            if idx[r] < 63:
+                bits |= 1 << idx[r]
             h_out[k, r] = hs[r]
             d_out[k, r] = ds[r]
             for c in range(n):
                 G_out[k, r, c] = Gs[r, c]
+        row_set[k] = bits
         p = rows if use_rows else 0
         G = G_out[k, :p]
         h = h_out[k, :p]
         H = M[k]
         xt = xdot_task[k]
         if not (
-            np.isfinite(H).all()
-            and np.isfinite(J).all()
-            and np.isfinite(xt).all()
-            and np.isfinite(G).all()
-            and np.isfinite(h).all()
-            and np.isfinite(lo).all()
-            and np.isfinite(hi).all()
+            _finite2(H)
+            and _finite2(J)
+            and _finite(xt)
+            and _finite2(G)
+            and _finite(h)
+            and _finite(lo)
+            and _finite(hi)
         ):
             continue
         A = A_all[: m + p]
@@ -248,7 +272,7 @@ def open_loop_block(
         )
         if flag != 1 and flag != 2:
             continue
-        if not np.isfinite(xs).all():
+        if not _finite(xs):
             continue
         eq, bnd, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
         solve_ns[k] = _now_ns() - t0

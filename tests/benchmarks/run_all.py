@@ -87,6 +87,12 @@ BENCHES = (
         ["--quick", "--cycles", "20000", "--write-cycles", "5000", "--repeat", "1"],
     ),
     Bench("fleet", "bench_fleet.py", "fleet replay/compare", ["--quick"]),
+    Bench(
+        "open_loop",
+        "bench_open_loop.py",
+        "open-loop replay: batched vs cycle by cycle, pink solve_ik, daqp floor",
+        ["--quick"],
+    ),
     Bench("scale", "bench_scale.py", "compare/report time and memory vs log length", ["--quick"]),
 )
 
@@ -499,8 +505,15 @@ DETAILS: dict[str, Callable[[dict[str, Any]], str]] = {
 }
 
 
-def results_markdown(outcomes: Sequence[Outcome], command: str, quick: bool, total_s: float) -> str:
+def results_markdown(
+    outcomes: Sequence[Outcome],
+    command: str,
+    quick: bool,
+    total_s: float,
+    load_start: float | None = None,
+) -> str:
     m = machine()
+    load = f"{'?' if load_start is None else f'{load_start:.2f}'} / {os.getloadavg()[0]:.2f}"
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     out = [
         "# Benchmark results" + (" (quick run)" if quick else ""),
@@ -513,6 +526,8 @@ def results_markdown(outcomes: Sequence[Outcome], command: str, quick: bool, tot
         f"- command: `{command}` ({total_s / 60:.1f} min, {now}, commit {m['commit']})",
         f"- CPU: {m['cpu']}, {m['cores']}, {m['memory']} RAM",
         f"- OS: {m['os']}; Python: {m['python']}",
+        f"- load average (1 min) at the start / end of the run: {load}, on "
+        f"{os.cpu_count()} cores shared with other work",
         f"- packages: {m['packages']}",
         "",
         "## Summary",
@@ -573,6 +588,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     only = {s for s in args.only.split(",") if s}
     skip = {s for s in args.skip.split(",") if s}
     t0 = time.perf_counter()
+    load_start = os.getloadavg()[0]
     chosen = [b for b in BENCHES if not ((only and b.key not in only) or b.key in skip)]
     early: dict[str, Started | None] = {}
     if args.overlap_scale:
@@ -597,7 +613,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     target = args.results
     if target is None:
         target = (Path(tempfile.gettempdir()) / "birm-RESULTS-quick.md") if args.quick else RESULTS
-    text = results_markdown(outcomes, command, args.quick, total)
+    text = results_markdown(outcomes, command, args.quick, total, load_start)
     target.write_text(text + kept_notes(target), encoding="utf-8")
     print(f"\nresults written to {target}")
     return 0 if all(o.returncode == 0 for o in outcomes) else 1

@@ -68,6 +68,16 @@ def test_pink_and_floor_solve(bench_planner: ModuleType) -> None:
         assert daqp.solve(*args)[2] in (1, 2)
 
 
+def test_open_loop_bench_runs() -> None:
+    bench = _load("bench_open_loop")
+    res = bench.run(cycles=40, repeats=1)
+    assert {r["name"] for r in res["rows"]} >= {"batched", "cycle by cycle", "daqp floor (rows)"}
+    assert all(r["cpu_us"] > 0 and r["wall_us"] > 0 for r in res["rows"])
+    assert all(math.isfinite(q["value"]) for q in res["ratios"])
+    assert res["config"]["cycles"] == 40 and res["targets"][-1]["met"]
+    bench.print_report(res)
+
+
 @pytest.mark.slow
 def test_scale_bench_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("BIRM_BENCH_CACHE", str(tmp_path))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from birm_logs.io.log_reader import read_cycles, read_run
-from birm_logs.runs.recorded_runs import scenario_of_log
+from birm_logs.runs.recorded_runs import recorded_states, scenario_of_log
 from planner.errors import InvalidStateError
 from planner.planners import open_loop
 from planner.planners.cycle_record import CycleRecord
@@ -27,7 +27,6 @@ ROOT = Path(__file__).resolve().parents[2]
 TOL = 1e-12
 
 
-
 def test_the_installed_daqp_has_the_known_layout() -> None:
     """The lock pins daqp; a new release needs its structs checked (daqp_direct.py)."""
     assert daqp_direct.available()
@@ -36,20 +35,7 @@ def test_the_installed_daqp_has_the_known_layout() -> None:
 @cache
 def _log(name: str) -> tuple[Scenario, RecordedStates]:
     path = ROOT / "sample_logs" / name
-    frame = read_cycles(path)
-    cols = {
-        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
-        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
-    }
-    states = RecordedStates(
-        frame["t"].to_numpy(dtype=float),
-        frame["index"].to_numpy(),
-        cols["q"],
-        cols["dq"],
-        cols["x_ref"],
-        cols["xdot_ref"],
-        cols["base_pose"],
-    )
+    states = recorded_states(read_cycles(path))
     return scenario_of_log(read_run(path)), states
 
 
