@@ -237,4 +237,7 @@ def replay_open_loop(
     return total
 
 
-REPLAY_MODES = {"closed-loop": replay_closed_loop, "open-loop": replay_open_loop}
+REPLAY_MODES: dict[str, Callable[[Path, str, Path, Progress | None], object]] = {
+    "closed-loop": replay_closed_loop,
+    "open-loop": replay_open_loop,
+}
