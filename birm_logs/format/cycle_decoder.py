@@ -137,6 +137,9 @@ def _varint(buf: np.ndarray, pos: I64) -> tuple[np.ndarray, I64]:
 def decode_fast(buf: np.ndarray, starts: I64, ends: I64) -> Columns | None:
     """Decode the messages ``buf[starts[i]:ends[i]]``; ``buf`` is uint8 with PAD zero bytes
     after the last message. None if some message needs the reference decoder."""
+    from birm_logs.format.cycle_kernel import decode_compiled
+
+    return decode_compiled(buf, starts, ends)
     try:
         n = len(starts)
         if n == 0:

@@ -102,7 +102,7 @@ def iter_columns(
         names.update(cc.names, log.path)
         if events is not None:
             events.extend(cc.events)
-        if not cc.starts:
+        if not len(cc.starts):
             continue
         batch.append(cc)
         size += len(cc.data)
@@ -125,7 +125,7 @@ def _iter_columns_tolerant(
                 loss.cycles_before = cycles
         try:
             names.update(cc.names, log.path)
-            cols = _decode_batch([cc], log.path) if cc.starts else None
+            cols = _decode_batch([cc], log.path) if len(cc.starts) else None
         except LogError as exc:
             lost.append(LostChunk(cc.offset, cc.offset + cc.length, exc.message, cycles))
             continue

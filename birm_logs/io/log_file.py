@@ -14,9 +14,11 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
 from google.protobuf.message import DecodeError
 from mcap.records import Channel, ChunkIndex, Schema
+from numpy.typing import NDArray
 
 from birm_logs.errors import (
     CorruptChunkError,
@@ -53,8 +55,16 @@ from birm_logs.mcap.reader import (
     read_map,
     read_string,
 )
+from birm_logs.mcap.record_scan import (
+    HEADER_PAST_END,
+    MESSAGE_TOO_SHORT,
+    OTHER_NAMES,
+    RECORD_PAST_END,
+    UNKNOWN_CHANNEL,
+    scan_messages,
+)
+from birm_logs.mcap.record_scan import OK as SCAN_OK
 
-_MSG = struct.Struct("<HIQQ")
 BATCH_BYTES = 4 << 20
 """About how many bytes of chunks are decoded together (and loose messages grouped)."""
 
@@ -65,8 +75,8 @@ class ChunkContent:
     the name-table and event payloads, and the chunk's byte range in the file."""
 
     data: bytes
-    starts: list[int] = field(default_factory=list)
-    ends: list[int] = field(default_factory=list)
+    starts: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    ends: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     names: list[bytes] = field(default_factory=list)
     events: list[bytes] = field(default_factory=list)
     offset: int = 0
@@ -286,28 +296,29 @@ class LogFile:
         return cc
 
     def _split(self, cd: ChunkData) -> ChunkContent:
-        cc = ChunkContent(cd.data)
         data = cd.data
-        cyc, names, events = self.cycle_channel, self.names_channel, self.event_channel
-        unpack = _MSG.unpack_from
-        for op, a, b in chunk_records(cd, self.path):
-            if op == OP_MESSAGE:
-                if b - a < 22:
-                    raise CorruptChunkError("message record too short", self.path, offset=cd.offset)
-                ch = unpack(data, a)[0]
-                if ch == cyc:
-                    cc.starts.append(a + 22)
-                    cc.ends.append(b)
-                elif ch == names:
-                    cc.names.append(data[a + 22 : b])
-                elif ch == events:
-                    cc.events.append(data[a + 22 : b])
-                elif ch not in self.channels:
-                    raise CorruptChunkError(
-                        f"message on unknown channel {ch}", self.path, offset=cd.offset
-                    )
-            elif op in (OP_SCHEMA, OP_CHANNEL) and self._linear is None:
-                pass  # per-chunk copies of the summary's definitions
+        names, events = self.names_channel, self.event_channel
+        known = np.zeros(1 << 16, np.bool_)
+        known[[c for c in self.channels if 0 <= c < 1 << 16]] = True
+        status, bad, starts, ends, kinds, o_starts, o_ends = scan_messages(
+            np.frombuffer(data, np.uint8),
+            OP_MESSAGE,
+            self.cycle_channel,
+            -1 if names is None else names,
+            -1 if events is None else events,
+            known,
+        )
+        if status != SCAN_OK:
+            why = {
+                HEADER_PAST_END: "record header runs past its chunk",
+                RECORD_PAST_END: "record runs past its chunk",
+                MESSAGE_TOO_SHORT: "message record too short",
+                UNKNOWN_CHANNEL: f"message on unknown channel {bad}",
+            }[status]
+            raise CorruptChunkError(why, self.path, offset=cd.offset)
+        cc = ChunkContent(data, starts, ends)
+        for kind, a, b in zip(kinds.tolist(), o_starts.tolist(), o_ends.tolist(), strict=True):
+            (cc.names if kind == OTHER_NAMES else cc.events).append(data[a:b])
         return cc
 
     # -- run description --------------------------------------------------------------------
