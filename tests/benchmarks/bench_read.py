@@ -1,0 +1,173 @@
+"""Reading a log into Arrow (`read_cycles_arrow`) against its floors, in one run: zstd
+decompression of the log's chunks alone, decompression plus the CRC-32 a strict reader checks,
+and the plain mcap-protobuf decode loop.
+
+Run:  python tests/benchmarks/bench_read.py [--quick] [--cycles N] [--repeat R] [--json OUT]
+
+Two logs: synthetic cycles (birm_logs.testing, 8 distance pairs, random values: they compress
+poorly, an upper bound of the bytes per cycle) and a recorded closed-loop `ke-qp` run of
+`bridge-i` (the Foxglove channels included, as every birm log carries them). Times are the
+process's CPU time, best of the repeats (the code is single-threaded: "per core").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import zlib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import zstandard
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_logs import birm_write, plain_read
+
+import birm_logs
+from birm_logs.runs.recorded_runs import record_simulation
+from birm_logs.testing import synthetic_cycles
+from planner.world.scenario import load_scenario
+
+TARGET_CYCLES_PER_S = 1_000_000.0
+
+
+def _cpu(fn: Callable[[], Any], repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
+
+
+def _chunks(path: Path) -> list[Chunk]:
+    with open(path, "rb") as f:
+        return [r for r in StreamReader(f, skip_magic=False).records if isinstance(r, Chunk)]
+
+
+def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
+    chunks = _chunks(path)
+    n = len(birm_logs.read_cycles_arrow(path))
+    raw = sum(c.uncompressed_size for c in chunks)
+    dz = zstandard.ZstdDecompressor()
+
+    def zstd() -> None:
+        for c in chunks:
+            dz.decompress(c.data, max_output_size=c.uncompressed_size)
+
+    def zstd_crc() -> None:
+        for c in chunks:
+            zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
+
+    def arrow() -> None:
+        birm_logs.read_cycles_arrow(path)
+
+    row: dict[str, Any] = {
+        "log": path.name,
+        "cycles": n,
+        "file_mb": os.path.getsize(path) / 1e6,
+        "bytes_per_cycle": raw / n,
+    }
+    for name, fn in (("zstd", zstd), ("zstd + crc32", zstd_crc), ("read_cycles_arrow", arrow)):
+        row[name] = _cpu(fn, repeat)
+    if plain:
+        row["plain decode loop"] = _cpu(lambda: plain_read(path), 1)
+    row["zstd GB/s"] = raw / row["zstd"] / 1e9
+    return row
+
+
+def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="bench-read-") as tmp:
+        synth = Path(tmp) / "synthetic.mcap"
+        birm_write(synth, list(synthetic_cycles(cycles, pairs=8)), flush_interval_s=float("inf"))
+        real = Path(tmp) / "bridge-i.ke-qp.mcap"
+        record_simulation(load_scenario("bridge-i"), "ke-qp", real, cycles=sim_cycles)
+        load = [os.getloadavg()[0]]
+        rows = [measure(synth, repeat, plain=True), measure(real, repeat, plain=True)]
+        load.append(os.getloadavg()[0])
+    ratios: list[dict[str, Any]] = []
+    targets: list[dict[str, Any]] = []
+    for r in rows:
+        arrow = r["read_cycles_arrow"]
+        for base in ("zstd", "zstd + crc32", "plain decode loop"):
+            if base in r:
+                ratios.append(
+                    {
+                        "name": f"read {r['log']}: read_cycles_arrow / {base} (CPU time)",
+                        "value": arrow / r[base],
+                        "baseline": f"{base} ({r['cycles'] / r[base]:,.0f} cycles/s)",
+                        "goal": None,
+                        "met": None,
+                    }
+                )
+        us = arrow / r["cycles"] * 1e6
+        targets.append(
+            {
+                "name": f"read {r['log']}: read_cycles_arrow µs/cycle (CPU) "
+                "[issue 18: >= 1M cycles/s]",
+                "value": us,
+                "limit": 1e6 / TARGET_CYCLES_PER_S,
+                "met": bool(us <= 1e6 / TARGET_CYCLES_PER_S),
+            }
+        )
+    return {
+        "bench": "read",
+        "config": {"repeat": repeat, "load_average": load},
+        "rows": rows,
+        "ratios": ratios,
+        "targets": targets,
+    }
+
+
+def print_report(res: dict[str, Any]) -> None:
+    load = res["config"]["load_average"]
+    print(
+        f"read into Arrow, CPU time best of {res['config']['repeat']}; load average "
+        f"{load[0]:.2f} -> {load[1]:.2f} (2 cores shared)"
+    )
+    for r in res["rows"]:
+        n = r["cycles"]
+        print(
+            f"\n{r['log']}: {n:,} cycles, {r['file_mb']:.1f} MB, "
+            f"{r['bytes_per_cycle']:.0f} B/cycle uncompressed (all channels); zstd "
+            f"{r['zstd GB/s']:.2f} GB/s of output"
+        )
+        for key in ("zstd", "zstd + crc32", "read_cycles_arrow", "plain decode loop"):
+            if key in r:
+                print(
+                    f"  {key:22s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
+                    f"  (x{r[key] / r['read_cycles_arrow']:.3g} of read_cycles_arrow's time)"
+                )
+    print()
+    for q in res["ratios"]:
+        print(f"{q['name']}: {q['value']:.3g}")
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="20,000 synthetic, 1,500 recorded")
+    ap.add_argument("--cycles", type=int, default=None, help="synthetic cycles (200,000)")
+    ap.add_argument("--sim-cycles", type=int, default=None, help="recorded cycles (6,000)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=None, help="write the results as JSON")
+    args = ap.parse_args(argv)
+    cycles = args.cycles or (20_000 if args.quick else 200_000)
+    sim = args.sim_cycles or (1_500 if args.quick else 6_000)
+    res = run(cycles, sim, args.repeat)
+    print_report(res)
+    if args.json is not None:
+        args.json.write_text(json.dumps(res, indent=1), encoding="utf-8")
+    return res
+
+
+if __name__ == "__main__":
+    main()
