@@ -64,6 +64,8 @@ KIND, SLOT = _tables()
 @njit_inline
 def _varint(buf: U8, p: int, end: int) -> tuple[int, int]:
     """(value as uint64 bits in an int64, next position); next = -1 when malformed."""
+    if p < end and buf[p] < 0x80:  # tags and small values: one byte
+        return int(buf[p]), p + 1
     v = np.uint64(0)
     for k in range(10):
         if p + k >= end:

@@ -51,7 +51,7 @@ def _cpu(fn: Callable[[], Any], repeat: int) -> float:
 
 def _chunks(path: Path) -> list[Chunk]:
     with open(path, "rb") as f:
-        return [r for r in StreamReader(f, skip_magic=False).records if isinstance(r, Chunk)]
+        return [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
 def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:

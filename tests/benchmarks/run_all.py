@@ -86,6 +86,13 @@ BENCHES = (
         "recorder, reader, file size vs plain mcap-protobuf",
         ["--quick", "--cycles", "20000", "--write-cycles", "5000", "--repeat", "1"],
     ),
+    Bench(
+        "read",
+        "bench_read.py",
+        "read_cycles_arrow vs zstd, zstd + CRC-32 and the plain decode loop",
+        ["--quick"],
+        ["--cycles", "100000"],
+    ),
     Bench("fleet", "bench_fleet.py", "fleet replay/compare", ["--quick"]),
     Bench(
         "open_loop",

@@ -78,6 +78,14 @@ def test_open_loop_bench_runs() -> None:
     bench.print_report(res)
 
 
+def test_read_bench_runs() -> None:
+    bench = _load("bench_read")
+    res = bench.run(cycles=300, sim_cycles=40, repeat=1)
+    assert [r["cycles"] for r in res["rows"]] == [300, 40]
+    assert all(math.isfinite(q["value"]) and q["value"] > 0 for q in res["ratios"])
+    bench.print_report(res)
+
+
 @pytest.mark.slow
 def test_scale_bench_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("BIRM_BENCH_CACHE", str(tmp_path))
