@@ -77,6 +77,32 @@ def _varint(buf: U8, p: int, end: int) -> tuple[int, int]:
     return 0, -1
 
 
+@njit_inline
+def _uint_run(
+    buf: U8,
+    r: int,
+    stop: int,
+    fill: bool,
+    uvals: NDArray[np.uint32],
+    ucur: I64,
+    ucount: I64,
+    m: int,
+    s: int,
+) -> bool:
+    """The varints of buf[r:stop] as entries of uint list `s` of message `m` (counted, or
+    written at ucur[s] and on); False when one is malformed or runs past `stop`."""
+    while r < stop:
+        v, r = _varint(buf, r, stop)
+        if r < 0:
+            return False
+        if fill:
+            uvals[ucur[s]] = np.uint32(v & 0xFFFFFFFF)
+            ucur[s] += 1
+        else:
+            ucount[m, s] += 1
+    return True
+
+
 @njit
 def _parse(
     buf: U8,
@@ -132,12 +158,9 @@ def _parse(
                 if k == VARINT:
                     if fill:
                         vint[m, s] = np.uint32(v & 0xFFFFFFFF)
-                elif k == ULIST:
-                    if fill:
-                        uvals[ucur[s]] = np.uint32(v & 0xFFFFFFFF)
-                        ucur[s] += 1
-                    else:
-                        ucount[m, s] += 1
+                elif k == ULIST:  # one unpacked entry: a run of one varint
+                    if not _uint_run(buf, p, q, fill, uvals, ucur, ucount, m, s):
+                        return False
                 elif k != SKIP:
                     return False
                 p = q
@@ -191,16 +214,8 @@ def _parse(
                     else:
                         dcount[m, s] += ln >> 3
                 elif k == ULIST:
-                    r = q
-                    while r < stop:
-                        v, r = _varint(buf, r, stop)
-                        if r < 0:
-                            return False
-                        if fill:
-                            uvals[ucur[s]] = np.uint32(v & 0xFFFFFFFF)
-                            ucur[s] += 1
-                        else:
-                            ucount[m, s] += 1
+                    if not _uint_run(buf, q, stop, fill, uvals, ucur, ucount, m, s):
+                        return False
                 elif k != SKIP:
                     return False
                 p = stop
