@@ -79,7 +79,7 @@ def test_kinetic_energy_agrees_with_planner_metrics(sim_logs: dict[str, Path]) -
     )
     assert m["acceleration_violations"] == v.acceleration_cycles
     assert m["position_violations"] == v.position_cycles
-    assert [m[f"acceleration_violations_j{j}"] for j in range(1, 6)] == v.acceleration.tolist()
+    assert [m[f"acceleration_violations_{j}"] for j in range(5)] == v.acceleration.tolist()
 
 
 def test_report_writes_readable_figures(sim_logs: dict[str, Path], tmp_path: Path) -> None:
@@ -157,16 +157,20 @@ def test_rrd_reads_back(sim_logs: dict[str, Path], tmp_path: Path) -> None:
         "/plots/energy/kinetic",
         "/plots/clearance/min",
         "/plots/solver/iterations",
-        "/plots/solver/status",
+        "/constraints/active",
     ):
         assert rows[path] == CYCLES, path
     assert static["/world/ee/reference"] and static["/world/ee/actual"]
+    assert rows["/log/status"] >= 1 and "/plots/solver/status" not in rows  # a name, not a code
+    # the drift run's collision rows: every measured pair has a distance and a damper row
+    assert rows["/plots/distance/platform/deck"] == CYCLES
+    assert rows["/plots/damper/platform/deck/b"] == CYCLES
 
 
 def test_live_sink_writes_the_same_entities(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from birm_logs.viz.rerun_view import RerunLiveSink
+    from birm_logs.viz.rerun_live import RerunLiveSink
     from planner.planners.registry import make_planner
     from planner.sim.simulator import simulate
     from planner.world.scenario import load_scenario
@@ -182,4 +186,7 @@ def test_live_sink_writes_the_same_entities(tmp_path: Path) -> None:
         "/plots/q/j3",
         "/plots/dq/j1/upper",
         "/world/bridge/deck",
+        "/constraints/active",
+        "/log/status",
+        "/plots/distance/platform/deck",
     } <= paths
