@@ -171,3 +171,25 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
             packed_uints(17, rec.active),
         ]
     )
+
+
+def encode_measured(rec: CycleRecord) -> bytes:
+    """Serialize the measured part of a CycleRecord as ``birm.Cycle`` (a field log): ``t``,
+    ``index``, ``q``, ``dq`` and, when not empty, ``x_ref``, ``xdot_ref`` and ``base_pose``.
+    The planner's fields are not written at all (absent, not zero or NaN)."""
+    index = int(rec.index)
+    if not 0 <= index < 1 << 64:
+        raise RecordError(f"index {index} does not fit in uint64")
+    return b"".join(
+        [
+            _T_T,
+            _D.pack(rec.t),
+            _T_INDEX,
+            _Q.pack(index),
+            packed_doubles(3, rec.q),
+            packed_doubles(4, rec.dq),
+            packed_doubles(9, rec.x_ref),
+            packed_doubles(10, rec.xdot_ref),
+            packed_doubles(23, rec.base_pose),
+        ]
+    )

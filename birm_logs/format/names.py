@@ -77,7 +77,25 @@ class RunKey:
     SCHEMA_VERSION: Final = "schema_version"
     SETTINGS: Final = "settings"  # JSON object
     START_TIME_NS: Final = "start_time_ns"  # wall clock (ns since epoch) of t = 0
+    SOURCE: Final = "source"  # LogSource; absent in logs made before it existed: planner
     CHECKSUM: Final = "checksum"  # crc32 (hex) of the other keys, see birm_logs.format.run_metadata
+
+
+class LogSource:
+    """Values of ``birm.run`` ``source``: which fields the cycles of a log carry."""
+
+    PLANNER: Final = "planner"
+    """A planner's loop: every field of ``birm.Cycle``."""
+    FIELD: Final = "field"
+    """Measured data brought in by ``birm import``: ``t``, ``index``, ``q``, ``dq`` and, when
+    measured, ``x_ref``/``xdot_ref`` and ``base_pose``; no planner field is written."""
+
+
+LOG_SOURCES: Final = (LogSource.PLANNER, LogSource.FIELD)
+MEASURED_VECTORS: Final = ("q", "dq")
+"""Fields every cycle of a field log carries."""
+MEASURED_OPTIONAL: Final = ("x_ref", "xdot_ref", "base_pose")
+"""Fields a field log carries in every cycle or in none (a reference or a pose topic)."""
 
 
 class Attachment:

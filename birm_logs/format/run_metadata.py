@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from birm_logs.errors import CorruptLogError, SchemaVersionError
-from birm_logs.format.names import SCHEMA_VERSION, Attachment, RunKey
+from birm_logs.format.names import LOG_SOURCES, SCHEMA_VERSION, Attachment, LogSource, RunKey
 from planner.errors import ModelError, ScenarioError
 from planner.planners.cycle_record import RunInfo
 from planner.robot.model import check_urdf_text
@@ -56,6 +56,8 @@ def run_metadata(info: RunInfo, start_time_ns: int) -> dict[str, str]:
         RunKey.SETTINGS: json.dumps(info.settings),
         RunKey.START_TIME_NS: str(start_time_ns),
     }
+    if info.source != LogSource.PLANNER:  # a planner log's birm.run stays what it always was
+        items[RunKey.SOURCE] = info.source
     items[RunKey.CHECKSUM] = _checksum(items)
     return items
 
@@ -201,6 +203,11 @@ def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = 
     settings = _json(items, RunKey.SETTINGS, "{}", path)
     if not isinstance(settings, dict):
         raise CorruptLogError("birm.run settings must be a JSON object", path)
+    source = items.get(RunKey.SOURCE, LogSource.PLANNER)
+    if source not in LOG_SOURCES:
+        raise CorruptLogError(
+            f"birm.run source {source!r:.40} is not one of {', '.join(LOG_SOURCES)}", path
+        )
     return RunInfo(
         planner=items[RunKey.PLANNER],
         solver=items[RunKey.SOLVER],
@@ -215,6 +222,7 @@ def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = 
         urdf=urdf,
         software_version=items[RunKey.SOFTWARE_VERSION],
         settings=settings,
+        source=source,
     )
 
 

@@ -12,7 +12,15 @@ from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
-from birm_logs.format.names import N_JOINTS, PLAN_STATUS_NAMES, STATUS_NAMES
+from birm_logs.format.names import (
+    MEASURED_OPTIONAL,
+    MEASURED_VECTORS,
+    N_JOINTS,
+    PLAN_STATUS_NAMES,
+    STATUS_NAMES,
+    LogSource,
+    RunKey,
+)
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
@@ -177,7 +185,31 @@ def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa
     return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
 
 
-def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version: int) -> pa.Table:
+def is_field_log(log: LogFile) -> bool:
+    """The log's ``birm.run`` says ``source = "field"`` (measured data, no planner fields)."""
+    meta, _ = log.run_records(attachments=False)
+    return (meta or {}).get(RunKey.SOURCE, LogSource.PLANNER) == LogSource.FIELD
+
+
+def measured_fields(cols: Columns) -> list[str]:
+    """The vector fields a field log's table has: q and dq, and those of MEASURED_OPTIONAL
+    that the log carries."""
+    present = [name for name in MEASURED_OPTIONAL if cols.n and cols.lists[name][0][-1] > 0]
+    return [*MEASURED_VECTORS, *present]
+
+
+def columns_to_arrow(
+    cols: Columns,
+    names: NameTable,
+    path: Path,
+    schema_version: int,
+    *,
+    measured_only: bool = False,
+) -> pa.Table:
+    """The cycles as an Arrow table. ``measured_only`` (a field log): ``t``, ``index`` and the
+    vector columns of ``measured_fields``; the planner's columns are absent, not NaN."""
+    if measured_only:
+        return _measured_table(cols, path, schema_version)
     n = cols.n
     out: list[tuple[str, pa.Array]] = [
         ("t", pa.array(cols.scalars["t"])),
@@ -219,6 +251,20 @@ def columns_to_arrow(cols: Columns, names: NameTable, path: Path, schema_version
         )
     table = pa.table(dict(out))
     return table.replace_schema_metadata(
+        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
+    )
+
+
+def _measured_table(cols: Columns, path: Path, schema_version: int) -> pa.Table:
+    n = cols.n
+    out: list[tuple[str, pa.Array]] = [
+        ("t", pa.array(cols.scalars["t"])),
+        ("index", pa.array(cols.scalars["index"])),
+    ]
+    widths = {**VECTOR_WIDTHS, "base_pose": POSE_WIDTH}
+    for name in measured_fields(cols):
+        out += _fixed_columns(name, *cols.lists[name], n, widths[name])
+    return pa.table(dict(out)).replace_schema_metadata(
         {"birm.schema_version": str(schema_version), "birm.source": str(path)}
     )
 

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from birm_logs.errors import LogError
-from birm_logs.io.cycle_columns import NameTable, iter_columns
+from birm_logs.format.names import MEASURED_OPTIONAL, MEASURED_VECTORS, LogSource
+from birm_logs.io.cycle_columns import POSE_WIDTH, NameTable, iter_columns
 from birm_logs.io.log_file import LogFile, LostChunk
 from birm_logs.io.log_reader import log_run
 from birm_logs.mcap.reader import (
@@ -93,6 +94,7 @@ def _check(rep: CheckReport) -> None:
     ts: list[np.ndarray] = []
     idx: list[np.ndarray] = []
     nan_counts: dict[str, int] = {}
+    counts: dict[str, list[np.ndarray]] = {name: [] for name in _SHAPED}
     lost: list[LostChunk] = []
     with LogFile(rep.path, lost=lost) as log:
         if log.truncation is not None:
@@ -110,6 +112,8 @@ def _check(rep: CheckReport) -> None:
                     if name == "min_clearance":
                         bad = np.isnan(arr)  # +inf means "no pair measured"
                     nan_counts[name] = nan_counts.get(name, 0) + int(bad.sum())
+            for name in _SHAPED:
+                counts[name].append(np.diff(cols.lists[name][0]))
             for name, (_, vals) in cols.lists.items():
                 if vals.dtype.kind == "f":
                     nan_counts[name] = nan_counts.get(name, 0) + int((~np.isfinite(vals)).sum())
@@ -138,6 +142,9 @@ def _check(rep: CheckReport) -> None:
     rep.run = run
     if run_problem is not None:
         rep.problems.append(Problem("run", run_problem))
+    if run is not None:
+        joined = {k: np.concatenate(v) if v else np.zeros(0, np.int64) for k, v in counts.items()}
+        rep.problems += _shape_problems(joined, run)
     dt = run.dt if run is not None else float("nan")
     if t.size:
         rep.duration_s = float(t[-1] - t[0])
@@ -184,6 +191,42 @@ def _check(rep: CheckReport) -> None:
     for name, c in nan_counts.items():
         if c:
             rep.problems.append(Problem("nan", f"{c} non-finite values in {name}"))
+
+
+_JOINT_VECTORS = ("q", "dq", "dq_cmd", "lower", "upper")
+_TASK_VECTORS = ("x", "x_ref", "xdot_ref", "xdot_task")
+_SHAPED = (*_JOINT_VECTORS, *_TASK_VECTORS, "base_pose")
+
+
+def _shape_problems(counts: dict[str, np.ndarray], run: RunInfo) -> list[Problem]:
+    """The per-cycle lengths of the vector fields against what the log's kind promises: a
+    planner log has every field at full length in every cycle; a field log has q and dq, each
+    of MEASURED_OPTIONAL in every cycle or in none, and no planner field."""
+    n = len(run.limits["q_min"])
+    width = {**dict.fromkeys(_JOINT_VECTORS, n), **dict.fromkeys(_TASK_VECTORS, 3)}
+    width["base_pose"] = POSE_WIDTH
+    field_log = run.source == LogSource.FIELD
+    problems = []
+    for name, c in counts.items():
+        if not c.size:
+            continue
+        if field_log and name not in (*MEASURED_VECTORS, *MEASURED_OPTIONAL):
+            if c.any():
+                problems.append(Problem("shape", f"a field log carries the planner field {name}"))
+            continue
+        allowed = {width[name], 0} if field_log and name in MEASURED_OPTIONAL else {width[name]}
+        if field_log and name in MEASURED_OPTIONAL and (c == 0).any() and (c != 0).any():
+            allowed = {width[name]}  # present in some cycles: then in all of them
+        bad = np.flatnonzero(~np.isin(c, list(allowed)))
+        if bad.size:
+            problems.append(
+                Problem(
+                    "shape",
+                    f"{name} has {int(c[bad[0]])} entries, not {width[name]}, in {bad.size} "
+                    f"cycles, first at row {int(bad[0])}",
+                )
+            )
+    return problems
 
 
 def _lost_message(loss: LostChunk, k: np.ndarray) -> str:

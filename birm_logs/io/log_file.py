@@ -311,8 +311,11 @@ class LogFile:
         return cc
 
     # -- run description --------------------------------------------------------------------
-    def run_records(self) -> tuple[dict[str, str] | None, dict[str, bytes]]:
-        """The birm.run metadata and the attachments (CRC-checked)."""
+    def run_records(
+        self, *, attachments: bool = True
+    ) -> tuple[dict[str, str] | None, dict[str, bytes]]:
+        """The birm.run metadata and (unless ``attachments`` is False) the attachments
+        (CRC-checked)."""
         meta: dict[str, str] | None = None
         atts: dict[str, bytes] = {}
         if self.summary is not None and (
@@ -323,7 +326,7 @@ class LogFile:
                     _check_run_size(mi.length, self.path, mi.offset)
                     body = self.f.read_record(mi.offset, OP_METADATA, mi.length)
                     meta = _parse_metadata(body, self.path, mi.offset)[1]
-            for ai in self.summary.attachment_indexes:
+            for ai in self.summary.attachment_indexes if attachments else ():
                 body = self.f.read_record(ai.offset, OP_ATTACHMENT, ai.length)
                 name, data = parse_attachment(body, self.path, ai.offset)
                 atts[name] = data
@@ -334,7 +337,7 @@ class LogFile:
                 if name == Metadata.RUN:
                     _check_run_size(len(body), self.path, off)
                     meta = items
-            elif op == OP_ATTACHMENT:
+            elif op == OP_ATTACHMENT and attachments:
                 name, data = parse_attachment(body, self.path, off)
                 atts[name] = data
         return meta, atts

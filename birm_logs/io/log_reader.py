@@ -21,6 +21,7 @@ from birm_logs.format.run_metadata import parse_run
 from birm_logs.io.cycle_columns import (
     NameTable,
     columns_to_arrow,
+    is_field_log,
     iter_columns,
     read_columns,
     records,
@@ -30,9 +31,12 @@ from planner.planners.cycle_record import CycleRecord, RunInfo
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
-    """One row per cycle: ``t``, ``index``, ``q_0``…``q_4``, … (see the module docs)."""
+    """One row per cycle: ``t``, ``index``, ``q_0``…``q_4``, … (see the module docs). A field
+    log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
     cols, names, version = read_columns(path)
-    return columns_to_arrow(cols, names, Path(path), version)
+    with LogFile(path) as log:
+        measured_only = is_field_log(log)
+    return columns_to_arrow(cols, names, Path(path), version, measured_only=measured_only)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -48,8 +52,11 @@ def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
     (except that a ragged vector field may be wider in some pieces than in others)."""
     names = NameTable()
     with LogFile(path) as log:
+        measured_only = is_field_log(log)
         for cols in iter_columns(log, names):
-            yield columns_to_arrow(cols, names, log.path, log.schema_version)
+            yield columns_to_arrow(
+                cols, names, log.path, log.schema_version, measured_only=measured_only
+            )
 
 
 def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:

@@ -26,7 +26,7 @@ from pathlib import Path
 from types import TracebackType
 
 from birm_logs.errors import LogError, RecorderClosedError, RecordError
-from birm_logs.format.cycle_encoder import encode_cycle, uint_bytes
+from birm_logs.format.cycle_encoder import encode_cycle, encode_measured, uint_bytes
 from birm_logs.format.names import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
@@ -38,6 +38,7 @@ from birm_logs.format.names import (
     STATUS_PREFIX,
     VERSION,
     Attachment,
+    LogSource,
     Metadata,
     SchemaName,
     Topic,
@@ -92,6 +93,7 @@ class Recorder:
         self._flushes = 0
         self._last_log_time = self._t0_ns
         self._chunk_born = math.inf  # monotonic time the open chunk got its first cycle
+        self._measured_only = run_info.source == LogSource.FIELD
         try:
             self._w = McapFileWriter(
                 self.path,
@@ -167,7 +169,11 @@ class Recorder:
                 self._last_do_bytes = self._ids(do, self._obstacles)
                 self._last_do = list(do)
             try:
-                data = encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+                data = (
+                    encode_measured(record)
+                    if self._measured_only
+                    else encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+                )
             except RecordError:
                 raise
             except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:

@@ -99,6 +99,10 @@ class RunInfo:
     software_version: str
     settings: dict[str, object] = field(default_factory=dict)
     """Planner and solver settings (tolerances, gains), JSON-serialisable."""
+    source: str = "planner"
+    """What made the log: ``planner`` (a birm planner's loop, every cycle field written) or
+    ``field`` (measurements brought in by ``birm import``: the cycles carry only what was
+    measured, the planner's fields are absent)."""
 
 
 class CycleSink(Protocol):
