@@ -64,6 +64,12 @@ class CorruptChunkError(CorruptLogError):
     """A chunk fails its CRC or does not decompress or parse."""
 
 
+class ImportInputError(LogError):
+    """Field data given to ``birm import`` (a ROS 2 bag, a CSV file) that cannot become a birm
+    log: a missing topic, an unknown or missing joint, stamps out of order, NaN, no data.
+    ``path`` is the input."""
+
+
 class RecordError(LogError, ValueError):
     """A record handed to the recorder cannot be written (e.g. a negative index)."""
 
@@ -75,6 +81,7 @@ class RecorderClosedError(LogError):
 __all__ = [
     "CorruptChunkError",
     "CorruptLogError",
+    "ImportInputError",
     "LogError",
     "MissingChannelError",
     "NotBirmLogError",

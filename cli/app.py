@@ -15,6 +15,7 @@ from rich.table import Table
 
 from cli.errors import CliError, handle_errors
 from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
+from cli.importing import import_app
 from cli.options import (
     Drift,
     LogPath,
@@ -41,6 +42,7 @@ scenario_app = typer.Typer(
     help="Built-in scenarios (bridge, path, limits, Δt) as TOML.", no_args_is_help=True
 )
 app.add_typer(scenario_app, name="scenario")
+app.add_typer(import_app, name="import")
 
 
 def _print_version(value: bool) -> None:
