@@ -9,6 +9,7 @@ and records what that planner would have commanded.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from birm_logs.errors import LogError
+from birm_logs.format.names import LogSource
 from birm_logs.io.outputs import KeepPartial, atomic_output
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
 from planner.planners.base import CycleInput, Planner
@@ -130,9 +132,31 @@ def record_simulation(
     )
 
 
-def scenario_of_log(run: RunInfo) -> Scenario:
-    """The scenario a log was recorded with, on the robot model the log carries."""
-    return parse_scenario(run.scenario_toml, urdf_text=run.urdf)
+def scenario_of_log(run: RunInfo, log: Path | None = None) -> Scenario:
+    """The scenario a log was recorded with, on the robot model the log carries. A field log
+    (``birm import --scenario``) is replayed at its own median period, not the scenario's."""
+    if run.source != LogSource.FIELD:
+        return parse_scenario(run.scenario_toml, urdf_text=run.urdf)
+    if not run.scenario_toml:
+        raise LogError(
+            "a field log imported with --urdf has no scenario (bridge, path, limits) to replay "
+            "in; import it with --scenario",
+            log,
+        )
+    return dataclasses.replace(parse_scenario(run.scenario_toml, urdf_text=run.urdf), dt=run.dt)
+
+
+def _columns(frame: pd.DataFrame, key: str, n: int) -> np.ndarray | None:
+    """The (rows, n) values of ``key_0..key_{n-1}``; None when the log does not carry them (a
+    field log without that measurement)."""
+    names = [f"{key}_{i}" for i in range(n)]
+    if not all(c in frame for c in names):
+        return None
+    return frame[names].to_numpy(dtype=float)
+
+
+def _nominal_poses(rows: int) -> np.ndarray:
+    return np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], (rows, 1))
 
 
 def _seed(run: RunInfo) -> int:
@@ -148,7 +172,7 @@ def _replay_inputs(
     from birm_logs.io.log_reader import read_cycles, read_run
 
     run = read_run(log)
-    scenario = scenario_of_log(run)
+    scenario = scenario_of_log(run, log)
     frame = read_cycles(log)
     if require_cycles and len(frame) == 0:
         raise LogError(f"{log}: no cycles to replay", log)
@@ -166,9 +190,12 @@ def replay_closed_loop(
     run, scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-closed-loop", require_cycles=True
     )
-    poses = frame[[f"base_pose_{i}" for i in range(7)]].to_numpy(dtype=float)
-    q0 = frame[[f"q_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
-    dq0 = frame[[f"dq_{i}" for i in range(5)]].iloc[0].to_numpy(dtype=float)
+    n = len(run.limits["q_min"])
+    poses = _columns(frame, "base_pose", 7)
+    if poses is None:  # a field log without a platform pose: the nominal one
+        poses = _nominal_poses(len(frame))
+    q0 = frame[[f"q_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
+    dq0 = frame[[f"dq_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
 
     def base_pose(k: int, _t: float) -> np.ndarray:
         return poses[min(k, len(poses) - 1)]
@@ -194,14 +221,21 @@ def replay_open_loop(
     log: Path, planner_name: str, out: Path, progress: Progress | None = None
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
-    _run, _scenario, frame, planner, info = _replay_inputs(
+    run, scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-open-loop", require_cycles=False
     )
-    cols = {
-        key: frame[[f"{key}_{i}" for i in range(n)]].to_numpy(dtype=float)
-        for key, n in (("q", 5), ("dq", 5), ("x_ref", 3), ("xdot_ref", 3), ("base_pose", 7))
-    }
+    n = len(run.limits["q_min"])
     t = frame["t"].to_numpy(dtype=float)
+    cols = {key: _columns(frame, key, w) for key, w in (("q", n), ("dq", n), ("base_pose", 7))}
+    cols["x_ref"], cols["xdot_ref"] = _columns(frame, "x_ref", 3), _columns(frame, "xdot_ref", 3)
+    if cols["x_ref"] is None or cols["xdot_ref"] is None:
+        # a field log without a reference: the scenario's path at t_{k+1}, as a simulation
+        t_next = np.append(t[1:], t[-1:] + run.dt)
+        ref = [scenario.path.sample(float(tk)) for tk in t_next]
+        cols["x_ref"] = np.array([r[0] for r in ref]).reshape(-1, 3)
+        cols["xdot_ref"] = np.array([r[1] for r in ref]).reshape(-1, 3)
+    if cols["base_pose"] is None:
+        cols["base_pose"] = _nominal_poses(len(frame))
     index = frame["index"].to_numpy()
     total = len(frame)
     every = max(1, total // 200)

@@ -16,25 +16,31 @@ BAG_ORDER = [3, 0, 4, 2, 1]
 """The bag lists the joints in this order of the URDF's (joint4, joint1, joint5, ...)."""
 T0_NS = 1_765_000_000_123_456_789
 Q0 = np.array([0.0, 0.399863636853, 0.000371011163, -0.303445430860, 0.000573269992])
-AMP = np.array([0.2, 0.05, 0.04, 0.1, 0.3])
-FREQ_HZ = np.array([0.3, 0.5, 0.4, 0.25, 0.6])
+SECONDS = 3.0
+AMP = np.array([0.1, 0.06, 0.05, 0.12, 0.2])
+FREQ_HZ = np.array([1, 2, 1, 1, 2]) / SECONDS
+"""Whole periods over SECONDS: the motion starts and ends at rest."""
 
 
 def motion(t: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """q(t), q̇(t) of the test motion (URDF order), t in s from the first stamp."""
+    """q(t), q̇(t) of the test motion (URDF order), t in s from the first stamp: rest to rest,
+    within the BIRM's velocity limits."""
     w = 2 * np.pi * FREQ_HZ
-    q = Q0 + AMP * np.sin(w * t[:, None])
-    dq = AMP * w * np.cos(w * t[:, None])
+    q = Q0 + AMP * (1 - np.cos(w * t[:, None])) / 2
+    dq = AMP * w * np.sin(w * t[:, None]) / 2
     return q, dq
 
 
-def stamps_ns(seconds: float = 3.0, rate_hz: float = 100.0, jitter_s: float = 0.002) -> NDArray[np.int64]:
-    """Header stamps at rate_hz with uniform ±jitter_s jitter (seeded)."""
-    n = int(round(seconds * rate_hz))
+def stamps_ns(
+    seconds: float = SECONDS, rate_hz: float = 100.0, jitter_s: float = 0.002
+) -> NDArray[np.int64]:
+    """Header stamps at rate_hz from 0 to ``seconds`` with uniform ±jitter_s jitter (seeded;
+    none on the first and last)."""
+    n = int(round(seconds * rate_hz)) + 1
     rng = np.random.default_rng(7)
     nominal = np.arange(n) / rate_hz
     jit = rng.uniform(-jitter_s, jitter_s, n)
-    jit[0] = 0.0
+    jit[0] = jit[-1] = 0.0
     return T0_NS + np.round((nominal + jit) * 1e9).astype(np.int64)
 
 
