@@ -36,8 +36,9 @@ class FieldLogSummary:
 def _dt(stamps_ns: np.ndarray, path: Path) -> float:
     """The nominal period: the median step of the stamps (the log keeps every stamp as is)."""
     dt = float(np.median(np.diff(stamps_ns))) / 1e9
+    spec: Any = TOP["dt"]
     try:
-        TOP["dt"].check(dt, "dt")
+        spec.check(dt, "dt")
     except ScenarioError as exc:
         raise ImportInputError(f"the median time step {exc.message}", path) from None
     return dt

@@ -217,6 +217,29 @@ def replay_closed_loop(
     )
 
 
+def _open_loop_inputs(
+    frame: pd.DataFrame, run: RunInfo, scenario: Scenario, log: Path
+) -> dict[str, np.ndarray]:
+    """q, dq, x_ref, xdot_ref and base_pose of every recorded cycle. A field log without a
+    reference takes the scenario's path at t_{k+1} (as a simulation would), without a platform
+    pose the nominal one."""
+    n = len(run.limits["q_min"])
+    widths = {"q": n, "dq": n, "x_ref": 3, "xdot_ref": 3, "base_pose": 7}
+    found = {key: _columns(frame, key, w) for key, w in widths.items()}
+    q, dq, x_ref, xdot_ref, pose = (found[k] for k in widths)
+    if q is None or dq is None:
+        raise LogError("the log has no joint positions or velocities to replay", log)
+    if x_ref is None or xdot_ref is None:
+        t = frame["t"].to_numpy(dtype=float)
+        t_next = np.append(t[1:], t[-1:] + run.dt)
+        ref = [scenario.path.sample(float(tk)) for tk in t_next]
+        x_ref = np.array([r[0] for r in ref]).reshape(-1, 3)
+        xdot_ref = np.array([r[1] for r in ref]).reshape(-1, 3)
+    if pose is None:
+        pose = _nominal_poses(len(frame))
+    return {"q": q, "dq": dq, "x_ref": x_ref, "xdot_ref": xdot_ref, "base_pose": pose}
+
+
 def replay_open_loop(
     log: Path, planner_name: str, out: Path, progress: Progress | None = None
 ) -> int:
@@ -224,18 +247,8 @@ def replay_open_loop(
     run, scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-open-loop", require_cycles=False
     )
-    n = len(run.limits["q_min"])
     t = frame["t"].to_numpy(dtype=float)
-    cols = {key: _columns(frame, key, w) for key, w in (("q", n), ("dq", n), ("base_pose", 7))}
-    cols["x_ref"], cols["xdot_ref"] = _columns(frame, "x_ref", 3), _columns(frame, "xdot_ref", 3)
-    if cols["x_ref"] is None or cols["xdot_ref"] is None:
-        # a field log without a reference: the scenario's path at t_{k+1}, as a simulation
-        t_next = np.append(t[1:], t[-1:] + run.dt)
-        ref = [scenario.path.sample(float(tk)) for tk in t_next]
-        cols["x_ref"] = np.array([r[0] for r in ref]).reshape(-1, 3)
-        cols["xdot_ref"] = np.array([r[1] for r in ref]).reshape(-1, 3)
-    if cols["base_pose"] is None:
-        cols["base_pose"] = _nominal_poses(len(frame))
+    cols = _open_loop_inputs(frame, run, scenario, log)
     index = frame["index"].to_numpy()
     total = len(frame)
     every = max(1, total // 200)

@@ -36,7 +36,7 @@ def stamps_ns(
 ) -> NDArray[np.int64]:
     """Header stamps at rate_hz from 0 to ``seconds`` with uniform ±jitter_s jitter (seeded;
     none on the first and last)."""
-    n = int(round(seconds * rate_hz)) + 1
+    n = round(seconds * rate_hz) + 1
     rng = np.random.default_rng(7)
     nominal = np.arange(n) / rate_hz
     jit = rng.uniform(-jitter_s, jitter_s, n)
@@ -68,6 +68,7 @@ def write_bag(
     t = (stamps - stamps[0]) / 1e9
     q, dq = motion(t)
     names = [JOINTS[i] for i in BAG_ORDER] if names is None else list(names)
+    received = np.sort(stamps) + 300_000
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as w:
         conn = w.add_connection(joint_topic, js.__msgtype__, typestore=ts)
@@ -83,8 +84,8 @@ def write_bag(
                 velocity=dq[k][BAG_ORDER] if velocity else np.zeros(0),
                 effort=np.zeros(0),
             )
-            # bag (receive) time a little after the stamp, as a real recorder would
-            w.write(conn, ns + 300_000, ts.serialize_cdr(msg, js.__msgtype__))
+            # bag (receive) time in message order, a little after the stamps, as a recorder's
+            w.write(conn, int(received[k]), ts.serialize_cdr(msg, js.__msgtype__))
         if extra is not None:
             extra(w, ts, stamps)
     return path
