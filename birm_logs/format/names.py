@@ -17,9 +17,6 @@ SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
 VERSION: Final[str] = __version__
 """birm's version (the installed distribution's), written into every log it makes."""
 
-N_JOINTS: Final[int] = 5
-"""Columns of ``Cycle.a_rows`` (one per joint)."""
-
 
 class Topic:
     CYCLE: Final = "/birm/cycle"
@@ -96,6 +93,15 @@ MEASURED_VECTORS: Final = ("q", "dq")
 """Fields every cycle of a field log carries."""
 MEASURED_OPTIONAL: Final = ("x_ref", "xdot_ref", "base_pose")
 """Fields a field log carries in every cycle or in none (a reference or a pose topic)."""
+
+
+class SchemaKey:
+    """Keys of the schema metadata of the cycles table (Arrow / Parquet)."""
+
+    SCHEMA_VERSION: Final = "birm.schema_version"
+    SOURCE: Final = "birm.source"
+    JOINT_NAMES: Final = "birm.joint_names"
+    """JSON list of the URDF's joint names, in the order of the ``_0`` … ``_{n-1}`` columns."""
 
 
 class Attachment:

@@ -32,8 +32,8 @@ class FieldRobot:
     """The URDF's movable joints, in model order (the order of every joint vector in the log)."""
     limits: dict[str, list[float]]
     obstacles: list[dict[str, object]]
-    d_s: float
-    delta: float
+    d_s: float | None
+    delta: float | None
     scenario: str
     scenario_toml: str
     notes: dict[str, object] = field(default_factory=dict)
@@ -102,8 +102,8 @@ def robot_from_urdf(urdf_path: Path, ee_frame: str | None = None) -> FieldRobot:
         joint_names=model.joint_names,
         limits=limits,
         obstacles=[],
-        d_s=0.0,
-        delta=1.0,  # no obstacle: the damper gain is never used
+        d_s=None,  # no planner, no obstacles: no collision rows
+        delta=None,
         scenario="",
         scenario_toml="",
         notes={

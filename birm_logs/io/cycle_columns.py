@@ -3,6 +3,7 @@ or as ``CycleRecord`` objects."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,23 +16,23 @@ from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_ref
 from birm_logs.format.names import (
     MEASURED_OPTIONAL,
     MEASURED_VECTORS,
-    N_JOINTS,
     PLAN_STATUS_NAMES,
     STATUS_NAMES,
+    Attachment,
     LogSource,
     RunKey,
+    SchemaKey,
 )
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
+from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord
+from planner.robot.model import urdf_joints
 
+JOINT_FIELDS = ("q", "dq", "dq_cmd", "lower", "upper")
+"""Vector fields with one entry per joint of the log's URDF (columns ``q_0`` … ``q_{n-1}``)."""
 VECTOR_WIDTHS = {
-    "q": N_JOINTS,
-    "dq": N_JOINTS,
-    "dq_cmd": N_JOINTS,
-    "lower": N_JOINTS,
-    "upper": N_JOINTS,
     "x": 3,
     "x_ref": 3,
     "xdot_ref": 3,
@@ -147,13 +148,28 @@ def _iter_columns_tolerant(
             loss.cycles_before = cycles
 
 
-def read_columns(path: str | Path) -> tuple[Columns, NameTable, int]:
-    """All cycles of a log read strictly, with its name table and schema version."""
+Joints = tuple[tuple[str, str], ...]
+"""(name, type) of each joint of a log's URDF, in the order of q."""
+
+
+def log_joints(log: LogFile) -> Joints | None:
+    """The joints of the log's robot.urdf attachment; None when it is missing or does not
+    build a model (the per-joint columns are then as wide as the data; ``check`` reports it)."""
+    try:
+        _, atts = log.run_records()
+        return urdf_joints(atts[Attachment.URDF].decode("utf-8"))
+    except (LogError, ModelError, KeyError, UnicodeDecodeError):
+        return None
+
+
+def read_columns(path: str | Path) -> tuple[Columns, NameTable, int, Joints | None]:
+    """All cycles of a log read strictly, with its name table, schema version and joints."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         parts = list(iter_columns(log, names))
         version = log.schema_version
-    return Columns.concat(parts), names, version
+    return Columns.concat(parts), names, version, joints
 
 
 def _fixed_columns(
@@ -203,18 +219,24 @@ def columns_to_arrow(
     names: NameTable,
     path: Path,
     schema_version: int,
+    joints: Joints | None,
     *,
     measured_only: bool = False,
 ) -> pa.Table:
-    """The cycles as an Arrow table. ``measured_only`` (a field log): ``t``, ``index`` and the
-    vector columns of ``measured_fields``; the planner's columns are absent, not NaN."""
+    """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
+    widest record when the log's URDF is unusable. ``measured_only`` (a field log): ``t``,
+    ``index`` and the vector columns of ``measured_fields``; the planner's columns are absent,
+    not NaN."""
     if measured_only:
-        return _measured_table(cols, path, schema_version)
+        return _measured_table(cols, path, schema_version, joints)
     n = cols.n
+    n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
         ("t", pa.array(cols.scalars["t"])),
         ("index", pa.array(cols.scalars["index"])),
     ]
+    for name in JOINT_FIELDS:
+        out += _fixed_columns(name, *cols.lists[name], n, n_joints)
     for name, width in VECTOR_WIDTHS.items():
         out += _fixed_columns(name, *cols.lists[name], n, width)
     for name in LIST_FIELDS:
@@ -241,7 +263,7 @@ def columns_to_arrow(
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
         # a planner with a plan layer (ke-plan): its columns, absent from every other log
-        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, N_JOINTS)
+        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, n_joints)
         out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
         out.append(
             (
@@ -249,28 +271,36 @@ def columns_to_arrow(
                 pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
             )
         )
-    table = pa.table(dict(out))
-    return table.replace_schema_metadata(
-        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
-    )
+    return pa.table(dict(out)).replace_schema_metadata(_schema_meta(path, schema_version, joints))
 
 
-def _measured_table(cols: Columns, path: Path, schema_version: int) -> pa.Table:
+def _schema_meta(path: Path, schema_version: int, joints: Joints | None) -> dict[str, str]:
+    meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
+    if joints:
+        meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
+    return meta
+
+
+def _measured_table(
+    cols: Columns, path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
     n = cols.n
     out: list[tuple[str, pa.Array]] = [
         ("t", pa.array(cols.scalars["t"])),
         ("index", pa.array(cols.scalars["index"])),
     ]
-    widths = {**VECTOR_WIDTHS, "base_pose": POSE_WIDTH}
+    widths = {**dict.fromkeys(JOINT_FIELDS, len(joints) if joints else 0), **VECTOR_WIDTHS}
+    widths["base_pose"] = POSE_WIDTH
     for name in measured_fields(cols):
         out += _fixed_columns(name, *cols.lists[name], n, widths[name])
-    return pa.table(dict(out)).replace_schema_metadata(
-        {"birm.schema_version": str(schema_version), "birm.source": str(path)}
-    )
+    return pa.table(dict(out)).replace_schema_metadata(_schema_meta(path, schema_version, joints))
 
 
-def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord]:
-    """The cycles of ``cols`` as ``CycleRecord`` objects, names resolved through ``names``."""
+def records(
+    cols: Columns, names: NameTable, path: Path, joints: Joints | None
+) -> Iterator[CycleRecord]:
+    """The cycles of ``cols`` as ``CycleRecord`` objects, names resolved through ``names``;
+    ``a_rows`` has one column per joint of ``joints`` (per entry of q without them)."""
     s = cols.scalars
     lists = {k: (o.tolist(), v) for k, (o, v) in cols.lists.items()}
     t, index, it = s["t"].tolist(), s["index"].tolist(), s["iterations"].tolist()
@@ -288,10 +318,11 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
             o, v = lists[name]
             return v[o[i] : o[i + 1]].copy()
 
-        a = arr("a_rows")
-        if a.size % N_JOINTS:
+        a, q = arr("a_rows"), arr("q")
+        width = len(joints) if joints else max(q.size, 1)
+        if a.size % width:
             raise CorruptLogError(
-                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {N_JOINTS}", path
+                f"cycle {index[i]}: a_rows has {a.size} entries, not a multiple of {width}", path
             )
         try:
             dp = [names.points[j] for j in arr("distance_points").tolist()]
@@ -301,7 +332,7 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
         yield CycleRecord(
             t=t[i],
             index=index[i],
-            q=arr("q"),
+            q=q,
             dq=arr("dq"),
             dq_cmd=arr("dq_cmd"),
             lower=arr("lower"),
@@ -310,7 +341,7 @@ def records(cols: Columns, names: NameTable, path: Path) -> Iterator[CycleRecord
             x_ref=arr("x_ref"),
             xdot_ref=arr("xdot_ref"),
             xdot_task=arr("xdot_task"),
-            a_rows=a.reshape(-1, N_JOINTS),
+            a_rows=a.reshape(-1, width),
             b=arr("b"),
             distances=arr("distances"),
             distance_points=dp,

@@ -23,6 +23,7 @@ from birm_logs.io.cycle_columns import (
     columns_to_arrow,
     is_field_log,
     iter_columns,
+    log_joints,
     read_columns,
     records,
 )
@@ -31,12 +32,13 @@ from planner.planners.cycle_record import CycleRecord, RunInfo
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
-    """One row per cycle: ``t``, ``index``, ``q_0``…``q_4``, … (see the module docs). A field
-    log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
-    cols, names, version = read_columns(path)
+    """One row per cycle: ``t``, ``index``, ``q_0`` … ``q_{n-1}`` (n: the joints of the log's
+    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs).
+    A field log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
+    cols, names, version, joints = read_columns(path)
     with LogFile(path) as log:
         measured_only = is_field_log(log)
-    return columns_to_arrow(cols, names, Path(path), version, measured_only=measured_only)
+    return columns_to_arrow(cols, names, Path(path), version, joints, measured_only=measured_only)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -52,10 +54,11 @@ def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
     (except that a ragged vector field may be wider in some pieces than in others)."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         measured_only = is_field_log(log)
         for cols in iter_columns(log, names):
             yield columns_to_arrow(
-                cols, names, log.path, log.schema_version, measured_only=measured_only
+                cols, names, log.path, log.schema_version, joints, measured_only=measured_only
             )
 
 
@@ -64,8 +67,9 @@ def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
     Damage is raised when the stream reaches it, after the cycles before it."""
     names = NameTable()
     with LogFile(path) as log:
+        joints = log_joints(log)
         for cols in iter_columns(log, names):
-            yield from records(cols, names, log.path)
+            yield from records(cols, names, log.path, joints)
 
 
 def read_run(path: str | Path) -> RunInfo:
@@ -81,12 +85,12 @@ def log_run(log: LogFile) -> RunInfo:
     meta, atts = log.run_records()
     if meta is None:
         raise NotBirmLogError(f"no {Metadata.RUN} metadata record", path)
-    for name in (Attachment.URDF, Attachment.SCENARIO):
-        if name not in atts:
-            raise NotBirmLogError(f"no {name} attachment", path)
+    if Attachment.URDF not in atts:
+        raise NotBirmLogError(f"no {Attachment.URDF} attachment", path)
     try:
         urdf = atts[Attachment.URDF].decode("utf-8")
-        scenario = atts[Attachment.SCENARIO].decode("utf-8")
+        # a log of a loop that is not a birm planner may have no scenario
+        scenario = atts.get(Attachment.SCENARIO, b"").decode("utf-8")
     except UnicodeDecodeError:
         raise CorruptLogError("an attachment is not UTF-8 text", path) from None
     return parse_run(meta, urdf, scenario, path)
