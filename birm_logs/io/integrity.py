@@ -199,13 +199,18 @@ _SHAPED = (*_JOINT_VECTORS, *_TASK_VECTORS, "base_pose")
 
 
 def _shape_problems(counts: dict[str, np.ndarray], run: RunInfo) -> list[Problem]:
-    """The per-cycle lengths of the vector fields against what the log's kind promises: a
-    planner log has every field at full length in every cycle; a field log has q and dq, each
-    of MEASURED_OPTIONAL in every cycle or in none, and no planner field."""
+    """The per-cycle lengths of the vector fields against what the log's kind promises. A log
+    of a birm planner has every field at full length in every cycle. A field log has q and dq,
+    each of MEASURED_OPTIONAL in every cycle or in none, and no planner field. Any other loop
+    (a user's own, recorded with the Recorder) has q and dq and each other field in every cycle
+    or in none. A field, when there, has its full length."""
+    from planner.planners.registry import planner_names
+
     n = len(run.limits["q_min"])
     width = {**dict.fromkeys(_JOINT_VECTORS, n), **dict.fromkeys(_TASK_VECTORS, 3)}
     width["base_pose"] = POSE_WIDTH
     field_log = run.source == LogSource.FIELD
+    birm_planner = not field_log and run.planner in planner_names()
     problems = []
     for name, c in counts.items():
         if not c.size:
@@ -214,10 +219,9 @@ def _shape_problems(counts: dict[str, np.ndarray], run: RunInfo) -> list[Problem
             if c.any():
                 problems.append(Problem("shape", f"a field log carries the planner field {name}"))
             continue
-        allowed = {width[name], 0} if field_log and name in MEASURED_OPTIONAL else {width[name]}
-        if field_log and name in MEASURED_OPTIONAL and (c == 0).any() and (c != 0).any():
-            allowed = {width[name]}  # present in some cycles: then in all of them
-        bad = np.flatnonzero(~np.isin(c, list(allowed)))
+        may_be_absent = name not in MEASURED_VECTORS and not birm_planner
+        allowed = [width[name], 0] if may_be_absent and not c.any() else [width[name]]
+        bad = np.flatnonzero(~np.isin(c, allowed))
         if bad.size:
             problems.append(
                 Problem(
