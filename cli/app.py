@@ -7,7 +7,7 @@ import os
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -29,6 +29,9 @@ from cli.options import (
     Workers,
 )
 from cli.progress import prepare_planner_code, progress_bar
+
+if TYPE_CHECKING:
+    from planner.planners.cycle_record import RunInfo
 
 app = typer.Typer(
     name="birm",
@@ -241,7 +244,7 @@ def info(log: LogPath) -> None:
     if run is not None:
         rows += [
             ("scenario", run.scenario),
-            ("planner", f"{run.planner} (solver {run.solver})"),
+            _source_row(run),
             ("dt", f"{run.dt} s"),
             ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
         ]
@@ -255,6 +258,20 @@ def info(log: LogPath) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         typer.echo(f"{key:<{width}}  {value}")
+
+
+def _source_row(run: RunInfo) -> tuple[str, str]:
+    """What made the log: a planner (and its solver), or field data brought in by `import`."""
+    from birm_logs.format.names import LogSource
+
+    if run.source == LogSource.FIELD:
+        s = run.settings
+        return (
+            "source",
+            f"field data from {s.get('imported_from', '?')} ({s.get('format', '?')}), "
+            f"velocities {s.get('velocity', '?')}",
+        )
+    return ("planner", f"{run.planner} (solver {run.solver})")
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:

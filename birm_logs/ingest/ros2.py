@@ -146,15 +146,26 @@ def _pose_of(msg: Any, msgtype: str, frame: str | None) -> tuple[int, list[float
 
 
 def _track(
-    bag: _Bag, topic: str, types: tuple[str, ...], row: Callable[[Any], Any], width: int
+    bag: _Bag,
+    topic: str,
+    types: tuple[str, ...],
+    row: Callable[[Any], Any],
+    width: int,
+    what: str | None = None,
 ) -> Track:
     stamps: list[int] = []
     values: list[list[float]] = []
+    read = 0
     for _, msg in bag.messages(topic, types):
+        read += 1
         got = row(msg)
         if got is not None:
             stamps.append(got[0])
             values.append(got[1])
+    if read and not stamps:  # only a TFMessage topic skips messages: none had the frame
+        raise ImportInputError(
+            f"topic {topic}: no transform to child frame {what!r} in its {read} messages", bag.path
+        )
     track = Track(
         topic, np.asarray(stamps, dtype=np.int64), np.asarray(values, float).reshape(-1, width)
     )
@@ -194,7 +205,12 @@ def read_ros2_bag(
                     path,
                 )
             pose = _track(
-                bag, topics.pose, POSE_TYPES, lambda m: _pose_of(m, msgtype, topics.pose_frame), 7
+                bag,
+                topics.pose,
+                POSE_TYPES,
+                lambda m: _pose_of(m, msgtype, topics.pose_frame),
+                7,
+                topics.pose_frame,
             )
         storage = sorted({_STORAGE.get(f.suffix, f.suffix) for f in _storage_files(path)})
     finally:

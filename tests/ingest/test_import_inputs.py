@@ -201,3 +201,89 @@ def test_robot_named_exactly_once(runner: CliRunner, tmp_path: Path) -> None:
     result = runner.invoke(app, ["import", "ros2", str(bag), "-o", str(tmp_path / "x.mcap")])
     assert result.exit_code == 1
     assert "exactly one of --scenario" in result.stderr
+
+
+def _pose_topics(writer: object, ts: object, stamps: np.ndarray) -> None:
+    """The same platform motion as Odometry on /odom and as TFMessage on /tf (frame
+    'platform', beside another frame that must be ignored)."""
+    g = ts.types  # type: ignore[attr-defined]
+    odom_t, tf_t = g["nav_msgs/msg/Odometry"], g["tf2_msgs/msg/TFMessage"]
+    c_odom = writer.add_connection("/odom", odom_t.__msgtype__, typestore=ts)  # type: ignore[attr-defined]
+    c_tf = writer.add_connection("/tf", tf_t.__msgtype__, typestore=ts)  # type: ignore[attr-defined]
+    c, s2 = np.cos(0.05), np.sin(0.05)  # a fixed heading of 0.1 rad
+    for ns in range(int(stamps[0]), int(stamps[-1]) + 1, 40_000_000):  # 25 Hz
+        s = (ns - int(stamps[0])) / 1e9
+        h = g["std_msgs/msg/Header"](
+            stamp=g["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+            frame_id="bridge",
+        )
+        quat = g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=s2, w=c)
+        pose = g["geometry_msgs/msg/Pose"](
+            position=g["geometry_msgs/msg/Point"](x=0.0, y=0.2 * s, z=0.0), orientation=quat
+        )
+        odom = odom_t(
+            header=h,
+            child_frame_id="platform",
+            pose=g["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=g["geometry_msgs/msg/TwistWithCovariance"](
+                twist=g["geometry_msgs/msg/Twist"](
+                    linear=g["geometry_msgs/msg/Vector3"](x=0.0, y=0.2, z=0.0),
+                    angular=g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                ),
+                covariance=np.zeros(36),
+            ),
+        )
+        writer.write(c_odom, ns, ts.serialize_cdr(odom, odom_t.__msgtype__))  # type: ignore[attr-defined]
+
+        def tf(child: str, y: float, h: object = h, quat: object = quat) -> object:
+            return g["geometry_msgs/msg/TransformStamped"](
+                header=h,
+                child_frame_id=child,
+                transform=g["geometry_msgs/msg/Transform"](
+                    translation=g["geometry_msgs/msg/Vector3"](x=0.0, y=y, z=0.0), rotation=quat
+                ),
+            )
+
+        msg = tf_t(transforms=[tf("camera", 9.0), tf("platform", 0.2 * s)])
+        writer.write(c_tf, ns, ts.serialize_cdr(msg, tf_t.__msgtype__))  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    "flags", [["--pose-topic", "/odom"], ["--pose-topic", "/tf", "--pose-frame", "platform"]]
+)
+def test_platform_pose_from_odometry_or_tf(
+    runner: CliRunner, tmp_path: Path, flags: list[str]
+) -> None:
+    bag = write_bag(tmp_path / "bag", extra=_pose_topics)
+    out = tmp_path / "f.mcap"
+    _ok(runner, "import", "ros2", str(bag), "-o", str(out), "--scenario", "bridge-i", *flags)
+    df = birm_logs.read_cycles(out)
+    np.testing.assert_allclose(df["base_pose_1"], 0.2 * df["t"], atol=1e-12)
+    np.testing.assert_allclose(df["base_pose_5"], np.sin(0.05), atol=1e-12)
+    np.testing.assert_allclose(df["base_pose_6"], np.cos(0.05), atol=1e-12)
+
+
+def test_tf_pose_needs_its_frame(runner: CliRunner, tmp_path: Path) -> None:
+    bag = write_bag(tmp_path / "bag", extra=_pose_topics)
+    result = runner.invoke(
+        app,
+        [
+            "import",
+            "ros2",
+            str(bag),
+            "-o",
+            str(tmp_path / "f.mcap"),
+            "--scenario",
+            "bridge-i",
+            "--pose-topic",
+            "/tf",
+        ],
+    )
+    assert result.exit_code == 1 and "--pose-frame" in result.stderr
+    result = runner.invoke(
+        app,
+        ["import", "ros2", str(bag), "-o", str(tmp_path / "f.mcap"), "--scenario", "bridge-i",
+         "--pose-topic", "/tf", "--pose-frame", "base_link"],
+    )  # fmt: skip
+    assert result.exit_code == 1 and "no transform to child frame 'base_link'" in result.stderr
+    assert not (tmp_path / "f.mcap").exists()
