@@ -162,21 +162,13 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
         status = _STATUS_BYTES[rec.status]
     except (KeyError, TypeError):
         raise RecordError(f"unknown status {rec.status!r}") from None
-    index = int(rec.index)
     iterations = int(rec.iterations)
-    if not 0 <= index < 1 << 64:
-        raise RecordError(f"index {index} does not fit in uint64")
     if not 0 <= iterations < 1 << 32:
         raise RecordError(f"iterations {iterations} does not fit in uint32")
     a_rows = rec.a_rows  # its width is the robot's: checked by check_lengths, which knows it
     return b"".join(
         [
-            _T_T,
-            _D.pack(rec.t),
-            _T_INDEX,
-            _Q.pack(index),
-            packed_doubles(3, rec.q),
-            packed_doubles(4, rec.dq),
+            *_measured_head(rec),
             packed_doubles(5, rec.dq_cmd),
             packed_doubles(6, rec.lower),
             packed_doubles(7, rec.upper),
@@ -207,21 +199,28 @@ def encode_cycle(rec: CycleRecord, points: bytes, obstacles: bytes) -> bytes:
     )
 
 
+def _measured_head(rec: CycleRecord) -> list[bytes]:
+    """``t``, ``index``, ``q``, ``dq``: the fields every cycle of every log starts with."""
+    index = int(rec.index)
+    if not 0 <= index < 1 << 64:
+        raise RecordError(f"index {index} does not fit in uint64")
+    return [
+        _T_T,
+        _D.pack(rec.t),
+        _T_INDEX,
+        _Q.pack(index),
+        packed_doubles(3, rec.q),
+        packed_doubles(4, rec.dq),
+    ]
+
+
 def encode_measured(rec: CycleRecord) -> bytes:
     """Serialize the measured part of a CycleRecord as ``birm.Cycle`` (a field log): ``t``,
     ``index``, ``q``, ``dq`` and, when not empty, ``x_ref``, ``xdot_ref`` and ``base_pose``.
     The planner's fields are not written at all (absent, not zero or NaN)."""
-    index = int(rec.index)
-    if not 0 <= index < 1 << 64:
-        raise RecordError(f"index {index} does not fit in uint64")
     return b"".join(
         [
-            _T_T,
-            _D.pack(rec.t),
-            _T_INDEX,
-            _Q.pack(index),
-            packed_doubles(3, rec.q),
-            packed_doubles(4, rec.dq),
+            *_measured_head(rec),
             packed_doubles(9, rec.x_ref),
             packed_doubles(10, rec.xdot_ref),
             packed_doubles(23, rec.base_pose),

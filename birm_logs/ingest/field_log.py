@@ -69,17 +69,9 @@ def write_field_log(
     if measured.pose is not None:
         pose = pose_rows(measured.pose, stamps)
     info = RunInfo(
-        planner=FIELD_PLANNER,
-        solver="",
-        ee_frame=robot.ee_frame,
+        **robot.run_fields,
         dt=dt,
-        limits=robot.limits,
-        obstacles=robot.obstacles,
-        d_s=robot.d_s,
-        delta=robot.delta,
-        scenario=robot.scenario,
-        scenario_toml=robot.scenario_toml,
-        urdf=robot.urdf,
+        planner=FIELD_PLANNER,
         software_version=VERSION,
         settings={
             **settings,
@@ -108,13 +100,8 @@ def write_field_log(
                         index=k,
                         q=measured.q[k],
                         dq=dq[k],
-                        dq_cmd=empty,
-                        lower=empty,
-                        upper=empty,
-                        x=empty,
                         x_ref=empty if x_ref is None else x_ref[k],
                         xdot_ref=empty if xdot_ref is None else xdot_ref[k],
-                        xdot_task=empty,
                         base_pose=empty if pose is None else pose[k],
                     )
                 )

@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -15,6 +16,7 @@ import pinocchio as pin
 from birm_logs.errors import ImportInputError
 from planner.errors import PlannerError
 from planner.robot.model import MAX_URDF_BYTES, RobotModel, check_urdf_text
+from planner.sim.run_info import scenario_fields
 from planner.world.scenario import load_scenario, read_regular_text
 
 _JOINT_BOUND = 1.0e3
@@ -26,16 +28,11 @@ _JOINT_BOUND = 1.0e3
 class FieldRobot:
     """Everything of a field log's run description that does not come from the recording."""
 
-    urdf: str
-    ee_frame: str
+    run_fields: dict[str, Any]
+    """RunInfo fields: ``urdf``, ``ee_frame``, ``limits``, and with a scenario its bridge
+    (``obstacles``), ``d_s``, ``delta``, ``scenario``, ``scenario_toml``."""
     joint_names: list[str]
     """The URDF's movable joints, in model order (the order of every joint vector in the log)."""
-    limits: dict[str, list[float]]
-    obstacles: list[dict[str, object]]
-    d_s: float | None
-    delta: float | None
-    scenario: str
-    scenario_toml: str
     notes: dict[str, object] = field(default_factory=dict)
     """Where the limits came from and what was assumed (logged in the run's settings)."""
 
@@ -47,18 +44,9 @@ def robot_from_scenario(scenario: str) -> FieldRobot:
         model = sc.model()
     except PlannerError as exc:
         raise ImportInputError(f"scenario {scenario}: {exc}") from None
-    return FieldRobot(
-        urdf=sc.urdf_text,
-        ee_frame=sc.ee_frame,
-        joint_names=model.joint_names,
-        limits=sc.limits.as_dict(),
-        obstacles=[{"name": m.name, "vertices": m.vertices.tolist()} for m in sc.bridge],
-        d_s=sc.safety.d_s,
-        delta=sc.safety.delta,
-        scenario=sc.name,
-        scenario_toml=sc.source_text,
-        notes={"limits": f"scenario {sc.name}"},
-    )
+    fields = scenario_fields(sc)
+    del fields["dt"]  # a field log's period is its stamps'
+    return FieldRobot(fields, model.joint_names, {"limits": f"scenario {sc.name}"})
 
 
 def _default_ee_frame(model: pin.Model) -> str:
@@ -97,16 +85,9 @@ def robot_from_urdf(urdf_path: Path, ee_frame: str | None = None) -> FieldRobot:
         "ddq_max": [_JOINT_BOUND] * model.n,
     }
     return FieldRobot(
-        urdf=text,
-        ee_frame=frame,
-        joint_names=model.joint_names,
-        limits=limits,
-        obstacles=[],
-        d_s=None,  # no planner, no obstacles: no collision rows
-        delta=None,
-        scenario="",
-        scenario_toml="",
-        notes={
+        {"urdf": text, "ee_frame": frame, "limits": limits},
+        model.joint_names,
+        {
             "limits": "urdf; ddq_max is not in a URDF: stored as 1000 (not checked)",
             "unbounded_joints": unbounded,
         },

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from planner.planners.base import Planner
 from planner.planners.cycle_record import RunInfo
 from planner.version import __version__
@@ -12,6 +14,22 @@ def software_version() -> str:
     return __version__
 
 
+def scenario_fields(scenario: Scenario) -> dict[str, Any]:
+    """The RunInfo fields a scenario fixes: the robot, Δt, the limits, the bridge, the safety
+    settings and the scenario itself (a field log imported on a scenario shares them)."""
+    return {
+        "ee_frame": scenario.ee_frame,
+        "dt": scenario.dt,
+        "limits": scenario.limits.as_dict(),
+        "obstacles": [{"name": m.name, "vertices": m.vertices.tolist()} for m in scenario.bridge],
+        "d_s": scenario.safety.d_s,
+        "delta": scenario.safety.delta,
+        "scenario": scenario.name,
+        "scenario_toml": scenario.source_text,
+        "urdf": scenario.urdf_text,
+    }
+
+
 def run_info_for(
     scenario: Scenario, planner: Planner, extra: dict[str, object] | None = None
 ) -> RunInfo:
@@ -20,15 +38,7 @@ def run_info_for(
     return RunInfo(
         planner=planner.name,
         solver=planner.solver_name,
-        ee_frame=scenario.ee_frame,
-        dt=scenario.dt,
-        limits=scenario.limits.as_dict(),
-        obstacles=[{"name": m.name, "vertices": m.vertices.tolist()} for m in scenario.bridge],
-        d_s=scenario.safety.d_s,
-        delta=scenario.safety.delta,
-        scenario=scenario.name,
-        scenario_toml=scenario.source_text,
-        urdf=scenario.urdf_text,
         software_version=software_version(),
         settings=settings,
+        **scenario_fields(scenario),
     )
