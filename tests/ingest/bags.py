@@ -55,9 +55,12 @@ def write_bag(
     joint_topic: str = "/joint_states",
     extra: Callable[..., None] | None = None,
     messages: bool = True,
+    joints: tuple[FloatArray, FloatArray] | None = None,
 ) -> Path:
-    """A ROS 2 bag at ``path`` (a directory) with JointState on ``joint_topic``; ``edit(k, q)``
-    may change the positions of message k; ``extra(writer, typestore)`` may add topics."""
+    """A ROS 2 bag at ``path`` (a directory) with JointState on ``joint_topic``: the test motion
+    of the BIRM in BAG_ORDER, or ``joints`` (q, q̇ of each stamp, in the order of ``names``);
+    ``edit(k, q)`` may change the positions of message k; ``extra(writer, typestore, stamps)``
+    may add topics."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -67,6 +70,7 @@ def write_bag(
     stamps = stamps_ns() if stamps is None else stamps
     t = (stamps - stamps[0]) / 1e9
     q, dq = motion(t)
+    q, dq = (q[:, BAG_ORDER], dq[:, BAG_ORDER]) if joints is None else joints
     names = [JOINTS[i] for i in BAG_ORDER] if names is None else list(names)
     received = np.sort(stamps) + 300_000
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
@@ -74,14 +78,14 @@ def write_bag(
         conn = w.add_connection(joint_topic, js.__msgtype__, typestore=ts)
         for k in range(len(stamps) if messages else 0):
             ns = int(stamps[k])
-            pos = q[k][BAG_ORDER]
+            pos = np.ascontiguousarray(q[k])
             if edit is not None:
                 pos = edit(k, pos.copy())
             msg = js(
                 header=header(stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
                 name=names,
                 position=pos,
-                velocity=dq[k][BAG_ORDER] if velocity else np.zeros(0),
+                velocity=np.ascontiguousarray(dq[k]) if velocity else np.zeros(0),
                 effort=np.zeros(0),
             )
             # bag (receive) time in message order, a little after the stamps, as a recorder's

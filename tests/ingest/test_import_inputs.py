@@ -287,3 +287,33 @@ def test_tf_pose_needs_its_frame(runner: CliRunner, tmp_path: Path) -> None:
     )  # fmt: skip
     assert result.exit_code == 1 and "no transform to child frame 'base_link'" in result.stderr
     assert not (tmp_path / "f.mcap").exists()
+
+
+ARM3 = Path(__file__).parents[1] / "any_robot" / "arm3.urdf"
+
+
+def test_any_robot_from_its_urdf(runner: CliRunner, tmp_path: Path) -> None:
+    """A 3-joint arm (not the BIRM), named in the bag as the vendor calls its joints."""
+    stamps = stamps_ns()
+    t = (stamps - stamps[0]) / 1e9
+    q = np.column_stack(
+        [0.1 + 0.0 * t, 0.2 + 0.05 * np.sin(t), 0.5 * np.sin(2 * t)]
+    )  # wrist, lift, turret
+    dq = np.column_stack([0.0 * t, 0.05 * np.cos(t), np.cos(2 * t)])
+    bag = write_bag(tmp_path / "bag", names=["j3", "j2", "j1"], joints=(q, dq))
+    out = tmp_path / "arm3.mcap"
+    _ok(
+        runner, "import", "ros2", str(bag), "-o", str(out), "--urdf", str(ARM3),
+        "--joint-map", "j1=turret,j2=lift,j3=wrist",
+    )  # fmt: skip
+    assert "clean" in _ok(runner, "check", str(out))
+    df = birm_logs.read_cycles(out)
+    assert [c for c in df.columns if c.startswith("q_")] == ["q_0", "q_1", "q_2"]
+    np.testing.assert_array_equal(df["q_0"], q[:, 2])  # turret first, as in the URDF
+    np.testing.assert_array_equal(df["dq_1"], dq[:, 1])
+    run = birm_logs.read_run(out)
+    assert run.settings["joint_names"] == ["turret", "lift", "wrist"]
+    assert run.limits["q_max"] == [3.0, 0.5, 2.0] and run.obstacles == [] and run.d_s is None
+    # nothing to replay it in: said in one line
+    result = runner.invoke(app, ["replay", str(out), "-p", "ke-qp", "-o", str(tmp_path / "rp")])
+    assert result.exit_code == 1 and "import it with --scenario" in result.stderr
