@@ -3,9 +3,10 @@
 optionally a platform pose (``geometry_msgs/msg/PoseStamped``, ``nav_msgs/msg/Odometry`` or
 ``tf2_msgs/msg/TFMessage``) and a reference point (``geometry_msgs/msg/PointStamped``).
 
-Stamps are the messages' header stamps. A ROS 1 bag is refused with the command that converts
-it (``rosbags-convert``): its messages carry no rosbag2 metadata and its type definitions differ
-per distribution, and one conversion step keeps this reader to one format."""
+Stamps are the messages' header stamps (the bag's receive times only when every header stamp of
+the joint topic is unset, and the log says so). A ROS 1 bag is refused with the command that
+converts it (``rosbags-convert``): its messages carry no rosbag2 metadata and its type
+definitions differ per distribution, and one conversion step keeps this reader to one format."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ POSE_TYPES = (
     "tf2_msgs/msg/TFMessage",
 )
 ROS1_MAGIC = b"#ROSBAG V2.0"
+STAMPS_HEADER = "header"
+STAMPS_RECEIVED = "bag receive time (every header stamp was unset)"
 
 
 @dataclass(frozen=True)
@@ -103,14 +106,18 @@ class _Bag:
 
 def _joints(
     bag: _Bag, topic: str, urdf_joints: list[str], joint_map: dict[str, str]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
+    """Stamps, positions and velocities (URDF order) of the joint topic, and where the stamps
+    come from: the header stamps, or the bag's receive times when a driver left every header
+    stamp unset (zero)."""
     stamps: list[int] = []
     q: list[np.ndarray] = []
     dq: list[np.ndarray] = []
     with_velocity = True
     order: np.ndarray | None = None
     last_names: list[str] = []
-    for k, (_, msg) in enumerate(bag.messages(topic, (JOINT_STATE,))):
+    received: list[int] = []
+    for k, (t_bag, msg) in enumerate(bag.messages(topic, (JOINT_STATE,))):
         names = list(msg.name)
         if order is None or names != last_names:  # the order may change between messages
             order = joint_order(names, urdf_joints, joint_map, f"{topic} message {k}", bag.path)
@@ -121,15 +128,18 @@ def _joints(
                 f"{topic} message {k}: {pos.size} positions for {len(names)} joint names", bag.path
             )
         stamps.append(_stamp_ns(msg.header))
+        received.append(t_bag)
         q.append(pos[order])
         vel = np.asarray(msg.velocity, dtype=float)
         with_velocity = with_velocity and vel.size == len(names)
         if with_velocity:
             dq.append(vel[order])
+    unset = bool(stamps) and not any(stamps)
     return (
-        np.asarray(stamps, dtype=np.int64),
+        np.asarray(received if unset else stamps, dtype=np.int64),
         np.asarray(q, dtype=float).reshape(len(q), len(urdf_joints)),
         np.asarray(dq, dtype=float) if with_velocity and dq else None,
+        STAMPS_RECEIVED if unset else STAMPS_HEADER,
     )
 
 
@@ -185,7 +195,7 @@ def read_ros2_bag(
     try:
         if bag.reader.message_count == 0:
             raise ImportInputError("the bag holds no messages", path)
-        stamps, q, dq = _joints(bag, topics.joints, urdf_joints, joint_map)
+        stamps, q, dq, stamp_source = _joints(bag, topics.joints, urdf_joints, joint_map)
         check_joints(stamps, q, dq, urdf_joints, f"topic {topics.joints}", path)
         reference = pose = None
         if topics.reference:
@@ -224,7 +234,7 @@ def read_ros2_bag(
         "pose_frame": topics.pose_frame,
         "joint_map": joint_map,
     }
-    return Measured(stamps, q, dq, "header", reference, pose), settings
+    return Measured(stamps, q, dq, stamp_source, reference, pose), settings
 
 
 _STORAGE = {".db3": "sqlite3", ".mcap": "mcap"}

@@ -56,11 +56,12 @@ def write_bag(
     extra: Callable[..., None] | None = None,
     messages: bool = True,
     joints: tuple[FloatArray, FloatArray] | None = None,
+    received: NDArray[np.int64] | None = None,
 ) -> Path:
     """A ROS 2 bag at ``path`` (a directory) with JointState on ``joint_topic``: the test motion
     of the BIRM in BAG_ORDER, or ``joints`` (q, q̇ of each stamp, in the order of ``names``);
     ``edit(k, q)`` may change the positions of message k; ``extra(writer, typestore, stamps)``
-    may add topics."""
+    may add topics; ``received``: the bag (receive) times, by default just after the stamps."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -72,7 +73,7 @@ def write_bag(
     q, dq = motion(t)
     q, dq = (q[:, BAG_ORDER], dq[:, BAG_ORDER]) if joints is None else joints
     names = [JOINTS[i] for i in BAG_ORDER] if names is None else list(names)
-    received = np.sort(stamps) + 300_000
+    received = np.sort(stamps) + 300_000 if received is None else received
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as w:
         conn = w.add_connection(joint_topic, js.__msgtype__, typestore=ts)

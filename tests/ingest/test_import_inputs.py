@@ -317,3 +317,13 @@ def test_any_robot_from_its_urdf(runner: CliRunner, tmp_path: Path) -> None:
     # nothing to replay it in: said in one line
     result = runner.invoke(app, ["replay", str(out), "-p", "ke-qp", "-o", str(tmp_path / "rp")])
     assert result.exit_code == 1 and "import it with --scenario" in result.stderr
+
+
+def test_unset_header_stamps_fall_back_to_receive_times(runner: CliRunner, tmp_path: Path) -> None:
+    stamps = stamps_ns()
+    bag = write_bag(tmp_path / "bag", stamps=np.zeros_like(stamps), received=stamps)
+    out = tmp_path / "f.mcap"
+    _ok(runner, "import", "ros2", str(bag), "-o", str(out), "--scenario", "bridge-i")
+    assert birm_logs.read_run(out).settings["stamps"].startswith("bag receive time")
+    t = birm_logs.read_cycles(out)["t"].to_numpy()
+    np.testing.assert_array_equal(np.round(t * 1e9).astype(np.int64), stamps - stamps[0])

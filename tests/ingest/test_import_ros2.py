@@ -138,3 +138,19 @@ def test_export_parquet(runner: CliRunner, field_log: Path, tmp_path: Path) -> N
     assert table.num_rows == stamps_ns().size
     assert "dq_cmd_0" not in table.column_names
     assert table.schema.metadata[b"birm.run.source"] == b"field"
+
+
+def test_report_draws_the_field_log_against_time_in_seconds(
+    runner: CliRunner, field_log: Path, tmp_path: Path
+) -> None:
+    from birm_logs.viz.figures import fig8b
+    from birm_logs.viz.log_summary import summarize_log
+
+    _birm(runner, "report", str(field_log), "-o", str(tmp_path))
+    assert (tmp_path / "fig8b_kinetic_energy.png").stat().st_size > 0
+    ax = fig8b([summarize_log(field_log)]).axes[0]
+    assert "(s)" in ax.get_xlabel()
+    (line,) = ax.get_lines()
+    x = np.asarray(line.get_xdata(), dtype=float)
+    # the stamps' own time (0 .. 3 s), not the cycle index (0 .. 300)
+    assert x.min() == 0.0 and abs(x.max() - SECONDS) < 1e-9
