@@ -4,9 +4,10 @@ optionally a platform pose (``geometry_msgs/msg/PoseStamped``, ``nav_msgs/msg/Od
 ``tf2_msgs/msg/TFMessage``) and a reference point (``geometry_msgs/msg/PointStamped``).
 
 Stamps are the messages' header stamps (the bag's receive times only when every header stamp of
-the joint topic is unset, and the log says so). A ROS 1 bag is refused with the command that
-converts it (``rosbags-convert``): its messages carry no rosbag2 metadata and its type
-definitions differ per distribution, and one conversion step keeps this reader to one format."""
+the joint topic is unset, and the log says so). A ROS 1 bag is refused, naming the
+``rosbags-convert`` command that turns it into a ROS 2 bag: rosbags could read it, but a
+second input path (ROS 1 serialization, its own type store) would need its own tests, and the
+conversion is one command."""
 
 from __future__ import annotations
 
