@@ -4,7 +4,7 @@ or as ``CycleRecord`` objects."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from birm_logs.format.names import (
     SchemaKey,
 )
 from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
 from planner.errors import ModelError
@@ -48,6 +49,10 @@ SCALARS_AFTER = (
     "kinetic_energy",
     "min_clearance",
 )
+RENAMED = {"kinetic_energy": "ke_command"}
+"""Cycle fields whose column is named for what it is: the planner's logged kinetic energy is
+that of its command, ½ q̇_cmdᵀM(q)q̇_cmd, not the measured one (birm_logs.read_cycles adds the
+measured ``kinetic_energy``, as compare computes it)."""
 STATUS_CATEGORIES = [*STATUS_NAMES.values(), "unknown"]
 
 
@@ -258,7 +263,7 @@ def columns_to_arrow(
                 (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
             )
         else:
-            out.append((name, pa.array(cols.scalars[name])))
+            out.append((RENAMED.get(name, name), pa.array(cols.scalars[name])))
     out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
@@ -271,14 +276,18 @@ def columns_to_arrow(
                 pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
             )
         )
-    return pa.table(dict(out)).replace_schema_metadata(_schema_meta(path, schema_version, joints))
+    return _finish(out, path, schema_version, joints)
 
 
-def _schema_meta(path: Path, schema_version: int, joints: Joints | None) -> dict[str, str]:
+def _finish(
+    out: list[tuple[str, pa.Array]], path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    """The table of ``out`` with its units and the schema metadata."""
+    table = with_units(pa.table(dict(out)), [t for _, t in joints or ()])
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
-    return meta
+    return table.replace_schema_metadata(meta)
 
 
 def _measured_table(
@@ -293,7 +302,17 @@ def _measured_table(
     widths["base_pose"] = POSE_WIDTH
     for name in measured_fields(cols):
         out += _fixed_columns(name, *cols.lists[name], n, widths[name])
-    return pa.table(dict(out)).replace_schema_metadata(_schema_meta(path, schema_version, joints))
+    return _finish(out, path, schema_version, joints)
+
+
+def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:
+    """``table`` with each field's SI unit as its metadata ``{"unit": ...}`` (birm_logs.format.
+    units); schema metadata kept."""
+    fields = []
+    for f in table.schema:
+        unit = column_unit(f.name, joint_types)
+        fields.append(f.with_metadata({UNIT_KEY: unit.encode()}) if unit else f)
+    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
 
 
 def records(
