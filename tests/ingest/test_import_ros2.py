@@ -27,11 +27,8 @@ def runner() -> CliRunner:
     return CliRunner()
 
 
-@pytest.fixture(scope="module", params=STORAGES)
-def field_log(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The test bag imported on bridge-i's robot, once per storage."""
-    storage = request.param
-    d = tmp_path_factory.mktemp(f"ros2-{storage}")
+def _imported(d: Path, storage: str) -> Path:
+    """The test bag in ``storage``, imported on bridge-i's robot."""
     bag = write_bag(d / "bag", storage)
     out = d / "field.mcap"
     result = CliRunner().invoke(
@@ -39,6 +36,12 @@ def field_log(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathF
     )
     assert result.exit_code == 0, result.output
     return out
+
+
+@pytest.fixture(scope="module", params=STORAGES)
+def field_log(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The test bag imported, once per storage."""
+    return _imported(tmp_path_factory.mktemp(f"ros2-{request.param}"), request.param)
 
 
 def _birm(runner: CliRunner, *args: str) -> str:
@@ -52,10 +55,14 @@ def test_check_is_clean(runner: CliRunner, field_log: Path) -> None:
 
 
 def test_the_log_keeps_what_was_measured_and_only_that(field_log: Path) -> None:
-    df = birm_logs.read_cycles(field_log)
+    table = birm_logs.read_cycles_arrow(field_log)
+    df = table.to_pandas()
     q_cols = [f"q_{i}" for i in range(5)]
     dq_cols = [f"dq_{i}" for i in range(5)]
-    assert list(df.columns) == ["t", "index", *q_cols, *dq_cols]  # no planner column at all
+    derived = ["kinetic_energy", "tracking_error", "clearance"]  # computed on reading
+    # what was measured, and no planner column at all (not NaN: absent)
+    assert list(df.columns) == ["t", "timestamp", "index", *q_cols, *dq_cols, *derived]
+    assert table.column("tracking_error").null_count == len(df)  # no reference was recorded
     stamps = stamps_ns()
     with LogFile(field_log) as log:
         meta, _ = log.run_records(attachments=False)
@@ -63,9 +70,9 @@ def test_the_log_keeps_what_was_measured_and_only_that(field_log: Path) -> None:
     start = int(meta[RunKey.START_TIME_NS])
     assert start == stamps[0]
     # the original header stamps, exactly (to the nanosecond)
-    np.testing.assert_array_equal(
-        np.round(df["t"].to_numpy() * 1e9).astype(np.int64) + start, stamps
-    )
+    t_ns = np.round(df["t"].to_numpy() * 1e9).astype(np.int64)
+    np.testing.assert_array_equal(t_ns + start, stamps)
+    np.testing.assert_array_equal(table.column("timestamp").cast("int64").to_numpy(), stamps)
     q, dq = motion((stamps - stamps[0]) / 1e9)
     # the bag's joint order (joint4, joint1, ...) is undone: URDF order
     np.testing.assert_allclose(df[q_cols].to_numpy(), q, rtol=0, atol=1e-15)
@@ -141,11 +148,13 @@ def test_export_parquet(runner: CliRunner, field_log: Path, tmp_path: Path) -> N
 
 
 def test_report_draws_the_field_log_against_time_in_seconds(
-    runner: CliRunner, field_log: Path, tmp_path: Path
+    runner: CliRunner, tmp_path: Path
 ) -> None:
+    """Once (the figures cost ~10 s; the storage only matters to the import, tested above)."""
     from birm_logs.viz.figures import fig8b
     from birm_logs.viz.log_summary import summarize_log
 
+    field_log = _imported(tmp_path, "mcap")
     _birm(runner, "report", str(field_log), "-o", str(tmp_path))
     assert (tmp_path / "fig8b_kinetic_energy.png").stat().st_size > 0
     ax = fig8b([summarize_log(field_log)]).axes[0]
