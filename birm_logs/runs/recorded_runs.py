@@ -20,8 +20,9 @@ from birm_logs.errors import LogError
 from birm_logs.format.names import LogSource
 from birm_logs.io.outputs import KeepPartial, atomic_output
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
-from planner.planners.base import CycleInput, Planner
+from planner.planners.base import Planner
 from planner.planners.cycle_record import CycleRecord, CycleSink, RunInfo
+from planner.planners.open_loop import RecordedStates, open_loop_records
 from planner.planners.registry import make_planner
 from planner.sim.run_info import run_info_for
 from planner.sim.simulator import SimulationResult, simulate
@@ -218,20 +219,27 @@ def replay_closed_loop(
 
 
 def _open_loop_inputs(
-    frame: pd.DataFrame, run: RunInfo, scenario: Scenario, log: Path
+    frame: pd.DataFrame, run: RunInfo | None, scenario: Scenario | None, log: Path | None
 ) -> dict[str, np.ndarray]:
     """q, dq, x_ref, xdot_ref and base_pose of every recorded cycle. A field log without a
     reference takes the scenario's path at t_{k+1} (as a simulation would), without a platform
     pose the nominal one."""
-    n = len(run.limits["q_min"])
+    n = (
+        len(run.limits["q_min"])
+        if run is not None
+        else sum(1 for c in frame.columns if c.removeprefix("q_").isdigit())
+    )
     widths = {"q": n, "dq": n, "x_ref": 3, "xdot_ref": 3, "base_pose": 7}
     found = {key: _columns(frame, key, w) for key, w in widths.items()}
     q, dq, x_ref, xdot_ref, pose = (found[k] for k in widths)
     if q is None or dq is None:
         raise LogError("the log has no joint positions or velocities to replay", log)
     if x_ref is None or xdot_ref is None:
+        if scenario is None:
+            raise LogError("the log has no reference to replay against", log)
         t = frame["t"].to_numpy(dtype=float)
-        t_next = np.append(t[1:], t[-1:] + run.dt)
+        dt = run.dt if run is not None else scenario.dt
+        t_next = np.append(t[1:], t[-1:] + dt)
         ref = [scenario.path.sample(float(tk)) for tk in t_next]
         x_ref = np.array([r[0] for r in ref]).reshape(-1, 3)
         xdot_ref = np.array([r[1] for r in ref]).reshape(-1, 3)
@@ -240,35 +248,49 @@ def _open_loop_inputs(
     return {"q": q, "dq": dq, "x_ref": x_ref, "xdot_ref": xdot_ref, "base_pose": pose}
 
 
+def recorded_states(
+    frame: pd.DataFrame,
+    run: RunInfo | None = None,
+    scenario: Scenario | None = None,
+    log: Path | None = None,
+) -> RecordedStates:
+    """The measured states and references of a `read_cycles` frame, as open loop feeds them
+    (with ``run`` and ``scenario``, a field log's missing reference and pose filled in as
+    `_open_loop_inputs` says)."""
+    cols = _open_loop_inputs(frame, run, scenario, log)
+    return RecordedStates(
+        frame["t"].to_numpy(dtype=float),
+        frame["index"].to_numpy(),
+        cols["q"],
+        cols["dq"],
+        cols["x_ref"],
+        cols["xdot_ref"],
+        cols["base_pose"],
+    )
+
+
 def replay_open_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+    log: Path,
+    planner_name: str,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    batched: bool = True,
 ) -> int:
-    """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
+    """Re-solve every recorded cycle from its recorded state; returns the cycle count.
+
+    `batched` solves the cycles in compiled blocks where the planner allows it
+    (planner/planners/open_loop.py; the same records as cycle by cycle)."""
     run, scenario, frame, planner, info = _replay_inputs(
         log, planner_name, "replay-open-loop", require_cycles=False
     )
-    t = frame["t"].to_numpy(dtype=float)
-    cols = _open_loop_inputs(frame, run, scenario, log)
-    index = frame["index"].to_numpy()
-    total = len(frame)
+    states = recorded_states(frame, run, scenario, log)
+    total = len(states)
     every = max(1, total // 200)
-    planner.reset()
 
     def body(rec: CycleSink) -> None:
-        for k in range(total):
-            rec.write(
-                planner.step(
-                    CycleInput(
-                        float(t[k]),
-                        int(index[k]),
-                        cols["q"][k],
-                        cols["dq"][k],
-                        cols["x_ref"][k],
-                        cols["xdot_ref"][k],
-                        cols["base_pose"][k],
-                    )
-                )
-            )
+        for k, record in enumerate(open_loop_records(planner, states, batched=batched)):
+            rec.write(record)
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 
@@ -276,4 +298,7 @@ def replay_open_loop(
     return total
 
 
-REPLAY_MODES = {"closed-loop": replay_closed_loop, "open-loop": replay_open_loop}
+REPLAY_MODES: dict[str, Callable[[Path, str, Path, Progress | None], object]] = {
+    "closed-loop": replay_closed_loop,
+    "open-loop": replay_open_loop,
+}
