@@ -7,7 +7,7 @@ import os
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -15,6 +15,7 @@ from rich.table import Table
 
 from cli.errors import CliError, handle_errors, usage_error_line
 from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
+from cli.importing import import_app
 from cli.options import (
     Drift,
     LogPath,
@@ -29,6 +30,9 @@ from cli.options import (
 )
 from cli.progress import prepare_planner_code, progress_bar
 
+if TYPE_CHECKING:
+    from planner.planners.cycle_record import RunInfo
+
 app = typer.Typer(
     name="birm",
     help="Planner and log tools for the BIRM bridge inspection manipulator. "
@@ -41,6 +45,7 @@ scenario_app = typer.Typer(
     help="Built-in scenarios (bridge, path, limits, Δt) as TOML.", no_args_is_help=True
 )
 app.add_typer(scenario_app, name="scenario")
+app.add_typer(import_app, name="import")
 
 
 def _print_version(value: bool) -> None:
@@ -244,7 +249,7 @@ def info(log: LogPath) -> None:
     if run is not None:
         rows += [
             ("scenario", run.scenario),
-            ("planner", f"{run.planner} (solver {run.solver})"),
+            _source_row(run),
             ("dt", f"{run.dt} s"),
             ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
         ]
@@ -258,6 +263,20 @@ def info(log: LogPath) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         typer.echo(f"{key:<{width}}  {value}")
+
+
+def _source_row(run: RunInfo) -> tuple[str, str]:
+    """What made the log: a planner (and its solver), or field data brought in by `import`."""
+    from birm_logs.format.names import LogSource
+
+    if run.source == LogSource.FIELD:
+        s = run.settings
+        return (
+            "source",
+            f"field data from {s.get('imported_from', '?')} ({s.get('format', '?')}), "
+            f"velocities {s.get('velocity', '?')}",
+        )
+    return ("planner", f"{run.planner} (solver {run.solver})")
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:

@@ -13,7 +13,16 @@ from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
-from birm_logs.format.names import PLAN_STATUS_NAMES, STATUS_NAMES, Attachment, SchemaKey
+from birm_logs.format.names import (
+    MEASURED_OPTIONAL,
+    MEASURED_VECTORS,
+    PLAN_STATUS_NAMES,
+    STATUS_NAMES,
+    Attachment,
+    LogSource,
+    RunKey,
+    SchemaKey,
+)
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
@@ -197,11 +206,34 @@ def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa
     return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
 
 
+def is_field_log(log: LogFile) -> bool:
+    """The log's ``birm.run`` says ``source = "field"`` (measured data, no planner fields)."""
+    meta, _ = log.run_records(attachments=False)
+    return (meta or {}).get(RunKey.SOURCE, LogSource.PLANNER) == LogSource.FIELD
+
+
+def measured_fields(cols: Columns) -> list[str]:
+    """The vector fields a field log's table has: q and dq, and those of MEASURED_OPTIONAL
+    that the log carries."""
+    present = [name for name in MEASURED_OPTIONAL if cols.n and cols.lists[name][0][-1] > 0]
+    return [*MEASURED_VECTORS, *present]
+
+
 def columns_to_arrow(
-    cols: Columns, names: NameTable, path: Path, schema_version: int, joints: Joints | None
+    cols: Columns,
+    names: NameTable,
+    path: Path,
+    schema_version: int,
+    joints: Joints | None,
+    *,
+    measured_only: bool = False,
 ) -> pa.Table:
     """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
-    widest record when the log's URDF is unusable."""
+    widest record when the log's URDF is unusable. ``measured_only`` (a field log): ``t``,
+    ``index`` and the vector columns of ``measured_fields``; the planner's columns are absent,
+    not NaN."""
+    if measured_only:
+        return _measured_table(cols, path, schema_version, joints)
     n = cols.n
     n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
@@ -244,11 +276,33 @@ def columns_to_arrow(
                 pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
             )
         )
+    return _finish(out, path, schema_version, joints)
+
+
+def _finish(
+    out: list[tuple[str, pa.Array]], path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    """The table of ``out`` with its units and the schema metadata."""
     table = with_units(pa.table(dict(out)), [t for _, t in joints or ()])
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
     return table.replace_schema_metadata(meta)
+
+
+def _measured_table(
+    cols: Columns, path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    n = cols.n
+    out: list[tuple[str, pa.Array]] = [
+        ("t", pa.array(cols.scalars["t"])),
+        ("index", pa.array(cols.scalars["index"])),
+    ]
+    widths = {**dict.fromkeys(JOINT_FIELDS, len(joints) if joints else 0), **VECTOR_WIDTHS}
+    widths["base_pose"] = POSE_WIDTH
+    for name in measured_fields(cols):
+        out += _fixed_columns(name, *cols.lists[name], n, widths[name])
+    return _finish(out, path, schema_version, joints)
 
 
 def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:

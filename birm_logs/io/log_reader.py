@@ -21,6 +21,7 @@ from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import (
     NameTable,
     columns_to_arrow,
+    is_field_log,
     iter_columns,
     log_joints,
     read_columns,
@@ -32,9 +33,12 @@ from planner.planners.cycle_record import CycleRecord, RunInfo
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
     """One row per cycle: ``t``, ``index``, ``q_0`` … ``q_{n-1}`` (n: the joints of the log's
-    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs)."""
+    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs).
+    A field log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
     cols, names, version, joints = read_columns(path)
-    return columns_to_arrow(cols, names, Path(path), version, joints)
+    with LogFile(path) as log:
+        measured_only = is_field_log(log)
+    return columns_to_arrow(cols, names, Path(path), version, joints, measured_only=measured_only)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -51,8 +55,11 @@ def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
     names = NameTable()
     with LogFile(path) as log:
         joints = log_joints(log)
+        measured_only = is_field_log(log)
         for cols in iter_columns(log, names):
-            yield columns_to_arrow(cols, names, log.path, log.schema_version, joints)
+            yield columns_to_arrow(
+                cols, names, log.path, log.schema_version, joints, measured_only=measured_only
+            )
 
 
 def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
