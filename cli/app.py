@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -15,6 +16,11 @@ from rich.table import Table
 
 from cli.errors import CliError, handle_errors
 from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
+from cli.live import Host as HostOption
+from cli.live import Live as LiveOption
+from cli.live import LiveWait as LiveWaitOption
+from cli.live import Port as PortOption
+from cli.live import start_live_view
 from cli.options import (
     Drift,
     LogPath,
@@ -27,6 +33,7 @@ from cli.options import (
     Seed,
     Workers,
 )
+from cli.options import Foxglove as FoxgloveOption
 from cli.progress import prepare_planner_code, progress_bar
 
 app = typer.Typer(
@@ -98,9 +105,15 @@ def simulate(
     rerun: Annotated[
         bool, typer.Option("--rerun", help="Stream the run live to a Rerun viewer.")
     ] = False,
+    live: LiveOption = False,
+    host: HostOption = "127.0.0.1",
+    port: PortOption = 8765,
+    live_wait: LiveWaitOption = 0.0,
+    foxglove: FoxgloveOption = True,
 ) -> None:
     """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
-    from birm_logs.runs.recorded_runs import record_simulation
+    from birm_logs.runs.recorded_runs import TeeSink, record_simulation
+    from planner.planners.cycle_record import CycleSink
     from planner.world.scenario import load_scenario
     from planner.world.scenario_schema import check_run_cycles, check_seed
 
@@ -110,24 +123,28 @@ def simulate(
     refuse_overwrite(scenario_inputs(scenario), [output])
     sc = load_scenario(scenario)
     n = sc.cycles if cycles is None else cycles
-    live = None
+    sinks: list[CycleSink] = []
     if rerun:
         from birm_logs.viz.rerun_view import RerunLiveSink
 
-        live = RerunLiveSink.for_scenario(sc, planner)
+        sinks.append(RerunLiveSink.for_scenario(sc, planner))
     prepare_planner_code()
-    with progress_bar(f"{planner} on {sc.name}", n) as update:
-        result = record_simulation(
-            sc,
-            planner,
-            output,
-            cycles=n,
-            seed=seed,
-            platform_drift_m=platform_drift,
-            collision=collision_rows,
-            progress=update,
-            live=live,
-        )
+    with contextlib.ExitStack() as stack:
+        if live:
+            sinks.append(stack.enter_context(start_live_view(sc, planner, host, port, live_wait)))
+        with progress_bar(f"{planner} on {sc.name}", n) as update:
+            result = record_simulation(
+                sc,
+                planner,
+                output,
+                cycles=n,
+                seed=seed,
+                platform_drift_m=platform_drift,
+                collision=collision_rows,
+                progress=update,
+                live=TeeSink(*sinks) if len(sinks) > 1 else (sinks[0] if sinks else None),
+                foxglove=foxglove,
+            )
     counts = ", ".join(f"{k} {v}" for k, v in sorted(result.status_counts.items()))
     out.print(f"wrote {output} ({result.cycles} cycles: {counts})")
 
@@ -147,6 +164,7 @@ def replay(
     ] = Mode.closed_loop,
     workers: Workers = 1,
     scheduler: Scheduler = None,
+    foxglove: FoxgloveOption = True,
 ) -> None:
     """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
     _check_many(logs, workers, scheduler)
@@ -158,7 +176,7 @@ def replay(
     for name in planner:
         if name not in known:
             raise UnknownPlannerError(name, known)
-    tasks = plan_replays(logs, planner, output, mode.value)
+    tasks = plan_replays(logs, planner, output, mode.value, foxglove=foxglove)
     refuse_overwrite(logs, [t.out for t in tasks])
     output.mkdir(parents=True, exist_ok=True)
     prepare_planner_code()

@@ -49,3 +49,11 @@ Scheduler = Annotated[
         "same birm and sees the same paths.",
     ),
 ]
+Foxglove = Annotated[
+    bool,
+    typer.Option(
+        "--foxglove/--no-foxglove",
+        help="Write Foxglove's channels (/tf, /joint_states, /birm/scene, /robot_description, "
+        "/birm/log) beside /birm/cycle; --no-foxglove: a minimal log.",
+    ),
+]

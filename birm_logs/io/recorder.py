@@ -45,6 +45,7 @@ from birm_logs.format.names import (
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import run_metadata
 from birm_logs.format.schema import file_descriptor_set
+from birm_logs.io.foxglove_channels import FoxgloveChannels
 from birm_logs.mcap.writer import McapFileWriter
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
@@ -62,7 +63,8 @@ class Recorder:
     ``robot_points`` seeds the name table of ``CycleRecord.distance_points`` (names met later
     are added as they come); obstacles are seeded from ``run_info.obstacles`` in order.
     The file is finished (summary and index written) on ``close``/exit of the ``with`` block,
-    also when the block raises.
+    also when the block raises. ``foxglove=False`` leaves out Foxglove's channels (/tf,
+    /joint_states, /birm/scene, /robot_description, /birm/log) for a minimal log.
     """
 
     def __init__(
@@ -78,6 +80,7 @@ class Recorder:
         start_time_ns: int | None = None,
         watchdog: bool = True,
         background: bool = True,
+        foxglove: bool = True,
     ) -> None:
         if not flush_interval_s > 0:
             raise ValueError("flush_interval_s must be > 0 (math.inf disables time flushing)")
@@ -144,6 +147,8 @@ class Recorder:
             self._obstacles.setdefault(str(obs.get("name", "")), len(self._obstacles))
         self._names_changed = True
         self._write_names(self._t0_ns)
+        # Foxglove's well-known channels (birm_logs.io.foxglove_channels); off: a minimal log
+        self._fox = FoxgloveChannels(w, run_info, self._t0_ns) if foxglove else None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if watchdog and math.isfinite(self.flush_interval_s):
@@ -180,7 +185,10 @@ class Recorder:
             now = time.monotonic()
             if not self._w.chunk_open:
                 self._chunk_born = now
-            self._w.add_message(self._ch_cycle, t_ns, time.time_ns(), data, self._count)
+            pub = time.time_ns()
+            self._w.add_message(self._ch_cycle, t_ns, pub, data, self._count)
+            if self._fox is not None:
+                self._fox.cycle(record, t_ns, pub)
             self._count += 1
             if now - self._chunk_born >= self._max_age:
                 self._flush_locked()
@@ -206,6 +214,8 @@ class Recorder:
             if not self._w.chunk_open:
                 self._chunk_born = time.monotonic()
             self._w.add_message(self._ch_event, t_ns, time.time_ns(), msg.SerializeToString())
+            if self._fox is not None:
+                self._fox.event(t_ns, level, text)
 
     def flush(self) -> None:
         """Put everything written so far into the file now: on return it is written (the

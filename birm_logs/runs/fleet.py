@@ -34,6 +34,8 @@ class ReplayTask:
     planner: str
     mode: str
     out: Path
+    foxglove: bool = True
+    """Write Foxglove's channels beside /birm/cycle (birm_logs.io.foxglove_channels)."""
 
     def __str__(self) -> str:
         return f"{self.log.name} {self.planner} {self.mode}"
@@ -58,7 +60,12 @@ def replay_output_name(log: Path, planner: str, mode: str) -> str:
 
 
 def plan_replays(
-    logs: Iterable[Path], planners: Sequence[str], out_dir: Path, mode: str = "closed-loop"
+    logs: Iterable[Path],
+    planners: Sequence[str],
+    out_dir: Path,
+    mode: str = "closed-loop",
+    *,
+    foxglove: bool = True,
 ) -> list[ReplayTask]:
     """One task per (log, planner), outputs named by `replay_output_name` in ``out_dir``.
 
@@ -85,7 +92,7 @@ def plan_replays(
                     "rename one or replay them into different directories"
                 )
             seen[out] = log
-            tasks.append(ReplayTask(log, name, mode, out))
+            tasks.append(ReplayTask(log, name, mode, out, foxglove))
     return tasks
 
 
@@ -94,7 +101,9 @@ def replay_task(task: ReplayTask) -> ReplayResult:
     from birm_logs.runs.recorded_runs import REPLAY_MODES
 
     t0, c0 = time.perf_counter(), time.process_time()
-    result: Any = REPLAY_MODES[task.mode](task.log, task.planner, task.out, None)
+    result: Any = REPLAY_MODES[task.mode](
+        task.log, task.planner, task.out, None, foxglove=task.foxglove
+    )
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     if isinstance(result, int):  # open loop returns the cycle count
         cycles, counts = result, {}

@@ -49,6 +49,7 @@ def record_to(
     body: Callable[[CycleSink], R],
     *,
     live: CycleSink | None = None,
+    foxglove: bool = True,
 ) -> R:
     """Record ``body(sink)`` (a simulation or a replay) to ``out`` through a temporary file that
     is renamed onto ``out`` when done.
@@ -68,7 +69,7 @@ def record_to(
             deferred_interrupts(),
         ):
             try:
-                with Recorder(tmp, info) as rec:
+                with Recorder(tmp, info, foxglove=foxglove) as rec:
                     sink = InterruptibleSink(rec if live is None else TeeSink(rec, live))
                     try:
                         return body(sink)
@@ -105,6 +106,7 @@ def record_simulation(
     progress: Progress | None = None,
     live: CycleSink | None = None,
     planner_settings: dict[str, Any] | None = None,
+    foxglove: bool = True,
 ) -> SimulationResult:
     """Simulate `planner_name` on `scenario`, recording every cycle to `out` (MCAP)."""
     planner = make_planner(planner_name, scenario, collision=collision, **(planner_settings or {}))
@@ -127,6 +129,7 @@ def record_simulation(
             progress=progress,
         ),
         live=live,
+        foxglove=foxglove,
     )
 
 
@@ -160,7 +163,12 @@ def _replay_inputs(
 
 
 def replay_closed_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+    log: Path,
+    planner_name: str,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    foxglove: bool = True,
 ) -> SimulationResult:
     """Re-run the log's scenario, platform poses and seed with another planner."""
     run, scenario, frame, planner, info = _replay_inputs(
@@ -187,11 +195,17 @@ def replay_closed_loop(
             dq0=dq0,
             progress=progress,
         ),
+        foxglove=foxglove,
     )
 
 
 def replay_open_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+    log: Path,
+    planner_name: str,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    foxglove: bool = True,
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count."""
     _run, _scenario, frame, planner, info = _replay_inputs(
@@ -225,7 +239,7 @@ def replay_open_loop(
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 
-    record_to(out, info, body)
+    record_to(out, info, body, foxglove=foxglove)
     return total
 
 

@@ -1,0 +1,184 @@
+"""The robot and the bridge of a run as Foxglove sees them: the frame tree of the URDF (for
+``/tf``), the robot's collision capsules and the bridge members (for ``/birm/scene``).
+
+Frames: ``world`` (the bridge frame) → ``platform`` (the logged base pose) → the URDF's root link
+(fixed to the platform) → every URDF link by its joint, named as in the URDF, so Foxglove's URDF
+layer and /tf agree. Each /tf entry is a link's pose in its parent link: it depends on its own
+joint value only, so no forward kinematics is composed per cycle; a compiled loop gives the
+moving joints' entries (pinocchio's own ``liMi`` is the fallback for joints that are not one
+fixed axis). tests/viz/test_foxglove_channels.py composes them and compares with pinocchio.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
+
+from planner.errors import ModelError
+from planner.jit import njit
+from planner.robot.model import RobotModel
+
+FloatArray = NDArray[np.float64]
+WORLD_FRAME = "world"
+PLATFORM_FRAME = "platform"
+_IDENTITY = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _quat_xyzw(R: FloatArray) -> FloatArray:
+    return np.asarray(pin.Quaternion(np.asarray(R, float)).coeffs(), float)  # x, y, z, w
+
+
+@njit
+def _joint_entries(
+    q: FloatArray,
+    place_q: FloatArray,
+    place_p: FloatArray,
+    place_R: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    out: FloatArray,
+) -> None:
+    """out[k] = pose (xyz, quaternion xyzw) of joint k's frame in its parent's: placement_k ·
+    exp(axis_k q_k)."""
+    for k in range(q.shape[0]):
+        ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
+        px, py, pz, pw = place_q[k, 0], place_q[k, 1], place_q[k, 2], place_q[k, 3]
+        if prismatic[k]:
+            d = q[k]
+            for i in range(3):
+                out[k, i] = place_p[k, i] + d * (
+                    place_R[k, i, 0] * ax + place_R[k, i, 1] * ay + place_R[k, i, 2] * az
+                )
+            out[k, 3], out[k, 4], out[k, 5], out[k, 6] = px, py, pz, pw
+        else:
+            s = math.sin(0.5 * q[k])
+            bw = math.cos(0.5 * q[k])
+            bx, by, bz = ax * s, ay * s, az * s
+            out[k, 0], out[k, 1], out[k, 2] = place_p[k, 0], place_p[k, 1], place_p[k, 2]
+            out[k, 3] = pw * bx + px * bw + py * bz - pz * by
+            out[k, 4] = pw * by - px * bz + py * bw + pz * bx
+            out[k, 5] = pw * bz + px * by - py * bx + pz * bw
+            out[k, 6] = pw * bw - px * bx - py * by - pz * bz
+
+
+@dataclass(frozen=True)
+class Capsule:
+    name: str
+    frame: str
+    a: FloatArray
+    b: FloatArray
+    radius: float
+
+
+class RobotFrames:
+    """The /tf tree of one URDF: ``edges`` (parent, child) in order; ``fixed`` the entries that
+    never change (index → pose); the others, one per moving joint in pinocchio's joint order,
+    come from `moving(q, out)`."""
+
+    def __init__(self, urdf: str, ee_frame: str = "ee") -> None:
+        self.model = RobotModel(urdf, ee_frame=ee_frame)
+        m = self.model
+        root = ET.fromstring(urdf)
+        joints = {j.get("name"): j for j in root.iter("joint")}
+        found = [j.find("child") for j in joints.values()]
+        children = {str(c.get("link")) for c in found if c is not None}
+        roots = [str(lk.get("name")) for lk in root.iter("link") if lk.get("name") not in children]
+        self.root_link = roots[0] if roots else "base_link"
+        self.joint_names = list(m.joint_names)
+        self.n = m.n
+        child_of = {}
+        for name in self.joint_names:
+            el = joints.get(name)
+            child = el.find("child") if el is not None else None
+            child_of[name] = str(child.get("link")) if child is not None else name
+        self.joint_links = [child_of[n] for n in self.joint_names]
+        edges: list[tuple[str, str]] = [
+            (WORLD_FRAME, PLATFORM_FRAME),
+            (PLATFORM_FRAME, self.root_link),
+        ]
+        fixed: dict[int, tuple[float, ...]] = {1: _IDENTITY}
+        for k in range(1, self.n + 1):
+            parent = int(m.model.parents[k])
+            plink = self.root_link if parent == 0 else self.joint_links[parent - 1]
+            edges.append((plink, self.joint_links[k - 1]))
+        for el in joints.values():
+            if el.get("type") != "fixed":
+                continue
+            par, chi = el.find("parent"), el.find("child")
+            if par is None or chi is None:
+                continue
+            origin = el.find("origin")
+            xyz = _floats(None if origin is None else origin.get("xyz"))
+            rpy = _floats(None if origin is None else origin.get("rpy"))
+            quat = _quat_xyzw(pin.rpy.rpyToMatrix(*rpy))
+            fixed[len(edges)] = tuple(xyz) + tuple(quat)
+            edges.append((str(par.get("link")), str(chi.get("link"))))
+        self.edges = edges
+        self.fixed = fixed
+        self.chain = m.serial_chain()
+        if self.chain is not None:
+            c = self.chain
+            self._args = (
+                np.array([_quat_xyzw(R) for R in c.place_R]).reshape(self.n, 4),
+                np.ascontiguousarray(c.place_p),
+                np.ascontiguousarray(c.place_R),
+                np.ascontiguousarray(c.axis),
+                np.ascontiguousarray(c.prismatic),
+            )
+
+    def moving(self, q: FloatArray, out: FloatArray) -> None:
+        """``out`` (n, 7): each moving joint's entry at joint values ``q``."""
+        if self.chain is not None:
+            _joint_entries(q, *self._args, out)
+            return
+        m = self.model
+        pin.forwardKinematics(m.model, m.data, np.asarray(q, float))
+        for k in range(1, self.n + 1):
+            li = m.data.liMi[k]
+            out[k - 1, :3] = li.translation
+            out[k - 1, 3:] = _quat_xyzw(li.rotation)
+
+    def capsules(self) -> list[Capsule]:
+        """The collision shapes the planner measures, each in its link's frame."""
+        return [
+            Capsule(s.name, self.joint_links[s.joint_index], s.a, s.b, s.radius)
+            for s in self.model.collision_shapes
+        ]
+
+
+def robot_frames(urdf: str, ee_frame: str) -> RobotFrames | None:
+    """The frame tree of ``urdf``, or None when it has no joints or pinocchio refuses it (a
+    log's channels then carry the platform alone)."""
+    try:
+        frames = RobotFrames(urdf, ee_frame)
+    except (ModelError, ET.ParseError):
+        return None
+    return frames if frames.n > 0 else None
+
+
+def _floats(text: str | None) -> list[float]:
+    return [float(v) for v in (text or "0 0 0").split()]
+
+
+def hull_triangles(vertices: object) -> FloatArray:
+    """(T, 3, 3) outward triangles of the convex hull of ``vertices`` (m); flat or degenerate
+    members give their points as one fan (a member of 3 points is one triangle)."""
+    V = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    if len(V) < 3:
+        return np.zeros((0, 3, 3))
+    try:
+        hull = ConvexHull(V)
+    except (QhullError, ValueError):
+        return np.array([[V[0], V[i], V[i + 1]] for i in range(1, len(V) - 1)])
+    tris = V[hull.simplices]
+    centre = V.mean(axis=0)
+    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    flip = np.einsum("ij,ij->i", normals, tris[:, 0] - centre) < 0
+    tris[flip] = tris[flip][:, ::-1]
+    return tris

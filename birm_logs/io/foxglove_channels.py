@@ -1,0 +1,52 @@
+"""The Foxglove channels of a birm log, on the recorder's MCAP writer (``Recorder(...,
+foxglove=True)``, the default): /tf, /joint_states, /birm/scene, /robot_description, /birm/log.
+
+Readers and analyses never look at them (they read /birm/cycle); they are there so that
+Foxglove's 3D, joint and log panels and rerun's MCAP loader show the run without birm.
+"""
+
+from __future__ import annotations
+
+import time
+
+from birm_logs.format.foxglove_messages import FoxgloveTopic, log_message
+from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
+from birm_logs.format.names import MESSAGE_ENCODING, SCHEMA_ENCODING
+from birm_logs.mcap.writer import McapFileWriter
+from planner.planners.cycle_record import CycleRecord, RunInfo
+
+
+class FoxgloveChannels:
+    """Registers the channels on ``w`` and writes the run's static messages at ``t0_ns``."""
+
+    def __init__(self, w: McapFileWriter, info: RunInfo, t0_ns: int) -> None:
+        self._w = w
+        self.run = FoxgloveRun(info)
+        self._ch: dict[str, int] = {}
+        for s in foxglove_schemas():
+            sid = w.register_schema(s.name, SCHEMA_ENCODING, s.data)
+            self._ch[s.topic] = w.register_channel(s.topic, MESSAGE_ENCODING, sid, {})
+        self._tf = self._ch[FoxgloveTopic.TF]
+        self._js = self._ch[FoxgloveTopic.JOINT_STATES]
+        self._scene = self._ch[FoxgloveTopic.SCENE]
+        self._log = self._ch[FoxgloveTopic.LOG]
+        for topic, data in self.run.static_messages(t0_ns):
+            w.add_message(self._ch[topic], t0_ns, t0_ns, data)
+
+    def cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
+        run, w = self.run, self._w
+        data = run.tf(record, t_ns)
+        if data is not None:
+            w.add_message(self._tf, t_ns, publish_ns, data)
+        data = run.joint_states(record, t_ns)
+        if data is not None:
+            w.add_message(self._js, t_ns, publish_ns, data)
+        data = run.scene(record, t_ns)
+        if data is not None:
+            w.add_message(self._scene, t_ns, publish_ns, data)
+        data = run.status_log(record, t_ns)
+        if data is not None:
+            w.add_message(self._log, t_ns, publish_ns, data)
+
+    def event(self, t_ns: int, level: str, text: str) -> None:
+        self._w.add_message(self._log, t_ns, time.time_ns(), log_message(t_ns, level, text))
