@@ -156,6 +156,12 @@ def robot_frames(urdf: str, ee_frame: str) -> RobotFrames | None:
     """The frame tree of ``urdf``, or None when it has no joints or pinocchio refuses it (a
     log's channels then carry the platform alone)."""
     try:
+        moving = [j for j in ET.fromstring(urdf).iter("joint") if j.get("type") != "fixed"]
+    except ET.ParseError:
+        return None
+    if not moving:  # nothing moves (pinocchio would also print an error for a link-less file)
+        return None
+    try:
         frames = RobotFrames(urdf, ee_frame)
     except (ModelError, ET.ParseError):
         return None

@@ -149,6 +149,8 @@ class Recorder:
         self._write_names(self._t0_ns)
         # Foxglove's well-known channels (birm_logs.io.foxglove_channels); off: a minimal log
         self._fox = FoxgloveChannels(w, run_info, self._t0_ns) if foxglove else None
+        if w.chunk_open:  # its static messages opened the first chunk: it ages from now
+            self._chunk_born = time.monotonic()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if watchdog and math.isfinite(self.flush_interval_s):

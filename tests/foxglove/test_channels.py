@@ -3,6 +3,7 @@ pinocchio's kinematics, rerun reads /tf as transforms, analysis ignores them."""
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +119,7 @@ def test_tf_chain_is_pinocchio_fk(tmp_path: Path, info: Any) -> None:
         R_b = pin.Quaternion(r.base_pose[6], *r.base_pose[3:6]).matrix()
         base = pin.SE3(R_b, r.base_pose[:3])
         pose = pin.SE3.Identity()
-        for k, (parent, child) in enumerate(zip(CHAIN, CHAIN[1:], strict=False)):
+        for k, (parent, child) in enumerate(itertools.pairwise(CHAIN)):
             pose = pose * _pose(tfs[(parent, child)])
             if k >= 2:  # link1 … link5: the joint frames
                 R, p = placements[k - 2]
