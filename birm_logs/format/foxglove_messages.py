@@ -98,30 +98,6 @@ def string_message(text: str) -> bytes:
     return b"\x0a" + varint(len(data)) + data if data else b""
 
 
-_SEC_CACHE: dict[int, bytes] = {}
-
-
-def timestamp_fields(t_ns: int) -> bytes:
-    """The fields of a google.protobuf.Timestamp of ``t_ns`` (ns since the epoch), both always
-    written (so its length depends only on the two varints)."""
-    sec, n = divmod(int(t_ns), 1_000_000_000)
-    head = _SEC_CACHE.get(sec)
-    if head is None:  # once per second of log time
-        if len(_SEC_CACHE) > 64:
-            _SEC_CACHE.clear()
-        head = _SEC_CACHE[sec] = b"\x08" + varint(sec) + b"\x10"
-    # nanos < 2**30: at most 5 varint bytes, written out without a loop
-    if n < 1 << 14:
-        return head + (bytes((n,)) if n < 128 else bytes((n & 127 | 128, n >> 7)))
-    if n < 1 << 21:
-        return head + bytes((n & 127 | 128, (n >> 7) & 127 | 128, n >> 14))
-    if n < 1 << 28:
-        return head + bytes((n & 127 | 128, (n >> 7) & 127 | 128, (n >> 14) & 127 | 128, n >> 21))
-    return head + bytes(
-        (n & 127 | 128, (n >> 7) & 127 | 128, (n >> 14) & 127 | 128, (n >> 21) & 127 | 128, n >> 28)
-    )
-
-
 def timestamp(t_ns: int) -> Timestamp:
     sec, nanos = divmod(int(t_ns), 1_000_000_000)
     return Timestamp(seconds=sec, nanos=nanos)
@@ -143,8 +119,10 @@ class PatchedMessage:
 
     ``build(stamp, values)`` makes the message with timestamp ``stamp`` (in every place that
     takes the message's timestamp) and the ``n_values`` doubles ``values`` in its double fields;
-    ``encode(timestamp_fields(t_ns), values)`` returns the bytes of ``build(timestamp(t_ns),
-    values)`` (but for explicit zeros).
+    ``encode(t_ns, values)`` returns the bytes of ``build(timestamp(t_ns), values)`` (but for
+    explicit zeros). The layout depends on the lengths of the two varints of the timestamp: one
+    template per nanoseconds length (1–5 bytes) for the seconds length of the current time,
+    all filled in by one compiled call.
     """
 
     def __init__(self, build: Builder, n_values: int, n_stamps: int) -> None:
@@ -152,71 +130,90 @@ class PatchedMessage:
         self.n_values = n_values
         self._n_stamps = n_stamps
         self._markers = _markers(n_values)
-        self._layouts: dict[int, tuple[NDArray[np.uint8], NDArray[np.intp], NDArray[np.intp]]] = {}
+        self._sec_range = (0, -1)  # seconds whose varint has the templates' length
 
-    def _layout(self, ts: bytes) -> tuple[NDArray[np.uint8], NDArray[np.intp], NDArray[np.intp]]:
-        # a template timestamp of the same encoded length with no zero field (the class would
-        # leave a zero out)
-        n_sec, n_nanos = _varint_lengths(ts)
-        sec = (1 << (7 * (n_sec - 1))) | 0x55
-        nanos = (1 << (7 * (n_nanos - 1))) | 0x2A
-        probe = b"\x08" + varint(sec) + b"\x10" + varint(nanos)
-        raw = self._build(Timestamp(seconds=sec, nanos=nanos), self._markers).SerializeToString()
-        ts_at = _all(raw, probe)
-        val_at = [_all(raw, np.float64(m).tobytes()) for m in self._markers]
-        if (
-            len(probe) != len(ts)
-            or len(ts_at) != self._n_stamps
-            or any(len(a) != 1 for a in val_at)
-        ):
-            raise AssertionError("template markers are not unique")  # pragma: no cover
-        layout = (
-            np.frombuffer(raw, np.uint8).copy(),
-            np.asarray(ts_at, np.intp),
-            np.asarray([a[0] for a in val_at], np.intp),
-        )
-        self._layouts[len(ts)] = layout
-        return layout
+    def _layouts(self, sec: int) -> None:
+        n_sec = len(varint(sec))
+        lo = 0 if n_sec == 1 else 1 << (7 * (n_sec - 1))
+        probe_sec = lo | 0x55  # no zero field: the class would leave a zero out
+        raws, ts_at, val_at = [], [], []
+        for n_nanos in range(1, 6):
+            nanos = (1 << (7 * (n_nanos - 1))) | 0x2A if n_nanos > 1 else 0x2A
+            probe = b"\x08" + varint(probe_sec) + b"\x10" + varint(nanos)
+            stamp = Timestamp(seconds=probe_sec, nanos=nanos)
+            raw = self._build(stamp, self._markers).SerializeToString()
+            at = _all(raw, probe)
+            vals = [_all(raw, np.float64(m).tobytes()) for m in self._markers]
+            if len(at) != self._n_stamps or any(len(a) != 1 for a in vals):
+                raise AssertionError("template markers are not unique")  # pragma: no cover
+            raws.append(raw)
+            ts_at.append(at)
+            val_at.append([a[0] for a in vals])
+        width = max(len(r) for r in raws)
+        self._tpl = np.zeros((5, width), np.uint8)
+        for i, raw in enumerate(raws):
+            self._tpl[i, : len(raw)] = np.frombuffer(raw, np.uint8)
+        self._len = np.array([len(r) for r in raws], np.int64)
+        self._ts_at = np.array(ts_at, np.int64).reshape(5, self._n_stamps)
+        self._val_at = np.array(val_at, np.int64).reshape(5, self.n_values)
+        self._sec_range = (lo, 1 << (7 * n_sec))
 
-    def encode(self, ts: bytes, values: np.ndarray) -> bytes:
-        """The message with timestamp ``ts`` (`timestamp_fields` bytes) and ``values`` (a
-        contiguous float64 array of ``n_values``)."""
-        layout = self._layouts.get(len(ts))
-        if layout is None:
-            layout = self._layout(ts)
-        raw, ts_at, val_at = layout
-        return _patch(raw, np.frombuffer(ts, np.uint8), ts_at, values, val_at).tobytes()
+    def encode(self, t_ns: int, values: NDArray[np.float64]) -> bytes:
+        """The message at ``t_ns`` (ns since the epoch, < 2**63) with ``values`` (a contiguous
+        float64 array of ``n_values``)."""
+        sec = t_ns // 1_000_000_000
+        lo, hi = self._sec_range
+        if not lo <= sec < hi:
+            self._layouts(sec)
+        return _patch(t_ns, values, self._tpl, self._len, self._ts_at, self._val_at).tobytes()
 
 
 @njit
 def _patch(
-    raw: NDArray[np.uint8],
-    ts: NDArray[np.uint8],
-    ts_at: NDArray[np.intp],
+    t_ns: int,
     values: NDArray[np.float64],
-    val_at: NDArray[np.intp],
+    tpl: NDArray[np.uint8],
+    lens: NDArray[np.int64],
+    ts_at: NDArray[np.int64],
+    val_at: NDArray[np.int64],
 ) -> NDArray[np.uint8]:
-    """A copy of ``raw`` with ``ts`` at each of ``ts_at`` and value k at ``val_at[k]``."""
-    out = raw.copy()
-    n = ts.shape[0]
-    for i in range(ts_at.shape[0]):
-        o = ts_at[i]
+    """The template for the timestamp's nanoseconds length, with the timestamp fields
+    (``0x08 <seconds> 0x10 <nanos>``) at each of its ``ts_at`` and value k at ``val_at``."""
+    sec = t_ns // 1_000_000_000
+    nanos = t_ns - sec * 1_000_000_000
+    ts = np.empty(16, np.uint8)
+    ts[0] = 8
+    n = 1
+    v = sec
+    while v >= 128:
+        ts[n] = (v & 127) | 128
+        v >>= 7
+        n += 1
+    ts[n] = v
+    n += 1
+    ts[n] = 16
+    n += 1
+    k = 0
+    v = nanos
+    while v >= 128:
+        ts[n] = (v & 127) | 128
+        v >>= 7
+        n += 1
+        k += 1
+    ts[n] = v
+    n += 1
+    row = k  # nanos took k + 1 bytes
+    out = tpl[row, : lens[row]].copy()
+    for i in range(ts_at.shape[1]):
+        o = ts_at[row, i]
         for j in range(n):
             out[o + j] = ts[j]
     vb = values.view(np.uint8)
-    for i in range(val_at.shape[0]):
-        o = val_at[i]
+    for i in range(val_at.shape[1]):
+        o = val_at[row, i]
         for j in range(8):
             out[o + j] = vb[8 * i + j]
     return out
-
-
-def _varint_lengths(ts: bytes) -> tuple[int, int]:
-    """(bytes of the seconds varint, bytes of the nanos varint) of `timestamp_fields` bytes."""
-    i = 1
-    while ts[i] & 0x80:
-        i += 1
-    return i, len(ts) - 2 - i
 
 
 def _all(raw: bytes, pat: bytes) -> list[int]:

@@ -22,6 +22,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from planner.errors import ModelError
 from planner.jit import njit
+from planner.robot.chain_frames import chain_frames
 from planner.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -36,6 +37,7 @@ def _quat_xyzw(R: FloatArray) -> FloatArray:
 
 @njit
 def _joint_entries(
+    base_pose: FloatArray,
     q: FloatArray,
     place_q: FloatArray,
     place_p: FloatArray,
@@ -44,27 +46,30 @@ def _joint_entries(
     prismatic: NDArray[np.bool_],
     out: FloatArray,
 ) -> None:
-    """out[k] = pose (xyz, quaternion xyzw) of joint k's frame in its parent's: placement_k ·
-    exp(axis_k q_k)."""
+    """out[0] = the base pose; out[1 + k] = pose (xyz, quaternion xyzw) of joint k's frame in its
+    parent's: placement_k · exp(axis_k q_k)."""
+    for i in range(7):
+        out[0, i] = base_pose[i]
     for k in range(q.shape[0]):
+        o = out[k + 1]
         ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
         px, py, pz, pw = place_q[k, 0], place_q[k, 1], place_q[k, 2], place_q[k, 3]
         if prismatic[k]:
             d = q[k]
             for i in range(3):
-                out[k, i] = place_p[k, i] + d * (
+                o[i] = place_p[k, i] + d * (
                     place_R[k, i, 0] * ax + place_R[k, i, 1] * ay + place_R[k, i, 2] * az
                 )
-            out[k, 3], out[k, 4], out[k, 5], out[k, 6] = px, py, pz, pw
+            o[3], o[4], o[5], o[6] = px, py, pz, pw
         else:
             s = math.sin(0.5 * q[k])
             bw = math.cos(0.5 * q[k])
             bx, by, bz = ax * s, ay * s, az * s
-            out[k, 0], out[k, 1], out[k, 2] = place_p[k, 0], place_p[k, 1], place_p[k, 2]
-            out[k, 3] = pw * bx + px * bw + py * bz - pz * by
-            out[k, 4] = pw * by - px * bz + py * bw + pz * bx
-            out[k, 5] = pw * bz + px * by - py * bx + pz * bw
-            out[k, 6] = pw * bw - px * bx - py * by - pz * bz
+            o[0], o[1], o[2] = place_p[k, 0], place_p[k, 1], place_p[k, 2]
+            o[3] = pw * bx + px * bw + py * bz - pz * by
+            o[4] = pw * by - px * bz + py * bw + pz * bx
+            o[5] = pw * bz + px * by - py * bx + pz * bw
+            o[6] = pw * bw - px * bx - py * by - pz * bz
 
 
 @dataclass(frozen=True)
@@ -78,8 +83,8 @@ class Capsule:
 
 class RobotFrames:
     """The /tf tree of one URDF: ``edges`` (parent, child) in order; ``fixed`` the entries that
-    never change (index → pose); the others, one per moving joint in pinocchio's joint order,
-    come from `moving(q, out)`."""
+    never change (index → pose); the others, world → platform and one per moving joint in
+    pinocchio's joint order, come from `entries(base_pose, q, out)`."""
 
     def __init__(self, urdf: str, ee_frame: str = "ee") -> None:
         self.model = RobotModel(urdf, ee_frame=ee_frame)
@@ -132,17 +137,26 @@ class RobotFrames:
                 np.ascontiguousarray(c.prismatic),
             )
 
-    def moving(self, q: FloatArray, out: FloatArray) -> None:
-        """``out`` (n, 7): each moving joint's entry at joint values ``q``."""
+    def entries(self, base_pose: FloatArray, q: FloatArray, out: FloatArray) -> None:
+        """``out`` (1 + n, 7): the platform's pose, then each moving joint's entry at ``q``."""
         if self.chain is not None:
-            _joint_entries(q, *self._args, out)
+            _joint_entries(base_pose, q, *self._args, out)
             return
+        out[0] = base_pose
         m = self.model
         pin.forwardKinematics(m.model, m.data, np.asarray(q, float))
         for k in range(1, self.n + 1):
             li = m.data.liMi[k]
-            out[k - 1, :3] = li.translation
-            out[k - 1, 3:] = _quat_xyzw(li.rotation)
+            out[k, :3] = li.translation
+            out[k, 3:] = _quat_xyzw(li.rotation)
+
+    def joint_frame(self, q: FloatArray, k: int) -> tuple[FloatArray, FloatArray]:
+        """(R, p) of joint k's frame in the robot-base frame at ``q``."""
+        if self.chain is not None:
+            c = self.chain
+            R, p = chain_frames(q, c.parent, c.place_R, c.place_p, c.axis, c.prismatic)
+            return R[k], p[k]
+        return self.model.joint_placements(q)[k]
 
     def capsules(self) -> list[Capsule]:
         """The collision shapes the planner measures, each in its link's frame."""

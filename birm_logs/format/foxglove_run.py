@@ -4,8 +4,8 @@
 `FoxgloveTopic`; a recorder (birm_logs.io.foxglove_channels) or a live view
 (birm_logs.viz.live_view) puts them on its own channels. Per cycle: /tf and /joint_states
 (always), the nearest pair on /birm/scene at most `scene_rate_hz` in log time (it is measured, see
-foxglove_scene), a /birm/log line when the status changes. Once: /robot_description and the
-static /birm/scene.
+foxglove_scene), a /birm/log line when the status changes. Once: /robot_description, the
+static /birm/scene and the /tf entries of fixed links.
 """
 
 from __future__ import annotations
@@ -20,24 +20,34 @@ from birm_logs.format.foxglove_messages import (
     FOXGLOVE_DESCRIPTORS,
     STRING_SCHEMA,
     FoxgloveTopic,
+    PatchedMessage,
     descriptor_set,
     frame_transforms,
     joint_states,
     log_message,
     string_descriptor_set,
     string_message,
-    timestamp_fields,
 )
 from birm_logs.format.foxglove_robot import robot_frames
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
 from planner.errors import PlannerError
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
-SCENE_RATE_HZ: Final = 5.0
-"""Default rate (per second of log time) of the nearest-pair line: ~100 µs to measure, so every
-cycle at 50 Hz would double a controller's recording cost; 5 Hz follows the motion smoothly."""
+SCENE_RATE_HZ: Final = 0.5
+"""Default rate (per second of log time) of the nearest-pair line: finding its end points takes
+~50 µs warm and 250–400 µs inside a recording loop (cold caches between calls), many times the
+recorder's whole cycle (~15 µs); every 2 s of log time it adds ~2 µs per 50 Hz cycle and keeps the
+recorder with the Foxglove channels under 2x the recorder without them
+(tests/benchmarks/bench_foxglove.py). The capsules follow /tf every cycle."""
 
 _STATUS_LEVEL: Final = {"ok": "info", "relaxed": "warning", "infeasible": "error", "error": "error"}
+
+
+def _f64(x: object) -> np.ndarray:
+    """``x`` as a float64 array (the planner's records already are: no copy)."""
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        return x
+    return np.atleast_1d(np.asarray(x, np.float64))
 
 
 @dataclass(frozen=True)
@@ -68,19 +78,24 @@ class FoxgloveRun:
         self.frames = robot_frames(info.urdf, info.ee_frame)
         f = self.frames
         self.n = 0 if f is None else f.n
+        # per cycle what moves; the fixed links (the platform mount, fixed joints) once, at the
+        # start (a viewer keeps a transform until a newer one comes)
         if f is None:
             self._tf = frame_transforms([("world", "platform")], {}, 1)
+            self._tf_fixed: PatchedMessage | None = None
         else:
-            self._tf = frame_transforms(f.edges, f.fixed, 1 + f.n)
+            moving = [e for i, e in enumerate(f.edges) if i not in f.fixed]
+            self._tf = frame_transforms(moving, {}, 1 + f.n)
+            fixed = [f.edges[i] for i in f.fixed]
+            poses = {k: f.fixed[i] for k, i in enumerate(f.fixed)}
+            self._tf_fixed = frame_transforms(fixed, poses, 0) if fixed else None
         self._tf_values = np.zeros(self._tf.n_values)
-        self._moving = self._tf_values[7:].reshape(self.n, 7)
+        self._entries = self._tf_values.reshape(1 + self.n, 7)
         self._js = None if f is None else joint_states(f.joint_names)
         self._js_values = np.zeros(2 * self.n)
         self._period_s = 1.0 / scene_rate_hz if scene_rate_hz > 0 else math.inf
         self._next_scene_t = -math.inf
         self._status = "ok"
-        self._ts_ns = -1
-        self._ts = b""
         self._nearest: NearestPair | None = None
         if f is not None and info.obstacles:
             try:
@@ -89,35 +104,38 @@ class FoxgloveRun:
                 self._nearest = None  # a scenario the planner cannot rebuild: no line
 
     def static_messages(self, t_ns: int) -> list[tuple[str, bytes]]:
-        """/robot_description and the static /birm/scene (bridge, capsules)."""
+        """/robot_description, the static /birm/scene (bridge, capsules) and the fixed links on
+        /tf."""
         capsules = [] if self.frames is None else self.frames.capsules()
-        return [
+        out = [
             (FoxgloveTopic.ROBOT_DESCRIPTION, string_message(self.info.urdf)),
             (FoxgloveTopic.SCENE, static_scene(self.info, capsules, t_ns)),
         ]
-
-    def _stamp(self, t_ns: int) -> bytes:
-        if t_ns != self._ts_ns:  # /tf and /joint_states of a cycle share it
-            self._ts_ns, self._ts = t_ns, timestamp_fields(t_ns)
-        return self._ts
+        if self._tf_fixed is not None:
+            out.append((FoxgloveTopic.TF, self._tf_fixed.encode(t_ns, np.zeros(0))))
+        return out
 
     def tf(self, record: CycleRecord, t_ns: int) -> bytes | None:
-        q = record.q
+        q, pose = _f64(record.q), _f64(record.base_pose)
         v = self._tf_values
-        v[:7] = record.base_pose
-        if self.n:
-            if len(q) != self.n:
-                return None
-            self.frames.moving(np.asarray(q, float), self._moving)  # type: ignore[union-attr]
-        return self._tf.encode(self._stamp(t_ns), v)
+        if len(pose) != 7:
+            return None
+        if self.frames is None:
+            v[:] = pose
+        elif len(q) != self.n:
+            return None
+        else:
+            self.frames.entries(pose, q, self._entries)
+        return self._tf.encode(t_ns, v)
 
     def joint_states(self, record: CycleRecord, t_ns: int) -> bytes | None:
-        if self._js is None or len(record.q) != self.n or len(record.dq) != self.n:
+        q, dq, n = record.q, record.dq, self.n
+        if self._js is None or len(q) != n or len(dq) != n:
             return None
         v = self._js_values
-        v[: self.n] = record.q
-        v[self.n :] = record.dq
-        return self._js.encode(self._stamp(t_ns), v)
+        v[:n] = q
+        v[n:] = dq
+        return self._js.encode(t_ns, v)
 
     def scene(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """The nearest-pair line when its period has passed (log time), else None."""
@@ -130,8 +148,8 @@ class FoxgloveRun:
             return None
         if got is None:
             return None
-        a, b, d, label = got
-        return nearest_pair_update(t_ns, a, b, d, self.info.d_s, label)
+        a, b, d = got
+        return nearest_pair_update(t_ns, a, b, d, self.info.d_s)
 
     def status_log(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """A /birm/log line when the cycle's status differs from the previous cycle's."""

@@ -2,14 +2,17 @@
 nearest robot↔bridge pair as a line coloured by its clearance against d_s.
 
 The capsules are entities in their links' frames with ``frame_locked``, so they follow /tf and
-are sent once. The nearest pair is the one the cycle records; its witness points are measured
-again (exact capsule–polytope distance, ~50 µs), so a run sends it at a decimated rate
-(`FoxgloveRun`).
+are sent once. The nearest pair is the one the cycle records; its witness points are found
+again (`NearestPair`, ~50 µs), so a run sends it at a decimated rate (`FoxgloveRun`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from ctypes import c_int
+
 import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
 from foxglove_schemas_protobuf.Point3_pb2 import Point3
@@ -18,11 +21,11 @@ from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
-from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 from foxglove_schemas_protobuf.TriangleListPrimitive_pb2 import TriangleListPrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
 
-from birm_logs.format.foxglove_messages import clearance_color, rgba, timestamp
+from birm_logs.format.foxglove_messages import PatchedMessage, clearance_color, rgba, timestamp
 from birm_logs.format.foxglove_robot import (
     WORLD_FRAME,
     Capsule,
@@ -30,8 +33,6 @@ from birm_logs.format.foxglove_robot import (
     RobotFrames,
     hull_triangles,
 )
-from planner.geometry.polytope import ConvexPolytope
-from planner.geometry.polytope_distance import capsule_polytope_distance
 from planner.planners.cycle_record import CycleRecord, RunInfo
 from planner.robot.frames import pose_rotation_translation
 
@@ -40,7 +41,7 @@ _BRIDGE = rgba(0.55, 0.58, 0.62, 0.6)
 _ROBOT = rgba(0.95, 0.55, 0.1, 0.45)
 
 
-def _point(p: FloatArray) -> Point3:
+def _point(p: FloatArray | Sequence[float]) -> Point3:
     return Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
@@ -121,78 +122,115 @@ def static_scene(info: RunInfo, capsules: list[Capsule], t_ns: int) -> bytes:
     return SceneUpdate(entities=entities).SerializeToString()
 
 
-def nearest_pair_update(
-    t_ns: int,
-    robot_point: FloatArray,
-    bridge_point: FloatArray,
-    distance_m: float,
-    d_s: float,
-    label: str,
-) -> bytes:
-    """The line between the nearest robot and bridge points (world frame), coloured by
-    ``distance_m`` against ``d_s``, with its clearance as text."""
-    colour = clearance_color(distance_m, d_s)
-    mid = 0.5 * (np.asarray(robot_point) + np.asarray(bridge_point))
-    ent = SceneEntity(
-        timestamp=timestamp(t_ns),
-        frame_id=WORLD_FRAME,
-        id=NEAREST_ID,
-        lines=[
-            LinePrimitive(
-                type=LinePrimitive.LINE_STRIP,
-                pose=Pose(orientation=Quaternion(w=1.0)),
-                thickness=4.0,
-                scale_invariant=True,
-                points=[_point(robot_point), _point(bridge_point)],
-                color=colour,
+def _nearest_line(stamp: Timestamp, values: Sequence[float]) -> SceneUpdate:
+    a, b, rgba_ = values[0:3], values[3:6], values[6:10]
+    return SceneUpdate(
+        entities=[
+            SceneEntity(
+                timestamp=stamp,
+                frame_id=WORLD_FRAME,
+                id=NEAREST_ID,
+                lines=[
+                    LinePrimitive(
+                        type=LinePrimitive.LINE_STRIP,
+                        pose=Pose(orientation=Quaternion(w=1.0)),
+                        thickness=4.0,
+                        scale_invariant=True,
+                        points=[_point(a), _point(b)],
+                        color=Color(r=rgba_[0], g=rgba_[1], b=rgba_[2], a=rgba_[3]),
+                    )
+                ],
             )
-        ],
-        texts=[
-            TextPrimitive(
-                pose=Pose(
-                    position=Vector3(x=mid[0], y=mid[1], z=mid[2]), orientation=Quaternion(w=1)
-                ),
-                billboard=True,
-                font_size=14.0,
-                scale_invariant=True,
-                color=colour,
-                text=f"{label} {distance_m * 1000:.0f} mm",
-            )
-        ],
+        ]
     )
-    return SceneUpdate(entities=[ent]).SerializeToString()
+
+
+NEAREST_LINE = PatchedMessage(_nearest_line, 10, 1)  # type: ignore[arg-type]
+"""The nearest-pair update, patched like /tf (the classes cost ~100 µs a message in a loop)."""
+
+
+def nearest_pair_update(
+    t_ns: int, robot_point: FloatArray, bridge_point: FloatArray, distance_m: float, d_s: float
+) -> bytes:
+    """The line between the nearest robot and bridge points (world frame), coloured by the
+    recorded ``distance_m`` against ``d_s`` (`clearance_color`)."""
+    c = clearance_color(distance_m, d_s)
+    v = np.array([*robot_point, *bridge_point, c.r, c.g, c.b, c.a], np.float64)
+    return NEAREST_LINE.encode(t_ns, v)
 
 
 class NearestPair:
     """The witness points of the pair a cycle records as nearest (the smallest of its
-    ``distances``), measured again for that one capsule and member (exact capsule–polytope
-    distance of planner.geometry) from the logged q and base pose, in the world frame."""
+    ``distances``), found again for that one capsule axis and member from the logged q and base
+    pose: the closest points of a segment and a convex hull, a 1 + m variable QP (daqp, ~30 µs;
+    the planner's exact distance code takes milliseconds in numpy). The colour uses the
+    recorded distance."""
 
     def __init__(self, info: RunInfo, frames: RobotFrames) -> None:
-        self._model = frames.model
-        self._shapes = {s.name: s for s in self._model.collision_shapes}
-        self._members = {
-            str(ob.get("name", "")): ConvexPolytope(
-                str(ob.get("name", "")), np.asarray(ob["vertices"], float)
-            )
-            for ob in info.obstacles
-            if ob.get("vertices")
-        }
+        self._frames = frames
+        self._shapes = {s.name: s for s in frames.model.collision_shapes}
+        self._members: dict[str, _Hull] = {}
+        for ob in info.obstacles:
+            V = np.asarray(ob["vertices"], float).reshape(-1, 3)
+            if len(V):
+                self._members[str(ob.get("name", ""))] = _Hull(V)
 
-    def measure(self, record: CycleRecord) -> tuple[FloatArray, FloatArray, float, str] | None:
-        """(capsule surface point, member point) in the world frame, the distance (m) and the
-        pair's name; None when the cycle measured nothing or names a pair not in the model."""
-        d = np.asarray(record.distances, float)
-        if d.size == 0 or d.size != len(record.distance_points) or not np.isfinite(d).any():
+    def measure(self, record: CycleRecord) -> tuple[FloatArray, FloatArray, float] | None:
+        """(capsule surface point, member point) in the world frame and the recorded distance
+        (m); None when the cycle measured nothing or names a pair not in the
+        model."""
+        d = record.distances
+        if len(d) == 0 or len(d) != len(record.distance_points):
             return None
-        i = int(np.nanargmin(np.where(np.isfinite(d), d, np.inf)))
+        i = int(np.argmin(d))
         shape = self._shapes.get(str(record.distance_points[i]).split("@")[0])
-        member = self._members.get(str(record.distance_obstacles[i]))
-        if shape is None or member is None:
+        hull = self._members.get(str(record.distance_obstacles[i]))
+        if shape is None or hull is None or not np.isfinite(d[i]):
             return None
-        R_j, p_j = self._model.joint_placements(np.asarray(record.q, float))[shape.joint_index]
+        R_j, p_j = self._frames.joint_frame(np.asarray(record.q, float), shape.joint_index)
         R_b, p_b = pose_rotation_translation(np.asarray(record.base_pose, float))
-        a = R_b @ (R_j @ shape.a + p_j) + p_b
-        b = R_b @ (R_j @ shape.b + p_j) + p_b
-        r = capsule_polytope_distance(a, b, shape.radius, member)
-        return r.witness_point, r.polytope_point, r.distance, f"{shape.name}–{member.name}"
+        R, p = R_b @ R_j, R_b @ p_j + p_b
+        got = hull.closest(R @ shape.a + p, R @ shape.b + p)
+        if got is None:
+            return None
+        on_axis, on_member = got
+        gap = on_member - on_axis
+        n = float(np.linalg.norm(gap))
+        surface = on_axis + gap / n * min(shape.radius, n) if n > 0 else on_axis
+        return surface, on_member, float(d[i])
+
+
+class _Hull:
+    """Closest points of a segment a–b and conv(V): min ½‖a + s (b − a) − Vᵀλ‖² over
+    s ∈ [0, 1], λ ≥ 0, Σλ = 1, by daqp (a tiny ridge makes the Hessian definite); the parts
+    that do not depend on the segment are built once."""
+
+    def __init__(self, V: FloatArray) -> None:
+        m = len(V)
+        self.V = V
+        self._H = np.zeros((m + 1, m + 1))
+        self._H[1:, 1:] = V @ V.T + 1e-10 * np.eye(m)
+        self._f = np.zeros(m + 1)
+        self._A = np.concatenate([[0.0], np.ones(m)])[None, :]
+        self._upper = np.ones(m + 2)
+        self._lower = np.zeros(m + 2)
+        self._lower[-1] = 1.0
+        self._sense = np.zeros(m + 2, dtype=c_int)
+        self._sense[-1] = 5  # daqp: an equality row
+
+    def closest(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        import daqp
+
+        d = b - a
+        H, f = self._H, self._f
+        Vd = self.V @ d
+        H[0, 0] = d @ d + 1e-10
+        H[0, 1:] = -Vd
+        H[1:, 0] = -Vd
+        f[0] = d @ a
+        f[1:] = -(self.V @ a)
+        x, _f, flag, _info = daqp.solve(H, f, self._A, self._upper, self._lower, self._sense)
+        if flag < 1:
+            return None
+        x = np.asarray(x, float)
+        return a + x[0] * d, self.V.T @ x[1:]

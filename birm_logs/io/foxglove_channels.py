@@ -34,6 +34,14 @@ class FoxgloveChannels:
             w.add_message(self._ch[topic], t0_ns, t0_ns, data)
 
     def cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
+        """The cycle's Foxglove messages. A record they cannot show (arrays of other sizes than
+        the URDF's, say) is left out of them: /birm/cycle, already written, has it all."""
+        try:  # noqa: SIM105 - a try costs nothing per cycle, contextlib.suppress ~0.3 µs
+            self._cycle(record, t_ns, publish_ns)
+        except (ValueError, TypeError, IndexError, OverflowError):
+            pass
+
+    def _cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
         run, w = self.run, self._w
         data = run.tf(record, t_ns)
         if data is not None:

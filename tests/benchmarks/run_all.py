@@ -54,6 +54,8 @@ PACKAGES = (
     "pyarrow",
     "matplotlib",
     "distributed",
+    "foxglove-sdk",
+    "foxglove-schemas-protobuf",
 )
 
 Row = dict[str, Any]
@@ -87,6 +89,12 @@ BENCHES = (
         ["--quick", "--cycles", "20000", "--write-cycles", "5000", "--repeat", "1"],
     ),
     Bench("fleet", "bench_fleet.py", "fleet replay/compare", ["--quick"]),
+    Bench(
+        "foxglove",
+        "bench_foxglove.py",
+        "recorder with/without Foxglove channels, live view with/without a client",
+        ["--quick"],
+    ),
     Bench("scale", "bench_scale.py", "compare/report time and memory vs log length", ["--quick"]),
 )
 

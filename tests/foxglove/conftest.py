@@ -12,7 +12,7 @@ import pytest
 from birm_logs.runs.recorded_runs import record_simulation
 from planner.world.scenario import load_scenario
 
-CYCLES = 60
+CYCLES = 120
 
 # Runs in a fresh interpreter (-I: no cwd, no PYTHONPATH, no user site) that cannot import birm
 # (its editable install is on the venv's path, so a finder refuses its three packages): what a

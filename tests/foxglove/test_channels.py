@@ -64,8 +64,14 @@ def test_every_channel_decodes_without_birm(sim_log: Path, decoded: dict[str, An
     # the URDF, once
     (desc,) = decoded["/robot_description"]["messages"]
     assert desc["msg"]["data"] == run.urdf
-    # one /tf and one /joint_states per cycle, joint names from the URDF, the logged q and dq
-    assert len(decoded["/tf"]["messages"]) == CYCLES
+    # the fixed links on /tf once, then one /tf and one /joint_states per cycle, joint names
+    # from the URDF, the logged q and dq
+    fixed, *moving = decoded["/tf"]["messages"]
+    assert len(moving) == CYCLES
+    assert {(t["parent_frame_id"], t["child_frame_id"]) for t in fixed["msg"]["transforms"]} == {
+        ("platform", "base_link"),
+        ("link5", "ee"),
+    }
     states = decoded["/joint_states"]["messages"]
     assert len(states) == CYCLES
     names = RobotModel(run.urdf).joint_names
@@ -86,17 +92,16 @@ def test_every_channel_decodes_without_birm(sim_log: Path, decoded: dict[str, An
     capsules = [e for e in ents.values() if e["id"].startswith("capsule/")]
     assert {e["frame_id"] for e in capsules} <= set(CHAIN) and len(capsules) == 4
     assert all(e["frame_locked"] for e in capsules)
-    assert 2 <= len(lines) < CYCLES  # 5 Hz of log time at Δt = 0.02 s: every 10th cycle
-    d_s = run.d_s
+    assert 2 <= len(lines) < CYCLES  # 0.5 Hz of log time at Δt = 0.02 s: every 100th cycle
+    at = {m["log_time"]: k for k, m in enumerate(states)}
     for m in lines:
         (ent,) = m["msg"]["entities"]
         (line,) = ent["lines"]
         a, b = (np.array([p["x"], p["y"], p["z"]]) for p in line["points"])
-        text = ent["texts"][0]["text"]
-        gap_mm = float(text.split()[-2])
-        assert abs(np.linalg.norm(b - a) * 1000 - gap_mm) < 1.0  # the line is the gap
+        clearance = cycles["min_clearance"][at[m["log_time"]]]
+        assert abs(np.linalg.norm(b - a) - clearance) < 1e-3  # the line is the recorded gap
         red = line["color"]["r"] > 0.8 and line["color"]["g"] < 0.2
-        assert red == (gap_mm / 1000 <= d_s)
+        assert red == (clearance <= run.d_s)
 
 
 def test_tf_chain_is_pinocchio_fk(tmp_path: Path, info: Any) -> None:
@@ -108,10 +113,12 @@ def test_tf_chain_is_pinocchio_fk(tmp_path: Path, info: Any) -> None:
         rec.event("operator note", "warning")
     decoded = decode_without_birm(path)
     model = RobotModel(info.urdf)
-    frames = [
-        {(t["parent_frame_id"], t["child_frame_id"]): t for t in m["msg"]["transforms"]}
-        for m in decoded["/tf"]["messages"]
-    ]
+
+    def entries(m: dict[str, Any]) -> dict[tuple[str, str], Any]:
+        return {(t["parent_frame_id"], t["child_frame_id"]): t for t in m["msg"]["transforms"]}
+
+    fixed, *per_cycle = (entries(m) for m in decoded["/tf"]["messages"])
+    frames = [{**fixed, **e} for e in per_cycle]
     assert len(frames) == len(records)
     worst = 0.0
     for r, tfs in zip(records, frames, strict=True):
@@ -181,8 +188,8 @@ def test_recover_keeps_the_channels(tmp_path: Path, info: Any) -> None:
     assert 0 < report.cycles < 200
     got = decode_without_birm(out)
     # a chunk closed by size may split a cycle's messages: at most one per channel is off
-    for topic in ("/tf", "/joint_states"):
-        assert abs(len(got[topic]["messages"]) - report.cycles) <= 1
+    assert abs(len(got["/tf"]["messages"]) - (1 + report.cycles)) <= 1  # + the fixed links
+    assert abs(len(got["/joint_states"]["messages"]) - report.cycles) <= 1
     assert len(got["/robot_description"]["messages"]) == 1
 
 
@@ -193,13 +200,14 @@ def test_rerun_reads_tf_as_transforms(sim_log: Path) -> None:
 
     rows = 0
     columns: set[str] = set()
+    children: set[str] = set()
     for chunk in rr.chunk.McapReader(sim_log).stream():
         if str(chunk.entity_path) == "/tf":
             batch = chunk.to_record_batch()
             if "Transform3D:translation" in batch.schema.names:
                 rows += chunk.num_rows
                 columns |= {n for n in batch.schema.names if n.startswith("Transform3D:")}
-                children = batch.column("Transform3D:child_frame").to_pylist()
-                assert {c[0] for c in children} >= set(CHAIN[1:])
-    assert rows == CYCLES * (len(CHAIN) - 1 + 1)  # + link5 → ee
+                children |= {c[0] for c in batch.column("Transform3D:child_frame").to_pylist()}
+    assert rows == CYCLES * (len(CHAIN) - 2) + 2  # the fixed links (2) once
+    assert children == set(CHAIN[1:]) | {"ee"}
     assert {"Transform3D:parent_frame", "Transform3D:quaternion"} <= columns

@@ -86,7 +86,7 @@ def test_live_view_serves_the_run_and_leaves_the_log_alone(tmp_path: Path) -> No
     assert proc.returncode == 0, err
     assert got["/tf"] and got["/joint_states"]
     tf = FrameTransforms.FromString(got["/tf"][-1])
-    assert [t.child_frame_id for t in tf.transforms][:3] == ["platform", "base_link", "link1"]
+    assert [t.child_frame_id for t in tf.transforms][:3] == ["platform", "link1", "link2"]
     js = JointStates.FromString(got["/joint_states"][-1])
     assert [j.name for j in js.joints] == [f"joint{i}" for i in range(1, 6)]
 
