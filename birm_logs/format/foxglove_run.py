@@ -97,7 +97,7 @@ class FoxgloveRun:
         self._next_scene_t = -math.inf
         self._status = "ok"
         self._nearest: NearestPair | None = None
-        if f is not None and info.obstacles:
+        if f is not None and info.obstacles and info.d_s is not None:
             try:
                 self._nearest = NearestPair(info, f)
             except (PlannerError, ValueError, KeyError, TypeError):
