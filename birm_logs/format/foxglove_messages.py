@@ -30,7 +30,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import NDArray
 
 from birm_logs.format.cycle_encoder import varint
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 
 
 class FoxgloveTopic:
@@ -168,6 +168,17 @@ class PatchedMessage:
         return _patch(t_ns, values, self._tpl, self._len, self._ts_at, self._val_at).tobytes()
 
 
+@njit_inline
+def _varint_into(buf: NDArray[np.uint8], at: int, value: int) -> int:
+    """Write ``value`` (≥ 0) as a varint at ``buf[at]``; the index after it."""
+    while value >= 128:
+        buf[at] = (value & 127) | 128
+        value >>= 7
+        at += 1
+    buf[at] = value
+    return at + 1
+
+
 @njit
 def _patch(
     t_ns: int,
@@ -183,26 +194,11 @@ def _patch(
     nanos = t_ns - sec * 1_000_000_000
     ts = np.empty(16, np.uint8)
     ts[0] = 8
-    n = 1
-    v = sec
-    while v >= 128:
-        ts[n] = (v & 127) | 128
-        v >>= 7
-        n += 1
-    ts[n] = v
-    n += 1
+    n = _varint_into(ts, 1, sec)
     ts[n] = 16
-    n += 1
-    k = 0
-    v = nanos
-    while v >= 128:
-        ts[n] = (v & 127) | 128
-        v >>= 7
-        n += 1
-        k += 1
-    ts[n] = v
-    n += 1
-    row = k  # nanos took k + 1 bytes
+    end = _varint_into(ts, n + 1, nanos)
+    row = end - (n + 1) - 1  # the template of a nanos varint of row + 1 bytes
+    n = end
     out = tpl[row, : lens[row]].copy()
     for i in range(ts_at.shape[1]):
         o = ts_at[row, i]

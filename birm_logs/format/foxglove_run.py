@@ -149,7 +149,7 @@ class FoxgloveRun:
         if got is None:
             return None
         a, b, d = got
-        return nearest_pair_update(t_ns, a, b, d, self.info.d_s)
+        return nearest_pair_update(t_ns, a, b, d, float(self.info.d_s or 0.0))
 
     def status_log(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """A /birm/log line when the cycle's status differs from the previous cycle's."""

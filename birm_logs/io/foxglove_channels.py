@@ -26,10 +26,14 @@ class FoxgloveChannels:
         for s in foxglove_schemas():
             sid = w.register_schema(s.name, SCHEMA_ENCODING, s.data)
             self._ch[s.topic] = w.register_channel(s.topic, MESSAGE_ENCODING, sid, {})
-        self._tf = self._ch[FoxgloveTopic.TF]
-        self._js = self._ch[FoxgloveTopic.JOINT_STATES]
-        self._scene = self._ch[FoxgloveTopic.SCENE]
-        self._log = self._ch[FoxgloveTopic.LOG]
+        run, ch = self.run, self._ch
+        self._per_cycle = (
+            (run.tf, ch[FoxgloveTopic.TF]),
+            (run.joint_states, ch[FoxgloveTopic.JOINT_STATES]),
+            (run.scene, ch[FoxgloveTopic.SCENE]),
+            (run.status_log, ch[FoxgloveTopic.LOG]),
+        )
+        self._log = ch[FoxgloveTopic.LOG]
         for topic, data in self.run.static_messages(t0_ns):
             w.add_message(self._ch[topic], t0_ns, t0_ns, data)
 
@@ -42,19 +46,11 @@ class FoxgloveChannels:
             pass
 
     def _cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
-        run, w = self.run, self._w
-        data = run.tf(record, t_ns)
-        if data is not None:
-            w.add_message(self._tf, t_ns, publish_ns, data)
-        data = run.joint_states(record, t_ns)
-        if data is not None:
-            w.add_message(self._js, t_ns, publish_ns, data)
-        data = run.scene(record, t_ns)
-        if data is not None:
-            w.add_message(self._scene, t_ns, publish_ns, data)
-        data = run.status_log(record, t_ns)
-        if data is not None:
-            w.add_message(self._log, t_ns, publish_ns, data)
+        add = self._w.add_message
+        for make, channel in self._per_cycle:
+            data = make(record, t_ns)
+            if data is not None:
+                add(channel, t_ns, publish_ns, data)
 
     def event(self, t_ns: int, level: str, text: str) -> None:
         self._w.add_message(self._log, t_ns, time.time_ns(), log_message(t_ns, level, text))

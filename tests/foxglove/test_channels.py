@@ -211,3 +211,36 @@ def test_rerun_reads_tf_as_transforms(sim_log: Path) -> None:
     assert rows == CYCLES * (len(CHAIN) - 2) + 2  # the fixed links (2) once
     assert children == set(CHAIN[1:]) | {"ee"}
     assert {"Transform3D:parent_frame", "Transform3D:quaternion"} <= columns
+
+
+def test_patched_messages_are_the_published_classes_messages() -> None:
+    """The per-cycle fast path gives the message the published class builds, for timestamps of
+    every varint length (seconds 0 … 2**33, nanoseconds 0 … 10**9 - 1) and any doubles."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+
+    from birm_logs.format.foxglove_messages import frame_transforms, joint_states, timestamp
+
+    rng = np.random.default_rng(7)
+    edges = [("world", "platform"), ("platform", "base_link"), ("base_link", "link1")]
+    tf = frame_transforms(edges, {1: (0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0)}, 2)
+    js = joint_states(["joint1", "joint2", "joint3"])
+    stamps = [0, 1, 127, 128, 10**9 - 1, 10**9, 2**33 * 10**9 + 999_999_999]
+    stamps += [int(x) for x in rng.integers(0, 2**62, 50)]
+    for t_ns in stamps:
+        v = rng.normal(size=14)
+        v[3] = 0.0  # a zero is written out, and reads back as the class's zero
+        got = FrameTransforms.FromString(tf.encode(t_ns, v))
+        want = FrameTransforms()
+        for i, (parent, child) in enumerate(edges):
+            pose = (0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0) if i == 1 else v[7 * (i > 1) :][:7]
+            e = want.transforms.add(parent_frame_id=parent, child_frame_id=child)
+            e.timestamp.CopyFrom(timestamp(t_ns))
+            e.translation.x, e.translation.y, e.translation.z = pose[:3]
+            e.rotation.x, e.rotation.y, e.rotation.z, e.rotation.w = pose[3:]
+        assert got == want
+        w = rng.normal(size=6)
+        states = JointStates.FromString(js.encode(t_ns, w))
+        assert states.timestamp == timestamp(t_ns)
+        assert [j.position for j in states.joints] == list(w[:3])
+        assert [j.velocity for j in states.joints] == list(w[3:])
