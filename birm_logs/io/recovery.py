@@ -13,8 +13,11 @@ from google.protobuf.message import DecodeError
 from mcap.records import Channel, Schema
 
 from birm_logs.errors import CorruptChunkError, CorruptLogError, LogError, NotBirmLogError
-from birm_logs.format.names import VERSION, Metadata, Topic
+from birm_logs.format.foxglove_messages import FoxgloveTopic
+from birm_logs.format.foxglove_run import FoxgloveRun
+from birm_logs.format.names import VERSION, Attachment, Metadata, Topic
 from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import NameTable, iter_columns
 from birm_logs.io.log_file import LogFile, parse_attachment
 from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
@@ -270,6 +273,8 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
         channel_ids: dict[tuple[str, str, int, tuple[tuple[str, str], ...]], int] = {}
         names_new: int | None = None
         cycle_new: int | None = None
+        topics: dict[int, str] = {}
+        copied: set[int] = set()
         indexes: list[int] = []
         for cd in sv.chunks:
             local_schema: dict[int, int] = {}
@@ -293,6 +298,7 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
                     if ckey not in channel_ids:
                         channel_ids[ckey] = w.register_channel(ckey[0], ckey[1], sid, dict(ckey[3]))
                     local_channel[ch.id] = channel_ids[ckey]
+                    topics[channel_ids[ckey]] = ckey[0]
                     if ckey[0] == Topic.NAMES:
                         names_new = channel_ids[ckey]
                     if ckey[0] == Topic.CYCLE:
@@ -313,7 +319,11 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
                             w.add_message(new, lt, pt, payload, seq)
                         continue
                     w.add_message(new, lt, pt, payload, seq)
+                    copied.add(new)
             rep.chunks_recovered += 1
+        _restore_foxglove_statics(
+            w, sv, {t: c for c, t in topics.items()}, {topics[c] for c in copied}
+        )
         w.finish()
     except BaseException:
         w.abort()
@@ -337,6 +347,32 @@ def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> No
         rep.first_index, rep.last_index = int(k[0]), int(k[-1])
         d = np.diff(k)
         rep.missing_indexes = [(int(k[g]) + 1, int(k[g + 1]) - 1) for g in np.flatnonzero(d > 1)]
+
+
+def _restore_foxglove_statics(
+    w: McapFileWriter, sv: _Salvage, channels: dict[str, int], copied: set[str]
+) -> None:
+    """The Foxglove messages a log carries once, in its first chunk (the URDF, the static scene,
+    the fixed links on /tf), rebuilt from the salvaged run description when that chunk was lost
+    (its /robot_description channel is there, without its message)."""
+    if (
+        FoxgloveTopic.ROBOT_DESCRIPTION not in channels
+        or FoxgloveTopic.ROBOT_DESCRIPTION in copied
+        or Metadata.RUN not in sv.metadata
+    ):
+        return
+    files = {a[0]: a[2].decode("utf-8", "replace") for a in sv.attachments}
+    items = sv.metadata[Metadata.RUN]
+    try:
+        info = parse_run(items, files[Attachment.URDF], files.get(Attachment.SCENARIO, ""))
+        t0 = start_time_ns(items)
+        statics = FoxgloveRun(info).static_messages(t0)
+    except (LogError, KeyError, ValueError):
+        return  # not a run description birm can rebuild them from: the log stays without them
+    for topic, data in statics:
+        cid = channels.get(topic)
+        if cid is not None:
+            w.add_message(cid, t0, t0, data)
 
 
 def _gaps(

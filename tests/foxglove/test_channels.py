@@ -244,3 +244,35 @@ def test_patched_messages_are_the_published_classes_messages() -> None:
         assert states.timestamp == timestamp(t_ns)
         assert [j.position for j in states.joints] == list(w[:3])
         assert [j.velocity for j in states.joints] == list(w[3:])
+
+
+def test_recover_rebuilds_what_the_lost_first_chunk_held(tmp_path: Path, info: Any) -> None:
+    """The URDF, the static scene and the fixed links are written once, in the first chunk;
+    when that chunk is damaged, recover rebuilds them from the salvaged run description."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "log.mcap"
+    with birm_logs.Recorder(path, info, chunk_size=16 << 10) as rec:
+        for r in _random_records(200, seed=3):
+            rec.write(r)
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    first = min(c.chunk_start_offset for c in summary.chunk_indexes)
+    data = bytearray(path.read_bytes())
+    data[first + 200] ^= 0xFF  # inside the first chunk's compressed records: its CRC fails
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    out = tmp_path / "recovered.mcap"
+    report = recover(damaged, out)
+    assert report.chunks_lost == 1 and report.cycles > 0
+    got = decode_without_birm(out)
+    (desc,) = got["/robot_description"]["messages"]
+    assert desc["msg"]["data"] == info.urdf
+    static = got["/birm/scene"]["messages"][0]["msg"]["entities"]
+    assert {e["id"] for e in static} >= {f"bridge/{o['name']}" for o in info.obstacles}
+    fixed = got["/tf"]["messages"][0]["msg"]["transforms"]
+    assert {(t["parent_frame_id"], t["child_frame_id"]) for t in fixed} == {
+        ("platform", "base_link"),
+        ("link5", "ee"),
+    }
