@@ -161,11 +161,17 @@ class PatchedMessage:
     def encode(self, t_ns: int, values: NDArray[np.float64]) -> bytes:
         """The message at ``t_ns`` (ns since the epoch, < 2**63) with ``values`` (a contiguous
         float64 array of ``n_values``)."""
+        return patch(t_ns, values, *self.layout(t_ns)).tobytes()
+
+    def layout(
+        self, t_ns: int
+    ) -> tuple[NDArray[np.uint8], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """The arrays `_patch` takes after ``t_ns`` and ``values`` (for a compiled caller)."""
         sec = t_ns // 1_000_000_000
         lo, hi = self._sec_range
         if not lo <= sec < hi:
             self._layouts(sec)
-        return _patch(t_ns, values, self._tpl, self._len, self._ts_at, self._val_at).tobytes()
+        return self._tpl, self._len, self._ts_at, self._val_at
 
 
 @njit_inline
@@ -180,7 +186,7 @@ def _varint_into(buf: NDArray[np.uint8], at: int, value: int) -> int:
 
 
 @njit
-def _patch(
+def patch(
     t_ns: int,
     values: NDArray[np.float64],
     tpl: NDArray[np.uint8],

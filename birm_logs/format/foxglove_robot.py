@@ -20,6 +20,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from birm_logs.format.foxglove_messages import patch
 from planner.errors import ModelError
 from planner.jit import njit
 from planner.robot.chain_frames import chain_frames
@@ -70,6 +71,43 @@ def _joint_entries(
             o[4] = pw * by - px * bz + py * bw + pz * bx
             o[5] = pw * bz + px * by - py * bx + pz * bw
             o[6] = pw * bw - px * bx - py * by - pz * bz
+
+
+@njit
+def tf_and_joint_states(
+    t_ns: int,
+    base_pose: FloatArray,
+    q: FloatArray,
+    dq: FloatArray,
+    place_q: FloatArray,
+    place_p: FloatArray,
+    place_R: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    tf_values: FloatArray,
+    js_values: FloatArray,
+    tf_tpl: NDArray[np.uint8],
+    tf_len: NDArray[np.int64],
+    tf_ts: NDArray[np.int64],
+    tf_val: NDArray[np.int64],
+    js_tpl: NDArray[np.uint8],
+    js_len: NDArray[np.int64],
+    js_ts: NDArray[np.int64],
+    js_val: NDArray[np.int64],
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A cycle's /tf and /joint_states in one compiled call (each call from Python costs more
+    than its work): `_joint_entries` into ``tf_values`` (viewed (1 + n, 7)), q and q̇ into
+    ``js_values``, both messages patched (foxglove_messages.patch)."""
+    n = q.shape[0]
+    _joint_entries(
+        base_pose, q, place_q, place_p, place_R, axis, prismatic, tf_values.reshape(n + 1, 7)
+    )
+    for i in range(n):
+        js_values[i] = q[i]
+        js_values[n + i] = dq[i]
+    tf = patch(t_ns, tf_values, tf_tpl, tf_len, tf_ts, tf_val)
+    js = patch(t_ns, js_values, js_tpl, js_len, js_ts, js_val)
+    return tf, js
 
 
 @dataclass(frozen=True)
@@ -129,7 +167,7 @@ class RobotFrames:
         self.chain = m.serial_chain()
         if self.chain is not None:
             c = self.chain
-            self._args = (
+            self.kernel_args = (
                 np.array([_quat_xyzw(R) for R in c.place_R]).reshape(self.n, 4),
                 np.ascontiguousarray(c.place_p),
                 np.ascontiguousarray(c.place_R),
@@ -140,7 +178,7 @@ class RobotFrames:
     def entries(self, base_pose: FloatArray, q: FloatArray, out: FloatArray) -> None:
         """``out`` (1 + n, 7): the platform's pose, then each moving joint's entry at ``q``."""
         if self.chain is not None:
-            _joint_entries(base_pose, q, *self._args, out)
+            _joint_entries(base_pose, q, *self.kernel_args, out)
             return
         out[0] = base_pose
         m = self.model

@@ -28,7 +28,7 @@ from birm_logs.format.foxglove_messages import (
     string_descriptor_set,
     string_message,
 )
-from birm_logs.format.foxglove_robot import robot_frames
+from birm_logs.format.foxglove_robot import robot_frames, tf_and_joint_states
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
 from planner.errors import PlannerError
 from planner.planners.cycle_record import CycleRecord, RunInfo
@@ -127,6 +127,38 @@ class FoxgloveRun:
         else:
             self.frames.entries(pose, q, self._entries)
         return self._tf.encode(t_ns, v)
+
+    def tf_and_joint_states(self, record: CycleRecord, t_ns: int) -> tuple[bytes, bytes] | None:
+        """`tf` and `joint_states` in one compiled call for the usual record (float64 arrays
+        of the URDF's sizes, a serial chain); None otherwise (then call them one by one)."""
+        f, q, dq, pose = self.frames, record.q, record.dq, record.base_pose
+        if (
+            f is None
+            or f.chain is None
+            or self._js is None
+            or type(q) is not np.ndarray
+            or type(dq) is not np.ndarray
+            or type(pose) is not np.ndarray
+            or q.dtype != np.float64
+            or dq.dtype != np.float64
+            or pose.dtype != np.float64
+            or len(q) != self.n
+            or len(dq) != self.n
+            or len(pose) != 7
+        ):
+            return None
+        tf, js = tf_and_joint_states(
+            t_ns,
+            pose,
+            q,
+            dq,
+            *f.kernel_args,
+            self._tf_values,
+            self._js_values,
+            *self._tf.layout(t_ns),
+            *self._js.layout(t_ns),
+        )
+        return tf.tobytes(), js.tobytes()
 
     def joint_states(self, record: CycleRecord, t_ns: int) -> bytes | None:
         q, dq, n = record.q, record.dq, self.n

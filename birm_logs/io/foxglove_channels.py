@@ -8,6 +8,7 @@ Foxglove's 3D, joint and log panels and rerun's MCAP loader show the run without
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from birm_logs.format.foxglove_messages import FoxgloveTopic, log_message
 from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
@@ -27,12 +28,13 @@ class FoxgloveChannels:
             sid = w.register_schema(s.name, SCHEMA_ENCODING, s.data)
             self._ch[s.topic] = w.register_channel(s.topic, MESSAGE_ENCODING, sid, {})
         run, ch = self.run, self._ch
-        self._per_cycle = (
+        self._per_cycle: tuple[tuple[Callable[[CycleRecord, int], bytes | None], int], ...] = (
             (run.tf, ch[FoxgloveTopic.TF]),
             (run.joint_states, ch[FoxgloveTopic.JOINT_STATES]),
             (run.scene, ch[FoxgloveTopic.SCENE]),
             (run.status_log, ch[FoxgloveTopic.LOG]),
         )
+        self._tf, self._js = ch[FoxgloveTopic.TF], ch[FoxgloveTopic.JOINT_STATES]
         self._log = ch[FoxgloveTopic.LOG]
         for topic, data in self.run.static_messages(t0_ns):
             w.add_message(self._ch[topic], t0_ns, t0_ns, data)
@@ -47,7 +49,14 @@ class FoxgloveChannels:
 
     def _cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
         add = self._w.add_message
-        for make, channel in self._per_cycle:
+        both = self.run.tf_and_joint_states(record, t_ns)
+        if both is not None:
+            add(self._tf, t_ns, publish_ns, both[0])
+            add(self._js, t_ns, publish_ns, both[1])
+            parts = self._per_cycle[2:]
+        else:
+            parts = self._per_cycle
+        for make, channel in parts:
             data = make(record, t_ns)
             if data is not None:
                 add(channel, t_ns, publish_ns, data)
