@@ -30,20 +30,8 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import NDArray
 
 from birm_logs.format.cycle_encoder import varint
+from birm_logs.format.names import FoxgloveTopic
 from planner.jit import njit, njit_inline
-
-
-class FoxgloveTopic:
-    TF: Final = "/tf"
-    SCENE: Final = "/birm/scene"
-    JOINT_STATES: Final = "/joint_states"
-    ROBOT_DESCRIPTION: Final = "/robot_description"
-    LOG: Final = "/birm/log"
-
-
-STRING_SCHEMA: Final = "std_msgs.String"
-"""The URDF travels as ``std_msgs.String {string data = 1}``: Foxglove has no string schema of
-its own; this is ROS's std_msgs/String in protobuf (declared here, one field)."""
 
 FOXGLOVE_DESCRIPTORS: Final[dict[str, Descriptor]] = {
     FoxgloveTopic.TF: FrameTransforms.DESCRIPTOR,

@@ -18,8 +18,6 @@ import numpy as np
 
 from birm_logs.format.foxglove_messages import (
     FOXGLOVE_DESCRIPTORS,
-    STRING_SCHEMA,
-    FoxgloveTopic,
     PatchedMessage,
     descriptor_set,
     frame_transforms,
@@ -30,6 +28,7 @@ from birm_logs.format.foxglove_messages import (
 )
 from birm_logs.format.foxglove_robot import robot_frames, tf_and_joint_states
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
+from birm_logs.format.names import STRING_SCHEMA, FoxgloveTopic
 from planner.errors import PlannerError
 from planner.planners.cycle_record import CycleRecord, RunInfo
 

@@ -30,6 +30,20 @@ class SchemaName:
     EVENT: Final = "birm.Event"
 
 
+class FoxgloveTopic:
+    """Foxglove's well-known channels of a birm log (birm_logs.format.foxglove_run)."""
+
+    TF: Final = "/tf"
+    SCENE: Final = "/birm/scene"
+    JOINT_STATES: Final = "/joint_states"
+    ROBOT_DESCRIPTION: Final = "/robot_description"
+    LOG: Final = "/birm/log"
+
+
+STRING_SCHEMA: Final = "std_msgs.String"
+"""The URDF travels as ``std_msgs.String {string data = 1}``: Foxglove has no string schema of
+its own; this is ROS's std_msgs/String in protobuf (declared in foxglove_messages, one field)."""
+
 TOPIC_SCHEMAS: Final[dict[str, str]] = {
     Topic.CYCLE: SchemaName.CYCLE,
     Topic.NAMES: SchemaName.NAMES,

@@ -10,9 +10,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from birm_logs.format.foxglove_messages import FoxgloveTopic, log_message
+from birm_logs.format.foxglove_messages import log_message
 from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
-from birm_logs.format.names import MESSAGE_ENCODING, SCHEMA_ENCODING
+from birm_logs.format.names import MESSAGE_ENCODING, SCHEMA_ENCODING, FoxgloveTopic
 from birm_logs.mcap.writer import McapFileWriter
 from planner.planners.cycle_record import CycleRecord, RunInfo
 

@@ -13,9 +13,8 @@ from google.protobuf.message import DecodeError
 from mcap.records import Channel, Schema
 
 from birm_logs.errors import CorruptChunkError, CorruptLogError, LogError, NotBirmLogError
-from birm_logs.format.foxglove_messages import FoxgloveTopic
 from birm_logs.format.foxglove_run import FoxgloveRun
-from birm_logs.format.names import VERSION, Attachment, Metadata, Topic
+from birm_logs.format.names import VERSION, Attachment, FoxgloveTopic, Metadata, Topic
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import NameTable, iter_columns

@@ -17,9 +17,14 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 from birm_logs.format.cycle_encoder import encode_cycle
-from birm_logs.format.foxglove_messages import FoxgloveTopic
 from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
-from birm_logs.format.names import MESSAGE_ENCODING, SCHEMA_ENCODING, SchemaName, Topic
+from birm_logs.format.names import (
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    FoxgloveTopic,
+    SchemaName,
+    Topic,
+)
 from birm_logs.format.schema import file_descriptor_set
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
