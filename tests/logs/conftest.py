@@ -21,5 +21,7 @@ def write_log(
 @pytest.fixture(scope="session")
 def sample_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:  # type: ignore[type-arg]
     path = tmp_path_factory.mktemp("logs") / "sample.mcap"
-    records = write_log(path, 400, chunk_size=16 << 10)
+    # birm's own channels only: the damage and round-trip tests are about them, and the
+    # Foxglove channels (tests/foxglove) would double the bytes test_damage corrupts and reads
+    records = write_log(path, 400, chunk_size=16 << 10, foxglove=False)
     return path, records
