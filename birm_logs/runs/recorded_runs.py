@@ -52,6 +52,7 @@ def record_to(
     body: Callable[[CycleSink], R],
     *,
     live: CycleSink | None = None,
+    foxglove: bool = True,
 ) -> R:
     """Record ``body(sink)`` (a simulation or a replay) to ``out`` through a temporary file that
     is renamed onto ``out`` when done.
@@ -71,7 +72,7 @@ def record_to(
             deferred_interrupts(),
         ):
             try:
-                with Recorder(tmp, info) as rec:
+                with Recorder(tmp, info, foxglove=foxglove) as rec:
                     sink = InterruptibleSink(rec if live is None else TeeSink(rec, live))
                     try:
                         return body(sink)
@@ -108,6 +109,7 @@ def record_simulation(
     progress: Progress | None = None,
     live: CycleSink | None = None,
     planner_settings: dict[str, Any] | None = None,
+    foxglove: bool = True,
 ) -> SimulationResult:
     """Simulate `planner_name` on `scenario`, recording every cycle to `out` (MCAP)."""
     planner = make_planner(planner_name, scenario, collision=collision, **(planner_settings or {}))
@@ -130,6 +132,7 @@ def record_simulation(
             progress=progress,
         ),
         live=live,
+        foxglove=foxglove,
     )
 
 
@@ -185,7 +188,12 @@ def _replay_inputs(
 
 
 def replay_closed_loop(
-    log: Path, planner_name: str, out: Path, progress: Progress | None = None
+    log: Path,
+    planner_name: str,
+    out: Path,
+    progress: Progress | None = None,
+    *,
+    foxglove: bool = True,
 ) -> SimulationResult:
     """Re-run the log's scenario, platform poses and seed with another planner."""
     run, scenario, frame, planner, info = _replay_inputs(
@@ -215,6 +223,7 @@ def replay_closed_loop(
             dq0=dq0,
             progress=progress,
         ),
+        foxglove=foxglove,
     )
 
 
@@ -276,6 +285,7 @@ def replay_open_loop(
     progress: Progress | None = None,
     *,
     batched: bool = True,
+    foxglove: bool = True,
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count.
 
@@ -294,7 +304,7 @@ def replay_open_loop(
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 
-    record_to(out, info, body)
+    record_to(out, info, body, foxglove=foxglove)
     return total
 
 

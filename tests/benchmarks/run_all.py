@@ -54,6 +54,8 @@ PACKAGES = (
     "pyarrow",
     "matplotlib",
     "distributed",
+    "foxglove-sdk",
+    "foxglove-schemas-protobuf",
 )
 
 Row = dict[str, Any]
@@ -104,6 +106,12 @@ BENCHES = (
         "open_loop",
         "bench_open_loop.py",
         "open-loop replay: batched vs cycle by cycle, pink solve_ik, daqp floor",
+        ["--quick"],
+    ),
+    Bench(
+        "foxglove",
+        "bench_foxglove.py",
+        "recorder with/without Foxglove channels, live view with/without a client",
         ["--quick"],
     ),
     Bench("scale", "bench_scale.py", "compare/report time and memory vs log length", ["--quick"]),
