@@ -9,7 +9,7 @@ import typer
 
 from cli.errors import handle_errors
 from cli.files import refuse_overwrite
-from cli.options import OutFile
+from cli.options import Foxglove, OutFile
 
 import_app = typer.Typer(
     help="Field data (ROS 2 bags, CSV) into a measured-only birm log (source = field).",
@@ -76,6 +76,7 @@ def ros2(
         str | None,
         typer.Option(help="geometry_msgs/msg/PointStamped end-effector reference (world frame)."),
     ] = None,
+    foxglove: Foxglove = True,
 ) -> None:
     """A ROS 2 bag (sqlite3 or MCAP storage) to a field log; stamps from the message headers."""
     from birm_logs.ingest.importer import field_robot, import_ros2
@@ -85,7 +86,16 @@ def ros2(
     refuse_overwrite([bag, *([urdf] if urdf else [])], [output])
     robot = field_robot(scenario, urdf, ee_frame)
     topics = BagTopics(joint_topic, pose_topic, pose_frame, reference_topic)
-    _report(import_ros2(bag, output, robot, joint_map=parse_joint_map(joint_map), topics=topics))
+    _report(
+        import_ros2(
+            bag,
+            output,
+            robot,
+            joint_map=parse_joint_map(joint_map),
+            topics=topics,
+            foxglove=foxglove,
+        )
+    )
 
 
 @import_app.command("csv")
@@ -103,6 +113,7 @@ def csv(
     urdf: Urdf = None,
     ee_frame: EeFrame = None,
     joint_map: JointMap = None,
+    foxglove: Foxglove = True,
 ) -> None:
     """A CSV of joint samples to a field log."""
     from birm_logs.ingest.importer import field_robot, import_csv
@@ -110,4 +121,6 @@ def csv(
 
     refuse_overwrite([table, *([urdf] if urdf else [])], [output])
     robot = field_robot(scenario, urdf, ee_frame)
-    _report(import_csv(table, output, robot, joint_map=parse_joint_map(joint_map)))
+    _report(
+        import_csv(table, output, robot, joint_map=parse_joint_map(joint_map), foxglove=foxglove)
+    )

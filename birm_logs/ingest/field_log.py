@@ -51,6 +51,7 @@ def write_field_log(
     *,
     source: Path,
     settings: dict[str, Any],
+    foxglove: bool = True,
 ) -> FieldLogSummary:
     """Write ``measured`` as a field log at ``out``. ``t`` of each cycle is its stamp minus the
     first stamp (the log's ``start_time_ns``), so the original stamps are kept exactly;
@@ -91,7 +92,9 @@ def write_field_log(
     try:
         with (
             atomic_output(out) as tmp,
-            Recorder(tmp, info, start_time_ns=int(stamps[0]), watchdog=False) as rec,
+            Recorder(
+                tmp, info, start_time_ns=int(stamps[0]), watchdog=False, foxglove=foxglove
+            ) as rec,
         ):
             for k in range(t.size):
                 rec.write(

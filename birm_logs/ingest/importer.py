@@ -34,15 +34,21 @@ def import_ros2(
     *,
     joint_map: dict[str, str] | None = None,
     topics: BagTopics | None = None,
+    foxglove: bool = True,
 ) -> FieldLogSummary:
     measured, settings = read_ros2_bag(
         bag, robot.joint_names, joint_map or {}, topics or BagTopics()
     )
-    return write_field_log(out, robot, measured, source=bag, settings=settings)
+    return write_field_log(out, robot, measured, source=bag, settings=settings, foxglove=foxglove)
 
 
 def import_csv(
-    table: Path, out: Path, robot: FieldRobot, *, joint_map: dict[str, str] | None = None
+    table: Path,
+    out: Path,
+    robot: FieldRobot,
+    *,
+    joint_map: dict[str, str] | None = None,
+    foxglove: bool = True,
 ) -> FieldLogSummary:
     measured, settings = read_csv_table(table, robot.joint_names, joint_map or {})
-    return write_field_log(out, robot, measured, source=table, settings=settings)
+    return write_field_log(out, robot, measured, source=table, settings=settings, foxglove=foxglove)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -308,7 +308,19 @@ def replay_open_loop(
     return total
 
 
-REPLAY_MODES: dict[str, Callable[[Path, str, Path, Progress | None], object]] = {
+class ReplayMode(Protocol):
+    def __call__(
+        self,
+        log: Path,
+        planner_name: str,
+        out: Path,
+        progress: Progress | None = None,
+        *,
+        foxglove: bool = True,
+    ) -> object: ...
+
+
+REPLAY_MODES: dict[str, ReplayMode] = {
     "closed-loop": replay_closed_loop,
     "open-loop": replay_open_loop,
 }

@@ -70,6 +70,31 @@ def test_csv_import_q_columns_velocities_differentiated(runner: CliRunner, tmp_p
     assert err.max() < 2e-3, err.max()
 
 
+def _topics(path: Path) -> set[str]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    counts = summary.statistics.channel_message_counts
+    return {c.topic for c in summary.channels.values() if counts.get(c.id, 0)}
+
+
+def test_imported_logs_carry_foxglove_channels_unless_asked_not_to(
+    runner: CliRunner, tmp_path: Path
+) -> None:
+    t = (stamps_ns() - stamps_ns()[0]) / 1e9
+    q, _ = motion(t)
+    table = _write_csv(tmp_path / "q.csv", ["t", *Q_COLS], np.column_stack([t, q]))
+    full, minimal = tmp_path / "full.mcap", tmp_path / "minimal.mcap"
+    _ok(runner, "import", "csv", str(table), "-o", str(full), "--scenario", "bridge-i")
+    _ok(runner, "import", "csv", str(table), "-o", str(minimal), "--scenario", "bridge-i",
+        "--no-foxglove")  # fmt: skip
+    assert {"/tf", "/joint_states", "/robot_description"} <= _topics(full)
+    assert not {"/tf", "/joint_states", "/robot_description"} & _topics(minimal)
+    assert birm_logs.read_cycles(full)[Q_COLS].equals(birm_logs.read_cycles(minimal)[Q_COLS])
+
+
 def _pose_and_reference(writer: object, ts: object, stamps: np.ndarray) -> None:
     pose_t = ts.types["geometry_msgs/msg/PoseStamped"]  # type: ignore[attr-defined]
     point_t = ts.types["geometry_msgs/msg/PointStamped"]  # type: ignore[attr-defined]
