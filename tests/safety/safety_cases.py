@@ -19,19 +19,26 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
-import numpy as np
+# One BLAS thread, as the CLI and the test suite run: threaded BLAS on the cycle's 5×5
+# problems costs milliseconds per call once the path layer's large products have woken its
+# threads (a ke-plan drift run: 45 s → 5.5 s for 2000 cycles, measured); set before numpy.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from planner.planners.cycle_record import ListSink
-from planner.planners.registry import make_planner
-from planner.safety.collision import clearance_floor
-from planner.sim.simulator import simulate
-from planner.world.disturbance import make_disturbance
-from planner.world.scenario import Scenario, load_scenario
+import numpy as np  # noqa: E402
+
+from planner.planners.cycle_record import ListSink  # noqa: E402
+from planner.planners.registry import make_planner  # noqa: E402
+from planner.safety.collision import clearance_floor  # noqa: E402
+from planner.sim.simulator import simulate  # noqa: E402
+from planner.world.disturbance import make_disturbance  # noqa: E402
+from planner.world.scenario import Scenario, load_scenario  # noqa: E402
 
 HEADING_PER_M = 0.05
 """rad of heading drift per metre of lateral drift (ASSUMPTION, see the module docstring)."""
