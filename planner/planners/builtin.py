@@ -123,6 +123,9 @@ def ke_plan(scenario: Any, model: RobotModel | None = None, **settings: Any) -> 
         plan_position_gain=float(
             settings.pop("plan_position_gain", TrackingSettings.plan_position_gain)
         ),
+        platform_feedforward=bool(
+            settings.pop("platform_feedforward", TrackingSettings.platform_feedforward)
+        ),
     )
     cycle = CycleSettings.from_scenario(scenario, settings, accel_band="command")
     relax_weight = settings.pop("relax_weight", scenario.controller.relax_weight)

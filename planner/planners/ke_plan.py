@@ -10,7 +10,16 @@ diagonal of each joint's self-motion inertia: the kinetic energy it costs to mov
 1 rad/s while the end effector stands still (`self_motion_inertia`). With W = M the plan would
 be ignored: joint 5's deviation from it costs almost nothing (M₅₅ = 8e-4 kg·m²), and joint 5 is
 exactly the joint the plan must hold back. Without a usable plan (none yet, stale, failed) the
-cycle is the paper's QP alone and the record says so (`plan_status`).
+cycle is the paper's QP alone and the record says so (`plan_status`). When the QP has to relax
+the task (ke.py's fallbacks) the plan term is dropped too: W reaches 10⁷ on a joint that cannot
+move without moving the end effector, three orders above the relaxed task's weight, so keeping
+it would follow the plan instead of the path (31 mm on Bridge-I at 0.1 m drift, measured).
+
+Platform feedforward (`platform_feedforward`, on by default): the paper's task rate ẋ_ref is the
+reference's rate in the world; in the base frame of a moving platform the target also moves by
+−Rᵀ(ṗ + ω × (x_ref − p)). The cycle estimates ṗ and ω from the last two measured base poses (the
+same poses the collision rows' feedforward uses), so under drift the arm does not lag the path by
+|ṗ|/k_p (4–8 mm at 0.1 m drift with k_p = 2/s for every planner without it, tests/safety/SWEEP.md).
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ from planner.planners.path_plan import PathPlan
 from planner.qp.problem import VelocityQP
 from planner.qp.solvers.base import QPSolver
 from planner.robot.model import JointLimits, RobotModel
+from planner.robot.platform_motion import pose_rate
 
 FloatArray = NDArray[np.float64]
 
@@ -84,6 +94,8 @@ class TrackingSettings:
     same run on Bridge-I in the prototype: W already dwarfs M in the directions that matter)."""
     plan_position_gain: float = 0.5
     """k_q (1/s): how fast a deviation from the plan's positions is corrected."""
+    platform_feedforward: bool = True
+    """Add the platform's estimated motion to the task rate (module docstring)."""
 
 
 class PlanTrackingPlanner(KineticEnergyPlanner):
@@ -110,12 +122,15 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         self.tracking = tracking or TrackingSettings()
         self._view = PlanView(None, "none")
         self._u: FloatArray | None = None
+        self._paper_qp: VelocityQP | None = None
         self._events_seen = 0
+        self._prev_pose: tuple[float, FloatArray] | None = None
 
     def reset(self) -> None:
         super().reset()
         self.source.reset()
         self._events_seen = 0
+        self._prev_pose = None
 
     def close(self) -> None:
         """Stops the plan source's worker, if it has one."""
@@ -127,6 +142,7 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         out = super().settings()
         out["plan_weight"] = self.tracking.plan_weight
         out["plan_position_gain"] = self.tracking.plan_position_gain
+        out["platform_feedforward"] = self.tracking.platform_feedforward
         out["plan_source"] = self.source.settings()
         return out
 
@@ -140,14 +156,34 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         _, q_now = plan.sample(t)
         return v_next + self.tracking.plan_position_gain * (q_now - ctx.kin.q)
 
+    def prepare(self, inp: CycleInput) -> CycleContext:
+        ctx = super().prepare(inp)
+        pose = np.asarray(inp.base_pose, dtype=float)
+        prev, self._prev_pose = self._prev_pose, (float(inp.t), pose.copy())
+        if not self.tracking.platform_feedforward or prev is None:
+            return ctx
+        span = float(inp.t) - prev[0]
+        if span <= 0.0 or np.array_equal(prev[1], pose):
+            return ctx
+        rate = pose_rate(prev[1], pose, span)
+        R, p = ctx.base_R, ctx.base_p
+        moving = rate[:3] + np.cross(rate[3:], np.asarray(inp.x_ref, dtype=float) - p)
+        return replace(ctx, xdot_task=ctx.xdot_task - R.T @ moving)
+
     def build_qp(self, ctx: CycleContext) -> VelocityQP:
         qp = super().build_qp(ctx)
+        self._paper_qp = qp
         u = self.plan_velocity(ctx)
         self._u = u
         if u is None:
             return qp
         w = self.tracking.plan_weight * self_motion_inertia(ctx.kin.M, ctx.kin.J)
         return replace(qp, H=qp.H + np.diag(w), f=qp.linear - w * u)
+
+    def _relaxed(self, qp: VelocityQP, lower: FloatArray, upper: FloatArray) -> VelocityQP:
+        """ke.py's relaxed QP on the paper's cost: the task before the plan (module docstring)."""
+        paper = self._paper_qp if self._paper_qp is not None else qp
+        return super()._relaxed(replace(qp, H=paper.H, f=paper.f), lower, upper)
 
     def step(self, inp: CycleInput) -> CycleRecord:
         self._view = self.source.view(inp)

@@ -51,6 +51,7 @@ from planner.qp.horizon import (
 )
 from planner.robot.frames import pose_rotation_translation
 from planner.robot.model import JointLimits, RobotModel
+from planner.robot.platform_motion import ZERO_RATE, predicted_pose
 from planner.safety.collision import CollisionAvoidance
 
 FloatArray = NDArray[np.float64]
@@ -133,10 +134,20 @@ class PathPlan:
     converged: bool
     version: int = 0
     """Set by whoever publishes the plan (the re-planner counts them)."""
+    base_rate: FloatArray = field(default_factory=lambda: ZERO_RATE)
+    """The platform's rate [ṗ; ω] (world frame) measured when the plan was made."""
+    prediction_s: float = 0.0
+    """How long (s) after t₀ the plan assumed the platform keeps `base_rate`; it holds the pose
+    reached then."""
 
     @property
     def t_end(self) -> float:
         return self.t0 + self.h * (self.q.shape[0] - 1)
+
+    def pose_at(self, t: float) -> FloatArray:
+        """The platform pose the plan assumed at time t."""
+        tau = min(max(t - self.t0, 0.0), self.prediction_s)
+        return predicted_pose(self.base_pose, self.base_rate, tau)
 
     def sample(self, t: float) -> tuple[FloatArray, FloatArray]:
         """(v(t), q(t)): linear velocity and its exact integral between nodes, held outside."""
@@ -209,11 +220,12 @@ class PathPlanner:
         remaining = max(self.path.duration - t0, 0.0)
         return max(1, math.ceil(remaining / self.settings.node_spacing_s - 1e-9))
 
-    def _references(self, t0: float, N: int, pose: FloatArray) -> FloatArray:
-        R, p = pose_rotation_translation(pose)
+    def _references(self, t0: float, poses: list[FloatArray]) -> FloatArray:
+        """x_ref(t_j) in the base frame of the pose assumed at node j."""
         h = self.settings.node_spacing_s
-        out = np.empty((N, 3))
-        for j in range(N):
+        out = np.empty((len(poses), 3))
+        for j, pose in enumerate(poses):
+            R, p = pose_rotation_translation(pose)
             x, _ = self.path.sample(t0 + (j + 1) * h)
             out[j] = R.T @ (x - p)
         return out
@@ -248,7 +260,9 @@ class PathPlanner:
         return Vp, Q
 
     # -- evaluation ------------------------------------------------------------------
-    def _evaluate(self, Q: FloatArray, V: FloatArray, x_ref: FloatArray, pose: FloatArray) -> _Eval:
+    def _evaluate(
+        self, Q: FloatArray, V: FloatArray, x_ref: FloatArray, poses: list[FloatArray]
+    ) -> _Eval:
         s, h = self.settings, self.settings.node_spacing_s
         N = Q.shape[0]
         ev = _Eval(np.empty((N, 3)), np.empty((N, 3, self.n)), np.empty((N, self.n, self.n)))
@@ -261,7 +275,7 @@ class PathPlanner:
             ev.J[j] = kin.J
             ev.M[j] = kin.M
             kinetic += 0.5 * h * float(V[j] @ kin.M @ V[j])
-            rows = self.collision.rows(self.model, kin, pose)
+            rows = self.collision.rows(self.model, kin, poses[j])
             d = rows.distances[: rows.G.shape[0]]
             ev.clearance = min(ev.clearance, rows.min_clearance)
             if d.size:
@@ -360,10 +374,14 @@ class PathPlanner:
         base_pose: FloatArray,
         warm: PathPlan | None = None,
         max_iterations: int | None = None,
+        base_rate: FloatArray | None = None,
+        prediction_s: float = 0.0,
     ) -> PathPlan:
         """A plan from the state (t0, q0, v0) to the path's end; `warm` (a previous plan)
-        seeds the velocities, else the arm holds still. Raises nothing for a hard problem:
-        the result says how far it got (`converged`, task error, clearance)."""
+        seeds the velocities, else the arm holds still. The platform is assumed to keep
+        `base_rate` (default: at rest) for `prediction_s` after t0, then to stay. Raises nothing
+        for a hard problem: the result says how far it got (`converged`, task error,
+        clearance)."""
         start = time.perf_counter()
         s = self.settings
         q0 = np.asarray(q0, dtype=float).copy()
@@ -372,15 +390,17 @@ class PathPlanner:
         vmax = s.velocity_share * self.limits.dq_max
         v0 = np.clip(np.asarray(v0, dtype=float), -vmax, vmax)
         pose = np.asarray(base_pose, dtype=float).copy()
+        rate = ZERO_RATE if base_rate is None else np.asarray(base_rate, dtype=float).copy()
         h = s.node_spacing_s
         N = self._grid(t0)
+        poses = [predicted_pose(pose, rate, min((j + 1) * h, prediction_s)) for j in range(N)]
         if warm is not None:
             V = np.array([warm.sample(t0 + (j + 1) * h)[0] for j in range(N)])
         else:
             V = np.zeros((N, self.n))
         V, Q = self._project(q0, v0, V)
-        x_ref = self._references(t0, N, pose)
-        ev = self._evaluate(Q, V, x_ref, pose)
+        x_ref = self._references(t0, poses)
+        ev = self._evaluate(Q, V, x_ref, poses)
         radius = s.trust_radius
         converged = False
         iterations = 0
@@ -409,7 +429,7 @@ class PathPlanner:
             alpha = 1.0
             for _ in range(s.line_search_steps):
                 Va, Qa = V + alpha * (Vn - V), Q + alpha * (Qn - Q)
-                ea = self._evaluate(Qa, Va, x_ref, pose)
+                ea = self._evaluate(Qa, Va, x_ref, poses)
                 if ea.merit <= ev.merit - s.armijo * alpha * predicted:
                     accepted = (Va, Qa, ea)
                     break
@@ -439,4 +459,6 @@ class PathPlanner:
             iterations=iterations,
             solve_time_s=time.perf_counter() - start,
             converged=converged,
+            base_rate=rate,
+            prediction_s=float(prediction_s),
         )

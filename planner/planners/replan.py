@@ -15,6 +15,15 @@ Where (`mode`):
 - `"process"` — a worker process (its own interpreter: nothing the worker does can delay a
   cycle); the plan comes back as arrays. What a live controller should use.
 
+Under drift the plan does not assume the platform stands still: the re-planner measures the
+platform's rate over the last `rate_window_s` (from the poses the cycles see) and the plan
+assumes that rate for `prediction_s`, then the pose reached (path_plan.PathPlan.pose_at). The
+plan then moves the arm toward where the bridge will be instead of absorbing the drift cycle by
+cycle in whichever joint is cheapest at that moment — on Bridge-I that is joint 5, which then
+cannot be stopped within its acceleration limit before it winds to its limit at ±π (measured:
+seed 1 at 0.1 m drift, 33 mm and 880 relaxed cycles with a standing-platform plan). Whether
+the world moved away from the plan is judged against the pose the plan predicted for now.
+
 A plan is accepted only when it follows the path (`accept_task_error_m` at the nodes from
 `accept_after_s` on: an offset at the start can take the arm's acceleration limit a few
 seconds to take up, the cycle layer tracks the path meanwhile) and keeps
@@ -29,6 +38,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import threading
+from collections import deque
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -38,6 +48,7 @@ from numpy.typing import NDArray
 from planner.planners.base import CycleInput
 from planner.planners.ke_plan import PlanView
 from planner.planners.path_plan import PathPlan, PathPlanner, PathPlanSettings
+from planner.robot.platform_motion import ZERO_RATE, pose_rate
 
 FloatArray = NDArray[np.float64]
 
@@ -61,6 +72,10 @@ class ReplanSettings:
     accept_task_error_m: float = 0.005
     accept_after_s: float = 6.0
     accept_clearance_m: float = 0.05
+    rate_window_s: float = 1.0
+    """The platform's rate is measured over this long (s)."""
+    prediction_s: float = 10.0
+    """How long (s) a plan assumes the measured platform rate to last (0: a standing platform)."""
 
     def __post_init__(self) -> None:
         if self.mode not in REPLAN_MODES:
@@ -106,6 +121,8 @@ class _Request:
     base_pose: FloatArray
     warm: PathPlan
     iterations: int
+    base_rate: FloatArray
+    prediction_s: float
 
 
 _LOCAL = threading.local()
@@ -121,7 +138,16 @@ def _worker_init(scenario_text: str, urdf_text: str, settings: dict[str, Any]) -
 
 def _worker_plan(req: _Request) -> PathPlan:
     planner: PathPlanner = _LOCAL.planner
-    return planner.plan(req.t, req.q, req.dq, req.base_pose, req.warm, req.iterations)
+    return planner.plan(
+        req.t,
+        req.q,
+        req.dq,
+        req.base_pose,
+        req.warm,
+        req.iterations,
+        req.base_rate,
+        req.prediction_s,
+    )
 
 
 def _pose_distance(a: FloatArray, b: FloatArray) -> float:
@@ -158,6 +184,8 @@ class Replanner:
         self._away_since: float | None = None
         """Cycle time at which the world first moved away from the current plan."""
         self._last_t = 0.0
+        self._poses: deque[tuple[float, FloatArray]] = deque()
+        """(t, pose) of the cycles within `rate_window_s`."""
 
     def settings(self) -> dict[str, Any]:
         return {"replan": self.config.mode} | {
@@ -170,6 +198,7 @@ class Replanner:
         self._last_t = t
         if s.mode == "off":
             return PlanView(self.plan, "ok")
+        self._remember_pose(t, np.asarray(inp.base_pose, dtype=float))
         self._collect(t)
         reason = self._reason(inp)
         if not reason:
@@ -201,12 +230,26 @@ class Replanner:
             self._executor = None
 
     # -- internals -------------------------------------------------------------------
+    def _remember_pose(self, t: float, pose: FloatArray) -> None:
+        poses = self._poses
+        if poses and t <= poses[-1][0]:
+            poses.clear()  # time went back: a new run without reset
+        poses.append((t, pose.copy()))
+        while len(poses) > 2 and t - poses[1][0] >= self.config.rate_window_s:
+            poses.popleft()
+
+    def _base_rate(self) -> FloatArray:
+        if len(self._poses) < 2:
+            return ZERO_RATE
+        (t0, p0), (t1, p1) = self._poses[0], self._poses[-1]
+        return pose_rate(p0, p1, t1 - t0)
+
     def _reason(self, inp: CycleInput) -> str:
         s, plan = self.config, self.plan
         t = float(inp.t)
         if t >= self.path_planner.path.duration:
             return ""
-        if _pose_distance(np.asarray(inp.base_pose, float), plan.base_pose) > s.pose_tolerance_m:
+        if _pose_distance(np.asarray(inp.base_pose, float), plan.pose_at(t)) > s.pose_tolerance_m:
             return "pose"
         _, q_plan = plan.sample(t)
         if float(np.abs(np.asarray(inp.q, float) - q_plan).max()) > s.joint_tolerance:
@@ -221,6 +264,8 @@ class Replanner:
             np.array(inp.base_pose, dtype=float),
             self.plan,
             self.config.iterations,
+            self._base_rate(),
+            self.config.prediction_s,
         )
         self._last_request_t = req.t
         if self.config.mode == "sync":
@@ -228,7 +273,14 @@ class Replanner:
             try:
                 future.set_result(
                     self.path_planner.plan(
-                        req.t, req.q, req.dq, req.base_pose, req.warm, req.iterations
+                        req.t,
+                        req.q,
+                        req.dq,
+                        req.base_pose,
+                        req.warm,
+                        req.iterations,
+                        req.base_rate,
+                        req.prediction_s,
                     )
                 )
             except Exception as exc:  # a failed plan is an event, never a failed cycle
