@@ -247,12 +247,32 @@ def info(log: LogPath) -> None:
         # an unfinished file has no summary; recover turns it into a valid log
         rows.append(("recover", f"birm recover {log} -o OUT.mcap"))
     rows += [(f"channel {topic}", f"{count} messages") for topic, count in _channel_counts(log)]
+    if report.ok and not unfinished:
+        rows += _plan_rows(log)
     rows.append(("integrity", "clean" if report.ok else f"{len(report.problems)} problem(s)"))
     for problem in report.problems[:10]:
         rows.append(("", str(problem)))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         typer.echo(f"{key:<{width}}  {value}")
+
+
+def _plan_rows(log: Path) -> list[tuple[str, str]]:
+    """A ke-plan log's plan states and re-plans (nothing for a planner without a plan layer)."""
+    from birm_logs.analysis.plan_metrics import PLAN_STATES, plan_metrics
+
+    plan = plan_metrics(log)
+    if not plan:
+        return []
+    states = ", ".join(f"{s} {plan[f'plan_{s}_cycles']}" for s in PLAN_STATES)
+    replans = f"{plan['replans']} ({plan['replans_accepted']} accepted, "
+    replans += f"{plan['replans_rejected']} rejected)"
+    if plan["replan_solve_time_max"] is not None:
+        replans += (
+            f", solve time median {plan['replan_solve_time_p50']:.3f} s,"
+            f" max {plan['replan_solve_time_max']:.3f} s"
+        )
+    return [("plan cycles", states), ("re-plans", replans)]
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:
@@ -358,7 +378,8 @@ def compare(
         sys.stdout.write(json.dumps(rows, indent=2) + "\n")
         return
     table = Table("metric", *[str(r["planner"]) for r in rows])
-    for key in rows[0]:
+    keys = dict.fromkeys(k for r in rows for k in r)  # a ke-plan log adds its plan keys
+    for key in keys:
         if key in ("planner",):
             continue
         table.add_row(key, *[_fmt(r.get(key)) for r in rows])

@@ -21,7 +21,9 @@ from birm_logs.analysis import metric_spec
 
 HERE = Path(__file__).resolve().parent
 
-MACHINE_DEPENDENT_KEYS = metric_spec.MACHINE_DEPENDENT_KEYS
+MACHINE_DEPENDENT_KEYS = (
+    metric_spec.MACHINE_DEPENDENT_KEYS + metric_spec.PLAN_MACHINE_DEPENDENT_KEYS
+)
 """Keys of `compare --json` that depend on the machine or the path, not on the run."""
 
 
@@ -52,6 +54,8 @@ SAMPLES: tuple[Sample, ...] = (
     *(Sample(f"bridge-ii.{p}", "bridge-ii", p) for p in ("ke-alm", "ke-qp", "wpinv", "pnn")),
     Sample("bridge-i.ke-alm.drift-0.2", "bridge-i", "ke-alm", seed=1, drift_m=0.2),
     Sample("bridge-i.ke-alm.truncated", "bridge-i", "ke-alm", truncate_fraction=0.55),
+    # 15 s: the platform drifts from 5 s on, three re-plans (replan events, plan versions 1-4)
+    Sample("bridge-i.ke-plan.drift-0.1", "bridge-i", "ke-plan", seed=1, drift_m=0.1, cycles=750),
 )
 
 

@@ -147,6 +147,24 @@ METRICS: tuple[Metric, ...] = (
     *_joint_violations(),
 )
 
+PLAN_METRICS: tuple[Metric, ...] = (
+    *(
+        Metric(f"plan_{state}_cycles", "", "int", f"cycles whose plan status is {state}")
+        for state in ("ok", "none", "stale", "failed")
+    ),
+    Metric("replans", "", "int", "re-plan attempts that finished (`replan` events)"),
+    Metric("replans_accepted", "", "int", "re-plans that became the plan"),
+    Metric("replans_rejected", "", "int", "re-plans rejected (or failed); the old plan stayed"),
+    Metric("replan_solve_time_p50", "s", "float", "median re-plan time", machine_dependent=True),
+    Metric("replan_solve_time_max", "s", "float", "max re-plan time", machine_dependent=True),
+)
+"""Keys a log with plan fields (`ke-plan`) adds after METRICS, in this order
+(birm_logs/analysis/plan_metrics.py); a log without them has none of these keys."""
+
+PLAN_MACHINE_DEPENDENT_KEYS: tuple[str, ...] = tuple(
+    m.key for m in PLAN_METRICS if m.machine_dependent
+)
+
 BY_KEY: dict[str, Metric] = {m.key: m for m in METRICS}
 
 METRIC_KEYS: tuple[str, ...] = tuple(m.key for m in METRICS if m.promised)

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from birm_logs.analysis import metric_spec
 from birm_logs.analysis.logged_model import NEEDED_COLUMNS, LoggedModel, logged_model
 from birm_logs.analysis.metric_spec import METRIC_KEYS, N_JOINTS
+from birm_logs.analysis.plan_metrics import PlanCounter
 from birm_logs.analysis.series import GAP_TOLERANCE, ChunkSeries, RawChunk, iter_series
 from planner.planners.cycle_record import RunInfo
 from planner.robot.quaternion import quat_to_matrices
@@ -275,6 +276,15 @@ def iter_log_chunks(
 
 
 def compare_metrics(path: str | Path, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> dict[str, Any]:
-    """`birm compare` for one log: see compare_frame for the keys."""
+    """`birm compare` for one log: see compare_frame for the keys; a log with plan fields
+    (ke-plan) adds birm_logs.analysis.plan_metrics' keys at the end."""
     info = read_run(path)
-    return compare_chunks(iter_log_chunks(path, chunk_rows=chunk_rows), info, str(path))
+    plan = PlanCounter()
+    columns = (*NEEDED_COLUMNS, "plan_status")
+    chunks = iter_log_chunks(path, chunk_rows=chunk_rows, columns=columns)
+    out = compare_chunks((plan.counted(c) for c in chunks), info, str(path))
+    if plan.seen:  # a planner with a plan layer (ke-plan): its plan states and re-plans
+        from birm_logs.io.log_reader import read_events
+
+        out |= plan.result(read_events(path)["text"])
+    return out

@@ -166,6 +166,9 @@ def _run(args: tuple[str, float, int, bool, str]) -> CaseResult:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument(
+        "--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1"
+    )
     ap.add_argument("--drifts", type=float, nargs="+", default=[0.0, 0.1, 0.2, 0.3])
     ap.add_argument("--scenarios", nargs="+", default=["bridge-i", "bridge-ii"])
     ap.add_argument("--workers", type=int, default=2)
@@ -183,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
         for s in ns.scenarios
         for d in ns.drifts
         for rows in row_modes
-        for seed in range(ns.seeds)  # the servo's time constants are seeded too (drift 0)
+        # the servo's time constants are seeded too (drift 0)
+        for seed in range(ns.first_seed, ns.first_seed + ns.seeds)
     ]
     results: list[CaseResult] = []
     with ProcessPoolExecutor(ns.workers) as ex:
