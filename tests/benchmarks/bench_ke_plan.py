@@ -6,9 +6,14 @@ latency while re-plans run beside it (issue 13).
 1. Whole-path plan of Bridge-I from q0 at rest, one per horizon solver
    (planner/qp/horizon.py): wall time, SQP iterations, predicted ∫K, node task error.
 2. Bridge-I with platform drift (re-plans from ~5 s on), `--cycles` cycles, for each re-plan
-   mode (off, sync, thread, process): the wall time of every `planner.step` (median, p99, max)
-   and the re-plans' solve times. The simulator is the same loop as `birm simulate` without a
-   recorder. Times are whatever the (shared) machine gave; the p99 target is 1 ms (issue 13).
+   mode (off, sync, thread, process): the wall time of every `planner.step` (median, p99, max),
+   the same over the cycles during which a re-plan was running in the background (`busy`), and
+   the re-plans' solve times. The simulator is the same loop as `birm simulate` without a
+   recorder; with `--realtime` each cycle starts on a 20 ms clock, as on a controller, so the
+   background worker runs between cycles as it would there. The thread and process workers are
+   started (and have made one plan) before the timed cycles. The load average before and after
+   each mode is printed: times are whatever the (shared) machine gave; the p99 target is 1 ms
+   (issue 13).
 """
 
 from __future__ import annotations
@@ -56,18 +61,40 @@ def bench_solvers(solvers: list[str]) -> list[dict[str, Any]]:
     return rows
 
 
-def bench_latency(mode: str, cycles: int, drift_m: float) -> dict[str, Any]:
+def _warm_worker(planner: Any, sc: Any) -> None:
+    """Starts the thread/process worker and waits for one plan from it (a spawned process
+    takes seconds to import and compile), then forgets it: the timed run starts afresh."""
+    source = planner.source
+    pose = IDENTITY_POSE.copy()
+    pose[1] = 0.01
+    x_ref, xdot_ref = sc.path.sample(sc.dt)
+    planner.reset()
+    planner.step(CycleInput(0.0, 0, sc.q0.copy(), np.zeros(5), x_ref, xdot_ref, pose))
+    source.wait_for_pending(600.0)
+
+
+def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dict[str, Any]:
     sc = load_scenario("bridge-i")
     planner = make_planner("ke-plan", sc, replan=mode)
+    if mode in ("thread", "process"):
+        _warm_worker(planner, sc)
     servo = servo_for(sc, 0)
     drift = disturbance_for(sc, 0, drift_m)
     q, dq = sc.q0.copy(), np.zeros(5)
     planner.reset()
     steps = np.empty(cycles)
+    busy = np.zeros(cycles, dtype=bool)
+    load_before = os.getloadavg()[0]
+    start = time.perf_counter()
     for k in range(cycles):
         t = k * sc.dt
+        if realtime:
+            wait = start + t - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
         x_ref, xdot_ref = sc.path.sample(t + sc.dt)
         inp = CycleInput(t, k, q, dq, x_ref, xdot_ref, drift.pose(t))
+        busy[k] = getattr(planner.source, "_pending", None) is not None
         t0 = time.perf_counter()
         rec = planner.step(inp)
         steps[k] = time.perf_counter() - t0
@@ -75,12 +102,19 @@ def bench_latency(mode: str, cycles: int, drift_m: float) -> dict[str, Any]:
     events = list(planner.source.events)  # type: ignore[attr-defined]
     planner.close()  # type: ignore[attr-defined]
     solve = np.array([e.solve_time_s for e in events if np.isfinite(e.solve_time_s)])
+    during = steps[busy]
     out = {
         "mode": mode,
         "cycles": cycles,
+        "realtime": realtime,
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
         "step_median_us": 1e6 * float(np.median(steps)),
         "step_p99_us": 1e6 * float(np.percentile(steps, 99)),
         "step_max_ms": 1e3 * float(steps.max()),
+        "busy_cycles": int(busy.sum()),
+        "busy_median_us": 1e6 * float(np.median(during)) if during.size else None,
+        "busy_p99_us": 1e6 * float(np.percentile(during, 99)) if during.size else None,
         "replans": len(events),
         "accepted": sum(e.accepted for e in events),
         "replan_median_s": float(np.median(solve)) if solve.size else None,
@@ -97,10 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solvers", nargs="+", default=list(HORIZON_SOLVERS))
     ap.add_argument("--modes", nargs="+", default=["off", "sync", "thread", "process"])
     ap.add_argument("--json", default=None)
+    ap.add_argument("--realtime", action="store_true", help="start each cycle on a 20 ms clock")
     ns = ap.parse_args(argv)
     result = {
         "solvers": bench_solvers(ns.solvers),
-        "latency": [bench_latency(m, ns.cycles, ns.drift) for m in ns.modes],
+        "latency": [bench_latency(m, ns.cycles, ns.drift, ns.realtime) for m in ns.modes],
     }
     if ns.json:
         Path(ns.json).write_text(json.dumps(result, indent=1), encoding="utf-8")
