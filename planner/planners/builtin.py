@@ -123,6 +123,9 @@ def ke_plan(scenario: Any, model: RobotModel | None = None, **settings: Any) -> 
         plan_position_gain=float(
             settings.pop("plan_position_gain", TrackingSettings.plan_position_gain)
         ),
+        plan_inertia_floor=float(
+            settings.pop("plan_inertia_floor", TrackingSettings.plan_inertia_floor)
+        ),
         platform_feedforward=bool(
             settings.pop("platform_feedforward", TrackingSettings.platform_feedforward)
         ),

@@ -9,11 +9,13 @@ where (q_plan, v_plan) is the path layer's plan (planner/planners/path_plan.py) 
 diagonal of each joint's self-motion inertia: the kinetic energy it costs to move joint i at
 1 rad/s while the end effector stands still (`self_motion_inertia`). With W = M the plan would
 be ignored: joint 5's deviation from it costs almost nothing (M₅₅ = 8e-4 kg·m²), and joint 5 is
-exactly the joint the plan must hold back. Without a usable plan (none yet, stale, failed) the
-cycle is the paper's QP alone and the record says so (`plan_status`). When the QP has to relax
-the task (ke.py's fallbacks) the plan term is dropped too: W reaches 10⁷ on a joint that cannot
-move without moving the end effector, three orders above the relaxed task's weight, so keeping
-it would follow the plan instead of the path (31 mm on Bridge-I at 0.1 m drift, measured).
+exactly the joint the plan must hold back. W is floored at `plan_inertia_floor` (10 kg·m²) so
+that under drift the cycle does not hand the platform's motion to joint 5 either. Without a
+usable plan (none yet, stale, failed) the cycle is the paper's QP alone and the record says so
+(`plan_status`). When the QP has to relax the task (ke.py's fallbacks) the plan term is
+dropped: W reaches 10⁷ on a joint that cannot move without moving the end effector, three
+orders above the relaxed task's weight, so keeping it would follow the plan instead of the
+path (31 mm on Bridge-I at 0.1 m drift, measured).
 
 Platform feedforward (`platform_feedforward`, on by default): the paper's task rate ẋ_ref is the
 reference's rate in the world; in the base frame of a moving platform the target also moves by
@@ -96,6 +98,17 @@ class TrackingSettings:
     """k_q (1/s): how fast a deviation from the plan's positions is corrected."""
     platform_feedforward: bool = True
     """Add the platform's estimated motion to the task rate (module docstring)."""
+    plan_inertia_floor: float = 10.0
+    """W_i is at least this (kg·m²; kg for a prismatic joint). Under drift the cycle has to
+    absorb the platform's motion, and it gives it to the joint with the smallest
+    (M + φW)-cost per unit of end-effector motion: without a floor that is joint 5 (W₅ ≈ 0.5,
+    on a 0.3 m lever, against W₃ ≈ 29 kg direct and W₄ ≈ 90 on ~1.5 m). Joint 5 then spends
+    the acceleration its swing in the plan needs, falls behind the plan and cannot catch up
+    within its limit (measured: Bridge-I seed 2 at 0.1 m drift, q₅ 0.4 rad behind at 60 s,
+    37 mm and 1,346 relaxed cycles from 104 s). With W₅ ≥ 10 the heavy joints take the drift
+    and joint 5 keeps to the plan: 1.24 mm, ∫K 0.59 J·s. The nominal runs do not change
+    (the drift is what the floor moves; ∫K 0.4903 / 0.1107 J·s either way); 100 gives the same
+    as 10 there."""
 
 
 class PlanTrackingPlanner(KineticEnergyPlanner):
@@ -143,6 +156,7 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         out["plan_weight"] = self.tracking.plan_weight
         out["plan_position_gain"] = self.tracking.plan_position_gain
         out["platform_feedforward"] = self.tracking.platform_feedforward
+        out["plan_inertia_floor"] = self.tracking.plan_inertia_floor
         out["plan_source"] = self.source.settings()
         return out
 
@@ -177,7 +191,9 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         self._u = u
         if u is None:
             return qp
-        w = self.tracking.plan_weight * self_motion_inertia(ctx.kin.M, ctx.kin.J)
+        w = self.tracking.plan_weight * np.maximum(
+            self_motion_inertia(ctx.kin.M, ctx.kin.J), self.tracking.plan_inertia_floor
+        )
         return replace(qp, H=qp.H + np.diag(w), f=qp.linear - w * u)
 
     def _relaxed(self, qp: VelocityQP, lower: FloatArray, upper: FloatArray) -> VelocityQP:

@@ -136,8 +136,7 @@ def _worker_init(scenario_text: str, urdf_text: str, settings: dict[str, Any]) -
     _LOCAL.planner = PathPlanner.from_scenario(scenario, PathPlanSettings(**settings))
 
 
-def _worker_plan(req: _Request) -> PathPlan:
-    planner: PathPlanner = _LOCAL.planner
+def _plan(planner: PathPlanner, req: _Request) -> PathPlan:
     return planner.plan(
         req.t,
         req.q,
@@ -148,6 +147,10 @@ def _worker_plan(req: _Request) -> PathPlan:
         req.base_rate,
         req.prediction_s,
     )
+
+
+def _worker_plan(req: _Request) -> PathPlan:
+    return _plan(_LOCAL.planner, req)
 
 
 def _pose_distance(a: FloatArray, b: FloatArray) -> float:
@@ -271,18 +274,7 @@ class Replanner:
         if self.config.mode == "sync":
             future: cf.Future[PathPlan] = cf.Future()
             try:
-                future.set_result(
-                    self.path_planner.plan(
-                        req.t,
-                        req.q,
-                        req.dq,
-                        req.base_pose,
-                        req.warm,
-                        req.iterations,
-                        req.base_rate,
-                        req.prediction_s,
-                    )
-                )
+                future.set_result(_plan(self.path_planner, req))
             except Exception as exc:  # a failed plan is an event, never a failed cycle
                 future.set_exception(exc)
             self._pending = (future, req, reason)

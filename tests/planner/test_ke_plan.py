@@ -177,7 +177,7 @@ def test_the_cycle_cost_pulls_toward_the_plan_in_the_self_motion(short: Scenario
         planner.source.plan = fake  # type: ignore[attr-defined]
         planner._view = planner.source.view(inp)  # type: ignore[attr-defined]
         qp = planner.build_qp(planner.prepare(inp))  # type: ignore[attr-defined]
-        W = phi * self_motion_inertia(kin.M, kin.J)
+        W = phi * np.maximum(self_motion_inertia(kin.M, kin.J), planner.tracking.plan_inertia_floor)
         np.testing.assert_allclose(qp.H, kin.M + np.diag(W))
         np.testing.assert_allclose(qp.linear, -W * u)
         K = np.block([[qp.H, qp.J.T], [qp.J, np.zeros((3, 3))]])
