@@ -7,7 +7,7 @@ import os
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -15,6 +15,7 @@ from rich.table import Table
 
 from cli.errors import CliError, handle_errors, usage_error_line
 from cli.files import find_log, recording_status, refuse_overwrite, require_log, scenario_inputs
+from cli.importing import import_app
 from cli.options import (
     Drift,
     LogPath,
@@ -29,6 +30,9 @@ from cli.options import (
 )
 from cli.progress import prepare_planner_code, progress_bar
 
+if TYPE_CHECKING:
+    from planner.planners.cycle_record import RunInfo
+
 app = typer.Typer(
     name="birm",
     help="Planner and log tools for the BIRM bridge inspection manipulator. "
@@ -41,6 +45,7 @@ scenario_app = typer.Typer(
     help="Built-in scenarios (bridge, path, limits, Δt) as TOML.", no_args_is_help=True
 )
 app.add_typer(scenario_app, name="scenario")
+app.add_typer(import_app, name="import")
 
 
 def _print_version(value: bool) -> None:
@@ -68,6 +73,11 @@ def _options(
 
 
 out = Console(soft_wrap=True)
+
+
+class XAxis(StrEnum):
+    time = "time"
+    point_index = "index"  # (not `index`: str.index)
 
 
 class Mode(StrEnum):
@@ -112,7 +122,7 @@ def simulate(
     n = sc.cycles if cycles is None else cycles
     live = None
     if rerun:
-        from birm_logs.viz.rerun_view import RerunLiveSink
+        from birm_logs.viz.rerun_live import RerunLiveSink
 
         live = RerunLiveSink.for_scenario(sc, planner)
     prepare_planner_code()
@@ -239,7 +249,7 @@ def info(log: LogPath) -> None:
     if run is not None:
         rows += [
             ("scenario", run.scenario),
-            ("planner", f"{run.planner} (solver {run.solver})"),
+            _source_row(run),
             ("dt", f"{run.dt} s"),
             ("software", f"birm {run.software_version}, schema v{report.schema_version}"),
         ]
@@ -273,6 +283,20 @@ def _plan_rows(log: Path) -> list[tuple[str, str]]:
             f" max {plan['replan_solve_time_max']:.3f} s"
         )
     return [("plan cycles", states), ("re-plans", replans)]
+
+
+def _source_row(run: RunInfo) -> tuple[str, str]:
+    """What made the log: a planner (and its solver), or field data brought in by `import`."""
+    from birm_logs.format.names import LogSource
+
+    if run.source == LogSource.FIELD:
+        s = run.settings
+        return (
+            "source",
+            f"field data from {s.get('imported_from', '?')} ({s.get('format', '?')}), "
+            f"velocities {s.get('velocity', '?')}",
+        )
+    return ("planner", f"{run.planner} (solver {run.solver})")
 
 
 def _channel_counts(log: Path) -> list[tuple[str, int]]:
@@ -394,8 +418,20 @@ def _fmt(value: object) -> str:
 
 @app.command()
 @handle_errors
-def report(logs: LogPaths, output: OutDir) -> None:
-    """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, and the metrics table (Markdown, CSV)."""
+def report(
+    logs: LogPaths,
+    output: OutDir,
+    x_axis: Annotated[
+        XAxis,
+        typer.Option(
+            "--x-axis",
+            help="Time series against time since each log's first cycle (s), or the paper's "
+            "discrete point index k.",
+        ),
+    ] = XAxis.time,
+) -> None:
+    """Fig. 6(b), 7, 8(b), 8(c) as PNG and PDF, the metrics table (Markdown, CSV) and the
+    series of every log matched by time (series_by_time.csv)."""
     for log in logs:
         require_log(log)
     from birm_logs.viz.report import report_files, write_report
@@ -403,7 +439,7 @@ def report(logs: LogPaths, output: OutDir) -> None:
     refuse_overwrite(logs, report_files(output))
 
     with progress_bar("report", 1) as update:
-        files = write_report(logs, output)
+        files = write_report(logs, output, x_axis=x_axis.value)
         update(1, 1)
     for f in files:
         out.print(f"wrote {f}")

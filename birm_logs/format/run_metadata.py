@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from birm_logs.errors import CorruptLogError, SchemaVersionError
-from birm_logs.format.names import SCHEMA_VERSION, Attachment, RunKey
+from birm_logs.format.names import LOG_SOURCES, SCHEMA_VERSION, Attachment, LogSource, RunKey
 from planner.errors import ModelError, ScenarioError
 from planner.planners.cycle_record import RunInfo
 from planner.robot.model import check_urdf_text
@@ -58,6 +58,8 @@ def run_metadata(info: RunInfo, start_time_ns: int) -> dict[str, str]:
         items[RunKey.D_S] = _num(info.d_s)
     if info.delta is not None:
         items[RunKey.DELTA] = _num(info.delta)
+    if info.source != LogSource.PLANNER:  # a planner log's birm.run stays what it always was
+        items[RunKey.SOURCE] = info.source
     items[RunKey.CHECKSUM] = _checksum(items)
     return items
 
@@ -202,6 +204,11 @@ def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = 
     settings = _json(items, RunKey.SETTINGS, "{}", path)
     if not isinstance(settings, dict):
         raise CorruptLogError("birm.run settings must be a JSON object", path)
+    source = items.get(RunKey.SOURCE, LogSource.PLANNER)
+    if source not in LOG_SOURCES:
+        raise CorruptLogError(
+            f"birm.run source {source!r:.40} is not one of {', '.join(LOG_SOURCES)}", path
+        )
     return RunInfo(
         planner=items.get(RunKey.PLANNER, ""),
         solver=items.get(RunKey.SOLVER, ""),
@@ -216,6 +223,7 @@ def parse_run(items: dict[str, str], urdf: str, scenario_toml: str, path: Any = 
         urdf=urdf,
         software_version=items[RunKey.SOFTWARE_VERSION],
         settings=settings,
+        source=source,
     )
 
 

@@ -4,7 +4,7 @@ or as ``CycleRecord`` objects."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +13,18 @@ from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError
 from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
-from birm_logs.format.names import PLAN_STATUS_NAMES, STATUS_NAMES, Attachment, SchemaKey
+from birm_logs.format.names import (
+    MEASURED_OPTIONAL,
+    MEASURED_VECTORS,
+    PLAN_STATUS_NAMES,
+    STATUS_NAMES,
+    Attachment,
+    LogSource,
+    RunKey,
+    SchemaKey,
+)
 from birm_logs.format.proto import cycle_pb2
+from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
 from planner.errors import ModelError
@@ -39,6 +49,10 @@ SCALARS_AFTER = (
     "kinetic_energy",
     "min_clearance",
 )
+RENAMED = {"kinetic_energy": "ke_command"}
+"""Cycle fields whose column is named for what it is: the planner's logged kinetic energy is
+that of its command, ½ q̇_cmdᵀM(q)q̇_cmd, not the measured one (birm_logs.read_cycles adds the
+measured ``kinetic_energy``, as compare computes it)."""
 STATUS_CATEGORIES = [*STATUS_NAMES.values(), "unknown"]
 
 
@@ -102,7 +116,7 @@ def iter_columns(
         names.update(cc.names, log.path)
         if events is not None:
             events.extend(cc.events)
-        if not cc.starts:
+        if not len(cc.starts):
             continue
         batch.append(cc)
         size += len(cc.data)
@@ -125,7 +139,7 @@ def _iter_columns_tolerant(
                 loss.cycles_before = cycles
         try:
             names.update(cc.names, log.path)
-            cols = _decode_batch([cc], log.path) if cc.starts else None
+            cols = _decode_batch([cc], log.path) if len(cc.starts) else None
         except LogError as exc:
             lost.append(LostChunk(cc.offset, cc.offset + cc.length, exc.message, cycles))
             continue
@@ -192,11 +206,34 @@ def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa
     return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
 
 
+def is_field_log(log: LogFile) -> bool:
+    """The log's ``birm.run`` says ``source = "field"`` (measured data, no planner fields)."""
+    meta, _ = log.run_records(attachments=False)
+    return (meta or {}).get(RunKey.SOURCE, LogSource.PLANNER) == LogSource.FIELD
+
+
+def measured_fields(cols: Columns) -> list[str]:
+    """The vector fields a field log's table has: q and dq, and those of MEASURED_OPTIONAL
+    that the log carries."""
+    present = [name for name in MEASURED_OPTIONAL if cols.n and cols.lists[name][0][-1] > 0]
+    return [*MEASURED_VECTORS, *present]
+
+
 def columns_to_arrow(
-    cols: Columns, names: NameTable, path: Path, schema_version: int, joints: Joints | None
+    cols: Columns,
+    names: NameTable,
+    path: Path,
+    schema_version: int,
+    joints: Joints | None,
+    *,
+    measured_only: bool = False,
 ) -> pa.Table:
     """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
-    widest record when the log's URDF is unusable."""
+    widest record when the log's URDF is unusable. ``measured_only`` (a field log): ``t``,
+    ``index`` and the vector columns of ``measured_fields``; the planner's columns are absent,
+    not NaN."""
+    if measured_only:
+        return _measured_table(cols, path, schema_version, joints)
     n = cols.n
     n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
@@ -226,7 +263,7 @@ def columns_to_arrow(
                 (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
             )
         else:
-            out.append((name, pa.array(cols.scalars[name])))
+            out.append((RENAMED.get(name, name), pa.array(cols.scalars[name])))
     out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
@@ -239,11 +276,43 @@ def columns_to_arrow(
                 pa.array([PLAN_STATUS_NAMES.get(int(v), "unknown") for v in plan_status]),
             )
         )
-    table = pa.table(dict(out))
+    return _finish(out, path, schema_version, joints)
+
+
+def _finish(
+    out: list[tuple[str, pa.Array]], path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    """The table of ``out`` with its units and the schema metadata."""
+    table = with_units(pa.table(dict(out)), [t for _, t in joints or ()])
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
     return table.replace_schema_metadata(meta)
+
+
+def _measured_table(
+    cols: Columns, path: Path, schema_version: int, joints: Joints | None
+) -> pa.Table:
+    n = cols.n
+    out: list[tuple[str, pa.Array]] = [
+        ("t", pa.array(cols.scalars["t"])),
+        ("index", pa.array(cols.scalars["index"])),
+    ]
+    widths = {**dict.fromkeys(JOINT_FIELDS, len(joints) if joints else 0), **VECTOR_WIDTHS}
+    widths["base_pose"] = POSE_WIDTH
+    for name in measured_fields(cols):
+        out += _fixed_columns(name, *cols.lists[name], n, widths[name])
+    return _finish(out, path, schema_version, joints)
+
+
+def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:
+    """``table`` with each field's SI unit as its metadata ``{"unit": ...}`` (birm_logs.format.
+    units); schema metadata kept."""
+    fields = []
+    for f in table.schema:
+        unit = column_unit(f.name, joint_types)
+        fields.append(f.with_metadata({UNIT_KEY: unit.encode()}) if unit else f)
+    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
 
 
 def records(

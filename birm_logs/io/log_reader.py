@@ -17,10 +17,11 @@ from google.protobuf.message import DecodeError
 from birm_logs.errors import CorruptLogError, LogError, NotBirmLogError
 from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
-from birm_logs.format.run_metadata import parse_run
+from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import (
     NameTable,
     columns_to_arrow,
+    is_field_log,
     iter_columns,
     log_joints,
     read_columns,
@@ -32,9 +33,12 @@ from planner.planners.cycle_record import CycleRecord, RunInfo
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:
     """One row per cycle: ``t``, ``index``, ``q_0`` … ``q_{n-1}`` (n: the joints of the log's
-    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs)."""
+    URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs).
+    A field log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
     cols, names, version, joints = read_columns(path)
-    return columns_to_arrow(cols, names, Path(path), version, joints)
+    with LogFile(path) as log:
+        measured_only = is_field_log(log)
+    return columns_to_arrow(cols, names, Path(path), version, joints, measured_only=measured_only)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -51,8 +55,11 @@ def iter_cycles_arrow(path: str | Path) -> Iterator[pa.Table]:
     names = NameTable()
     with LogFile(path) as log:
         joints = log_joints(log)
+        measured_only = is_field_log(log)
         for cols in iter_columns(log, names):
-            yield columns_to_arrow(cols, names, log.path, log.schema_version, joints)
+            yield columns_to_arrow(
+                cols, names, log.path, log.schema_version, joints, measured_only=measured_only
+            )
 
 
 def iter_cycles(path: str | Path) -> Iterator[CycleRecord]:
@@ -113,15 +120,24 @@ def read_events(path: str | Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["t", "index", "level", "text"])
 
 
-def export_parquet(path: str | Path, out: str | Path) -> Path:
-    """Write the cycles table of ``path`` to the Parquet file ``out`` (zstd), with the run
-    description in the file's key-value metadata (``birm.run.*``). Returns ``out``."""
+def read_start_time_ns(path: str | Path) -> int:
+    """The wall clock (ns since the epoch, UTC) of the log's t = 0 (``birm.run``
+    ``start_time_ns``; 0 when the log does not say)."""
+    with LogFile(path) as log:
+        meta, _ = log.run_records()
+    return start_time_ns(meta or {})
+
+
+def export_parquet(path: str | Path, out: str | Path, table: pa.Table | None = None) -> Path:
+    """Write the cycles table of ``path`` (or ``table``, read from it) to the Parquet file
+    ``out`` (zstd), with the run description in the file's key-value metadata
+    (``birm.run.*``). Returns ``out``."""
     import pyarrow.parquet as pq
 
     from birm_logs.io.outputs import atomic_output, refuse_inputs_as_outputs
 
     refuse_inputs_as_outputs([path], [out])
-    table = read_cycles_arrow(path)
+    table = read_cycles_arrow(path) if table is None else table
     meta = dict(table.schema.metadata or {})
     with LogFile(path) as log:
         log_run(log)  # a missing or broken run description is refused, as by every reader

@@ -26,7 +26,12 @@ from pathlib import Path
 from types import TracebackType
 
 from birm_logs.errors import LogError, RecorderClosedError, RecordError
-from birm_logs.format.cycle_encoder import check_lengths, encode_cycle, uint_bytes
+from birm_logs.format.cycle_encoder import (
+    check_lengths,
+    encode_cycle,
+    encode_measured,
+    uint_bytes,
+)
 from birm_logs.format.names import (
     CHANNEL_SCHEMA_VERSION_KEY,
     MESSAGE_ENCODING,
@@ -38,6 +43,7 @@ from birm_logs.format.names import (
     STATUS_PREFIX,
     VERSION,
     Attachment,
+    LogSource,
     Metadata,
     SchemaName,
     Topic,
@@ -98,6 +104,7 @@ class Recorder:
         self._flushes = 0
         self._last_log_time = self._t0_ns
         self._chunk_born = math.inf  # monotonic time the open chunk got its first cycle
+        self._measured_only = run_info.source == LogSource.FIELD
         try:
             self._w = McapFileWriter(
                 self.path,
@@ -175,7 +182,11 @@ class Recorder:
                 self._last_do = list(do)
             try:
                 check_lengths(record, len(self.joint_names))
-                data = encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+                data = (
+                    encode_measured(record)
+                    if self._measured_only
+                    else encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+                )
             except RecordError as exc:
                 raise RecordError(f"cycle {record.index!r} {exc.message}", self.path) from None
             except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
