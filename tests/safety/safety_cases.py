@@ -19,19 +19,26 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
-import numpy as np
+# One BLAS thread, as the CLI and the test suite run: threaded BLAS on the cycle's 5×5
+# problems costs milliseconds per call once the path layer's large products have woken its
+# threads (a ke-plan drift run: 45 s → 5.5 s for 2000 cycles, measured); set before numpy.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from planner.planners.cycle_record import ListSink
-from planner.planners.registry import make_planner
-from planner.safety.collision import clearance_floor
-from planner.sim.simulator import simulate
-from planner.world.disturbance import make_disturbance
-from planner.world.scenario import Scenario, load_scenario
+import numpy as np  # noqa: E402
+
+from planner.planners.cycle_record import ListSink  # noqa: E402
+from planner.planners.registry import make_planner  # noqa: E402
+from planner.safety.collision import clearance_floor  # noqa: E402
+from planner.sim.simulator import simulate  # noqa: E402
+from planner.world.disturbance import make_disturbance  # noqa: E402
+from planner.world.scenario import Scenario, load_scenario  # noqa: E402
 
 HEADING_PER_M = 0.05
 """rad of heading drift per metre of lateral drift (ASSUMPTION, see the module docstring)."""
@@ -159,6 +166,9 @@ def _run(args: tuple[str, float, int, bool, str]) -> CaseResult:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument(
+        "--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1"
+    )
     ap.add_argument("--drifts", type=float, nargs="+", default=[0.0, 0.1, 0.2, 0.3])
     ap.add_argument("--scenarios", nargs="+", default=["bridge-i", "bridge-ii"])
     ap.add_argument("--workers", type=int, default=2)
@@ -176,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
         for s in ns.scenarios
         for d in ns.drifts
         for rows in row_modes
-        for seed in range(ns.seeds)  # the servo's time constants are seeded too (drift 0)
+        # the servo's time constants are seeded too (drift 0)
+        for seed in range(ns.first_seed, ns.first_seed + ns.seeds)
     ]
     results: list[CaseResult] = []
     with ProcessPoolExecutor(ns.workers) as ex:
