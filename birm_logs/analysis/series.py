@@ -91,9 +91,16 @@ def _raw_from_frame(df: pd.DataFrame, n_joints: int) -> RawChunk:
         dq=arr(cols("dq", n_joints)),
         x_ref=arr(XREF_COLS),  # all NaN when the log has no reference
         pose=pose,
-        status=_status_strings(df["status"]) if "status" in df else np.full(n, "ok", object),
-        iterations=(df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.zeros(n)),
-        solve_time=(df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.zeros(n)),
+        # a measured-only log has no solver: its cycles are neither ok nor solved in no time
+        status=(
+            _status_strings(df["status"]) if "status" in df else np.full(n, "unspecified", object)
+        ),
+        iterations=(
+            df["iterations"].to_numpy(dtype=float) if "iterations" in df else np.full(n, np.nan)
+        ),
+        solve_time=(
+            df["solve_time"].to_numpy(dtype=float) if "solve_time" in df else np.full(n, np.nan)
+        ),
         logged_clearance=(
             df["min_clearance"].to_numpy(dtype=float)
             if "min_clearance" in df

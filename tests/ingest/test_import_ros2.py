@@ -105,6 +105,10 @@ def test_compare_kinetic_energy_matches_pinocchio(runner: CliRunner, field_log: 
     assert expected > 0.01
     assert row["cycles"] == stamps_ns().size
     assert abs(row["kinetic_energy_integral"] - expected) <= 1e-3 * expected, (row, expected)
+    # no solver ran: its statistics are null and no cycle counts as solved
+    for key in ("solve_time_p50", "solve_time_p99", "iterations_mean", "iterations_max"):
+        assert row[key] is None, (key, row[key])
+    assert row["ok_cycles"] == 0
 
 
 def test_replay_open_loop_with_ke_qp(runner: CliRunner, field_log: Path, tmp_path: Path) -> None:
