@@ -21,9 +21,6 @@ def cols(prefix: str, n: int) -> list[str]:
     return [f"{prefix}_{i}" for i in range(n)]
 
 
-BIRM_JOINTS = 5
-"""The BIRM's joint count, only for NEEDED_COLUMNS (kept for callers that list columns up
-front); everything else takes the count from the log's URDF (LoggedModel.n)."""
 JOINT_PREFIXES = ("q", "dq")
 XREF_COLS = cols("x_ref", 3)
 POSE_COLS = cols("base_pose", 7)
@@ -42,9 +39,9 @@ def needed_columns(n: int) -> tuple[str, ...]:
     )
 
 
-NEEDED_COLUMNS: tuple[str, ...] = needed_columns(BIRM_JOINTS)
-"""needed_columns of the BIRM; `iter_log_chunks` widens any ``prefix_i`` family it lists to
-the log's joint count."""
+NEEDED_COLUMNS: tuple[str, ...] = needed_columns(1)
+"""The columns the analysis reads, naming each per-joint family once (``q_0``, ``dq_0``):
+`iter_log_chunks` widens a family to the log's joint count, from its URDF."""
 
 
 @dataclass

@@ -15,10 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-N_JOINTS = 5
-"""Joints of the BIRM. Not used by the analysis (which takes the count from the log's URDF);
-kept for birm_logs/viz/rerun_view.py until it does the same."""
-
 Kind = Literal["int", "float", "str"]
 
 

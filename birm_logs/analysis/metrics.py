@@ -26,7 +26,7 @@ from birm_logs.analysis.logged_model import (
     cols,
     logged_model,
 )
-from birm_logs.analysis.metric_spec import METRIC_KEYS, N_JOINTS, joint_key
+from birm_logs.analysis.metric_spec import METRIC_KEYS, joint_key
 from birm_logs.analysis.plan_metrics import PlanCounter
 from birm_logs.analysis.series import GAP_TOLERANCE, ChunkSeries, RawChunk, iter_series
 from planner.planners.cycle_record import RunInfo
@@ -36,7 +36,6 @@ __all__ = [
     "DEFAULT_CHUNK_ROWS",
     "METRIC_KEYS",
     "NEEDED_COLUMNS",
-    "N_JOINTS",
     "ChunkSeries",
     "LoggedModel",
     "MetricsAccumulator",

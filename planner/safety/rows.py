@@ -23,9 +23,6 @@ class ConstraintRows:
     min_clearance: float = float("inf")
 
 
-EMPTY_ROWS_N5 = ConstraintRows(np.zeros((0, 5)), np.zeros(0))
-
-
 @dataclass(frozen=True)
 class PairDistances:
     """Every (shape, member) pair of one cycle, robot-base frame, pairs in row-major order
