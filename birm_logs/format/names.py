@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Final
 
 from birm_logs.format.proto import cycle_pb2
-from planner.planners.cycle_record import STATUSES
+from planner.planners.cycle_record import PLAN_STATUSES, STATUSES
 from planner.version import __version__
 
 SCHEMA_VERSION: Final[int] = int(cycle_pb2.SCHEMA_VERSION_CURRENT)
@@ -141,13 +141,15 @@ STATUS_NAMES: Final[dict[int, str]] = dict(
 left it unset), in value order (the readers use the value as the category code)."""
 STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in STATUS_NAMES.items()}
 
-PLAN_STATUS_NAMES: Final[dict[int, str]] = {
-    cycle_pb2.PLAN_STATUS_UNSPECIFIED: "",  # the planner has no plan layer
-    cycle_pb2.PLAN_STATUS_OK: "ok",
-    cycle_pb2.PLAN_STATUS_NONE: "none",
-    cycle_pb2.PLAN_STATUS_STALE: "stale",
-    cycle_pb2.PLAN_STATUS_FAILED: "failed",
-}
+PLAN_STATUS_NAMES: Final[dict[int, str]] = dict(
+    sorted(
+        {
+            cycle_pb2.PLAN_STATUS_UNSPECIFIED: "",  # the planner has no plan layer
+            # a plan state without a `birm.PlanStatus` value fails here, at import
+            **{cycle_pb2.PlanStatus.Value(f"PLAN_STATUS_{s.upper()}"): s for s in PLAN_STATUSES},
+        }.items()
+    )
+)
 PLAN_STATUS_VALUES: Final[dict[str, int]] = {v: k for k, v in PLAN_STATUS_NAMES.items() if v}
 REPLAN_EVENT_PREFIX: Final = "replan "
 """/birm/event texts of re-plan events start with this, then a JSON object."""

@@ -19,6 +19,10 @@ from planner.version import __version__
 FloatArray = NDArray[np.float64]
 Status = Literal["ok", "relaxed", "infeasible", "error"]
 STATUSES: tuple[Status, ...] = ("ok", "relaxed", "infeasible", "error")
+PlanStatus = Literal["ok", "none", "stale", "failed"]
+PLAN_STATUSES: tuple[PlanStatus, ...] = ("ok", "none", "stale", "failed")
+"""A plan layer's state at one cycle (planner/planners/ke_plan.py PlanView); "" in a record of a
+planner without one."""
 
 
 def _zeros(n: int) -> FloatArray:

@@ -39,7 +39,7 @@ from planner.planners.base import (
     CycleInput,
     CycleSettings,
 )
-from planner.planners.cycle_record import CycleRecord
+from planner.planners.cycle_record import CycleRecord, PlanStatus
 from planner.planners.ke import KineticEnergyPlanner
 from planner.planners.path_plan import PathPlan
 from planner.qp.problem import VelocityQP
@@ -74,7 +74,7 @@ class PlanView:
     """What the cycle layer sees of the plan source at one cycle."""
 
     plan: PathPlan | None
-    status: str
+    status: PlanStatus
     """`ok`: the plan is followed; `none`: no plan yet; `stale`: the newest plan is older than
     allowed; `failed`: the last planning attempt failed and no valid plan is left."""
 
