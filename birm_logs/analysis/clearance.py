@@ -66,7 +66,7 @@ def _lower_bounds(A: FloatArray, B: FloatArray, r: FloatArray, poly: ConvexPolyt
     return np.asarray(np.minimum(A @ N.T - off, B @ N.T - off).max(axis=1) - r)
 
 
-_PRUNE_SLACK = 1e-9
+PRUNE_SLACK = 1e-9
 """m: a pair is computed exactly unless its lower bound exceeds the cycle's best upper bound by
 more than this (round-off guard; the pruning never changes the result)."""
 
@@ -123,7 +123,7 @@ def min_clearance(lm: LoggedModel, joint_H: FloatArray, base_pose: FloatArray) -
         todo[np.arange(m), first] = True
         _exact_pairs(A, B, r, polys, todo, exact)
         best = exact.min(axis=1)
-        todo = (lb <= (best + _PRUNE_SLACK)[:, None]) & ~np.isfinite(exact)
+        todo = (lb <= (best + PRUNE_SLACK)[:, None]) & ~np.isfinite(exact)
         _exact_pairs(A, B, r, polys, todo, exact)
         out[s0:e0] = exact.reshape(m, -1).min(axis=1)
     return out

@@ -22,7 +22,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from birm_logs.analysis.logged_model import logged_model, needed_columns
+from birm_logs.analysis.logged_model import LoggedModel, logged_model, needed_columns
+from birm_logs.analysis.measured_columns import measured_columns
 from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS, frame_chunks
 from birm_logs.analysis.series import iter_series
 from birm_logs.errors import LogError
@@ -44,17 +45,30 @@ def _measured(table: pa.Table, path: Path) -> tuple[dict[str, np.ndarray], str |
         lm = logged_model(log_reader.read_run(path))
     except (LogError, PlannerError) as exc:
         return empty, str(exc)
-    keep = [c for c in needed_columns(lm.n) if c in table.column_names]
-    df = table.select(keep).to_pandas()
-    parts: dict[str, list[np.ndarray]] = {name: [] for name in DERIVED}
     try:
-        for s, _ in iter_series(lm, frame_chunks(df, DEFAULT_CHUNK_ROWS)):
-            for name in DERIVED:
-                parts[name].append(getattr(s, name))
+        fast = measured_columns(lm, table)
+    except (PlannerError, ValueError, ArithmeticError):
+        fast = None  # the reference path says what is wrong
+    if fast is not None:
+        return fast, None
+    try:
+        return measured_reference(lm, table), None
     except (PlannerError, ValueError, ArithmeticError) as exc:
         # values no model can take (e.g. |q| ~ 1e308): the logged columns still read
         return empty, f"the measured series cannot be computed: {exc}"
-    return {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}, None
+
+
+def measured_reference(lm: LoggedModel, table: pa.Table) -> dict[str, np.ndarray]:
+    """The measured columns through the analysis's own per-chunk series (pinocchio per cycle,
+    the vectorised distances): what `measured_columns` computes faster, and the path for what
+    it does not handle."""
+    keep = [c for c in needed_columns(lm.n) if c in table.column_names]
+    df = table.select(keep).to_pandas()
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in DERIVED}
+    for s, _ in iter_series(lm, frame_chunks(df, DEFAULT_CHUNK_ROWS)):
+        for name in DERIVED:
+            parts[name].append(getattr(s, name))
+    return {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
 
 
 def _nullable(values: np.ndarray) -> pa.Array:

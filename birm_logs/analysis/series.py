@@ -163,7 +163,7 @@ def _finite_rows(*arrays: FloatArray) -> BoolArray:
     return ok
 
 
-def _state_ok(raw: RawChunk) -> BoolArray:
+def state_ok(raw: RawChunk) -> BoolArray:
     return _finite_rows(raw.q, raw.dq, raw.pose) & np.isfinite(raw.t)
 
 
@@ -179,6 +179,27 @@ def _steps_ok(
         return (index_b - index_a == 1) & (np.abs((t_b - t_a) - dt) <= GAP_TOLERANCE * dt)
 
 
+def base_rotations(raw: RawChunk, valid: BoolArray) -> FloatArray:
+    """The platform rotation (N, 3, 3) of each cycle (identity where the state is invalid)."""
+    return quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
+
+
+def tracking(
+    raw: RawChunk, prev: RawChunk | None, valid: BoolArray, x_base: FloatArray, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(x_world, x_ref_now, tracking error) of a chunk from the end-effector positions x_base
+    (N, 3) in the robot base: FK moved by the platform pose, the previous record's x_ref where
+    the step to it is no gap, and the distance between the two."""
+    t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
+    valid_prev = np.concatenate([state_ok(prev) if prev else [False], valid[:-1]])
+    xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
+    idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
+    x_world = np.einsum("nij,nj->ni", base_rotations(raw, valid), x_base) + raw.pose[:, :3]
+    step_ok = valid & valid_prev & _steps_ok(idx_prev, t_prev, raw.index, raw.t, dt)
+    x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
+    return x_world, x_ref_now, np.linalg.norm(x_ref_now - x_world, axis=1)
+
+
 def _chunk_series(
     lm: LoggedModel, raw: RawChunk, prev: RawChunk | None, nxt: RawChunk | None
 ) -> ChunkSeries:
@@ -187,18 +208,14 @@ def _chunk_series(
     n = len(raw)
     nj = lm.n
     dt = lm.dt
-    valid = _state_ok(raw)
+    valid = state_ok(raw)
     # the neighbours of each row
-    t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
     t_next = np.concatenate([raw.t[1:], nxt.t if nxt else [np.nan]])
     dq_next = np.vstack([raw.dq[1:], nxt.dq if nxt else np.full((1, nj), np.nan)])
-    valid_prev = np.concatenate([_state_ok(prev) if prev else [False], valid[:-1]])
-    xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
-    idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
     idx_next = np.concatenate([raw.index[1:], nxt.index if nxt else [-(2**62)]])
 
     dt_fwd = t_next - raw.t
-    valid_next = np.concatenate([valid[1:], _state_ok(nxt) if nxt else [False]])
+    valid_next = np.concatenate([valid[1:], state_ok(nxt) if nxt else [False]])
     interval_ok = valid & valid_next & (dt_fwd > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         ddq = np.where(interval_ok[:, None], (dq_next - raw.dq) / dt_fwd[:, None], np.nan)
@@ -226,11 +243,7 @@ def _chunk_series(
     iu, ju = np.triu_indices(nj, 1)
     M[:, ju, iu] = M[:, iu, ju]
     ke = 0.5 * np.einsum("ki,kij,kj->k", raw.dq, M, raw.dq)  # ½ q̇ᵀ M q̇
-    Rb = quat_to_matrices(np.where(valid[:, None], raw.pose, [0, 0, 0, 0, 0, 0, 1.0])[:, 3:7])
-    x_world = np.einsum("nij,nj->ni", Rb, x_base) + raw.pose[:, :3]
-    step_ok = valid & valid_prev & _steps_ok(idx_prev, t_prev, raw.index, raw.t, dt)
-    x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
-    err = np.linalg.norm(x_ref_now - x_world, axis=1)
+    x_world, x_ref_now, err = tracking(raw, prev, valid, x_base, dt)
     clearance = np.full(n, np.nan)
     vi = np.flatnonzero(valid)
     if vi.size:

@@ -1,0 +1,277 @@
+"""The measured per-cycle quantities of a log's cycles table in one compiled loop over cycles:
+forward kinematics of the logged URDF's serial chain, the kinetic energy ½ q̇ᵀM(q)q̇ of the
+measured state, the end-effector position in the robot base, and the exact clearance (every
+collision capsule under the logged platform pose against every obstacle polytope).
+
+Why compiled: the reference (birm_logs/analysis/series.py) calls pinocchio four times per cycle
+from Python and the vectorised distances per chunk, ~40 µs per cycle; this is the same arithmetic
+at a few hundred ns. What it computes, as the reference does:
+
+- joint frames: oMi_k = oMi_parent · placement_k · exp(axis_k q_k) (pinocchio's
+  forwardKinematics; planner.robot.model.SerialChain);
+- K = Σ_bodies ½ (m |v_c|² + ωᵀ I_c ω), the body velocities from the joint axes: the same
+  quadratic form as ½ q̇ᵀ M q̇ with pinocchio's CRBA M (model.inertias: mass, centre of mass and
+  rotational inertia about it in the joint frame, fixed links already merged);
+- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: facet-plane lower
+  bounds of every shape × obstacle pair, then the pairs in increasing bound, computed exactly
+  (birm_logs/analysis/clearance_kernel.py) until a bound exceeds the best distance so far by
+  more than PRUNE_SLACK (no later pair can be the minimum). The reference keeps every pair within
+  the slack of its first pair's distance; both return the minimum over all pairs.
+
+tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from birm_logs.analysis.clearance_kernel import segment_distance
+from planner.jit import njit
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+
+@njit
+def _joint_frames(
+    q: FloatArray,
+    parent: IntArray,
+    place_R: FloatArray,
+    place_p: FloatArray,
+    axis: FloatArray,
+    prismatic: BoolArray,
+    R: FloatArray,
+    p: FloatArray,
+    M: FloatArray,
+    L: FloatArray,
+    lp: FloatArray,
+) -> None:
+    """Joint frames R (n, 3, 3), p (n, 3) in the base frame, into R and p (M, L, lp: scratch)."""
+    for k in range(q.shape[0]):
+        w0, w1, w2 = axis[k, 0], axis[k, 1], axis[k, 2]
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        if prismatic[k]:
+            for i in range(3):
+                for j in range(3):
+                    M[i, j] = 0.0
+                M[i, i] = 1.0
+            t0 = w0 * q[k]
+            t1 = w1 * q[k]
+            t2 = w2 * q[k]
+        else:
+            c = math.cos(q[k])
+            s = math.sin(q[k])
+            v = 1.0 - c
+            M[0, 0] = c + v * w0 * w0
+            M[0, 1] = v * w0 * w1 - s * w2
+            M[0, 2] = v * w0 * w2 + s * w1
+            M[1, 0] = v * w1 * w0 + s * w2
+            M[1, 1] = c + v * w1 * w1
+            M[1, 2] = v * w1 * w2 - s * w0
+            M[2, 0] = v * w2 * w0 - s * w1
+            M[2, 1] = v * w2 * w1 + s * w0
+            M[2, 2] = c + v * w2 * w2
+        PR = place_R[k]
+        for i in range(3):
+            for j in range(3):
+                L[i, j] = PR[i, 0] * M[0, j] + PR[i, 1] * M[1, j] + PR[i, 2] * M[2, j]
+            lp[i] = place_p[k, i] + PR[i, 0] * t0 + PR[i, 1] * t1 + PR[i, 2] * t2
+        a = parent[k]
+        if a < 0:
+            for i in range(3):
+                for j in range(3):
+                    R[k, i, j] = L[i, j]
+                p[k, i] = lp[i]
+        else:
+            for i in range(3):
+                for j in range(3):
+                    R[k, i, j] = R[a, i, 0] * L[0, j] + R[a, i, 1] * L[1, j] + R[a, i, 2] * L[2, j]
+                p[k, i] = R[a, i, 0] * lp[0] + R[a, i, 1] * lp[1] + R[a, i, 2] * lp[2] + p[a, i]
+
+
+@njit
+def _kinetic_energy(
+    dq: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    axis: FloatArray,
+    prismatic: BoolArray,
+    support: BoolArray,
+    mass: FloatArray,
+    lever: FloatArray,
+    inertia: FloatArray,
+    axes: FloatArray,
+) -> float:
+    """½ Σ_k (m_k |v_c,k|² + ω_kᵀ I_k ω_k) of the bodies moved by the joints (axes: scratch
+    (n, 3), each joint's axis in the base frame)."""
+    n = dq.shape[0]
+    for j in range(n):
+        for i in range(3):
+            axes[j, i] = R[j, i, 0] * axis[j, 0] + R[j, i, 1] * axis[j, 1] + R[j, i, 2] * axis[j, 2]
+    ke = 0.0
+    for k in range(n):
+        lx, ly, lz = lever[k, 0], lever[k, 1], lever[k, 2]
+        c0 = p[k, 0] + R[k, 0, 0] * lx + R[k, 0, 1] * ly + R[k, 0, 2] * lz
+        c1 = p[k, 1] + R[k, 1, 0] * lx + R[k, 1, 1] * ly + R[k, 1, 2] * lz
+        c2 = p[k, 2] + R[k, 2, 0] * lx + R[k, 2, 1] * ly + R[k, 2, 2] * lz
+        v0 = v1 = v2 = 0.0
+        o0 = o1 = o2 = 0.0
+        for j in range(n):
+            if not support[k, j]:
+                continue
+            a0, a1, a2 = axes[j, 0], axes[j, 1], axes[j, 2]
+            w = dq[j]
+            if prismatic[j]:
+                v0 += w * a0
+                v1 += w * a1
+                v2 += w * a2
+            else:
+                r0 = c0 - p[j, 0]
+                r1 = c1 - p[j, 1]
+                r2 = c2 - p[j, 2]
+                v0 += w * (a1 * r2 - a2 * r1)
+                v1 += w * (a2 * r0 - a0 * r2)
+                v2 += w * (a0 * r1 - a1 * r0)
+                o0 += w * a0
+                o1 += w * a1
+                o2 += w * a2
+        # ω in body k's frame, then ωᵀ I ω
+        b0 = R[k, 0, 0] * o0 + R[k, 1, 0] * o1 + R[k, 2, 0] * o2
+        b1 = R[k, 0, 1] * o0 + R[k, 1, 1] * o1 + R[k, 2, 1] * o2
+        b2 = R[k, 0, 2] * o0 + R[k, 1, 2] * o1 + R[k, 2, 2] * o2
+        Ik = inertia[k]
+        rot = (
+            b0 * (Ik[0, 0] * b0 + Ik[0, 1] * b1 + Ik[0, 2] * b2)
+            + b1 * (Ik[1, 0] * b0 + Ik[1, 1] * b1 + Ik[1, 2] * b2)
+            + b2 * (Ik[2, 0] * b0 + Ik[2, 1] * b1 + Ik[2, 2] * b2)
+        )
+        ke += 0.5 * (mass[k] * (v0 * v0 + v1 * v1 + v2 * v2) + rot)
+    return ke
+
+
+@njit
+def _world_point(
+    Rj: FloatArray,
+    pj: FloatArray,
+    x: FloatArray,
+    Rb: FloatArray,
+    pb: FloatArray,
+    tmp: FloatArray,
+    out: FloatArray,
+) -> None:
+    """out = Rb (Rj x + pj) + pb: a point of joint j's frame in the world."""
+    for i in range(3):
+        tmp[i] = (Rj[i, 0] * x[0] + Rj[i, 1] * x[1] + Rj[i, 2] * x[2]) + pj[i]
+    for i in range(3):
+        out[i] = (Rb[i, 0] * tmp[0] + Rb[i, 1] * tmp[1] + Rb[i, 2] * tmp[2]) + pb[i]
+
+
+@njit
+def measured_cycles(
+    q: FloatArray,
+    dq: FloatArray,
+    base_R: FloatArray,
+    base_p: FloatArray,
+    valid: BoolArray,
+    chain: tuple[IntArray, FloatArray, FloatArray, FloatArray, BoolArray, BoolArray],
+    bodies: tuple[FloatArray, FloatArray, FloatArray],
+    ee_joint: int,
+    ee_p: FloatArray,
+    shapes: tuple[IntArray, FloatArray, FloatArray, FloatArray],
+    polys: tuple[Any, ...],
+    bounds: tuple[FloatArray, FloatArray, BoolArray],
+    prune_slack: float,
+    ke: FloatArray,
+    x_base: FloatArray,
+    clearance: FloatArray,
+) -> bool:
+    """For every valid cycle k: ke[k], x_base[k] (the end effector in the base frame) and
+    clearance[k] (inf when there is nothing to measure); invalid cycles are left as they are.
+    False when a capsule end point is not finite (the reference refuses such a cycle)."""
+    parent, place_R, place_p, axis, prismatic, support = chain
+    mass, lever, inertia = bodies
+    shape_joint, shape_a, shape_b, radius = shapes
+    # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
+    normals, solid = polys[0], polys[8]
+    lb_normals, lb_offsets, lb_none = bounds
+    n = q.shape[1]
+    S = radius.shape[0]
+    P = solid.shape[0]
+    R = np.empty((n, 3, 3))
+    p = np.empty((n, 3))
+    Mx = np.empty((3, 3))
+    L = np.empty((3, 3))
+    lp = np.empty(3)
+    A = np.empty((S, 3))
+    B = np.empty((S, 3))
+    lb = np.empty(S * P)
+    s0 = np.empty(normals.shape[1])
+    s1 = np.empty(normals.shape[1])
+    tmp = np.empty(3)
+    axes = np.empty((n, 3))
+    order = np.empty(S * P, np.int64)
+    for c in range(q.shape[0]):
+        if not valid[c]:
+            continue
+        _joint_frames(q[c], parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
+        ke[c] = _kinetic_energy(dq[c], R, p, axis, prismatic, support, mass, lever, inertia, axes)
+        for i in range(3):
+            if ee_joint < 0:
+                x_base[c, i] = ee_p[i]
+            else:
+                x_base[c, i] = (
+                    R[ee_joint, i, 0] * ee_p[0]
+                    + R[ee_joint, i, 1] * ee_p[1]
+                    + R[ee_joint, i, 2] * ee_p[2]
+                    + p[ee_joint, i]
+                )
+        if S == 0 or P == 0:
+            clearance[c] = np.inf
+            continue
+        Rb = base_R[c]
+        for s in range(S):
+            j = shape_joint[s]
+            _world_point(R[j], p[j], shape_a[s], Rb, base_p[c], tmp, A[s])
+            _world_point(R[j], p[j], shape_b[s], Rb, base_p[c], tmp, B[s])
+            for i in range(3):
+                if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
+                    return False
+        for s in range(S):
+            for k in range(P):
+                best = -np.inf
+                if lb_none[k]:
+                    lb[s * P + k] = -np.inf
+                    continue
+                for f in range(lb_normals.shape[1]):
+                    va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]
+                    va = va + A[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+                    vb = B[s, 0] * lb_normals[k, f, 0] + B[s, 1] * lb_normals[k, f, 1]
+                    vb = vb + B[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+                    best = max(best, min(va, vb))
+                lb[s * P + k] = best - radius[s]
+        # pairs by increasing bound; one whose bound exceeds the best distance so far by more
+        # than the slack cannot be the minimum, nor can any after it
+        for i in range(S * P):
+            order[i] = i
+            r = i
+            while r > 0 and lb[order[r - 1]] > lb[i]:
+                order[r] = order[r - 1]
+                r -= 1
+            order[r] = i
+        out_d = np.inf
+        for r in range(S * P):
+            i = order[r]
+            if r > 0 and not lb[i] <= out_d + prune_slack:
+                break
+            d = segment_distance(A[i // P], B[i // P], i % P, *polys, s0, s1)  # type: ignore[call-arg]
+            d -= radius[i // P]
+            out_d = min(out_d, d)
+        clearance[c] = out_d
+    return True
