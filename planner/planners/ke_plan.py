@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.planners import plan_tracking_kernel
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
@@ -45,7 +46,6 @@ from planner.planners.path_plan import PathPlan
 from planner.qp.problem import VelocityQP
 from planner.qp.solvers.base import QPSolver
 from planner.robot.model import JointLimits, RobotModel
-from planner.robot.platform_motion import pose_rate
 
 FloatArray = NDArray[np.float64]
 
@@ -58,15 +58,13 @@ def self_motion_inertia(M: FloatArray, J: FloatArray) -> FloatArray:
     """m_i = min q̇ᵀ M q̇ subject to J q̇ = 0, q̇_i = 1, for every joint i.
 
     With P = M⁻¹ − M⁻¹Jᵀ(J M⁻¹ Jᵀ)⁻¹ J M⁻¹ (the M⁻¹-projector onto J's null space), m_i = 1/P_ii
-    (the Schur complement of the 2-constraint problem)."""
-    Minv = np.linalg.inv(M)
-    JMi = J @ Minv
-    K = JMi @ J.T
-    P = Minv - JMi.T @ np.linalg.solve(K, JMi)
-    d = np.diag(P)
-    with np.errstate(divide="ignore"):
-        m = np.where(d > 1.0 / SELF_MOTION_INERTIA_MAX, 1.0 / np.maximum(d, 1e-300), np.inf)
-    return np.minimum(m, SELF_MOTION_INERTIA_MAX)
+    (the Schur complement of the 2-constraint problem), at most SELF_MOTION_INERTIA_MAX
+    (compiled: plan_tracking_kernel.py)."""
+    return plan_tracking_kernel.self_motion_inertia(
+        np.ascontiguousarray(M, dtype=float),
+        np.ascontiguousarray(J, dtype=float),
+        SELF_MOTION_INERTIA_MAX,
+    )
 
 
 @dataclass(frozen=True)
@@ -153,6 +151,7 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
 
     def settings(self) -> dict[str, Any]:
         out = super().settings()
+        out["cycle_solver"] = self.solver_name
         out["plan_weight"] = self.tracking.plan_weight
         out["plan_position_gain"] = self.tracking.plan_position_gain
         out["platform_feedforward"] = self.tracking.platform_feedforward
@@ -165,24 +164,29 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         plan = self._view.plan
         if plan is None or self._view.status != "ok":
             return None
-        t = float(ctx.inp.t)
-        v_next, _ = plan.sample(t + self.dt)
-        _, q_now = plan.sample(t)
-        return v_next + self.tracking.plan_position_gain * (q_now - ctx.kin.q)
+        return plan_tracking_kernel.plan_tracking_velocity(
+            plan.q,
+            plan.v,
+            plan.t0,
+            plan.h,
+            float(ctx.inp.t),
+            self.dt,
+            self.tracking.plan_position_gain,
+            ctx.kin.q,
+        )
 
     def prepare(self, inp: CycleInput) -> CycleContext:
         ctx = super().prepare(inp)
-        pose = np.asarray(inp.base_pose, dtype=float)
-        prev, self._prev_pose = self._prev_pose, (float(inp.t), pose.copy())
+        pose = np.array(inp.base_pose, dtype=float)
+        prev, self._prev_pose = self._prev_pose, (float(inp.t), pose)
         if not self.tracking.platform_feedforward or prev is None:
             return ctx
         span = float(inp.t) - prev[0]
-        if span <= 0.0 or np.array_equal(prev[1], pose):
+        if span <= 0.0 or prev[1].tobytes() == pose.tobytes():
             return ctx
-        rate = pose_rate(prev[1], pose, span)
-        R, p = ctx.base_R, ctx.base_p
-        moving = rate[:3] + np.cross(rate[3:], np.asarray(inp.x_ref, dtype=float) - p)
-        return replace(ctx, xdot_task=ctx.xdot_task - R.T @ moving)
+        x_ref = np.asarray(inp.x_ref, dtype=float)
+        moving = plan_tracking_kernel.platform_motion_at(prev[1], pose, span, x_ref)
+        return replace(ctx, xdot_task=ctx.xdot_task - ctx.base_R.T @ moving)
 
     def build_qp(self, ctx: CycleContext) -> VelocityQP:
         qp = super().build_qp(ctx)

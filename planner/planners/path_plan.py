@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.planners.plan_tracking_kernel import plan_sample
 from planner.qp.horizon import (
     DEFAULT_SOLVER,
     INFINITY,
@@ -150,19 +151,9 @@ class PathPlan:
         return predicted_pose(self.base_pose, self.base_rate, tau)
 
     def sample(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """(v(t), q(t)): linear velocity and its exact integral between nodes, held outside."""
-        n_nodes = self.q.shape[0]
-        s = (t - self.t0) / self.h
-        if s <= 0.0:
-            return self.v[0].copy(), self.q[0].copy()
-        if s >= n_nodes - 1:
-            return self.v[-1].copy(), self.q[-1].copy()
-        j = int(s)
-        tau = (s - j) * self.h
-        dv = self.v[j + 1] - self.v[j]
-        v = self.v[j] + dv * (tau / self.h)
-        q = self.q[j] + self.v[j] * tau + dv * (tau * tau / (2.0 * self.h))
-        return v, q
+        """(v(t), q(t)): linear velocity and its exact integral between nodes, held outside
+        (compiled: plan_tracking_kernel.plan_sample)."""
+        return plan_sample(self.q, self.v, self.t0, self.h, float(t))
 
 
 @dataclass

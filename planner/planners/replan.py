@@ -36,6 +36,7 @@ alone — the hard bounds and damper rows never depend on the plan, so this is s
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing
 import threading
 from collections import deque
@@ -154,9 +155,13 @@ def _worker_plan(req: _Request) -> PathPlan:
 
 
 def _pose_distance(a: FloatArray, b: FloatArray) -> float:
-    """Translation plus the rotation angle × 1 m between two poses (xyz + quat xyzw)."""
-    dot = min(1.0, abs(float(np.dot(a[3:], b[3:]))))
-    return float(np.linalg.norm(a[:3] - b[:3])) + 2.0 * float(np.arccos(dot))
+    """Translation plus the rotation angle × 1 m between two poses (xyz + quat xyzw); in plain
+    floats (asked every cycle)."""
+    ax, ay, az, *qa = a.tolist()
+    bx, by, bz, *qb = b.tolist()
+    dot = min(1.0, abs(qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]))
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz) + 2.0 * math.acos(dot)
 
 
 class Replanner:

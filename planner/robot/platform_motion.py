@@ -31,30 +31,27 @@ def pose_rate(earlier: FloatArray, later: FloatArray, span_s: float) -> FloatArr
     return np.concatenate([(p1 - p0) / span_s, omega / span_s])
 
 
-def _quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a ⊗ b, both xyzw."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
 def predicted_pose(pose: FloatArray, rate: FloatArray, tau_s: float) -> FloatArray:
-    """The pose after `tau_s` at the constant rate `rate`."""
-    pose = np.asarray(pose, dtype=float)
-    out = pose.copy()
-    out[:3] = pose[:3] + rate[:3] * tau_s
-    turn = rate[3:] * tau_s
-    angle = float(np.linalg.norm(turn))
+    """The pose after `tau_s` at the constant rate `rate`: the position moved by ṗ τ, the
+    orientation turned by the rotation vector ω τ (left-multiplied, world frame).
+
+    In plain floats: the re-planner asks for it every cycle, and as numpy on 3- and 4-vectors it
+    cost ~30 µs (12 calls) where this takes ~3 µs."""
+    px, py, pz, qx, qy, qz, qw = np.asarray(pose, dtype=float).tolist()
+    vx, vy, vz, wx, wy, wz = np.asarray(rate, dtype=float).tolist()
+    tau = float(tau_s)
+    out = [px + vx * tau, py + vy * tau, pz + vz * tau, qx, qy, qz, qw]
+    tx, ty, tz = wx * tau, wy * tau, wz * tau
+    angle = math.sqrt(tx * tx + ty * ty + tz * tz)
     if angle > 0.0:
         half = 0.5 * angle
-        dq = np.concatenate([turn / angle * math.sin(half), [math.cos(half)]])
-        q = _quat_multiply(dq, pose[3:7])
-        out[3:7] = q / np.linalg.norm(q)
-    return out
+        s = math.sin(half)
+        ax, ay, az, aw = tx / angle * s, ty / angle * s, tz / angle * s, math.cos(half)
+        # (ax, ay, az, aw) ⊗ (qx, qy, qz, qw), both xyzw
+        rx = aw * qx + ax * qw + ay * qz - az * qy
+        ry = aw * qy - ax * qz + ay * qw + az * qx
+        rz = aw * qz + ax * qy - ay * qx + az * qw
+        rw = aw * qw - ax * qx - ay * qy - az * qz
+        norm = math.sqrt(rx * rx + ry * ry + rz * rz + rw * rw)
+        out[3:] = [rx / norm, ry / norm, rz / norm, rw / norm]
+    return np.array(out)
