@@ -10,8 +10,11 @@ Where (`mode`):
   closed-loop replay gives the same log every time (the default: every run of this project is
   a simulation or a replay). The cycle that re-plans is slow; its record says so.
 - `"thread"` — a worker thread; the cycle never waits, it uses the newest finished plan. The
-  worker holds the interpreter lock while it runs Python code, which can delay a cycle by up to
-  the interpreter's switch interval (measured in tests/benchmarks/RESULTS.md).
+  worker holds the interpreter lock while it runs Python code, and a cycle that wants the lock
+  back (after its sleep, and after each compiled kernel or daqp call, which release it) waits
+  up to the interpreter's switch interval for it: CPython's 5 ms gave busy cycles a p99 of
+  5.4 ms (tests/benchmarks/RESULTS.md). While the worker lives the switch interval is
+  `thread_switch_interval_s` (restored by `close()`).
 - `"process"` — a worker process (its own interpreter: nothing the worker does can delay a
   cycle); the plan comes back as arrays. What a live controller should use.
 
@@ -38,6 +41,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import multiprocessing
+import sys
 import threading
 from collections import deque
 from dataclasses import asdict, dataclass, replace
@@ -77,6 +81,9 @@ class ReplanSettings:
     """The platform's rate is measured over this long (s)."""
     prediction_s: float = 10.0
     """How long (s) a plan assumes the measured platform rate to last (0: a standing platform)."""
+    thread_switch_interval_s: float = 2.5e-4
+    """`thread` mode: the interpreter's switch interval (sys.setswitchinterval) while the worker
+    lives, i.e. the longest a cycle waits for the lock the worker holds (module docstring)."""
 
     def __post_init__(self) -> None:
         if self.mode not in REPLAN_MODES:
@@ -179,6 +186,7 @@ class Replanner:
         self.initial = replace(initial, version=1)
         self.config = settings or ReplanSettings()
         self._executor: cf.Executor | None = None
+        self._saved_switch_interval: float | None = None
         self.reset()
 
     # -- PlanSource ------------------------------------------------------------------
@@ -236,6 +244,9 @@ class Replanner:
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = None
+        if self._saved_switch_interval is not None:
+            sys.setswitchinterval(self._saved_switch_interval)
+            self._saved_switch_interval = None
 
     # -- internals -------------------------------------------------------------------
     def _remember_pose(self, t: float, pose: FloatArray) -> None:
@@ -302,6 +313,10 @@ class Replanner:
                     initargs=args,
                 )
             else:
+                self._saved_switch_interval = sys.getswitchinterval()
+                sys.setswitchinterval(
+                    min(self._saved_switch_interval, self.config.thread_switch_interval_s)
+                )
                 self._executor = cf.ThreadPoolExecutor(
                     1, thread_name_prefix="ke-plan", initializer=_worker_init, initargs=args
                 )

@@ -13,7 +13,10 @@ latency while re-plans run beside it (issue 13).
    background worker runs between cycles as it would there. The thread and process workers are
    started (and have made one plan) before the timed cycles. The load average before and after
    each mode is printed: times are whatever the (shared) machine gave; the p99 target is 1 ms
-   (issue 13).
+   (issue 13). `cpu_*` is the cycle thread's own CPU time per step (time.thread_time): what
+   the cycle computes, without the time it waited for a core or for the interpreter lock.
+   `--set KEY=VALUE` passes ke-plan settings (cycle_solver=alm: the paper's solver;
+   replan_thread_switch_interval_s=0.005: CPython's default switch interval).
 """
 
 from __future__ import annotations
@@ -73,9 +76,15 @@ def _warm_worker(planner: Any, sc: Any) -> None:
     source.wait_for_pending(600.0)
 
 
-def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dict[str, Any]:
+def bench_latency(
+    mode: str,
+    cycles: int,
+    drift_m: float,
+    realtime: bool,
+    settings: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     sc = load_scenario("bridge-i")
-    planner = make_planner("ke-plan", sc, replan=mode)
+    planner = make_planner("ke-plan", sc, replan=mode, **(settings or {}))
     if mode in ("thread", "process"):
         _warm_worker(planner, sc)
     servo = servo_for(sc, 0)
@@ -83,6 +92,7 @@ def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dic
     q, dq = sc.q0.copy(), np.zeros(5)
     planner.reset()
     steps = np.empty(cycles)
+    cpu = np.empty(cycles)
     busy = np.zeros(cycles, dtype=bool)
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
@@ -95,9 +105,10 @@ def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dic
         x_ref, xdot_ref = sc.path.sample(t + sc.dt)
         inp = CycleInput(t, k, q, dq, x_ref, xdot_ref, drift.pose(t))
         busy[k] = getattr(planner.source, "_pending", None) is not None
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         rec = planner.step(inp)
         steps[k] = time.perf_counter() - t0
+        cpu[k] = time.thread_time() - c0
         q, dq = servo.step(q, dq, rec.dq_cmd)
     events = list(planner.source.events)  # type: ignore[attr-defined]
     planner.close()  # type: ignore[attr-defined]
@@ -105,6 +116,7 @@ def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dic
     during = steps[busy]
     out = {
         "mode": mode,
+        "settings": settings or {},
         "cycles": cycles,
         "realtime": realtime,
         "load_before": load_before,
@@ -112,9 +124,12 @@ def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dic
         "step_median_us": 1e6 * float(np.median(steps)),
         "step_p99_us": 1e6 * float(np.percentile(steps, 99)),
         "step_max_ms": 1e3 * float(steps.max()),
+        "cpu_median_us": 1e6 * float(np.median(cpu)),
+        "cpu_p99_us": 1e6 * float(np.percentile(cpu, 99)),
         "busy_cycles": int(busy.sum()),
         "busy_median_us": 1e6 * float(np.median(during)) if during.size else None,
         "busy_p99_us": 1e6 * float(np.percentile(during, 99)) if during.size else None,
+        "busy_max_ms": 1e3 * float(during.max()) if during.size else None,
         "replans": len(events),
         "accepted": sum(e.accepted for e in events),
         "replan_median_s": float(np.median(solve)) if solve.size else None,
@@ -122,6 +137,14 @@ def bench_latency(mode: str, cycles: int, drift_m: float, realtime: bool) -> dic
     }
     print(json.dumps(out), flush=True)
     return out
+
+
+def _setting(text: str) -> tuple[str, Any]:
+    key, _, value = text.partition("=")
+    try:
+        return key, float(value)
+    except ValueError:
+        return key, value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,10 +155,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modes", nargs="+", default=["off", "sync", "thread", "process"])
     ap.add_argument("--json", default=None)
     ap.add_argument("--realtime", action="store_true", help="start each cycle on a 20 ms clock")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="ke-plan settings, e.g. cycle_solver=alm replan_thread_switch_interval_s=0.005",
+    )
     ns = ap.parse_args(argv)
+    settings = dict(_setting(kv) for kv in ns.set)
     result = {
         "solvers": bench_solvers(ns.solvers),
-        "latency": [bench_latency(m, ns.cycles, ns.drift, ns.realtime) for m in ns.modes],
+        "latency": [bench_latency(m, ns.cycles, ns.drift, ns.realtime, settings) for m in ns.modes],
     }
     if ns.json:
         Path(ns.json).write_text(json.dumps(result, indent=1), encoding="utf-8")

@@ -103,3 +103,21 @@ def test_the_cycle_solver_is_a_setting_and_the_qp_does_not_depend_on_it() -> Non
         assert a.status == b.status == "ok"
     err = [np.linalg.norm(y.x - x.x_ref) for x, y in itertools.pairwise(runs["daqp"])]
     assert max(err) < 1e-3
+
+
+def test_a_thread_worker_sets_the_switch_interval_and_close_restores_it() -> None:
+    import sys
+
+    from planner.planners.base import CycleInput
+
+    short = _short_scenario()
+    before = sys.getswitchinterval()
+    planner = make_planner("ke-plan", short, replan="thread", replan_period_s=0.0)
+    pose = IDENTITY_POSE.copy()
+    pose[1] = 0.03  # away from the plan's pose: the first cycle asks the worker for a plan
+    x_ref, xdot_ref = short.path.sample(short.dt)
+    planner.step(CycleInput(0.0, 0, short.q0, np.zeros(5), x_ref, xdot_ref, pose))
+    interval = planner.source.config.thread_switch_interval_s  # type: ignore[attr-defined]
+    assert sys.getswitchinterval() == pytest.approx(min(before, interval))
+    planner.close()  # type: ignore[attr-defined]
+    assert sys.getswitchinterval() == before
