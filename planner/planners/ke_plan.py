@@ -1,7 +1,8 @@
 """`ke-plan`: the cycle layer of the two-layer look-ahead planner.
 
 Every cycle solves the paper's QP (21) — the same task equality, the same Ω± and the same
-damper rows, so the safety guarantee does not depend on the plan — with the cost
+damper rows, so the safety guarantee does not depend on the plan (nor on the QP solver, the
+setting `cycle_solver`: builtin.KE_PLAN_CYCLE_SOLVER) — with the cost
 
     ½ q̇ᵀ M q̇ + ½ φ (q̇ − u)ᵀ W (q̇ − u),   u = v_plan(t_{k+1}) + k_q (q_plan(t_k) − q_k)
 

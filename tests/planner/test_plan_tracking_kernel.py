@@ -4,11 +4,13 @@ numpy formulas it replaced, and the cycle layer's solver choice: the same QP whi
 from __future__ import annotations
 
 import itertools
+import sys
 
 import numpy as np
 import pytest
 
 from planner.planners import plan_tracking_kernel as kernel
+from planner.planners.base import CycleInput
 from planner.planners.cycle_record import ListSink
 from planner.planners.ke_plan import SELF_MOTION_INERTIA_MAX, self_motion_inertia
 from planner.planners.registry import make_planner
@@ -106,10 +108,6 @@ def test_the_cycle_solver_is_a_setting_and_the_qp_does_not_depend_on_it() -> Non
 
 
 def test_a_thread_worker_sets_the_switch_interval_and_close_restores_it() -> None:
-    import sys
-
-    from planner.planners.base import CycleInput
-
     short = _short_scenario()
     before = sys.getswitchinterval()
     planner = make_planner("ke-plan", short, replan="thread", replan_period_s=0.0)
