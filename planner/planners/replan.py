@@ -185,6 +185,7 @@ class Replanner:
         self.path_planner = path_planner
         self.initial = replace(initial, version=1)
         self.config = settings or ReplanSettings()
+        self._path_duration = path_planner.path.duration
         self._executor: cf.Executor | None = None
         self._saved_switch_interval: float | None = None
         self.reset()
@@ -266,12 +267,13 @@ class Replanner:
     def _reason(self, inp: CycleInput) -> str:
         s, plan = self.config, self.plan
         t = float(inp.t)
-        if t >= self.path_planner.path.duration:
+        if t >= self._path_duration:
             return ""
         if _pose_distance(np.asarray(inp.base_pose, float), plan.pose_at(t)) > s.pose_tolerance_m:
             return "pose"
         _, q_plan = plan.sample(t)
-        if float(np.abs(np.asarray(inp.q, float) - q_plan).max()) > s.joint_tolerance:
+        q = np.asarray(inp.q, float).tolist()
+        if max(abs(a - b) for a, b in zip(q, q_plan.tolist(), strict=True)) > s.joint_tolerance:
             return "joints"
         return ""
 
