@@ -10,8 +10,11 @@ Where (`mode`):
   closed-loop replay gives the same log every time (the default: every run of this project is
   a simulation or a replay). The cycle that re-plans is slow; its record says so.
 - `"thread"` — a worker thread; the cycle never waits, it uses the newest finished plan. The
-  worker holds the interpreter lock while it runs Python code, which can delay a cycle by up to
-  the interpreter's switch interval (measured in tests/benchmarks/RESULTS.md).
+  worker holds the interpreter lock while it runs Python code, and a cycle that wants the lock
+  back (after its sleep, and after each compiled kernel or daqp call, which release it) waits
+  up to the interpreter's switch interval for it: CPython's 5 ms gave busy cycles a p99 of
+  5.4 ms (tests/benchmarks/RESULTS.md). While the worker lives the switch interval is
+  `thread_switch_interval_s` (restored by `close()`).
 - `"process"` — a worker process (its own interpreter: nothing the worker does can delay a
   cycle); the plan comes back as arrays. What a live controller should use.
 
@@ -36,7 +39,9 @@ alone — the hard bounds and damper rows never depend on the plan, so this is s
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing
+import sys
 import threading
 from collections import deque
 from dataclasses import asdict, dataclass, replace
@@ -76,6 +81,9 @@ class ReplanSettings:
     """The platform's rate is measured over this long (s)."""
     prediction_s: float = 10.0
     """How long (s) a plan assumes the measured platform rate to last (0: a standing platform)."""
+    thread_switch_interval_s: float = 2.5e-4
+    """`thread` mode: the interpreter's switch interval (sys.setswitchinterval) while the worker
+    lives, i.e. the longest a cycle waits for the lock the worker holds (module docstring)."""
 
     def __post_init__(self) -> None:
         if self.mode not in REPLAN_MODES:
@@ -154,9 +162,13 @@ def _worker_plan(req: _Request) -> PathPlan:
 
 
 def _pose_distance(a: FloatArray, b: FloatArray) -> float:
-    """Translation plus the rotation angle × 1 m between two poses (xyz + quat xyzw)."""
-    dot = min(1.0, abs(float(np.dot(a[3:], b[3:]))))
-    return float(np.linalg.norm(a[:3] - b[:3])) + 2.0 * float(np.arccos(dot))
+    """Translation plus the rotation angle × 1 m between two poses (xyz + quat xyzw); in plain
+    floats (asked every cycle)."""
+    ax, ay, az, *qa = a.tolist()
+    bx, by, bz, *qb = b.tolist()
+    dot = min(1.0, abs(qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]))
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz) + 2.0 * math.acos(dot)
 
 
 class Replanner:
@@ -173,7 +185,9 @@ class Replanner:
         self.path_planner = path_planner
         self.initial = replace(initial, version=1)
         self.config = settings or ReplanSettings()
+        self._path_duration = path_planner.path.duration
         self._executor: cf.Executor | None = None
+        self._saved_switch_interval: float | None = None
         self.reset()
 
     # -- PlanSource ------------------------------------------------------------------
@@ -231,6 +245,9 @@ class Replanner:
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = None
+        if self._saved_switch_interval is not None:
+            sys.setswitchinterval(self._saved_switch_interval)
+            self._saved_switch_interval = None
 
     # -- internals -------------------------------------------------------------------
     def _remember_pose(self, t: float, pose: FloatArray) -> None:
@@ -250,12 +267,13 @@ class Replanner:
     def _reason(self, inp: CycleInput) -> str:
         s, plan = self.config, self.plan
         t = float(inp.t)
-        if t >= self.path_planner.path.duration:
+        if t >= self._path_duration:
             return ""
         if _pose_distance(np.asarray(inp.base_pose, float), plan.pose_at(t)) > s.pose_tolerance_m:
             return "pose"
         _, q_plan = plan.sample(t)
-        if float(np.abs(np.asarray(inp.q, float) - q_plan).max()) > s.joint_tolerance:
+        q = np.asarray(inp.q, float).tolist()
+        if max(abs(a - b) for a, b in zip(q, q_plan.tolist(), strict=True)) > s.joint_tolerance:
             return "joints"
         return ""
 
@@ -297,6 +315,10 @@ class Replanner:
                     initargs=args,
                 )
             else:
+                self._saved_switch_interval = sys.getswitchinterval()
+                sys.setswitchinterval(
+                    min(self._saved_switch_interval, self.config.thread_switch_interval_s)
+                )
                 self._executor = cf.ThreadPoolExecutor(
                     1, thread_name_prefix="ke-plan", initializer=_worker_init, initargs=args
                 )
