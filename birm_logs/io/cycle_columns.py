@@ -112,7 +112,7 @@ def iter_columns(
         return
     batch: list[ChunkContent] = []
     size = 0
-    for cc in log.chunk_contents():
+    for cc in log.chunk_contents(cycles_only=True):
         names.update(cc.names, log.path)
         if events is not None:
             events.extend(cc.events)

@@ -27,6 +27,7 @@ class FoxgloveChannels:
         for s in foxglove_schemas():
             sid = w.register_schema(s.name, SCHEMA_ENCODING, s.data)
             self._ch[s.topic] = w.register_channel(s.topic, MESSAGE_ENCODING, sid, {})
+            w.keep_apart(self._ch[s.topic])  # chunks of their own: readers of /birm/cycle skip them
         run, ch = self.run, self._ch
         self._per_cycle: tuple[tuple[Callable[[CycleRecord, int], bytes | None], int], ...] = (
             (run.tf, ch[FoxgloveTopic.TF]),

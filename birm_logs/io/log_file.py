@@ -108,8 +108,9 @@ class LogFile:
         """Read tolerantly: the file ends early (its complete records before are read)."""
         self.truncated_at: int | None = None
         """Read tolerantly: the offset of the record the end of the file cuts."""
+        self._data_intact: bool | None = None
         try:
-            footer = self.f.footer()
+            footer = self._footer = self.f.footer()
             if footer is None:
                 end = TruncatedLogError(
                     "the file ends without a footer (a crashed or unfinished recording); "
@@ -247,11 +248,36 @@ class LogFile:
         return None
 
     # -- chunks -----------------------------------------------------------------------------
-    def chunk_contents(self) -> Iterator[ChunkContent]:
+    def _skippable(self) -> set[int]:
+        """Offsets of the chunks a strict read of the cycles, names and events may leave closed:
+        the summary says they hold messages of other channels only (the Foxglove ones, which
+        the recorder keeps in chunks of their own), and the data-section CRC vouches for their
+        bytes, so skipping them misses no damage a chunk CRC would have caught. Empty when the
+        log is read tolerantly, has no such chunk, or the CRC cannot vouch (then every chunk is
+        read and checked, as it always was)."""
+        if self.lost is not None or self.summary is None or self._footer is None:
+            return set()
+        wanted = {self.cycle_channel, self.names_channel, self.event_channel} - {None}
+        foreign = {
+            ci.chunk_start_offset
+            for ci in self._chunk_order
+            if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets)
+        }
+        if not foreign:
+            return set()
+        if self._data_intact is None:
+            self._data_intact = self.f.data_section_intact(self._footer)
+        return foreign if self._data_intact else set()
+
+    def chunk_contents(self, *, cycles_only: bool = False) -> Iterator[ChunkContent]:
         """Each chunk's messages in file order, one decompressed chunk held at a time (messages
-        outside chunks come last, grouped into pieces of about BATCH_BYTES)."""
+        outside chunks come last, grouped into pieces of about BATCH_BYTES). ``cycles_only``:
+        chunks without cycles, names or events may be skipped (``_skippable``)."""
         if self._linear is None:
+            skip = self._skippable() if cycles_only else set()
             for ci in self._chunk_order:
+                if ci.chunk_start_offset in skip:
+                    continue
                 got = self._tolerate(
                     ci.chunk_start_offset,
                     ci.chunk_length,

@@ -101,7 +101,7 @@ def read_events(path: str | Path) -> pd.DataFrame:
     events: list[bytes] = []
     names = NameTable()
     with LogFile(path) as log:
-        for cc in log.chunk_contents():
+        for cc in log.chunk_contents(cycles_only=True):
             names.update(cc.names, log.path)
             events.extend(cc.events)
     rows = []

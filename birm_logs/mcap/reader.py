@@ -62,6 +62,9 @@ _PARSE_ERRORS = (
 )
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
+_DATA_END_LEN = 9 + 4
+_CRC_BLOCK = 8 << 20
+"""Bytes read at a time for the data-section CRC."""
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")
 
@@ -217,6 +220,24 @@ class McapFile:
                 assert isinstance(mi, MetadataIndex)
                 s.metadata_indexes.append(mi)
         return s
+
+    def data_section_intact(self, footer: Footer) -> bool:
+        """The DataEnd record before the summary holds a data-section CRC (not 0) and every byte
+        from the start of the file to it matches it: the chunks, the message indexes and the
+        records between them are the ones the writer wrote. False when it cannot tell."""
+        end = footer.summary_start - _DATA_END_LEN
+        if footer.summary_start == 0 or end < 8:
+            return False
+        rec = self.read_at(end, _DATA_END_LEN)
+        if rec[0] != OP_DATA_END or _U64.unpack_from(rec, 1)[0] != 4:
+            return False
+        (want,) = struct.unpack_from("<I", rec, 9)
+        if want == 0:
+            return False
+        crc = 0
+        for at in range(0, end, _CRC_BLOCK):
+            crc = zlib.crc32(self.read_at(at, min(_CRC_BLOCK, end - at)), crc)
+        return crc == want
 
     # -- chunks -----------------------------------------------------------------------------
     def read_record(self, offset: int, expect: int, length: int | None = None) -> bytes:

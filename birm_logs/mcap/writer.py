@@ -46,6 +46,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
+from birm_logs.mcap.chunk_split import split_chunk
 from birm_logs.mcap.constants import MAGIC
 
 _MSG = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
@@ -92,6 +93,7 @@ class McapFileWriter:
         self.error: BaseException | None = None
         # state owned by the caller side
         self._chunk_size = chunk_size
+        self._apart: frozenset[int] = frozenset()
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._preamble = b""
@@ -169,6 +171,16 @@ class McapFileWriter:
         self._pos += len(data)
 
     def _write_chunk(
+        self, data: bytes, index: dict[int, array[int]], c_start: int, c_end: int
+    ) -> None:
+        apart = self._apart
+        if apart and any(c in apart for c in index) and any(c not in apart for c in index):
+            for piece in split_chunk(data, index, apart):
+                self._write_one_chunk(*piece)
+        else:
+            self._write_one_chunk(data, index, c_start, c_end)
+
+    def _write_one_chunk(
         self, data: bytes, index: dict[int, array[int]], c_start: int, c_end: int
     ) -> None:
         crc = zlib.crc32(data)
@@ -331,6 +343,12 @@ class McapFileWriter:
         if self._parts:
             self.close_chunk()
         self._preamble = record_bytes(*self._schemas.values(), *self._channels.values())
+
+    def keep_apart(self, channel_id: int) -> None:
+        """Write ``channel_id``'s messages in chunks of their own, apart from the channels not
+        kept apart (see ``split_chunk``): a reader that needs only those decompresses only
+        their chunks."""
+        self._apart = self._apart | {channel_id}
 
     def set_prologue(self, channel_id: int, data: bytes) -> None:
         """``data`` is re-sent on ``channel_id`` at the start of every later chunk."""

@@ -41,12 +41,18 @@ def log(tmp_path: Path) -> Path:
 
 
 def _chunks(path: Path) -> list[tuple[int, int]]:
+    """The chunks holding cycles (the Foxglove channels are in chunks of their own)."""
     with McapFile(path) as f:
         footer = f.footer()
         assert footer is not None
         summary = f.summary(footer)
         assert summary is not None
-        return [(c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes]
+        (cycle,) = [c.id for c in summary.channels.values() if c.topic == Topic.CYCLE]
+        return [
+            (c.chunk_start_offset, c.chunk_length)
+            for c in summary.chunk_indexes
+            if cycle in c.message_index_offsets
+        ]
 
 
 def _cycle_messages(data: bytes) -> list[tuple[int, int, int]]:
@@ -95,7 +101,11 @@ def test_a_bad_chunk_costs_only_itself(log: Path, tmp_path: Path) -> None:
     got = sorted(birm_logs.read_cycles(tmp_path / "rec.mcap")["index"])
     lost = set(range(PER_CHUNK, 2 * PER_CHUNK))
     assert got == sorted(set(range(CHUNKS * PER_CHUNK)) - lost)
-    assert rep.chunks_lost == 1 and rep.chunks_recovered == CHUNKS - 1
+    # every other chunk is recovered: the other cycle chunks and the Foxglove ones
+    with McapFile(log) as f:
+        summary = f.summary(f.footer())  # type: ignore[arg-type]
+    assert summary is not None
+    assert rep.chunks_lost == 1 and rep.chunks_recovered == len(summary.chunk_indexes) - 1
     assert rep.missing_indexes == [(PER_CHUNK, 2 * PER_CHUNK - 1)]
     assert "1 damaged chunk(s) dropped" in rep.summary()
 
