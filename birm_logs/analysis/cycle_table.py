@@ -29,6 +29,7 @@ from birm_logs.analysis.series import iter_series
 from birm_logs.errors import LogError
 from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_reader
+from birm_logs.io.log_file import LogFile
 from planner.errors import PlannerError
 
 DERIVED = ("kinetic_energy", "tracking_error", "clearance")
@@ -38,11 +39,11 @@ MAX_T_S = 4.0e9
 """Largest |t| (s) given a timestamp (int64 ns from the start time must not overflow)."""
 
 
-def _measured(table: pa.Table, path: Path) -> tuple[dict[str, np.ndarray], str | None]:
+def _measured(table: pa.Table, log: LogFile) -> tuple[dict[str, np.ndarray], str | None]:
     n = table.num_rows
     empty = {name: np.full(n, np.nan) for name in DERIVED}
     try:
-        lm = logged_model(log_reader.read_run(path))
+        lm = logged_model(log_reader.log_run(log))
     except (LogError, PlannerError) as exc:
         return empty, str(exc)
     try:
@@ -84,10 +85,14 @@ def _field(name: str, typ: pa.DataType) -> pa.Field:
 def with_derived(table: pa.Table, path: str | Path) -> pa.Table:
     """``table`` (the logged cycles of ``path``, as `birm_logs.io.log_reader`
     .read_cycles_arrow) with ``timestamp`` after ``t`` and the measured series at the end."""
-    path = Path(path)
+    with LogFile(path) as log:
+        return _with_derived(table, log)
+
+
+def _with_derived(table: pa.Table, log: LogFile) -> pa.Table:
     t = table.column("t").to_numpy()
     try:
-        start: int | None = log_reader.read_start_time_ns(path)
+        start: int | None = log_reader.log_start_time_ns(log)
         reason = None
     except LogError as exc:  # a damaged run record: the cycles still read
         start, reason = None, str(exc)
@@ -95,7 +100,7 @@ def with_derived(table: pa.Table, path: str | Path) -> pa.Table:
     ns = np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64) + (start or 0)
     stamps = pa.array(ns, pa.timestamp("ns", tz="UTC"), mask=~ok)
     out = table.add_column(1, pa.field(TIMESTAMP, stamps.type), stamps)
-    values, why = _measured(table, path)
+    values, why = _measured(table, log)
     reason = reason or why
     for name in DERIVED:
         out = out.append_column(_field(name, pa.float64()), _nullable(values[name]))
@@ -111,7 +116,8 @@ def read_cycles_arrow(path: str | Path) -> pa.Table:
     ``kinetic_energy``, ``tracking_error``, ``clearance`` (see the module docs). Each field
     carries its SI unit as metadata ``{"unit": ...}``; the schema metadata
     ``birm.joint_names`` names the joints in column order."""
-    return with_derived(log_reader.read_cycles_arrow(path), path)
+    with LogFile(path) as log:  # opened once: its summary is parsed once
+        return _with_derived(log_reader.log_cycles_arrow(log), log)
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:

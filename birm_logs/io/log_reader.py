@@ -15,6 +15,7 @@ import pyarrow as pa
 from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError, NotBirmLogError
+from birm_logs.format.columns import Columns
 from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
@@ -24,7 +25,6 @@ from birm_logs.io.cycle_columns import (
     is_field_log,
     iter_columns,
     log_joints,
-    read_columns,
     records,
 )
 from birm_logs.io.log_file import LogFile
@@ -35,10 +35,18 @@ def read_cycles_arrow(path: str | Path) -> pa.Table:
     """One row per cycle: ``t``, ``index``, ``q_0`` … ``q_{n-1}`` (n: the joints of the log's
     URDF, whose names are the schema metadata ``birm.joint_names``), … (see the module docs).
     A field log (``birm import``) has only its measured columns (``columns_to_arrow``)."""
-    cols, names, version, joints = read_columns(path)
     with LogFile(path) as log:
-        measured_only = is_field_log(log)
-    return columns_to_arrow(cols, names, Path(path), version, joints, measured_only=measured_only)
+        return log_cycles_arrow(log)
+
+
+def log_cycles_arrow(log: LogFile) -> pa.Table:
+    """``read_cycles_arrow`` of an open log."""
+    names = NameTable()
+    joints = log_joints(log)
+    cols = Columns.concat(list(iter_columns(log, names)))
+    return columns_to_arrow(
+        cols, names, log.path, log.schema_version, joints, measured_only=is_field_log(log)
+    )
 
 
 def read_cycles(path: str | Path) -> pd.DataFrame:
@@ -124,7 +132,12 @@ def read_start_time_ns(path: str | Path) -> int:
     """The wall clock (ns since the epoch, UTC) of the log's t = 0 (``birm.run``
     ``start_time_ns``; 0 when the log does not say)."""
     with LogFile(path) as log:
-        meta, _ = log.run_records()
+        return log_start_time_ns(log)
+
+
+def log_start_time_ns(log: LogFile) -> int:
+    """``read_start_time_ns`` of an open log."""
+    meta, _ = log.run_records()
     return start_time_ns(meta or {})
 
 

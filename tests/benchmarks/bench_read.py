@@ -1,13 +1,16 @@
 """Reading a log into Arrow (`read_cycles_arrow`) against its floors, in one run: zstd
-decompression of the log's chunks alone, decompression plus the CRC-32 a strict reader checks,
-and the plain mcap-protobuf decode loop.
+decompression of the log's chunks alone, decompression plus the CRC-32 a strict reader checks
+(of all chunks, and of the chunks the reader opens plus the data-section CRC), and the plain
+mcap-protobuf decode loop.
 
 Run:  python tests/benchmarks/bench_read.py [--quick] [--cycles N] [--repeat R] [--json OUT]
 
 Two logs: synthetic cycles (birm_logs.testing, 8 distance pairs, random values: they compress
 poorly, an upper bound of the bytes per cycle) and a recorded closed-loop `ke-qp` run of
-`bridge-i` (the Foxglove channels included, as every birm log carries them). Times are the
-process's CPU time, best of the repeats (the code is single-threaded: "per core").
+`bridge-i` (the Foxglove channels included, as every birm log carries them, in chunks of their
+own that the reader leaves closed: the "needed chunks" floor is what it must decompress and
+check). Times are the process's CPU time, best of the repeats (the code is single-threaded:
+"per core").
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import zstandard
+from mcap.reader import make_reader
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
@@ -38,6 +42,10 @@ from birm_logs.testing import synthetic_cycles
 from planner.world.scenario import load_scenario
 
 TARGET_CYCLES_PER_S = 1_000_000.0
+NEEDED = "zstd + crc32, needed chunks"
+"""The integrity floor of the strict reader: decompress and check the chunks it opens (those
+holding the birm channels) and, when it leaves others closed, the file's data-section CRC."""
+BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
 
 
 def _cpu(fn: Callable[[], Any], repeat: int) -> float:
@@ -54,6 +62,20 @@ def _chunks(path: Path) -> list[Chunk]:
         return [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
+def _needed(path: Path, chunks: list[Chunk]) -> tuple[list[Chunk], bool]:
+    """The chunks holding /birm/cycle, /birm/names or /birm/event (what the strict reader
+    decompresses), and whether it skips others (and checks the data-section CRC instead)."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    wanted = {c.id for c in summary.channels.values() if c.topic in BIRM_TOPICS}
+    order = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    keep = [
+        c for c, ci in zip(chunks, order, strict=True) if wanted & set(ci.message_index_offsets)
+    ]
+    return keep, len(keep) < len(chunks)
+
+
 def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     chunks = _chunks(path)
     n = len(birm_logs.read_cycles_arrow(path))
@@ -68,6 +90,15 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         for c in chunks:
             zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
 
+    needed, skips = _needed(path, chunks)
+
+    def needed_zstd_crc() -> None:
+        for c in needed:
+            zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
+        if skips:  # the data-section CRC that vouches for the chunks left closed
+            with open(path, "rb") as f:
+                zlib.crc32(f.read())
+
     def arrow() -> None:
         birm_logs.read_cycles_arrow(path)
 
@@ -77,7 +108,13 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         "file_mb": os.path.getsize(path) / 1e6,
         "bytes_per_cycle": raw / n,
     }
-    for name, fn in (("zstd", zstd), ("zstd + crc32", zstd_crc), ("read_cycles_arrow", arrow)):
+    row["needed_bytes_per_cycle"] = sum(c.uncompressed_size for c in needed) / n
+    for name, fn in (
+        ("zstd", zstd),
+        ("zstd + crc32", zstd_crc),
+        (NEEDED, needed_zstd_crc),
+        ("read_cycles_arrow", arrow),
+    ):
         row[name] = _cpu(fn, repeat)
     if plain:
         row["plain decode loop"] = _cpu(lambda: plain_read(path), 1)
@@ -98,7 +135,7 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
     targets: list[dict[str, Any]] = []
     for r in rows:
         arrow = r["read_cycles_arrow"]
-        for base in ("zstd", "zstd + crc32", "plain decode loop"):
+        for base in ("zstd", "zstd + crc32", NEEDED, "plain decode loop"):
             if base in r:
                 ratios.append(
                     {
@@ -138,13 +175,14 @@ def print_report(res: dict[str, Any]) -> None:
         n = r["cycles"]
         print(
             f"\n{r['log']}: {n:,} cycles, {r['file_mb']:.1f} MB, "
-            f"{r['bytes_per_cycle']:.0f} B/cycle uncompressed (all channels); zstd "
+            f"{r['bytes_per_cycle']:.0f} B/cycle uncompressed (all channels), "
+            f"{r['needed_bytes_per_cycle']:.0f} in the chunks the reader opens; zstd "
             f"{r['zstd GB/s']:.2f} GB/s of output"
         )
-        for key in ("zstd", "zstd + crc32", "read_cycles_arrow", "plain decode loop"):
+        for key in ("zstd", "zstd + crc32", NEEDED, "read_cycles_arrow", "plain decode loop"):
             if key in r:
                 print(
-                    f"  {key:22s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
+                    f"  {key:28s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
                     f"  (x{r[key] / r['read_cycles_arrow']:.3g} of read_cycles_arrow's time)"
                 )
     print()
