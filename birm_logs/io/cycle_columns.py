@@ -12,7 +12,7 @@ import pyarrow as pa
 from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError
-from birm_logs.format.cycle_decoder import PAD, Columns, decode_fast, decode_reference
+from birm_logs.format.cycle_decoder import Columns, decode_fast, decode_reference
 from birm_logs.format.names import (
     MEASURED_OPTIONAL,
     MEASURED_VECTORS,
@@ -80,19 +80,13 @@ class NameTable:
                 mine.extend(theirs[k:])
 
 
-def _decode_batch(batch: list[ChunkContent], path: Path) -> Columns:
-    datas = [c.data for c in batch]
-    base = np.cumsum([0] + [len(d) for d in datas[:-1]])
-    starts = np.concatenate(
-        [np.asarray(c.starts, np.int64) + b for c, b in zip(batch, base, strict=True)]
-    )
-    ends = np.concatenate(
-        [np.asarray(c.ends, np.int64) + b for c, b in zip(batch, base, strict=True)]
-    )
-    buf = np.frombuffer(b"".join([*datas, bytes(PAD)]), np.uint8)
-    cols = decode_fast(buf, starts, ends)
+def _decode_chunk(cc: ChunkContent, path: Path) -> Columns:
+    """The cycles of one decompressed chunk, decoded while its bytes are still in the cache
+    (the compiled parser reads the chunk's own bytes: no copy into a batch buffer)."""
+    buf = np.frombuffer(cc.data, np.uint8)
+    cols = decode_fast(buf, cc.starts, cc.ends)
     if cols is None:
-        payloads = [bytes(buf[s:e]) for s, e in zip(starts, ends, strict=True)]
+        payloads = [bytes(buf[s:e]) for s, e in zip(cc.starts, cc.ends, strict=True)]
         try:
             cols = decode_reference(payloads)
         except DecodeError:
@@ -101,16 +95,21 @@ def _decode_batch(batch: list[ChunkContent], path: Path) -> Columns:
 
 
 def iter_columns(
-    log: LogFile, names: NameTable, events: list[bytes] | None = None
+    log: LogFile,
+    names: NameTable,
+    events: list[bytes] | None = None,
+    *,
+    per_chunk: bool = False,
 ) -> Iterator[Columns]:
     """The cycles of an open log as ``Columns``, a batch of about ``log_file.BATCH_BYTES`` of
-    chunks at a time, updating ``names`` (and collecting event payloads into ``events``) as it
-    goes. A log opened tolerantly costs only its unreadable chunks, each appended to its
-    ``lost`` list with the number of readable cycles before it."""
+    chunks at a time (``per_chunk``: one chunk at a time), updating ``names`` (and collecting
+    event payloads into ``events``) as it goes. A log opened tolerantly costs only its
+    unreadable chunks, each appended to its ``lost`` list with the number of readable cycles
+    before it."""
     if log.lost is not None:
         yield from _iter_columns_tolerant(log, names, events, log.lost)
         return
-    batch: list[ChunkContent] = []
+    parts: list[Columns] = []
     size = 0
     for cc in log.chunk_contents(cycles_only=True):
         names.update(cc.names, log.path)
@@ -118,13 +117,17 @@ def iter_columns(
             events.extend(cc.events)
         if not len(cc.starts):
             continue
-        batch.append(cc)
+        cols = _decode_chunk(cc, log.path)
+        if per_chunk:
+            yield cols
+            continue
+        parts.append(cols)
         size += len(cc.data)
         if size >= log_file.BATCH_BYTES:
-            yield _decode_batch(batch, log.path)
-            batch, size = [], 0
-    if batch:
-        yield _decode_batch(batch, log.path)
+            yield Columns.concat(parts)
+            parts, size = [], 0
+    if parts:
+        yield Columns.concat(parts)
 
 
 def _iter_columns_tolerant(
@@ -139,7 +142,7 @@ def _iter_columns_tolerant(
                 loss.cycles_before = cycles
         try:
             names.update(cc.names, log.path)
-            cols = _decode_batch([cc], log.path) if len(cc.starts) else None
+            cols = _decode_chunk(cc, log.path) if len(cc.starts) else None
         except LogError as exc:
             lost.append(LostChunk(cc.offset, cc.offset + cc.length, exc.message, cycles))
             continue

@@ -43,7 +43,7 @@ def log_cycles_arrow(log: LogFile) -> pa.Table:
     """``read_cycles_arrow`` of an open log."""
     names = NameTable()
     joints = log_joints(log)
-    cols = Columns.concat(list(iter_columns(log, names)))
+    cols = Columns.concat(list(iter_columns(log, names, per_chunk=True)))
     return columns_to_arrow(
         cols, names, log.path, log.schema_version, joints, measured_only=is_field_log(log)
     )
