@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_logs import birm_write, plain_read
 
 import birm_logs
+from birm_logs.mcap.reader import McapFile
 from birm_logs.runs.recorded_runs import record_simulation
 from birm_logs.testing import synthetic_cycles
 from planner.world.scenario import load_scenario
@@ -96,8 +97,9 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         for c in needed:
             zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
         if skips:  # the data-section CRC that vouches for the chunks left closed
-            with open(path, "rb") as f:
-                zlib.crc32(f.read())
+            with McapFile(path) as f:
+                footer = f.footer()
+                assert footer is not None and f.data_section_intact(footer)
 
     def arrow() -> None:
         birm_logs.read_cycles_arrow(path)
