@@ -10,6 +10,10 @@ keeping safety before tracking:
    change than the acceleration limit allows;
 3. `infeasible`: even velocity/position limits and collision rows conflict; the
    command is the solver's best point clipped to the velocity/position interval.
+
+With daqp on a prism bridge (`ke-qp`) the usual cycle, fallbacks 1–2 included, runs as one
+compiled call (planner/planners/ke_qp_compiled.py); the methods below are the general path, and
+the path of every cycle that call does not finish.
 """
 
 from __future__ import annotations
@@ -22,11 +26,13 @@ from planner.errors import InfeasibleQPError, SolverError
 from planner.planners.base import (
     CycleConstraint,
     CycleContext,
+    CycleInput,
     CycleSettings,
     VelocityPlannerBase,
     VelocitySolution,
 )
-from planner.planners.cycle_record import Status
+from planner.planners.cycle_record import CycleRecord, Status
+from planner.planners.ke_qp_compiled import CompiledKeQp
 from planner.qp.problem import VelocityQP
 from planner.qp.solvers.base import QPSolver, SolveResult
 from planner.robot.model import JointLimits, RobotModel
@@ -53,12 +59,37 @@ class KineticEnergyPlanner(VelocityPlannerBase):
         self.accept_residual = 1e-6
         """A solver that stops short of its tolerance still gives the command when its point
         meets the constraints to within this (rad/s, m/s); the residual is logged."""
+        self.compiled_cycle = True
+        """Use the compiled cycle when this planner has one; False: the general path every cycle
+        (the reference tests/planner/test_ke_qp_compiled.py holds the compiled cycle to)."""
+        self._compiled: CompiledKeQp | None = None
+        self._compiled_looked_for = False
+        """`_compiled` was looked for since the last `reset` (settings may change between runs,
+        never within one); None then means this planner has no compiled cycle."""
 
     def reset(self) -> None:
         super().reset()
+        self._compiled_looked_for = False
         reset = getattr(self.solver, "reset", None)
         if callable(reset):
             reset()
+
+    def step(self, inp: CycleInput) -> CycleRecord:
+        if not self._compiled_looked_for:
+            self._compiled = CompiledKeQp.of(self) if self.compiled_cycle else None
+            self._compiled_looked_for = True
+        fast = self._compiled
+        if fast is not None:
+            record = fast.step(inp)
+            if record is not None:
+                return record
+        return super().step(inp)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the compiled cycle holds a ctypes struct (not picklable): a copy looks for its own
+        state = self.__dict__.copy()
+        state["_compiled"], state["_compiled_looked_for"] = None, False
+        return state
 
     def settings(self) -> dict[str, Any]:
         out = super().settings()

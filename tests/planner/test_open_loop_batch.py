@@ -86,8 +86,9 @@ def test_without_collision_rows_the_distances_are_still_recorded() -> None:
 def test_cycles_off_the_compiled_path_go_through_step() -> None:
     """Infeasible tasks (the reference moved far away: daqp's exit is not optimal, the planner's
     fallbacks relax the cycle) and crossed bounds (a measured velocity outside the band), in the
-    middle of a block: those cycles come from `planner.step`, the others from the compiled loop,
-    and the records are the reference's."""
+    middle of a block: the compiled loop's fallbacks, or `planner.step` for a cycle it leaves, give
+    the reference's records (tests/planner/test_ke_qp_compiled.py holds both to the general
+    path)."""
     scenario, states = _log("bridge-i.ke-qp.mcap")
     n = 300
     fields = {f.name: getattr(states, f.name)[:n].copy() for f in dataclasses.fields(states)}

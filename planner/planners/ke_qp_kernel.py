@@ -1,0 +1,519 @@
+"""One `ke-qp` control cycle compiled as a whole: what `KineticEnergyPlanner.step` does on its
+usual path, from the measured state to the command and every number of the record.
+
+`ke_qp_cycle` runs, for one cycle, the platform frames and task velocity of
+`VelocityPlannerBase.prepare`, the joint bounds (`velocity_bounds._bounds`), the collision rows
+(`collision_kernel.damper_cycle`), QP (21) handed to DAQP's C entry point as `DaqpSolver` hands
+it to the wrapper (`daqp_direct.quadprog`), its residuals and active set
+(`residuals.point_residuals`), and the first two fallbacks of `KineticEnergyPlanner.solve_velocity`
+(the task moved into the cost, then also the acceleration limit dropped). The end-effector position
+and Jacobian come from the serial chain (planner/robot/chain_frames.py); M(q) is pinocchio's,
+computed by the caller.
+
+A cycle off that path (a pair the compiled distance cannot answer, QP data not finite, a solver
+exit the fallbacks do not cover, a point that misses the constraints) returns `NOT_DONE` and is
+left to the planner's general path, which handles every case.
+
+Two callers: the block loop of a batched open-loop replay (open_loop_kernel.py) and the closed
+loop's per-cycle step (`ke_qp_slot`, through planner/planners/ke_qp_compiled.py), so both give
+the same records bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.jit import njit
+from planner.qp.solvers.daqp_direct import RESULT_WORDS, quadprog
+from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
+from planner.robot.chain_frames import chain_frames
+from planner.robot.frames import quat_matrix
+from planner.robot.velocity_bounds import _bounds
+from planner.safety.collision_kernel import OK, damper_cycle
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+NOT_DONE = 0
+DONE_OK = 1
+DONE_BOUNDS_RELAXED = 2
+"""QP (21) solved, but a joint's limits crossed and were pinned (`VelocityBounds.relaxed`)."""
+DONE_TASK_RELAXED = 3
+"""QP (21) infeasible; the task in the cost (fallback 1 of `solve_velocity`)."""
+DONE_SAFE_RELAXED = 4
+"""Fallback 2: the task in the cost and the acceleration limit dropped; the record's bounds are
+the velocity ∩ position interval."""
+
+_ROWS_LOWER = -1e30
+"""The lower side of a damper row for DAQP (`DaqpSolver` passes the same)."""
+
+
+@njit
+def _is_identity(pose: FloatArray) -> bool:
+    """The pose is IDENTITY_POSE bit for bit (`prepare` compares the bytes: −0.0 is not 0.0)."""
+    bits = pose.view(np.int64)
+    for i in range(6):
+        if bits[i] != 0:
+            return False
+    return bool(pose[6] == 1.0)
+
+
+@njit
+def _finite(a: FloatArray) -> bool:
+    """Every entry finite (a loop: `np.isfinite(a).all()` allocates a temporary per call)."""
+    ok = True
+    for i in range(a.shape[0]):
+        ok = ok and np.isfinite(a[i])
+    return ok
+
+
+@njit
+def _finite2(a: FloatArray) -> bool:
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not np.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@njit
+def _ee_kinematics(
+    Rj: FloatArray,
+    pj: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    support: NDArray[np.bool_],
+    ee_joint: int,
+    ee_p: FloatArray,
+    x: FloatArray,
+    J: FloatArray,
+) -> None:
+    """End-effector position x (3,) and position Jacobian J (3, n) in the base frame."""
+    n = axis.shape[0]
+    for i in range(3):
+        x[i] = pj[ee_joint, i] + (
+            Rj[ee_joint, i, 0] * ee_p[0]
+            + Rj[ee_joint, i, 1] * ee_p[1]
+            + Rj[ee_joint, i, 2] * ee_p[2]
+        )
+    for k in range(n):
+        if not support[ee_joint, k]:
+            for i in range(3):
+                J[i, k] = 0.0
+            continue
+        zx = Rj[k, 0, 0] * axis[k, 0] + Rj[k, 0, 1] * axis[k, 1] + Rj[k, 0, 2] * axis[k, 2]
+        zy = Rj[k, 1, 0] * axis[k, 0] + Rj[k, 1, 1] * axis[k, 1] + Rj[k, 1, 2] * axis[k, 2]
+        zz = Rj[k, 2, 0] * axis[k, 0] + Rj[k, 2, 1] * axis[k, 1] + Rj[k, 2, 2] * axis[k, 2]
+        if prismatic[k]:
+            J[0, k], J[1, k], J[2, k] = zx, zy, zz
+        else:  # z × (x − o)
+            rx, ry, rz = x[0] - pj[k, 0], x[1] - pj[k, 1], x[2] - pj[k, 2]
+            J[0, k] = zy * rz - zz * ry
+            J[1, k] = zz * rx - zx * rz
+            J[2, k] = zx * ry - zy * rx
+
+
+@njit
+def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
+    """Scratch arrays of `ke_qp_cycle` for a robot of n joints and up to `max_rows` damper rows
+    (made once per block or call: the QP's data are views of them, no allocation per QP)."""
+    m = 3
+    cap = n + m + max_rows
+    sense_task = np.zeros(cap, dtype=np.intc)
+    sense_task[n : n + m] = 5
+    bl = np.empty(cap)
+    bl[n + m :] = _ROWS_LOWER
+    bl_relaxed = np.empty(n + max_rows)
+    bl_relaxed[n:] = _ROWS_LOWER
+    return (
+        np.empty(3),  # x
+        np.empty((m, n)),  # J
+        np.zeros(n),  # f of QP (21)
+        np.zeros(10, dtype=np.int64),  # DAQP problem words
+        np.zeros(RESULT_WORDS, dtype=np.int64),  # DAQP result words
+        np.empty(n),  # x of the solve
+        np.empty(cap),  # multipliers
+        np.empty((m + max_rows, n)),  # A of QP (21)
+        np.empty(cap),  # bupper of QP (21)
+        bl,  # blower of QP (21)
+        sense_task,
+        np.empty((n, n)),  # H of the relaxed QP
+        np.empty(n),  # f of the relaxed QP
+        np.empty(n + max_rows),  # bupper of the relaxed QP
+        bl_relaxed,
+        np.zeros(n + max_rows, dtype=np.intc),  # sense of the relaxed QP (no equalities)
+        np.empty((0, n)),  # no task rows (the relaxed QP's J in the residuals)
+        np.empty(0),
+    )
+
+
+@njit
+def block_out(b: int, n: int, max_rows: int) -> tuple[Any, ...]:
+    """The outputs of `ke_qp_cycle` for `b` cycles (see there)."""
+    return (
+        np.zeros(b, dtype=np.int64),  # code
+        np.empty((b, n)),  # dq_cmd
+        np.empty((b, n)),  # lower
+        np.empty((b, n)),  # upper
+        np.empty((b, 3)),  # x in the world frame
+        np.empty((b, 3)),  # xdot_task
+        np.zeros(b, dtype=np.int64),  # n_rows
+        np.empty((b, max_rows), dtype=np.int64),  # row_idx
+        np.zeros(b, dtype=np.int64),  # row_set
+        np.empty((b, max_rows, n)),  # G
+        np.empty((b, max_rows)),  # h
+        np.empty((b, max_rows)),  # d
+        np.empty(b),  # min_clr
+        np.zeros(b, dtype=np.int64),  # n_active
+        np.empty((b, 2 * n + max_rows), dtype=np.int64),  # active
+        np.zeros(b, dtype=np.int64),  # iterations
+        np.empty(b),  # residual
+        np.empty(b),  # kinetic_energy
+        np.zeros(b, dtype=np.int64),  # solve_ns
+    )
+
+
+@njit
+def _solve_relaxed(
+    H: FloatArray,
+    J: FloatArray,
+    xt: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    w: float,
+    settings_address: int,
+    check_tol: float,
+    work: tuple[Any, ...],
+) -> tuple[bool, int, float, IntArray]:
+    """`KineticEnergyPlanner._relaxed` QP solved as `DaqpSolver.solve` solves it: ½ q̇ᵀ(H + w
+    JᵀJ)q̇ − w ẋᵀJ q̇ within the bounds and rows. (accepted, iterations, residual, active);
+    the point in work's x."""
+    _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work
+    n = H.shape[0]
+    m = J.shape[0]
+    p = G.shape[0]
+    for i in range(n):
+        s = 0.0
+        for r in range(m):
+            s += J[r, i] * xt[r]
+        fr[i] = 0.0 - w * s
+        for j in range(n):
+            s = 0.0
+            for r in range(m):
+                s += J[r, i] * J[r, j]
+            Hr[i, j] = H[i, j] + w * s
+    bu = bu_all[: n + p]
+    bl = bl_all[: n + p]
+    for c in range(n):
+        bu[c] = hi[c]
+        bl[c] = lo[c]
+    for r in range(p):
+        bu[n + r] = h[r]
+    if not (_finite2(Hr) and _finite(fr)):
+        return False, 0, 0.0, np.empty(0, dtype=np.int64)
+    flag, iters = quadprog(
+        Hr,
+        fr,
+        G,
+        bu,
+        bl,
+        sense_all[: n + p],
+        n,
+        settings_address,
+        xs,
+        lam[: n + p],
+        problem,
+        result,
+    )
+    if (flag != 1 and flag != 2) or not _finite(xs):
+        return False, 0, 0.0, np.empty(0, dtype=np.int64)
+    eq, bnd, ineq, act = point_residuals(xs, lo, hi, J0, x0, G, h, ACTIVE_TOL)
+    worst = max(eq, bnd, ineq)
+    return worst <= check_tol, iters, worst, act
+
+
+@njit
+def ke_qp_cycle(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pk: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    H: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    work: tuple[Any, ...],
+    out: tuple[Any, ...],
+    k: int,
+) -> int:
+    """One cycle from the measured q, q̇ (n,), the acceleration band's centre `anchor` (n,), x_ref,
+    ẋ_ref (3,) in the world frame, the platform pose `pk` and the one before it (`before`, used
+    when `has_prev`), and H = M(q); writes slot k of `out` (`block_out`) and returns its code.
+
+    model = (chain arrays (6), ee joint, ee point in its frame);
+    cycle = (q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp);
+    collision = (use_rows, feedforward, shapes, prisms, damper, ddq_max, n_fixed);
+    out = (code, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
+    min_clr, n_active, active, iterations, residual, kinetic_energy, solve_ns), the cycles first
+    (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
+    chain, ee_joint, ee_p = model
+    parent, place_R, place_p, axis, prismatic, support = chain
+    q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
+    use_rows, feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
+    (
+        code,
+        dq_cmd,
+        lower_out,
+        upper_out,
+        x_world,
+        xdot_task,
+        n_rows,
+        row_idx,
+        row_set,
+        G_out,
+        h_out,
+        d_out,
+        min_clr,
+        n_active,
+        active_out,
+        iterations,
+        residual,
+        kinetic_energy,
+        solve_ns,
+    ) = out
+    x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    code[k] = NOT_DONE
+    n = q.shape[0]
+    m = 3
+    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
+    _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
+    identity = _is_identity(pk)
+    Rb = quat_matrix(pk[3:7])
+    xt = xdot_task[k]
+    for i in range(3):
+        if identity:
+            xb = x_ref[i]
+            vb = xdot_ref[i]
+        else:
+            xb = Rb[0, i] * (x_ref[0] - pk[0]) + Rb[1, i] * (x_ref[1] - pk[1])
+            xb += Rb[2, i] * (x_ref[2] - pk[2])
+            vb = Rb[0, i] * xdot_ref[0] + Rb[1, i] * xdot_ref[1] + Rb[2, i] * xdot_ref[2]
+        xt[i] = vb + kp * (xb - vb * dt - x[i])
+    for i in range(3):
+        if identity:
+            x_world[k, i] = x[i]
+        else:
+            x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
+    lo, hi, crossed, safe_lo, safe_hi = _bounds(
+        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
+    )
+    res = damper_cycle(
+        q,
+        pk,
+        before if has_prev else pk,
+        has_prev and feedforward,
+        chain,
+        shapes,
+        prisms,
+        damper,
+        ddq_prof,
+        n_fixed,
+    )
+    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
+    if status != OK:
+        return NOT_DONE
+    rows = idx.shape[0]
+    n_rows[k] = rows
+    min_clr[k] = mc
+    bits = 0
+    for r in range(rows):
+        row_idx[k, r] = idx[r]
+        if idx[r] < 63:
+            bits |= 1 << idx[r]
+        h_out[k, r] = hs[r]
+        d_out[k, r] = ds[r]
+        for c in range(n):
+            G_out[k, r, c] = Gs[r, c]
+    row_set[k] = bits
+    p = rows if use_rows else 0
+    G = G_out[k, :p]
+    h = h_out[k, :p]
+    if not (
+        _finite2(H)
+        and _finite2(J)
+        and _finite(xt)
+        and _finite2(G)
+        and _finite(h)
+        and _finite(lo)
+        and _finite(hi)
+    ):
+        return NOT_DONE
+    A = A_all[: m + p]
+    bu = bu_all[: n + m + p]
+    bl = bl_all[: n + m + p]
+    for c in range(n):
+        bu[c] = hi[c]
+        bl[c] = lo[c]
+    for r in range(m):
+        for c in range(n):
+            A[r, c] = J[r, c]
+        bu[n + r] = xt[r]
+        bl[n + r] = xt[r]
+    for r in range(p):
+        for c in range(n):
+            A[m + r, c] = G[r, c]
+        bu[n + m + r] = h[r]
+    t0 = _now_ns()
+    flag, iters = quadprog(
+        H,
+        f,
+        A,
+        bu,
+        bl,
+        sense_all[: n + m + p],
+        n,
+        settings_address,
+        xs,
+        lam[: n + m + p],
+        problem,
+        result,
+    )
+    done = NOT_DONE
+    if flag == 1 or flag == 2:
+        if not _finite(xs):
+            return NOT_DONE
+        eq, bnd, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
+        worst = max(eq, bnd, ineq)
+        if not worst <= check_tol:
+            return NOT_DONE  # the general path's acceptance test of a near miss
+        done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
+    elif flag == -1:  # infeasible: the fallbacks, in solve_velocity's order
+        ok, iters, worst, act = _solve_relaxed(
+            H, J, xt, lo, hi, G, h, relax_weight, settings_address, check_tol, work
+        )
+        if ok:
+            done = DONE_TASK_RELAXED
+        else:
+            ok, iters, worst, act = _solve_relaxed(
+                H, J, xt, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol, work
+            )
+            if not ok:
+                return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
+            done = DONE_SAFE_RELAXED
+            lo, hi = safe_lo, safe_hi
+    else:
+        return NOT_DONE
+    solve_ns[k] = _now_ns() - t0
+    for c in range(n):
+        dq_cmd[k, c] = xs[c]
+        lower_out[k, c] = lo[c]
+        upper_out[k, c] = hi[c]
+    n_active[k] = act.shape[0]
+    for i in range(act.shape[0]):
+        active_out[k, i] = act[i]
+    iterations[k] = iters
+    residual[k] = worst
+    # ½ q̇ᵀ M q̇ in the order numpy evaluates `0.5 * dq @ M @ dq`
+    ke = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(n):
+            s += 0.5 * xs[i] * H[i, j]
+        ke += s * xs[j]
+    kinetic_energy[k] = ke
+    code[k] = done
+    return done
+
+
+@njit
+def ke_qp_slot(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pose: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    H: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    out: tuple[Any, ...],
+    k: int,
+) -> tuple[int, int, int, float, int, int, float, float, int]:
+    """`ke_qp_cycle` for one closed-loop cycle into slot k of `out`, and the slot's scalars
+    (code, n_rows, row_set, min_clr, n_active, iterations, residual, kinetic_energy, solve_ns).
+
+    The arrays stay in `out`, made by the caller for many cycles: a compiled function that
+    returns an array pays about a microsecond to box each one, scalars cost nothing; its scratch
+    arrays are made here (cheaper than unboxing them from the caller)."""
+    work = cycle_work(q.shape[0], out[7].shape[1])
+    code = ke_qp_cycle(
+        q,
+        dq,
+        anchor,
+        x_ref,
+        xdot_ref,
+        pose,
+        before,
+        has_prev,
+        H,
+        model,
+        cycle,
+        collision,
+        settings_address,
+        check_tol,
+        relax_weight,
+        work,
+        out,
+        k,
+    )
+    return (
+        code,
+        out[6][k],
+        out[8][k],
+        out[12][k],
+        out[13][k],
+        out[15][k],
+        out[16][k],
+        out[17][k],
+        out[18][k],
+    )
+
+
+@njit
+def _now_ns() -> int:
+    """A monotonic clock for the per-cycle solve time (compiled code has no time.perf_counter)."""
+    ts = np.zeros(2, dtype=np.int64)
+    _clock_gettime(_CLOCK_MONOTONIC, ts.ctypes.data)
+    return int(ts[0] * 1_000_000_000 + ts[1])
+
+
+def _clock() -> tuple[Any, int]:
+    import ctypes
+
+    import llvmlite.binding as llvm
+    from numba import types
+
+    libc = ctypes.CDLL(None)
+    llvm.add_symbol("clock_gettime", ctypes.cast(libc.clock_gettime, ctypes.c_void_p).value)
+    return types.ExternalFunction("clock_gettime", types.intc(types.intc, types.intp)), 1
+
+
+_clock_gettime, _CLOCK_MONOTONIC = _clock()
