@@ -19,7 +19,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from planner.jit import BoundKernel
 from planner.planners.base import CycleInput, _check_inputs
 from planner.planners.cycle_record import CycleRecord, Status
 from planner.planners.ke_qp_kernel import (
@@ -92,9 +91,8 @@ class CompiledKeQp:
         """Record names by row set (the kernel's bit set of kept rows), the sets seen so far."""
         self._no_rows = np.zeros((0, self.n))
         self._no_b = np.zeros(0)
-        # the dispatcher types the namedtuples of tables on every call (microseconds): after
-        # the first call, the overload it chose is called directly while the vectors are plain
-        self._call = BoundKernel(ke_qp_slot, (0, 1, 2, 3, 4, 5, 6))
+        self._entry: Any = None
+        """The compiled overload of `ke_qp_slot` for the usual vectors (see `_dispatch`)."""
         self._out: tuple[Any, ...] = ()
         self._views: tuple[list[Any], ...] = ()
         self._slot = CHUNK_CYCLES  # a chunk is made on the first step
@@ -153,18 +151,31 @@ class CompiledKeQp:
 
     def step(self, inp: CycleInput) -> CycleRecord | None:
         """The planner's record of this cycle, or None (nothing changed) when the compiled call
-        does not finish it."""
-        planner, ca = self.planner, self.ca
-        q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, self.n)
+        does not finish it (a state that is not finite among them: the general path says why)."""
+        planner, ca, n = self.planner, self.ca, self.n
+        q, dq, x_ref, xdot_ref, pose = inp.q, inp.dq, inp.x_ref, inp.xdot_ref, inp.base_pose
+        entry = self._entry
+        if not (
+            entry is not None
+            and _usual(q, (n,))
+            and _usual(dq, (n,))
+            and _usual(x_ref, _V3)
+            and _usual(xdot_ref, _V3)
+            and _usual(pose, _V7)
+        ):
+            # the first call, or vectors of another type or layout: checked and converted as the
+            # general path does, and the compiled code typed for them (and compiled if need be)
+            q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, n)
+            entry = self._dispatch
         model = planner.model
         M = pin.crba(model.model, model.data, q)
         prev = ca._prev_pose
-        anchor = planner._band_anchor()
+        anchor = planner._last_command if planner.accel_band == "command" else None
         k = self._slot
         if k == CHUNK_CYCLES:
             self._new_chunk()
             k = 0
-        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = self._call(
+        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = entry(
             q,
             dq,
             dq if anchor is None else anchor,
@@ -186,39 +197,77 @@ class CompiledKeQp:
         if code == NOT_DONE:
             return None
         self._slot = k + 1
-        dq_cmd, lower, upper, x, xdot_task, idx, G, h, d, active = (v[k] for v in self._views)
+        views = self._views
+        dq_cmd = views[0][k]
         ca.queries += ca._n_pair_rows
         ca._prev_pose = pose.copy()
         ca._last = None  # no `rows` call made this cycle
         planner._last_command = dq_cmd
-        names = self.names(row_set, idx, r)
-        use_rows = planner.use_constraint_rows
+        hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
+        if hit is None:
+            hit = self.names(row_set, views[5][k], r)
+        if planner.use_constraint_rows:
+            G, h = views[6][k][:r], views[7][k][:r]
+        else:
+            G, h = self._no_rows, self._no_b
         return self._record(
-            float(inp.t),
-            int(inp.index),
-            q,
-            dq,
-            dq_cmd,
-            lower,
-            upper,
-            x,
-            x_ref,
-            xdot_ref,
-            xdot_task,
-            G[:r] if use_rows else self._no_rows,
-            h[:r] if use_rows else self._no_b,
-            d[:r],
-            list(names[0]),
-            list(names[1]),
-            active[:n_active].tolist(),
-            iterations,
-            residual,
-            solve_ns * 1e-9,
-            "ok" if code == DONE_OK else "relaxed",
-            ke,
-            pose,
-            min_clr,
+            {
+                "t": float(inp.t),
+                "index": int(inp.index),
+                "q": q,
+                "dq": dq,
+                "dq_cmd": dq_cmd,
+                "lower": views[1][k],
+                "upper": views[2][k],
+                "x": views[3][k],
+                "x_ref": x_ref,
+                "xdot_ref": xdot_ref,
+                "xdot_task": views[4][k],
+                "a_rows": G,
+                "b": h,
+                "distances": views[8][k][:r],
+                "distance_points": list(hit[0]),
+                "distance_obstacles": list(hit[1]),
+                "active": views[9][k][:n_active].tolist(),
+                "iterations": iterations,
+                "residual": residual,
+                "solve_time": solve_ns * 1e-9,
+                "status": "ok" if code == DONE_OK else "relaxed",
+                "kinetic_energy": ke,
+                "base_pose": pose,
+                "min_clearance": min_clr,
+            }
         )
+
+    def _dispatch(self, *args: Any) -> Any:
+        """`ke_qp_slot` through numba's dispatcher (which types every argument, the namedtuples
+        of tables included: microseconds); the overload it chose for the usual vectors is kept
+        and called directly from then on."""
+        out = ke_qp_slot(*args)
+        overloads = getattr(ke_qp_slot, "overloads", None)  # none under NUMBA_DISABLE_JIT=1
+        if overloads is not None and all(_usual(a, a.shape) for a in args[:7]):
+            cres = overloads.get(tuple(ke_qp_slot.typeof_pyval(a) for a in args))
+            if cres is not None:
+                self._entry = cres.entry_point
+        return out
+
+
+_V3 = (3,)
+_V7 = (7,)
+_F64 = np.dtype(np.float64)
+_PLAIN_FLAGS = 0x1 | 0x100 | 0x400
+"""NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | NPY_ARRAY_WRITEABLE: one numba array type."""
+
+
+def _usual(a: Any, shape: tuple[int, ...]) -> bool:
+    """A float64 C-contiguous, aligned, writeable ndarray of this shape: the vectors the kept
+    overload was compiled for (one flags read, not three)."""
+    return (
+        type(a) is np.ndarray
+        and a.shape == shape
+        and a.dtype == _F64
+        and a.flags.num & _PLAIN_FLAGS == _PLAIN_FLAGS
+    )
 
 
 assert DONE_BOUNDS_RELAXED == 2 and STATUS_OF_CODE[DONE_BOUNDS_RELAXED] == "relaxed"
@@ -267,16 +316,15 @@ class _RecordMaker:
         self._lists = [k for k, v in rest.items() if isinstance(v, list)]
         self._empty = [k for k, v in rest.items() if isinstance(v, np.ndarray)]
         assert all(rest[k].size == 0 for k in self._empty), "an array default that is not empty"
-        self._keys = self.CYCLE_FIELDS
         self._new = object.__new__
 
-    def __call__(self, *values: Any) -> CycleRecord:
-        d = dict(zip(self._keys, values, strict=True))
-        d.update(self._plain)
+    def __call__(self, values: dict[str, Any]) -> CycleRecord:
+        """The record of `values` (the CYCLE_FIELDS, each once) and the defaults of the rest."""
+        values.update(self._plain)
         for k in self._lists:
-            d[k] = []
+            values[k] = []
         for k in self._empty:
-            d[k] = _NO_PLAN
+            values[k] = _NO_PLAN
         r: CycleRecord = self._new(CycleRecord)
-        r.__dict__ = d
+        r.__dict__ = values
         return r

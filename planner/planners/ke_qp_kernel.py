@@ -295,6 +295,16 @@ def ke_qp_cycle(
     ) = out
     x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
     code[k] = NOT_DONE
+    if not (
+        _finite(q)
+        and _finite(dq)
+        and _finite(anchor)
+        and _finite(x_ref)
+        and _finite(xdot_ref)
+        and _finite(pk)
+        and _finite(before)
+    ):
+        return NOT_DONE  # the general path names the field
     n = q.shape[0]
     m = 3
     Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
