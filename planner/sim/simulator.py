@@ -41,11 +41,23 @@ class FirstOrderServo:
     def __post_init__(self) -> None:
         self._decay = np.exp(-self.dt / self.tau)
         self._gain = self.tau * (1.0 - self._decay)
+        self._per_joint = list(zip(self._gain.tolist(), self._decay.tolist(), strict=True))
 
     def step(self, q: FloatArray, dq: FloatArray, cmd: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Exact integration of dv/dt = (cmd − v)/τ, dq/dt = v over one period."""
-        diff = dq - cmd
-        return q + cmd * self.dt + diff * self._gain, cmd + diff * self._decay
+        """Exact integration of dv/dt = (cmd − v)/τ, dq/dt = v over one period.
+
+        In plain floats, joint by joint: the same IEEE operations as the array expressions
+        q + cmd Δt + (q̇ − cmd) g and cmd + (q̇ − cmd) d, without seven numpy calls on n-vectors."""
+        dt = self.dt
+        q_next = []
+        v_next = []
+        for qi, vi, ci, (g, d) in zip(
+            q.tolist(), dq.tolist(), cmd.tolist(), self._per_joint, strict=True
+        ):
+            diff = vi - ci
+            q_next.append(qi + ci * dt + diff * g)
+            v_next.append(ci + diff * d)
+        return np.array(q_next), np.array(v_next)
 
 
 def servo_for(scenario: Scenario, seed: int) -> FirstOrderServo:

@@ -32,6 +32,8 @@ FloatArray = NDArray[np.float64]
 HEADING_LEVER_M = 2.5
 """m: distance from the turret axis at which a heading acceleration is counted as linear
 acceleration for the bound (the bridge members within the arm's reach are ≤ 2.5 m away)."""
+_DRAWN_TERMS = 4
+"""Sinusoids per drawn signal (`_signal`)."""
 _GRID_S = 0.02
 """s: the bound is checked on this grid, the simulator's control period."""
 
@@ -44,11 +46,44 @@ class DriftSignal:
     scale: float
     ramp_s: float
 
+    def __post_init__(self) -> None:
+        # the per-cycle value in plain floats (called every control cycle for each component:
+        # eight numpy calls on 4-vectors cost microseconds, the arithmetic nanoseconds)
+        object.__setattr__(
+            self,
+            "_terms",
+            list(
+                zip(
+                    self.amplitudes.tolist(),
+                    self.periods.tolist(),
+                    self.phases.tolist(),
+                    strict=True,
+                )
+            )
+            if self.amplitudes.size == _DRAWN_TERMS
+            else None,  # another count: np.sum may add in another order, the array path is used
+        )
+        object.__setattr__(self, "_at_zero", float(np.sum(self.amplitudes * np.sin(self.phases))))
+
     def __call__(self, t: float) -> float:
         if self.scale == 0.0:
             return 0.0
-        raw = float(np.sum(self.amplitudes * np.sin(2 * math.pi * t / self.periods + self.phases)))
-        raw -= float(np.sum(self.amplitudes * np.sin(self.phases)))  # zero at t = 0
+        # Σ a_i sin(2π t / T_i + φ_i) term by term in the order np.sum adds 4 terms, the same
+        # IEEE operations as the array expression (libm's sin, which numpy's float64 sin calls)
+        terms = self._terms  # type: ignore[attr-defined]
+        if terms is None:
+            raw = float(
+                np.sum(self.amplitudes * np.sin(2 * math.pi * t / self.periods + self.phases))
+            )
+            raw -= self._at_zero  # type: ignore[attr-defined]
+            ramp = 1.0 if t >= self.ramp_s else 0.5 - 0.5 * math.cos(math.pi * t / self.ramp_s)
+            return self.scale * raw * ramp
+        c = 2 * math.pi * t
+        raw = 0.0
+        for i, (a, period, phase) in enumerate(terms):
+            term = a * math.sin(c / period + phase)
+            raw = term if i == 0 else raw + term
+        raw -= self._at_zero  # type: ignore[attr-defined]  # zero at t = 0
         ramp = 1.0 if t >= self.ramp_s else 0.5 - 0.5 * math.cos(math.pi * t / self.ramp_s)
         return self.scale * raw * ramp
 
@@ -84,9 +119,9 @@ def _normalised(sig: DriftSignal, magnitude: float, duration: float) -> DriftSig
 def _signal(
     rng: np.random.Generator, magnitude: float, period: float, duration: float
 ) -> DriftSignal:
-    amps = rng.uniform(0.5, 1.0, 4)
-    periods = period * np.exp(rng.uniform(math.log(0.5), math.log(2.0), 4))
-    phases = rng.uniform(0, 2 * math.pi, 4)
+    amps = rng.uniform(0.5, 1.0, _DRAWN_TERMS)
+    periods = period * np.exp(rng.uniform(math.log(0.5), math.log(2.0), _DRAWN_TERMS))
+    phases = rng.uniform(0, 2 * math.pi, _DRAWN_TERMS)
     ramp = min(0.25 * period, max(duration, 1e-9))
     return _normalised(DriftSignal(amps, periods, phases, 1.0, ramp), magnitude, duration)
 
