@@ -244,9 +244,10 @@ class CompiledKeQp:
         of tables included: microseconds); the overload it chose for the usual vectors is kept
         and called directly from then on."""
         out = ke_qp_slot(*args)
-        overloads = getattr(ke_qp_slot, "overloads", None)  # none under NUMBA_DISABLE_JIT=1
+        dispatcher: Any = ke_qp_slot
+        overloads = getattr(dispatcher, "overloads", None)  # none under NUMBA_DISABLE_JIT=1
         if overloads is not None and all(_usual(a, a.shape) for a in args[:7]):
-            cres = overloads.get(tuple(ke_qp_slot.typeof_pyval(a) for a in args))
+            cres = overloads.get(tuple(dispatcher.typeof_pyval(a) for a in args))
             if cres is not None:
                 self._entry = cres.entry_point
         return out

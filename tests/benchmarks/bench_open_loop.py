@@ -10,7 +10,10 @@ each repeat (so a burst of load on this shared machine hits all of them); best o
 
 * ``batched``: `open_loop_records(planner, states)` (planner/planners/open_loop.py), every
   record built and dropped;
-* ``cycle by cycle``: the same with `batched=False` (`planner.step` per cycle);
+* ``cycle by cycle``: the same with `batched=False` (`planner.step` per cycle: `ke-qp`'s compiled
+  cycle, planner/planners/ke_qp_compiled.py);
+* ``general path``: cycle by cycle with `compiled_cycle=False` (`KineticEnergyPlanner`'s numpy /
+  pinocchio cycle, what `step` was before the compiled cycle);
 * ``pink solve_ik``: bench_planner.py's pink cycle (no collision rows) on the same states;
 * ``daqp floor``: `daqp.solve` alone on the QPs `ke-qp` builds for those states, arguments
   prepared beforehand (bench_planner.py's floor);
@@ -20,7 +23,9 @@ each repeat (so a burst of load on this shared machine hits all of them); best o
 Times are per cycle, by the wall clock and by the process's CPU time ("per core": the code is
 single-threaded, and on a shared machine the CPU time is the cost a core pays); the target
 (≥ 100,000 cycles/s, issue 18) is read on the CPU time. The batched records are also compared
-with the cycle-by-cycle ones (to 1e-12; solve times excepted).
+with the cycle-by-cycle ones (to 1e-12; solve times excepted) and with the general path's. The
+latency of one cycle (median and p99, each cycle's best over the repeats) is timed for the
+cycle-by-cycle contenders; a batched cycle has none of its own (blocks of 2048).
 """
 
 from __future__ import annotations
@@ -72,6 +77,18 @@ def _drain(planner: Any, states: RecordedStates, batched: bool) -> Callable[[], 
             pass
 
     return run
+
+
+def _latencies(planner: Any, states: RecordedStates) -> np.ndarray:
+    """ns per cycle of a cycle-by-cycle open-loop run (from one record to the next)."""
+    out = np.zeros(len(states), dtype=np.int64)
+    clock = time.perf_counter_ns
+    t0 = clock()
+    for k, _ in enumerate(open_loop_records(planner, states, batched=False)):
+        t1 = clock()
+        out[k] = t1 - t0
+        t0 = t1
+    return out
 
 
 def _pink(scenario: Scenario, states: RecordedStates) -> Callable[[], None]:
@@ -134,13 +151,18 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
         n = len(states)
         planner_b = make_planner("ke-qp", scenario)
         planner_c = make_planner("ke-qp", scenario)
+        planner_g = make_planner("ke-qp", scenario)
+        planner_g.compiled_cycle = False
         ref = list(open_loop_records(planner_c, states, batched=False))
         got = list(open_loop_records(planner_b, states, batched=True))
+        general = list(open_loop_records(planner_g, states, batched=False))
         diff = max_difference(ref, got)
+        diff_general = max_difference(general, got)
         statuses = {s: sum(r.status == s for r in got) for s in sorted({r.status for r in got})}
         contenders: dict[str, Callable[[], Any]] = {
             "batched": _drain(planner_b, states, True),
             "cycle by cycle": _drain(planner_c, states, False),
+            "general path, cycle by cycle": _drain(planner_g, states, False),
             "pink solve_ik (no rows)": _pink(scenario, states),
             "daqp floor (rows)": _daqp(scenario, states),
             "whole replay, batched": lambda: replay_open_loop(
@@ -154,9 +176,12 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
             fn()
         times: dict[str, list[tuple[float, float]]] = {k: [] for k in contenders}
         load = [os.getloadavg()[0]]
+        latency: dict[str, list[np.ndarray]] = {"cycle by cycle": [], "general path": []}
         for _ in range(repeats):
             for name, fn in contenders.items():
                 times[name].append(_time(fn))
+            latency["cycle by cycle"].append(_latencies(planner_c, states))
+            latency["general path"].append(_latencies(planner_g, states))
         load.append(os.getloadavg()[0])
     rows = []
     for name, ts in times.items():
@@ -171,6 +196,11 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
                 "cycles_per_s_cpu": n / cpu if cpu > 0 else float("inf"),
             }
         )
+    for name, samples in latency.items():
+        best = np.stack(samples).min(axis=0) / 1e3
+        row = by_name(rows, "general path, cycle by cycle" if name == "general path" else name)
+        row["latency_median_us"] = float(np.median(best))
+        row["latency_p99_us"] = float(np.percentile(best, 99))
     by = {r["name"]: r for r in rows}
 
     def ratio(num: str, den: str, goal: float | None = None) -> dict[str, Any]:
@@ -185,6 +215,8 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
 
     ratios = [
         ratio("batched", "cycle by cycle"),
+        ratio("batched", "general path, cycle by cycle"),
+        ratio("cycle by cycle", "general path, cycle by cycle"),
         ratio("batched", "pink solve_ik (no rows)"),
         ratio("batched", "daqp floor (rows)"),
         ratio("cycle by cycle", "pink solve_ik (no rows)"),
@@ -204,6 +236,12 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
             "limit": True,
             "met": bool(diff <= 1e-12),
         },
+        {
+            "name": "open loop batched records == general path (1e-10)",
+            "value": bool(diff_general <= 1e-10),
+            "limit": True,
+            "met": bool(diff_general <= 1e-10),
+        },
     ]
     return {
         "bench": "open_loop",
@@ -214,12 +252,17 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
             "record_s": record_s,
             "load_average": load,
             "max_difference": diff,
+            "max_difference_general": diff_general,
             "statuses": statuses,
         },
         "rows": rows,
         "ratios": ratios,
         "targets": targets,
     }
+
+
+def by_name(rows: list[dict[str, Any]], name: str) -> dict[str, Any]:
+    return next(r for r in rows if r["name"] == name)
 
 
 def print_report(res: dict[str, Any]) -> None:
@@ -231,7 +274,7 @@ def print_report(res: dict[str, Any]) -> None:
     )
     print(
         f"batched vs cycle by cycle: max |difference| {cfg['max_difference']:.3g}; "
-        f"statuses {cfg['statuses']}"
+        f"vs the general path {cfg['max_difference_general']:.3g}; statuses {cfg['statuses']}"
     )
     print()
     print(f"{'contender':32} {'µs/cycle':>10} {'cycles/s':>12} {'µs/cycle':>10} {'cycles/s':>12}")
@@ -241,6 +284,12 @@ def print_report(res: dict[str, Any]) -> None:
             f"{r['name']:32} {r['cpu_us']:10.2f} {r['cycles_per_s_cpu']:12,.0f} "
             f"{r['wall_us']:10.2f} {r['cycles_per_s_wall']:12,.0f}"
         )
+    for r in res["rows"]:
+        if "latency_p99_us" in r:
+            print(
+                f"latency of one cycle, {r['name']}: median {r['latency_median_us']:.2f} µs, "
+                f"p99 {r['latency_p99_us']:.2f} µs"
+            )
     print()
     for q in res["ratios"]:
         print(f"{q['name']}: {q['value']:.3g}")
