@@ -57,7 +57,10 @@ from planner.sim.run_info import run_info_for
 from planner.sim.simulator import simulate
 from planner.world.scenario import Scenario, load_scenario
 
-PLANNERS = ("ke-qp", "ke-alm", "wpinv", "pnn")
+GENERAL = "ke-qp general path"
+"""`ke-qp` with `compiled_cycle=False`: the numpy/pinocchio cycle (what `step` was before the
+compiled cycle, planner/planners/ke_qp_compiled.py), for a before/after in the same run."""
+PLANNERS = ("ke-qp", GENERAL, "ke-alm", "wpinv", "pnn")
 DEFAULT_CYCLES = 3000
 QUICK_CYCLES = 300
 LOOP_TARGET_US = 40.0
@@ -92,7 +95,9 @@ class TimingSink:
 
 def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> dict[str, Any]:
     """One closed-loop run of `n` cycles; per-cycle ns (cycle, inside the sink) and wall s."""
-    planner = make_planner(name, scenario, collision=True)
+    planner = make_planner("ke-qp" if name == GENERAL else name, scenario, collision=True)
+    if name == GENERAL:
+        planner.compiled_cycle = False  # type: ignore[attr-defined]
     simulate(scenario, planner, _Drop(), cycles=5)  # compiled paths loaded, caches warm
     if log:
         info = run_info_for(scenario, planner, {"seed": 0, "mode": "simulate"})

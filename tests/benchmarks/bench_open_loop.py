@@ -152,7 +152,7 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
         planner_b = make_planner("ke-qp", scenario)
         planner_c = make_planner("ke-qp", scenario)
         planner_g = make_planner("ke-qp", scenario)
-        planner_g.compiled_cycle = False
+        planner_g.compiled_cycle = False  # type: ignore[attr-defined]
         ref = list(open_loop_records(planner_c, states, batched=False))
         got = list(open_loop_records(planner_b, states, batched=True))
         general = list(open_loop_records(planner_g, states, batched=False))
@@ -183,7 +183,7 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
             latency["cycle by cycle"].append(_latencies(planner_c, states))
             latency["general path"].append(_latencies(planner_g, states))
         load.append(os.getloadavg()[0])
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, ts in times.items():
         wall = min(t[0] for t in ts)
         cpu = min(t[1] for t in ts)
