@@ -527,3 +527,16 @@ def _clock() -> tuple[Any, int]:
 
 
 _clock_gettime, _CLOCK_MONOTONIC = _clock()
+
+
+def _disabled_jit() -> bool:
+    from numba import config
+
+    return bool(getattr(config, "DISABLE_JIT", False))
+
+
+if _disabled_jit():  # NUMBA_DISABLE_JIT=1 (planner/jit.py): the same clock, from Python
+    import time as _time
+
+    def _now_ns() -> int:  # the compiled one above calls clock_gettime through numba
+        return _time.monotonic_ns()
