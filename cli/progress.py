@@ -34,7 +34,14 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
 def prepare_planner_code() -> None:
     """Compile (first run on this machine) or load the planner's compiled code, with a status
     line, before a progress bar starts."""
+    from birm_logs.runs.interrupts import deferred_interrupts
     from planner.sim.warmup import warm_up
 
-    with stderr.status("preparing the planner's compiled code (built once per machine, ~10 s)"):
+    # a signal during the compile only sets a flag, acted on when it ends: raised at once it can
+    # land in llvmlite's object-cache callback, where ctypes prints the exception and drops it
+    # (the command then ran on), or in compiled code as a SystemError
+    with (
+        stderr.status("preparing the planner's compiled code (built once per machine, ~10 s)"),
+        deferred_interrupts(),
+    ):
         warm_up()

@@ -76,7 +76,8 @@ class KineticEnergyPlanner(VelocityPlannerBase):
 
     def step(self, inp: CycleInput) -> CycleRecord:
         if not self._compiled_looked_for:
-            self._compiled = CompiledKeQp.of(self) if self.compiled_cycle else None
+            own_cycle = type(self) is KineticEnergyPlanner  # a subclass (ke-plan) has its own
+            self._compiled = CompiledKeQp.of(self) if self.compiled_cycle and own_cycle else None
             self._compiled_looked_for = True
         fast = self._compiled
         if fast is not None:

@@ -100,12 +100,11 @@ class CompiledKeQp:
 
     @classmethod
     def of(cls, planner: Any) -> CompiledKeQp | None:
-        """The compiled cycle of `planner`, or None when its cycles must take the general path."""
-        from planner.planners.ke import KineticEnergyPlanner
+        """The compiled cycle of `planner`, or None when its cycles must take the general path.
 
-        if type(planner) is not KineticEnergyPlanner:
-            return None  # a subclass has a cycle of its own (ke-plan)
-        solver = planner.solver
+        For a `KineticEnergyPlanner` itself: the callers check the class (a subclass, ke-plan,
+        has a cycle of its own; this module cannot import ke.py, which imports it)."""
+        solver = getattr(planner, "solver", None)
         if type(solver) is not DaqpSolver or not daqp_direct.available():
             return None
         if len(planner.constraints) != 1 or type(planner.constraints[0]) is not CollisionAvoidance:

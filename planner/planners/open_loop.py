@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from planner.errors import InvalidStateError
 from planner.planners.base import CycleInput, Planner
 from planner.planners.cycle_record import CycleRecord
+from planner.planners.ke import KineticEnergyPlanner
 from planner.planners.ke_qp_compiled import STATUS_OF_CODE, CompiledKeQp
 from planner.planners.ke_qp_kernel import NOT_DONE, block_out
 
@@ -90,7 +91,7 @@ class _BatchPlan:
     @classmethod
     def of(cls, planner: Planner, states: RecordedStates | None) -> _BatchPlan | None:
         """The plan, or None when the planner's cycles must go one by one."""
-        if getattr(planner, "accel_band", None) != "measured":
+        if type(planner) is not KineticEnergyPlanner or planner.accel_band != "measured":
             return None  # a band on the previous command: each cycle needs the one before
         fixed = CompiledKeQp.of(planner)
         if fixed is None:
