@@ -158,8 +158,9 @@ class CollisionAvoidance:
 
     @property
     def last(self) -> PairDistances | None:
-        """The pair distances of the last `rows` call (None before the first or after
-        `reset`)."""
+        """The pair distances of the last `rows` call (None before the first, after `reset`, and
+        after a compiled `ke-qp` cycle, which makes no `rows` call: planner/planners/
+        ke_qp_compiled.py)."""
         raw = self._last
         if raw is None or isinstance(raw, PairDistances):
             return raw
