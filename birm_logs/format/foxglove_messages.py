@@ -146,6 +146,11 @@ class PatchedMessage:
         self._val_at = np.array(val_at, np.int64).reshape(5, self.n_values)
         self._sec_range = (lo, 1 << (7 * n_sec))
 
+    @property
+    def seconds_range(self) -> tuple[int, int]:
+        """The seconds [lo, hi) of the timestamps the current layout is for."""
+        return self._sec_range
+
     def encode(self, t_ns: int, values: NDArray[np.float64]) -> bytes:
         """The message at ``t_ns`` (ns since the epoch, < 2**63) with ``values`` (a contiguous
         float64 array of ``n_values``)."""
@@ -184,6 +189,24 @@ def patch(
 ) -> NDArray[np.uint8]:
     """The template for the timestamp's nanoseconds length, with the timestamp fields
     (``0x08 <seconds> 0x10 <nanos>``) at each of its ``ts_at`` and value k at ``val_at``."""
+    out = np.empty(tpl.shape[1], np.uint8)
+    end = put_patched(out, 0, t_ns, values, tpl, lens, ts_at, val_at)
+    return out[:end]
+
+
+@njit_inline
+def put_patched(
+    buf: NDArray[np.uint8],
+    at: int,
+    t_ns: int,
+    values: NDArray[np.float64],
+    tpl: NDArray[np.uint8],
+    lens: NDArray[np.int64],
+    ts_at: NDArray[np.int64],
+    val_at: NDArray[np.int64],
+) -> int:
+    """`patch`'s message written at ``buf[at]`` (room for ``tpl.shape[1]`` bytes); the index
+    after it."""
     sec = t_ns // 1_000_000_000
     nanos = t_ns - sec * 1_000_000_000
     ts = np.empty(16, np.uint8)
@@ -193,17 +216,18 @@ def patch(
     end = _varint_into(ts, n + 1, nanos)
     row = end - (n + 1) - 1  # the template of a nanos varint of row + 1 bytes
     n = end
-    out = tpl[row, : lens[row]].copy()
+    size = lens[row]
+    buf[at : at + size] = tpl[row, :size]
     for i in range(ts_at.shape[1]):
-        o = ts_at[row, i]
+        o = at + ts_at[row, i]
         for j in range(n):
-            out[o + j] = ts[j]
+            buf[o + j] = ts[j]
     vb = values.view(np.uint8)
     for i in range(val_at.shape[1]):
-        o = val_at[row, i]
+        o = at + val_at[row, i]
         for j in range(8):
-            out[o + j] = vb[8 * i + j]
-    return out
+            buf[o + j] = vb[8 * i + j]
+    return at + size
 
 
 def _all(raw: bytes, pat: bytes) -> list[int]:

@@ -20,9 +20,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from birm_logs.format.foxglove_messages import patch
+from birm_logs.format.foxglove_messages import patch, put_patched
 from planner.errors import ModelError
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames
 from planner.robot.model import RobotModel
 
@@ -37,7 +37,7 @@ def _quat_xyzw(R: FloatArray) -> FloatArray:
 
 
 @njit
-def _joint_entries(
+def joint_entries(
     base_pose: FloatArray,
     q: FloatArray,
     place_q: FloatArray,
@@ -96,10 +96,10 @@ def tf_and_joint_states(
     js_val: NDArray[np.int64],
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
     """A cycle's /tf and /joint_states in one compiled call (each call from Python costs more
-    than its work): `_joint_entries` into ``tf_values`` (viewed (1 + n, 7)), q and q̇ into
+    than its work): `joint_entries` into ``tf_values`` (viewed (1 + n, 7)), q and q̇ into
     ``js_values``, both messages patched (foxglove_messages.patch)."""
     n = q.shape[0]
-    _joint_entries(
+    joint_entries(
         base_pose, q, place_q, place_p, place_R, axis, prismatic, tf_values.reshape(n + 1, 7)
     )
     for i in range(n):
@@ -108,6 +108,97 @@ def tf_and_joint_states(
     tf = patch(t_ns, tf_values, tf_tpl, tf_len, tf_ts, tf_val)
     js = patch(t_ns, js_values, js_tpl, js_len, js_ts, js_val)
     return tf, js
+
+
+FOX_HEAD = 6
+"""`pack_layouts`'s header: /tf and /joint_states template widths, then the stamps and values
+of each message."""
+
+
+def pack_chain(kernel_args: tuple[FloatArray, ...]) -> FloatArray:
+    """`RobotFrames.kernel_args` as one float64 vector (place_q, place_p, place_R, axis,
+    prismatic), for `put_tf` (one compiled argument instead of five)."""
+    return np.concatenate([np.ravel(np.asarray(a, np.float64)) for a in kernel_args])
+
+
+def pack_layouts(
+    tf: tuple[NDArray[np.uint8], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+    js: tuple[NDArray[np.uint8], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+    """Two `PatchedMessage.layout`s as one template array (5, /tf width + /joint_states width)
+    and one int64 vector [FOX_HEAD header, tf lengths, stamps, values, js lengths, ...]."""
+    tpl = np.ascontiguousarray(np.concatenate([tf[0], js[0]], axis=1))
+    head = [tf[0].shape[1], js[0].shape[1], tf[2].shape[1], tf[3].shape[1]]
+    head += [js[2].shape[1], js[3].shape[1]]
+    parts = [np.array(head, np.int64), *(np.ravel(a) for a in (*tf[1:], *js[1:]))]
+    return tpl, np.ascontiguousarray(np.concatenate(parts).astype(np.int64))
+
+
+@njit_inline
+def put_tf(
+    buf: NDArray[np.uint8],
+    at: int,
+    t_ns: int,
+    base_pose: FloatArray,
+    q: FloatArray,
+    chain: FloatArray,
+    tpl: NDArray[np.uint8],
+    lay: NDArray[np.int64],
+) -> int:
+    """The /tf message of `tf_and_joint_states` at ``buf[at]`` (room for its template width),
+    from `pack_chain` and `pack_layouts`'s arrays; the index after it."""
+    n = q.shape[0]
+    tf_width, n_stamps, n_values = lay[0], lay[2], lay[3]
+    o = FOX_HEAD
+    lens = lay[o : o + 5]
+    o += 5
+    ts_at = lay[o : o + 5 * n_stamps].reshape(5, n_stamps)
+    o += 5 * n_stamps
+    val_at = lay[o : o + 5 * n_values].reshape(5, n_values)
+    values = np.empty(7 * (n + 1))
+    c = 0
+    place_q = chain[c : c + 4 * n].reshape(n, 4)
+    c += 4 * n
+    place_p = chain[c : c + 3 * n].reshape(n, 3)
+    c += 3 * n
+    place_R = chain[c : c + 9 * n].reshape(n, 3, 3)
+    c += 9 * n
+    axis = chain[c : c + 3 * n].reshape(n, 3)
+    c += 3 * n
+    prismatic = chain[c : c + n] != 0.0
+    joint_entries(
+        base_pose, q, place_q, place_p, place_R, axis, prismatic, values.reshape(n + 1, 7)
+    )
+    return put_patched(buf, at, t_ns, values, tpl[:, :tf_width], lens, ts_at, val_at)
+
+
+@njit_inline
+def put_joint_states(
+    buf: NDArray[np.uint8],
+    at: int,
+    t_ns: int,
+    q: FloatArray,
+    dq: FloatArray,
+    tpl: NDArray[np.uint8],
+    lay: NDArray[np.int64],
+) -> int:
+    """The /joint_states message of `tf_and_joint_states` at ``buf[at]``; the index after it."""
+    n = q.shape[0]
+    tf_width, js_width = lay[0], lay[1]
+    o = FOX_HEAD + 5 + 5 * lay[2] + 5 * lay[3]
+    n_stamps, n_values = lay[4], lay[5]
+    lens = lay[o : o + 5]
+    o += 5
+    ts_at = lay[o : o + 5 * n_stamps].reshape(5, n_stamps)
+    o += 5 * n_stamps
+    val_at = lay[o : o + 5 * n_values].reshape(5, n_values)
+    values = np.empty(2 * n)
+    for i in range(n):
+        values[i] = q[i]
+        values[n + i] = dq[i]
+    return put_patched(
+        buf, at, t_ns, values, tpl[:, tf_width : tf_width + js_width], lens, ts_at, val_at
+    )
 
 
 @dataclass(frozen=True)
@@ -178,7 +269,7 @@ class RobotFrames:
     def entries(self, base_pose: FloatArray, q: FloatArray, out: FloatArray) -> None:
         """``out`` (1 + n, 7): the platform's pose, then each moving joint's entry at ``q``."""
         if self.chain is not None:
-            _joint_entries(base_pose, q, *self.kernel_args, out)
+            joint_entries(base_pose, q, *self.kernel_args, out)
             return
         out[0] = base_pose
         m = self.model

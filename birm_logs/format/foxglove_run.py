@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
+from numpy.typing import NDArray
 
 from birm_logs.format.foxglove_messages import (
     FOXGLOVE_DESCRIPTORS,
@@ -26,7 +27,12 @@ from birm_logs.format.foxglove_messages import (
     string_descriptor_set,
     string_message,
 )
-from birm_logs.format.foxglove_robot import robot_frames, tf_and_joint_states
+from birm_logs.format.foxglove_robot import (
+    pack_chain,
+    pack_layouts,
+    robot_frames,
+    tf_and_joint_states,
+)
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
 from birm_logs.format.names import STRING_SCHEMA, FoxgloveTopic
 from planner.errors import PlannerError
@@ -92,6 +98,8 @@ class FoxgloveRun:
         self._entries = self._tf_values.reshape(1 + self.n, 7)
         self._js = None if f is None else joint_states(f.joint_names)
         self._js_values = np.zeros(2 * self.n)
+        self._packed: tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None = None
+        self._packed_ns = (0, 0)
         self._period_s = 1.0 / scene_rate_hz if scene_rate_hz > 0 else math.inf
         self._next_scene_t = -math.inf
         self._status = "ok"
@@ -130,6 +138,16 @@ class FoxgloveRun:
     def tf_and_joint_states(self, record: CycleRecord, t_ns: int) -> tuple[bytes, bytes] | None:
         """`tf` and `joint_states` in one compiled call for the usual record (float64 arrays
         of the URDF's sizes, a serial chain); None otherwise (then call them one by one)."""
+        args = self.kernel_inputs(record, t_ns)
+        if args is None:
+            return None
+        tf, js = tf_and_joint_states(t_ns, *args)
+        return tf.tobytes(), js.tobytes()
+
+    def kernel_inputs(self, record: CycleRecord, t_ns: int) -> tuple[Any, ...] | None:
+        """The arguments after ``t_ns`` of `foxglove_robot.tf_and_joint_states` for ``record``
+        (base pose, q, q̇, the chain, the value buffers, both templates' layouts), or None
+        when the record is not the usual one (see `tf_and_joint_states`)."""
         f, q, dq, pose = self.frames, record.q, record.dq, record.base_pose
         if (
             f is None
@@ -146,8 +164,7 @@ class FoxgloveRun:
             or len(pose) != 7
         ):
             return None
-        tf, js = tf_and_joint_states(
-            t_ns,
+        return (
             pose,
             q,
             dq,
@@ -157,7 +174,22 @@ class FoxgloveRun:
             *self._tf.layout(t_ns),
             *self._js.layout(t_ns),
         )
-        return tf.tobytes(), js.tobytes()
+
+    def packed(self, t_ns: int) -> tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None:
+        """(chain, templates, layout) of `foxglove_robot.put_tf` / `put_joint_states` for a
+        message at ``t_ns``, or None without a serial chain (then use `tf_and_joint_states`'s
+        callers). Rebuilt only when the seconds' varint length changes."""
+        lo, hi = self._packed_ns
+        if lo <= t_ns < hi:
+            return self._packed
+        f = self.frames
+        if f is None or f.chain is None or self._js is None:
+            return None
+        tpl, lay = pack_layouts(self._tf.layout(t_ns), self._js.layout(t_ns))
+        sec_lo, sec_hi = self._tf.seconds_range
+        self._packed = (pack_chain(f.kernel_args), tpl, lay)
+        self._packed_ns = (sec_lo * 1_000_000_000, sec_hi * 1_000_000_000)
+        return self._packed
 
     def joint_states(self, record: CycleRecord, t_ns: int) -> bytes | None:
         q, dq, n = record.q, record.dq, self.n

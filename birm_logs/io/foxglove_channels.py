@@ -13,6 +13,7 @@ from collections.abc import Callable
 from birm_logs.format.foxglove_messages import log_message
 from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
 from birm_logs.format.names import MESSAGE_ENCODING, SCHEMA_ENCODING, FoxgloveTopic
+from birm_logs.io.cycle_frames import CycleFrames
 from birm_logs.mcap.writer import McapFileWriter
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
@@ -39,16 +40,41 @@ class FoxgloveChannels:
         for topic, data in self.run.static_messages(t0_ns):
             w.add_message(self._ch[topic], t0_ns, t0_ns, data)
 
+    def in_cycle_frames(self, frames: CycleFrames) -> bool:
+        """Let ``frames`` write /tf and /joint_states with each cycle (compiled) when the run's
+        frame tree allows it; then call `after_cycle_frames`, not `cycle`, for the rest."""
+        run = self.run
+        if run.frames is None or run.frames.chain is None or run.n != frames.n_joints:
+            return False
+        frames.with_foxglove(self._tf, self._js, run.packed)
+        return True
+
+    def after_cycle_frames(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
+        """The cycle's Foxglove messages but /tf and /joint_states (see `in_cycle_frames`)."""
+        try:
+            for make, channel in self._per_cycle[2:]:
+                data = make(record, t_ns)
+                if data is not None:
+                    self._w.chunk.put_message(channel, t_ns, publish_ns, data, 0)
+        except (ValueError, TypeError, IndexError, OverflowError):
+            pass
+
     def cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
-        """The cycle's Foxglove messages. A record they cannot show (arrays of other sizes than
-        the URDF's, say) is left out of them: /birm/cycle, already written, has it all."""
+        """The cycle's Foxglove messages, into the open chunk after its /birm/cycle message (the
+        caller seals the chunk when it is full: a cycle's messages share a chunk). A record they
+        cannot show (arrays of other sizes than the URDF's, say) is left out of them:
+        /birm/cycle has it all."""
         try:  # noqa: SIM105 - a try costs nothing per cycle, contextlib.suppress ~0.3 µs
             self._cycle(record, t_ns, publish_ns)
         except (ValueError, TypeError, IndexError, OverflowError):
             pass
 
     def _cycle(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
-        add = self._w.add_message
+        put = self._w.chunk.put_message
+
+        def add(channel: int, t_ns: int, publish_ns: int, data: bytes) -> None:
+            put(channel, t_ns, publish_ns, data, 0)
+
         both = self.run.tf_and_joint_states(record, t_ns)
         if both is not None:
             add(self._tf, t_ns, publish_ns, both[0])

@@ -51,6 +51,7 @@ from birm_logs.format.names import (
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import run_metadata
 from birm_logs.format.schema import file_descriptor_set
+from birm_logs.io.cycle_frames import NO_FIT, OK, CycleFrames
 from birm_logs.io.foxglove_channels import FoxgloveChannels
 from birm_logs.mcap.writer import McapFileWriter
 from planner.errors import ModelError
@@ -160,8 +161,20 @@ class Recorder:
             self._obstacles.setdefault(str(obs.get("name", "")), len(self._obstacles))
         self._names_changed = True
         self._write_names(self._t0_ns)
+        # the usual record's /birm/cycle message in one compiled call (the reference encoder
+        # stays the path for any other record and words the errors)
+        self._frames = (
+            None
+            if self._measured_only
+            else CycleFrames(w.chunk, self._ch_cycle, len(self.joint_names))
+        )
         # Foxglove's well-known channels (birm_logs.io.foxglove_channels); off: a minimal log
         self._fox = FoxgloveChannels(w, run_info, self._t0_ns) if foxglove else None
+        self._fox_in_frames = (
+            self._fox is not None
+            and self._frames is not None
+            and self._fox.in_cycle_frames(self._frames)
+        )
         if w.chunk_open:  # its static messages opened the first chunk: it ages from now
             self._chunk_born = time.monotonic()
         self._stop = threading.Event()
@@ -181,38 +194,74 @@ class Recorder:
         with self._lock:
             if self._closed:
                 raise RecorderClosedError("write() on a closed recorder", self.path)
-            if dp != self._last_dp:
-                self._last_dp_bytes = self._ids(dp, self._points)
-                self._last_dp = list(dp)
-            if do != self._last_do:
-                self._last_do_bytes = self._ids(do, self._obstacles)
-                self._last_do = list(do)
-            try:
-                check_lengths(record, len(self.joint_names))
-                data = (
-                    encode_measured(record)
-                    if self._measured_only
-                    else encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
-                )
-            except RecordError as exc:
-                raise RecordError(f"cycle {record.index!r} {exc.message}", self.path) from None
-            except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
-                raise RecordError(
-                    f"cycle {record.index!r} cannot be encoded: {exc}", self.path
-                ) from exc
-            t_ns = self._log_time(record.t)
-            if self._names_changed:
-                self._write_names(t_ns)
-            now = time.monotonic()
-            if not self._w.chunk_open:
-                self._chunk_born = now
-            pub = time.time_ns()
-            self._w.add_message(self._ch_cycle, t_ns, pub, data, self._count)
-            if self._fox is not None:
+            if dp != self._last_dp or do != self._last_do:
+                self._new_names(dp, do)
+            if self._frames is not None and not self._names_changed and self._fast(record):
+                pass
+            else:
+                self._reference_write(record)
+        if record.plan_events:
+            self._plan_events(record)
+
+    def _fast(self, record: CycleRecord) -> bool:
+        """`write` for the usual record: its messages by compiled calls; False, and nothing
+        written but maybe an empty chunk opened, for any other record."""
+        assert self._frames is not None
+        t_ns = self._log_time(record.t, commit=False)
+        w = self._w
+        now = time.monotonic()
+        if not w.chunk_open:
+            w.begin_chunk(t_ns)
+            self._chunk_born = now
+        pub = time.time_ns()
+        got = self._frames.write(record, self._count, t_ns, pub)
+        if got == NO_FIT:
+            return False
+        self._last_log_time = t_ns
+        if self._fox is not None:
+            if got == OK and self._fox_in_frames:
+                self._fox.after_cycle_frames(record, t_ns, pub)
+            else:
                 self._fox.cycle(record, t_ns, pub)
-            self._count += 1
-            if now - self._chunk_born >= self._max_age:
-                self._flush_locked()
+        self._count += 1
+        w.chunk_written()
+        if now - self._chunk_born >= self._max_age:
+            self._flush_locked()
+        return True
+
+    def _reference_write(self, record: CycleRecord) -> None:
+        """`write` by the reference encoder: any record; the errors are worded here."""
+        try:
+            check_lengths(record, len(self.joint_names))
+            data = (
+                encode_measured(record)
+                if self._measured_only
+                else encode_cycle(record, self._last_dp_bytes, self._last_do_bytes)
+            )
+        except RecordError as exc:
+            raise RecordError(f"cycle {record.index!r} {exc.message}", self.path) from None
+        except (TypeError, ValueError, OverflowError, AttributeError, struct.error) as exc:
+            raise RecordError(
+                f"cycle {record.index!r} cannot be encoded: {exc}", self.path
+            ) from exc
+        t_ns = self._log_time(record.t)
+        if self._names_changed:
+            self._write_names(t_ns)
+        w = self._w
+        now = time.monotonic()
+        if not w.chunk_open:
+            w.begin_chunk(t_ns)
+            self._chunk_born = now
+        pub = time.time_ns()
+        w.chunk.put_message(self._ch_cycle, t_ns, pub, data, self._count)
+        if self._fox is not None:
+            self._fox.cycle(record, t_ns, pub)
+        self._count += 1
+        w.chunk_written()  # (after the cycle's Foxglove messages: they share its chunk)
+        if now - self._chunk_born >= self._max_age:
+            self._flush_locked()
+
+    def _plan_events(self, record: CycleRecord) -> None:
         for text in record.plan_events:
             self.event(REPLAN_EVENT_PREFIX + text, t=record.t, index=int(record.index))
 
@@ -293,9 +342,9 @@ class Recorder:
         return self._flushes
 
     # -- internals --------------------------------------------------------------------------
-    def _log_time(self, t: float) -> int:
+    def _log_time(self, t: float, commit: bool = True) -> int:
         # MCAP log time = start wall clock + t, forced monotonic and into u64; the authoritative
-        # time is Cycle.t in the message.
+        # time is Cycle.t in the message. ``commit=False``: the time of a cycle not yet written.
         try:
             ns = self._t0_ns + round(t * 1e9)
         except (OverflowError, ValueError, TypeError):
@@ -304,8 +353,21 @@ class Recorder:
             ns = self._last_log_time
         elif ns >= 1 << 64:
             ns = (1 << 64) - 1
-        self._last_log_time = ns
+        if commit:
+            self._last_log_time = ns
         return ns
+
+    def _new_names(self, dp: Sequence[str], do: Sequence[str]) -> None:
+        if dp != self._last_dp:
+            self._last_dp_bytes = self._ids(dp, self._points)
+            self._last_dp = list(dp)
+        if do != self._last_do:
+            self._last_do_bytes = self._ids(do, self._obstacles)
+            self._last_do = list(do)
+        if self._frames is not None:
+            self._frames.set_names(
+                self._last_dp_bytes, len(self._last_dp), self._last_do_bytes, len(self._last_do)
+            )
 
     def _ids(self, names: Sequence[str], table: dict[str, int]) -> bytes:
         ids = []

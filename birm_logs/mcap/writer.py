@@ -7,7 +7,9 @@ loses its channels) and has no notion of a record to repeat per chunk. This writ
 * makes every chunk self-contained: it starts with every Schema and Channel record and the
   latest "prologue" message of each channel that has one (the birm.NameTable), so any intact
   chunk of a damaged file decodes on its own;
-* writes each finished chunk and its MessageIndex records with a single ``write`` call;
+* builds the open chunk in one byte buffer (birm_logs.mcap.chunk_buffer) that compiled
+  encoders write whole Message records into, and writes each finished chunk and its
+  MessageIndex records with a single ``write`` call;
 * compresses and writes on a background I/O thread (zstd releases the GIL), so the caller's
   loop pays only for building the chunk in memory;
 * computes the chunk CRCs, the data-section CRC, the summary CRC and a full summary
@@ -23,7 +25,6 @@ import queue
 import struct
 import threading
 import zlib
-from array import array
 from pathlib import Path
 
 import numpy as np
@@ -46,10 +47,9 @@ from mcap.records import (
     SummaryOffset,
 )
 
+from birm_logs.mcap.chunk_buffer import ChunkBuffer, message_index_entries
 from birm_logs.mcap.constants import MAGIC
 
-_MSG = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
-_MSG_FIXED = 2 + 4 + 8 + 8
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
 _MAX_U64 = (1 << 64) - 1
 
@@ -89,6 +89,7 @@ class McapFileWriter:
         self._start_time = 0
         self._end_time = 0
         self._chunk_count = 0
+        self._counts: dict[int, int] = {}  # messages per channel, counted as chunks are written
         self.error: BaseException | None = None
         # state owned by the caller side
         self._chunk_size = chunk_size
@@ -96,13 +97,10 @@ class McapFileWriter:
         self._channels: dict[int, Channel] = {}
         self._preamble = b""
         self._prologue: dict[int, bytes] = {}
-        self._counts: dict[int, int] = {}
-        self._message_count = 0
-        self._parts: list[bytes] = []
-        self._size = 0
-        self._index: dict[int, array[int]] = {}
-        self._c_start = 0
-        self._c_end = 0
+        self.chunk = ChunkBuffer(chunk_size + (chunk_size >> 3))
+        """The open chunk; compiled encoders write into it between `begin_chunk` and
+        `chunk_written`."""
+        self.chunk_open = False
         self.finished = False
         self._queue: queue.Queue[tuple[str, object]] | None = None
         self._thread: threading.Thread | None = None
@@ -168,9 +166,13 @@ class McapFileWriter:
         self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
 
-    def _write_chunk(
-        self, data: bytes, index: dict[int, array[int]], c_start: int, c_end: int
-    ) -> None:
+    def _write_chunk(self, data: np.ndarray, rows: np.ndarray) -> None:
+        times = rows[:, 1]
+        c_start, c_end = (int(times.min()), int(times.max())) if len(times) else (0, 0)
+        index = message_index_entries(rows)
+        channels, counts = np.unique(rows[:, 0], return_counts=True)
+        for cid, k in zip(channels.tolist(), counts.tolist(), strict=True):
+            self._counts[cid] = self._counts.get(cid, 0) + k
         crc = zlib.crc32(data)
         comp = self._cctx.compress(data)
         body_len = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(comp)
@@ -188,7 +190,7 @@ class McapFileWriter:
         pieces = [chunk]
         at = chunk_start + len(chunk)
         for cid in sorted(index):
-            entries = np.frombuffer(index[cid], dtype=np.uint64).astype("<u8").tobytes()
+            entries = index[cid]
             rec = (
                 struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), cid, len(entries))
                 + entries
@@ -251,9 +253,9 @@ class McapFileWriter:
         self,
         schemas: list[Schema],
         channels: list[Channel],
-        counts: dict[int, int],
-        message_count: int,
     ) -> None:
+        counts = {c.id: self._counts.get(c.id, 0) for c in channels}
+        message_count = sum(self._counts.values())
         self._write(record_bytes(DataEnd(data_section_crc=self._crc)))
         summary_start = self._pos
         stats = Statistics(
@@ -302,10 +304,6 @@ class McapFileWriter:
         self._file.close()
 
     # -- the caller side --------------------------------------------------------------------
-    @property
-    def chunk_open(self) -> bool:
-        return bool(self._parts)
-
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self._schemas) + 1
         self._schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
@@ -323,12 +321,11 @@ class McapFileWriter:
             schema_id=schema_id,
             metadata=dict(metadata),
         )
-        self._counts[cid] = 0
         self._rebuild_preamble()
         return cid
 
     def _rebuild_preamble(self) -> None:
-        if self._parts:
+        if self.chunk_open:
             self.close_chunk()
         self._preamble = record_bytes(*self._schemas.values(), *self._channels.values())
 
@@ -339,45 +336,32 @@ class McapFileWriter:
     def add_message(
         self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0
     ) -> None:
-        if not self._parts:
-            self._begin_chunk(log_time)
-        parts = self._parts
-        parts.append(
-            _MSG.pack(5, _MSG_FIXED + len(data), channel_id, sequence, log_time, publish_time)
-        )
-        parts.append(data)
-        idx = self._index.get(channel_id)
-        if idx is None:
-            idx = self._index[channel_id] = array("Q")
-        idx.append(log_time)
-        idx.append(self._size)
-        self._size += 9 + _MSG_FIXED + len(data)
-        self._counts[channel_id] += 1
-        self._message_count += 1
-        if log_time > self._c_end:
-            self._c_end = log_time
-        if log_time < self._c_start:
-            self._c_start = log_time
-        if self._size >= self._chunk_size:
-            self.close_chunk()
+        if not self.chunk_open:
+            self.begin_chunk(log_time)
+        self.chunk.put_message(channel_id, log_time, publish_time, data, sequence)
+        self.chunk_written()
 
-    def _begin_chunk(self, log_time: int) -> None:
-        self._parts = [self._preamble]
-        self._size = len(self._preamble)
-        self._index = {}
-        self._c_start = self._c_end = log_time
+    # -- chunk layout: what a chunk holds and when it is sealed (all of it is here) ----------
+    def begin_chunk(self, log_time: int) -> None:
+        """Open a chunk: every Schema and Channel record, then each channel's prologue message
+        (stamped ``log_time``, the chunk's first message's), so the chunk decodes alone."""
+        self.chunk_open = True
+        self.chunk.put_raw(self._preamble)
         for cid, data in self._prologue.items():
-            self.add_message(cid, log_time, log_time, data)
+            self.chunk.put_message(cid, log_time, log_time, data, 0)
+
+    def chunk_written(self) -> None:
+        """After messages were added to the open chunk: seal it once it holds ``chunk_size``
+        bytes (the recorder also seals it by age)."""
+        if self.chunk.size >= self._chunk_size:
+            self.close_chunk()
 
     def close_chunk(self) -> None:
         """Seal the open chunk and hand it to the I/O side."""
-        if not self._parts:
+        if not self.chunk_open:
             return
-        job = (b"".join(self._parts), self._index, self._c_start, self._c_end)
-        self._parts = []
-        self._size = 0
-        self._index = {}
-        self._submit("chunk", job)
+        self.chunk_open = False
+        self._submit("chunk", self.chunk.take())
 
     def add_attachment(
         self, name: str, media_type: str, data: bytes, log_time: int, create_time: int
@@ -406,17 +390,14 @@ class McapFileWriter:
             return
         self.finished = True
         try:
-            if self._parts:
-                job = (b"".join(self._parts), self._index, self._c_start, self._c_end)
-                self._parts = []
-                self._enqueue("chunk", job)
+            if self.chunk_open:
+                self.chunk_open = False
+                self._enqueue("chunk", self.chunk.take())
             self._enqueue(
                 "finish",
                 {
                     "schemas": list(self._schemas.values()),
                     "channels": list(self._channels.values()),
-                    "counts": dict(self._counts),
-                    "message_count": self._message_count,
                 },
             )
         except BaseException:
