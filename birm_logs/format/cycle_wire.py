@@ -44,12 +44,13 @@ def put_tag(buf: U8, at: int, field: int, wire: int) -> int:
 
 
 @njit_inline
-def put_double(buf: U8, at: int, value: float, scratch: NDArray[np.float64], bits: U8) -> int:
-    """``value``'s 8 bytes at ``buf[at]``, through ``scratch`` (one float64) and ``bits`` (its
-    bytes): a view per value would cost a reference count each."""
-    scratch[0] = value
+def put_double(buf: U8, at: int, value: float, bits: NDArray[np.uint64]) -> int:
+    """``value``'s 8 bytes at ``buf[at]``. ``bits`` is one uint64 whose float64 view is written
+    with the value: a view of each value or array would cost reference counts."""
+    bits.view(np.float64)[0] = value
+    u = bits[0]
     for i in range(8):
-        buf[at + i] = bits[i]
+        buf[at + i] = (u >> np.uint64(8 * i)) & np.uint64(0xFF)
     return at + 8
 
 
@@ -68,17 +69,31 @@ def put_fixed64(buf: U8, at: int, value: int) -> int:
 
 
 @njit_inline
-def put_packed_doubles(buf: U8, at: int, field: int, values: NDArray[np.float64]) -> int:
-    """The packed field of ``values`` (float64, C order, any shape), nothing when empty."""
+def put_packed_doubles(
+    buf: U8, at: int, field: int, values: NDArray[np.float64], bits: NDArray[np.uint64]
+) -> int:
+    """The packed field of ``values`` (1-D float64), nothing when empty."""
     n = values.size
     if n == 0:
         return at
     at = put_tag(buf, at, field, WIRE_LENGTH)
     at = put_varint(buf, at, 8 * n)
-    src = values.reshape(n).view(np.uint8)
-    for k in range(8 * n):  # (a byte loop: a slice assignment costs ~4x as much here)
-        buf[at + k] = src[k]
-    return at + 8 * n
+    f = bits.view(np.float64)
+    for k in range(n):
+        f[0] = values[k]
+        u = bits[0]
+        for i in range(8):
+            buf[at + i] = (u >> np.uint64(8 * i)) & np.uint64(0xFF)
+        at += 8
+    return at
+
+
+@njit_inline
+def put_packed_matrix(
+    buf: U8, at: int, field: int, values: NDArray[np.float64], bits: NDArray[np.uint64]
+) -> int:
+    """`put_packed_doubles` of a C-contiguous array of any shape, row-major."""
+    return put_packed_doubles(buf, at, field, values.reshape(values.size), bits)
 
 
 @njit_inline
@@ -152,43 +167,42 @@ def put_cycle(
 ) -> int:
     """The Cycle at ``buf[at]`` in encode_cycle's field order; the index after it.
     ``plan_status`` < 0: a planner without a plan layer (fields 25–27 left out)."""
-    scratch = np.empty(1, np.float64)
-    bits = scratch.view(np.uint8)
+    bits = np.empty(1, np.uint64)
     at = put_tag(buf, at, 1, WIRE_DOUBLE)
-    at = put_double(buf, at, t, scratch, bits)
+    at = put_double(buf, at, t, bits)
     at = put_tag(buf, at, 2, WIRE_DOUBLE)
     at = put_fixed64(buf, at, index)
-    at = put_packed_doubles(buf, at, 3, q)
-    at = put_packed_doubles(buf, at, 4, dq)
-    at = put_packed_doubles(buf, at, 5, dq_cmd)
-    at = put_packed_doubles(buf, at, 6, lower)
-    at = put_packed_doubles(buf, at, 7, upper)
-    at = put_packed_doubles(buf, at, 8, x)
-    at = put_packed_doubles(buf, at, 9, x_ref)
-    at = put_packed_doubles(buf, at, 10, xdot_ref)
-    at = put_packed_doubles(buf, at, 11, xdot_task)
-    at = put_packed_doubles(buf, at, 23, base_pose)
+    at = put_packed_doubles(buf, at, 3, q, bits)
+    at = put_packed_doubles(buf, at, 4, dq, bits)
+    at = put_packed_doubles(buf, at, 5, dq_cmd, bits)
+    at = put_packed_doubles(buf, at, 6, lower, bits)
+    at = put_packed_doubles(buf, at, 7, upper, bits)
+    at = put_packed_doubles(buf, at, 8, x, bits)
+    at = put_packed_doubles(buf, at, 9, x_ref, bits)
+    at = put_packed_doubles(buf, at, 10, xdot_ref, bits)
+    at = put_packed_doubles(buf, at, 11, xdot_task, bits)
+    at = put_packed_doubles(buf, at, 23, base_pose, bits)
     at = put_tag(buf, at, 18, WIRE_FIXED32)
     at = put_fixed32(buf, at, iterations)
     at = put_tag(buf, at, 19, WIRE_DOUBLE)
-    at = put_double(buf, at, residual, scratch, bits)
+    at = put_double(buf, at, residual, bits)
     at = put_tag(buf, at, 20, WIRE_DOUBLE)
-    at = put_double(buf, at, solve_time, scratch, bits)
+    at = put_double(buf, at, solve_time, bits)
     at = put_tag(buf, at, 21, WIRE_VARINT)
     at = put_varint(buf, at, status)
     at = put_tag(buf, at, 22, WIRE_DOUBLE)
-    at = put_double(buf, at, kinetic_energy, scratch, bits)
+    at = put_double(buf, at, kinetic_energy, bits)
     at = put_tag(buf, at, 24, WIRE_DOUBLE)
-    at = put_double(buf, at, min_clearance, scratch, bits)
+    at = put_double(buf, at, min_clearance, bits)
     if plan_status >= 0:
-        at = put_packed_doubles(buf, at, 25, plan_velocity)
+        at = put_packed_doubles(buf, at, 25, plan_velocity, bits)
         at = put_tag(buf, at, 26, WIRE_FIXED32)
         at = put_fixed32(buf, at, plan_version)
         at = put_tag(buf, at, 27, WIRE_VARINT)
         at = put_varint(buf, at, plan_status)
-    at = put_packed_doubles(buf, at, 12, a_rows)
-    at = put_packed_doubles(buf, at, 13, b)
-    at = put_packed_doubles(buf, at, 14, distances)
+    at = put_packed_matrix(buf, at, 12, a_rows, bits)
+    at = put_packed_doubles(buf, at, 13, b, bits)
+    at = put_packed_doubles(buf, at, 14, distances, bits)
     at = put_packed_varints(buf, at, 15, points)
     at = put_packed_varints(buf, at, 16, obstacles)
     at = put_packed_small_uints(buf, at, 17, active)

@@ -207,24 +207,76 @@ def put_patched(
 ) -> int:
     """`patch`'s message written at ``buf[at]`` (room for ``tpl.shape[1]`` bytes); the index
     after it."""
+    n_stamps, n_values = ts_at.shape[1], val_at.shape[1]
+    stamps, vals = ts_at.reshape(5 * n_stamps), val_at.reshape(5 * n_values)
+    return put_template(
+        buf, at, t_ns, values, tpl, 0, lens, 0, stamps, 0, n_stamps, vals, 0, n_values
+    )
+
+
+@njit_inline
+def put_patched_packed(
+    buf: NDArray[np.uint8],
+    at: int,
+    t_ns: int,
+    values: NDArray[np.float64],
+    tpl: NDArray[np.uint8],
+    column: int,
+    lay: NDArray[np.int64],
+    o: int,
+    n_stamps: int,
+    n_values: int,
+) -> int:
+    """`put_patched` of a template whose rows start at ``tpl[:, column]`` and whose lengths,
+    stamp and value positions follow each other in ``lay`` from ``lay[o]``
+    (foxglove_robot.pack_layouts)."""
+    o_ts = o + 5
+    o_val = o_ts + 5 * n_stamps
+    return put_template(
+        buf, at, t_ns, values, tpl, column, lay, o, lay, o_ts, n_stamps, lay, o_val, n_values
+    )
+
+
+@njit_inline
+def put_template(
+    buf: NDArray[np.uint8],
+    at: int,
+    t_ns: int,
+    values: NDArray[np.float64],
+    tpl: NDArray[np.uint8],
+    column: int,
+    lens: NDArray[np.int64],
+    o_len: int,
+    stamps: NDArray[np.int64],
+    o_ts: int,
+    n_stamps: int,
+    vals: NDArray[np.int64],
+    o_val: int,
+    n_values: int,
+) -> int:
+    """The template row for the timestamp's nanoseconds length (``tpl[row, column:]``, of
+    ``lens[o_len + row]`` bytes) at ``buf[at]``, with ``0x08 <seconds> 0x10 <nanos>`` at
+    each of its stamp positions (``stamps[o_ts + row * n_stamps + i]``) and value k's bytes at
+    ``vals[o_val + row * n_values + k]``; the index after it."""
     sec = t_ns // 1_000_000_000
     nanos = t_ns - sec * 1_000_000_000
-    ts = np.empty(16, np.uint8)
-    ts[0] = 8
-    n = _varint_into(ts, 1, sec)
-    ts[n] = 16
-    end = _varint_into(ts, n + 1, nanos)
-    row = end - (n + 1) - 1  # the template of a nanos varint of row + 1 bytes
-    n = end
-    size = lens[row]
-    buf[at : at + size] = tpl[row, :size]
-    for i in range(ts_at.shape[1]):
-        o = at + ts_at[row, i]
-        for j in range(n):
-            buf[o + j] = ts[j]
+    row = 0
+    v = nanos
+    while v >= 128:
+        v >>= 7
+        row += 1
+    size = lens[o_len + row]
+    for j in range(size):
+        buf[at + j] = tpl[row, column + j]
+    for i in range(n_stamps):
+        o = at + stamps[o_ts + row * n_stamps + i]
+        buf[o] = 8
+        o = _varint_into(buf, o + 1, sec)
+        buf[o] = 16
+        _varint_into(buf, o + 1, nanos)
     vb = values.view(np.uint8)
-    for i in range(val_at.shape[1]):
-        o = at + val_at[row, i]
+    for i in range(n_values):
+        o = at + vals[o_val + row * n_values + i]
         for j in range(8):
             buf[o + j] = vb[8 * i + j]
     return at + size

@@ -20,7 +20,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from birm_logs.format.foxglove_messages import patch, put_patched
+from birm_logs.format.foxglove_messages import patch, put_patched_packed
 from planner.errors import ModelError
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames
@@ -36,41 +36,38 @@ def _quat_xyzw(R: FloatArray) -> FloatArray:
     return np.asarray(pin.Quaternion(np.asarray(R, float)).coeffs(), float)  # x, y, z, w
 
 
-@njit
-def joint_entries(
-    base_pose: FloatArray,
-    q: FloatArray,
-    place_q: FloatArray,
-    place_p: FloatArray,
-    place_R: FloatArray,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
-    out: FloatArray,
-) -> None:
+@njit_inline
+def joint_entries(base_pose: FloatArray, q: FloatArray, chain: FloatArray, out: FloatArray) -> None:
     """out[0] = the base pose; out[1 + k] = pose (xyz, quaternion xyzw) of joint k's frame in its
-    parent's: placement_k · exp(axis_k q_k)."""
+    parent's: placement_k · exp(axis_k q_k). ``chain``: `pack_chain`'s vector (per joint the
+    placement's quaternion xyzw, translation, rotation matrix row-major, axis, then 1.0 per
+    prismatic joint). ``out`` is a flat (1 + n) * 7 vector."""
+    n = q.shape[0]
     for i in range(7):
-        out[0, i] = base_pose[i]
-    for k in range(q.shape[0]):
-        o = out[k + 1]
-        ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
-        px, py, pz, pw = place_q[k, 0], place_q[k, 1], place_q[k, 2], place_q[k, 3]
-        if prismatic[k]:
+        out[i] = base_pose[i]
+    p_at, r_at, a_at, k_at = 4 * n, 7 * n, 16 * n, 19 * n
+    for k in range(n):
+        o = 7 * (k + 1)
+        ax, ay, az = chain[a_at + 3 * k], chain[a_at + 3 * k + 1], chain[a_at + 3 * k + 2]
+        px, py, pz, pw = chain[4 * k], chain[4 * k + 1], chain[4 * k + 2], chain[4 * k + 3]
+        if chain[k_at + k] != 0.0:
             d = q[k]
             for i in range(3):
-                o[i] = place_p[k, i] + d * (
-                    place_R[k, i, 0] * ax + place_R[k, i, 1] * ay + place_R[k, i, 2] * az
+                r = r_at + 9 * k + 3 * i
+                out[o + i] = chain[p_at + 3 * k + i] + d * (
+                    chain[r] * ax + chain[r + 1] * ay + chain[r + 2] * az
                 )
-            o[3], o[4], o[5], o[6] = px, py, pz, pw
+            out[o + 3], out[o + 4], out[o + 5], out[o + 6] = px, py, pz, pw
         else:
             s = math.sin(0.5 * q[k])
             bw = math.cos(0.5 * q[k])
             bx, by, bz = ax * s, ay * s, az * s
-            o[0], o[1], o[2] = place_p[k, 0], place_p[k, 1], place_p[k, 2]
-            o[3] = pw * bx + px * bw + py * bz - pz * by
-            o[4] = pw * by - px * bz + py * bw + pz * bx
-            o[5] = pw * bz + px * by - py * bx + pz * bw
-            o[6] = pw * bw - px * bx - py * by - pz * bz
+            for i in range(3):
+                out[o + i] = chain[p_at + 3 * k + i]
+            out[o + 3] = pw * bx + px * bw + py * bz - pz * by
+            out[o + 4] = pw * by - px * bz + py * bw + pz * bx
+            out[o + 5] = pw * bz + px * by - py * bx + pz * bw
+            out[o + 6] = pw * bw - px * bx - py * by - pz * bz
 
 
 @njit
@@ -79,11 +76,7 @@ def tf_and_joint_states(
     base_pose: FloatArray,
     q: FloatArray,
     dq: FloatArray,
-    place_q: FloatArray,
-    place_p: FloatArray,
-    place_R: FloatArray,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
+    chain: FloatArray,
     tf_values: FloatArray,
     js_values: FloatArray,
     tf_tpl: NDArray[np.uint8],
@@ -96,12 +89,10 @@ def tf_and_joint_states(
     js_val: NDArray[np.int64],
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
     """A cycle's /tf and /joint_states in one compiled call (each call from Python costs more
-    than its work): `joint_entries` into ``tf_values`` (viewed (1 + n, 7)), q and q̇ into
-    ``js_values``, both messages patched (foxglove_messages.patch)."""
+    than its work): `joint_entries` into ``tf_values``, q and q̇ into ``js_values``, both
+    messages patched (foxglove_messages.patch)."""
     n = q.shape[0]
-    joint_entries(
-        base_pose, q, place_q, place_p, place_R, axis, prismatic, tf_values.reshape(n + 1, 7)
-    )
+    joint_entries(base_pose, q, chain, tf_values)
     for i in range(n):
         js_values[i] = q[i]
         js_values[n + i] = dq[i]
@@ -115,10 +106,10 @@ FOX_HEAD = 6
 of each message."""
 
 
-def pack_chain(kernel_args: tuple[FloatArray, ...]) -> FloatArray:
-    """`RobotFrames.kernel_args` as one float64 vector (place_q, place_p, place_R, axis,
-    prismatic), for `put_tf` (one compiled argument instead of five)."""
-    return np.concatenate([np.ravel(np.asarray(a, np.float64)) for a in kernel_args])
+def pack_chain(*parts: object) -> FloatArray:
+    """A serial chain's placement quaternions (n, 4), translations (n, 3), rotations (n, 3, 3),
+    axes (n, 3) and prismatic flags (n) as `joint_entries`'s one float64 vector."""
+    return np.concatenate([np.ravel(np.asarray(a, np.float64)) for a in parts])
 
 
 def pack_layouts(
@@ -147,29 +138,9 @@ def put_tf(
 ) -> int:
     """The /tf message of `tf_and_joint_states` at ``buf[at]`` (room for its template width),
     from `pack_chain` and `pack_layouts`'s arrays; the index after it."""
-    n = q.shape[0]
-    tf_width, n_stamps, n_values = lay[0], lay[2], lay[3]
-    o = FOX_HEAD
-    lens = lay[o : o + 5]
-    o += 5
-    ts_at = lay[o : o + 5 * n_stamps].reshape(5, n_stamps)
-    o += 5 * n_stamps
-    val_at = lay[o : o + 5 * n_values].reshape(5, n_values)
-    values = np.empty(7 * (n + 1))
-    c = 0
-    place_q = chain[c : c + 4 * n].reshape(n, 4)
-    c += 4 * n
-    place_p = chain[c : c + 3 * n].reshape(n, 3)
-    c += 3 * n
-    place_R = chain[c : c + 9 * n].reshape(n, 3, 3)
-    c += 9 * n
-    axis = chain[c : c + 3 * n].reshape(n, 3)
-    c += 3 * n
-    prismatic = chain[c : c + n] != 0.0
-    joint_entries(
-        base_pose, q, place_q, place_p, place_R, axis, prismatic, values.reshape(n + 1, 7)
-    )
-    return put_patched(buf, at, t_ns, values, tpl[:, :tf_width], lens, ts_at, val_at)
+    values = np.empty(7 * (q.shape[0] + 1))
+    joint_entries(base_pose, q, chain, values)
+    return put_patched_packed(buf, at, t_ns, values, tpl, 0, lay, FOX_HEAD, lay[2], lay[3])
 
 
 @njit_inline
@@ -184,21 +155,12 @@ def put_joint_states(
 ) -> int:
     """The /joint_states message of `tf_and_joint_states` at ``buf[at]``; the index after it."""
     n = q.shape[0]
-    tf_width, js_width = lay[0], lay[1]
-    o = FOX_HEAD + 5 + 5 * lay[2] + 5 * lay[3]
-    n_stamps, n_values = lay[4], lay[5]
-    lens = lay[o : o + 5]
-    o += 5
-    ts_at = lay[o : o + 5 * n_stamps].reshape(5, n_stamps)
-    o += 5 * n_stamps
-    val_at = lay[o : o + 5 * n_values].reshape(5, n_values)
     values = np.empty(2 * n)
     for i in range(n):
         values[i] = q[i]
         values[n + i] = dq[i]
-    return put_patched(
-        buf, at, t_ns, values, tpl[:, tf_width : tf_width + js_width], lens, ts_at, val_at
-    )
+    o = FOX_HEAD + 5 + 5 * lay[2] + 5 * lay[3]
+    return put_patched_packed(buf, at, t_ns, values, tpl, lay[0], lay, o, lay[4], lay[5])
 
 
 @dataclass(frozen=True)
@@ -258,18 +220,18 @@ class RobotFrames:
         self.chain = m.serial_chain()
         if self.chain is not None:
             c = self.chain
-            self.kernel_args = (
+            self.kernel_chain = pack_chain(
                 np.array([_quat_xyzw(R) for R in c.place_R]).reshape(self.n, 4),
-                np.ascontiguousarray(c.place_p),
-                np.ascontiguousarray(c.place_R),
-                np.ascontiguousarray(c.axis),
-                np.ascontiguousarray(c.prismatic),
+                c.place_p,
+                c.place_R,
+                c.axis,
+                c.prismatic,
             )
 
     def entries(self, base_pose: FloatArray, q: FloatArray, out: FloatArray) -> None:
         """``out`` (1 + n, 7): the platform's pose, then each moving joint's entry at ``q``."""
         if self.chain is not None:
-            joint_entries(base_pose, q, *self.kernel_args, out)
+            joint_entries(base_pose, q, self.kernel_chain, out.reshape(-1))
             return
         out[0] = base_pose
         m = self.model

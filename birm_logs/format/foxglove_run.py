@@ -27,12 +27,7 @@ from birm_logs.format.foxglove_messages import (
     string_descriptor_set,
     string_message,
 )
-from birm_logs.format.foxglove_robot import (
-    pack_chain,
-    pack_layouts,
-    robot_frames,
-    tf_and_joint_states,
-)
+from birm_logs.format.foxglove_robot import pack_layouts, robot_frames, tf_and_joint_states
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
 from birm_logs.format.names import STRING_SCHEMA, FoxgloveTopic
 from planner.errors import PlannerError
@@ -95,7 +90,6 @@ class FoxgloveRun:
             poses = {k: f.fixed[i] for k, i in enumerate(f.fixed)}
             self._tf_fixed = frame_transforms(fixed, poses, 0) if fixed else None
         self._tf_values = np.zeros(self._tf.n_values)
-        self._entries = self._tf_values.reshape(1 + self.n, 7)
         self._js = None if f is None else joint_states(f.joint_names)
         self._js_values = np.zeros(2 * self.n)
         self._packed: tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None = None
@@ -132,7 +126,7 @@ class FoxgloveRun:
         elif len(q) != self.n:
             return None
         else:
-            self.frames.entries(pose, q, self._entries)
+            self.frames.entries(pose, q, self._tf_values.reshape(1 + self.n, 7))
         return self._tf.encode(t_ns, v)
 
     def tf_and_joint_states(self, record: CycleRecord, t_ns: int) -> tuple[bytes, bytes] | None:
@@ -168,7 +162,7 @@ class FoxgloveRun:
             pose,
             q,
             dq,
-            *f.kernel_args,
+            f.kernel_chain,
             self._tf_values,
             self._js_values,
             *self._tf.layout(t_ns),
@@ -187,7 +181,7 @@ class FoxgloveRun:
             return None
         tpl, lay = pack_layouts(self._tf.layout(t_ns), self._js.layout(t_ns))
         sec_lo, sec_hi = self._tf.seconds_range
-        self._packed = (pack_chain(f.kernel_args), tpl, lay)
+        self._packed = (f.kernel_chain, tpl, lay)
         self._packed_ns = (sec_lo * 1_000_000_000, sec_hi * 1_000_000_000)
         return self._packed
 
