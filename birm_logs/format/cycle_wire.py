@@ -99,7 +99,7 @@ def put_packed_matrix(
 @njit_inline
 def put_packed_varints(buf: U8, at: int, field: int, payload: U8) -> int:
     """The packed field whose payload (varints already) is ``payload``, nothing when empty."""
-    n = payload.size
+    n = len(payload)
     if n == 0:
         return at
     at = put_tag(buf, at, field, WIRE_LENGTH)
@@ -112,7 +112,7 @@ def put_packed_varints(buf: U8, at: int, field: int, payload: U8) -> int:
 @njit_inline
 def put_packed_small_uints(buf: U8, at: int, field: int, values: U8) -> int:
     """The packed field of ``values`` (each < 256), nothing when empty."""
-    n = values.size
+    n = len(values)
     if n == 0:
         return at
     size = 0

@@ -95,14 +95,18 @@ class FoxgloveRun:
         self._packed: tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None = None
         self._packed_ns = (0, 0)
         self._period_s = 1.0 / scene_rate_hz if scene_rate_hz > 0 else math.inf
-        self._next_scene_t = -math.inf
-        self._status = "ok"
+        self.next_scene_t = -math.inf
+        """Log time (s) from which the next nearest-pair line is due."""
+        self.status = "ok"
+        """The last cycle's status (a /birm/log line when it changes)."""
         self._nearest: NearestPair | None = None
         if f is not None and info.obstacles and info.d_s is not None:
             try:
                 self._nearest = NearestPair(info, f)
             except (PlannerError, ValueError, KeyError, TypeError):
                 self._nearest = None  # a scenario the planner cannot rebuild: no line
+        if self._nearest is None:
+            self.next_scene_t = math.inf  # never due
 
     def static_messages(self, t_ns: int) -> list[tuple[str, bytes]]:
         """/robot_description, the static /birm/scene (bridge, capsules) and the fixed links on
@@ -196,9 +200,9 @@ class FoxgloveRun:
 
     def scene(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """The nearest-pair line when its period has passed (log time), else None."""
-        if self._nearest is None or record.t < self._next_scene_t:
+        if self._nearest is None or record.t < self.next_scene_t:
             return None
-        self._next_scene_t = record.t + self._period_s
+        self.next_scene_t = record.t + self._period_s
         try:
             got = self._nearest.measure(record)
         except (PlannerError, ValueError):
@@ -211,9 +215,9 @@ class FoxgloveRun:
     def status_log(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """A /birm/log line when the cycle's status differs from the previous cycle's."""
         status = record.status
-        if status == self._status:
+        if status == self.status:
             return None
-        previous, self._status = self._status, status
+        previous, self.status = self.status, status
         text = f"cycle {record.index}: status {previous} -> {status}"
         return log_message(t_ns, _STATUS_LEVEL.get(status, "warning"), text)
 

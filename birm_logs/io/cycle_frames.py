@@ -108,7 +108,7 @@ def frame_cycle(
     ):
         return NO_FIT
     n_doubles = 4 * n + 5 * 3 + 7 + a_rows.size + b.size + nd + 2
-    bound = MESSAGE_HEAD + cycle_size_bound(n_doubles, points.size + obstacles.size + active.size)
+    bound = MESSAGE_HEAD + cycle_size_bound(n_doubles, len(points) + len(obstacles) + len(active))
     fox = fox and base_pose.size == 7
     if fox:
         bound += 2 * MESSAGE_HEAD + fox_tpl.shape[1]
@@ -158,7 +158,7 @@ def frame_cycle(
 
 def _usual_types_only() -> None:
     """Compile `frame_cycle` for the planners' records only (float64 C-contiguous arrays, the
-    name payloads and ``active`` read-only bytes) and no others: a
+    name payloads and ``active`` bytes objects) and no others: a
     record of other dtypes or layouts is refused by the dispatcher (TypeError) and goes to the
     reference path, instead of a compile of seconds inside a control loop or a kernel that
     would copy the bytes of a float32 array as if they were doubles."""
@@ -166,7 +166,7 @@ def _usual_types_only() -> None:
         return
     from numba import types as nt
 
-    u8, u8ro = nt.Array(nt.uint8, 1, "C"), nt.Array(nt.uint8, 1, "C", readonly=True)
+    u8, u8ro = nt.Array(nt.uint8, 1, "C"), nt.Bytes(nt.uint8, 1, "C", readonly=True)
     f1, f2, i, f = nt.Array(nt.float64, 1, "C"), nt.Array(nt.float64, 2, "C"), nt.int64, nt.float64
     head = (u8, nt.Array(nt.uint64, 2, "C"), nt.Array(nt.int64, 1, "C"), i, i, i, i, i, f, i)
     arrays = (f1,) * 10
@@ -174,16 +174,6 @@ def _usual_types_only() -> None:
     fox = (nt.boolean, i, i, f1, nt.Array(nt.uint8, 2, "C"), nt.Array(nt.int64, 1, "C"))
     frame_cycle.compile((*head, *arrays, *scalars, *fox))
     frame_cycle.disable_compile()
-
-
-def _active(a: object) -> U8 | None:
-    """``CycleRecord.active`` (a list) as the kernel's bytes; None: the reference path."""
-    if type(a) is list or type(a) is tuple:
-        try:
-            return np.frombuffer(bytes(a), np.uint8)  # every index < 256 (else: the reference)
-        except (TypeError, ValueError):
-            return None
-    return None
 
 
 Packed = tuple[F64, NDArray[np.uint8], NDArray[np.int64]]
@@ -201,18 +191,20 @@ class CycleFrames:
         self.chunk = chunk
         self.channel = channel
         self.n_joints = n_joints
-        self.points = np.zeros(0, np.uint8)
+        self.points = b""
         self.n_points = 0
-        self.obstacles = np.zeros(0, np.uint8)
+        self.obstacles = b""
         self.n_obstacles = 0
         self._fox: Callable[[int], Packed | None] | None = None
         self._fox_channels = (0, 0)
+        self._packed: Packed = _NO_FOX
+        self._packed_ns = (0, 0)  # the log times the packed layout is for
 
     def set_names(self, points: bytes, n_points: int, obstacles: bytes, n_obstacles: int) -> None:
         """The packed payloads of the name ids the next cycles carry (and how many ids)."""
-        self.points = np.frombuffer(points, np.uint8)
+        self.points = bytes(points)
         self.n_points = n_points
-        self.obstacles = np.frombuffer(obstacles, np.uint8)
+        self.obstacles = bytes(obstacles)
         self.n_obstacles = n_obstacles
 
     def with_foxglove(
@@ -222,6 +214,19 @@ class CycleFrames:
         cycle's log time (None from it: leave them to the caller)."""
         self._fox = packed
         self._fox_channels = (tf_channel, js_channel)
+        self._packed_ns = (0, 0)
+
+    def _refresh(self, log_time: int) -> bool:
+        """The packed layout for ``log_time`` (it changes when the seconds' varint length
+        does); False: no Foxglove messages from here."""
+        assert self._fox is not None
+        got = self._fox(log_time)
+        if got is None:
+            return False
+        self._packed = got
+        lo = log_time - log_time % 1_000_000_000
+        self._packed_ns = (lo, lo + 1_000_000_000)  # re-asked once per second of log time
+        return True
 
     def write(self, rec: CycleRecord, sequence: int, log_time: int, publish_time: int) -> int:
         """Append ``rec`` to the open chunk: OK (with its /tf and /joint_states when asked
@@ -230,65 +235,74 @@ class CycleFrames:
         try:
             status = _STATUS_CODE.get(rec.status)  # type: ignore[call-overload]
             plan_status = _PLAN_CODE.get(rec.plan_status)
-            active = _active(rec.active)
+            active = rec.active
+            active = bytes(active) if type(active) is list or type(active) is tuple else None
             if status is None or plan_status is None or active is None or not _LITTLE:
                 return NO_FIT
             index, iterations = int(rec.index), int(rec.iterations)
             version = int(rec.plan_version) if plan_status >= 0 else 0
-        except (TypeError, ValueError, OverflowError):
+        except (TypeError, ValueError, OverflowError):  # (an active index >= 256: bytes())
             return NO_FIT
         if not (0 <= index < _I63 and 0 <= iterations < _U32 and 0 <= version < _U32):
             return NO_FIT
-        fox = None if self._fox is None else self._fox(log_time)
+        fox = self._fox is not None
+        if fox:
+            lo, hi = self._packed_ns
+            if not lo <= log_time < hi:
+                fox = self._refresh(log_time)
+        chain, tpl, lay = self._packed if fox else _NO_FOX
         c = self.chunk
-        args = (
-            c.state,
-            self.n_joints,
-            self.channel,
-            sequence,
-            log_time,
-            publish_time,
-            rec.t,
-            index,
-            rec.q,
-            rec.dq,
-            rec.dq_cmd,
-            rec.lower,
-            rec.upper,
-            rec.x,
-            rec.x_ref,
-            rec.xdot_ref,
-            rec.xdot_task,
-            rec.base_pose,
-            iterations,
-            rec.residual,
-            rec.solve_time,
-            status,
-            rec.kinetic_energy,
-            rec.min_clearance,
-            plan_status,
-            rec.plan_velocity,
-            version,
-            rec.a_rows,
-            rec.b,
-            rec.distances,
-            self.points,
-            self.n_points,
-            self.obstacles,
-            self.n_obstacles,
-            active,
-            fox is not None,
-            *self._fox_channels,
-            *(_NO_FOX if fox is None else fox),
-        )
         try:
-            got = frame_cycle(c.buf, c.idx, *args)
-            if got == NO_ROOM:
-                c.reserve((1 << 16) + 24 * (rec.a_rows.size + 2 * rec.b.size), 3)
-                got = frame_cycle(c.buf, c.idx, *args)
+            got = frame_cycle(
+                c.buf,
+                c.idx,
+                c.state,
+                self.n_joints,
+                self.channel,
+                sequence,
+                log_time,
+                publish_time,
+                rec.t,
+                index,
+                rec.q,
+                rec.dq,
+                rec.dq_cmd,
+                rec.lower,
+                rec.upper,
+                rec.x,
+                rec.x_ref,
+                rec.xdot_ref,
+                rec.xdot_task,
+                rec.base_pose,
+                iterations,
+                rec.residual,
+                rec.solve_time,
+                status,
+                rec.kinetic_energy,
+                rec.min_clearance,
+                plan_status,
+                rec.plan_velocity,
+                version,
+                rec.a_rows,
+                rec.b,
+                rec.distances,
+                self.points,
+                self.n_points,
+                self.obstacles,
+                self.n_obstacles,
+                active,
+                fox,
+                *self._fox_channels,
+                chain,
+                tpl,
+                lay,
+            )
         except (TypeError, ValueError, OverflowError):
             # not the usual types (see _usual_types_only): the reference path
             return NO_FIT
-        if got == OK and self._fox is not None and fox is None:
+        if got == NO_ROOM:
+            c.reserve((1 << 16) + 24 * (rec.a_rows.size + 2 * rec.b.size), 3)
+            return self.write(rec, sequence, log_time, publish_time)
+        if got == OK and self._fox is not None and not fox:
             return OK_WITHOUT_FOXGLOVE
         return int(got)

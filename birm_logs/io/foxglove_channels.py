@@ -51,7 +51,10 @@ class FoxgloveChannels:
 
     def after_cycle_frames(self, record: CycleRecord, t_ns: int, publish_ns: int) -> None:
         """The cycle's Foxglove messages but /tf and /joint_states (see `in_cycle_frames`)."""
+        run = self.run
         try:
+            if record.t < run.next_scene_t and record.status == run.status:
+                return  # (most cycles: no nearest-pair line due, no status change)
             for make, channel in self._per_cycle[2:]:
                 data = make(record, t_ns)
                 if data is not None:

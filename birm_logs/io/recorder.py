@@ -196,38 +196,35 @@ class Recorder:
                 raise RecorderClosedError("write() on a closed recorder", self.path)
             if dp != self._last_dp or do != self._last_do:
                 self._new_names(dp, do)
-            if self._frames is not None and not self._names_changed and self._fast(record):
-                pass
-            else:
+            frames = self._frames
+            if frames is None or self._names_changed:
                 self._reference_write(record)
+            else:
+                # the usual record: its messages by one compiled call (cycle_frames)
+                t_ns = self._log_time(record.t, commit=False)
+                w = self._w
+                now = time.monotonic()
+                if not w.chunk_open:
+                    w.begin_chunk(t_ns)
+                    self._chunk_born = now
+                pub = time.time_ns()
+                got = frames.write(record, self._count, t_ns, pub)
+                if got == NO_FIT:
+                    self._reference_write(record)
+                else:
+                    self._last_log_time = t_ns
+                    fox = self._fox
+                    if fox is not None:
+                        if got == OK and self._fox_in_frames:
+                            fox.after_cycle_frames(record, t_ns, pub)
+                        else:
+                            fox.cycle(record, t_ns, pub)
+                    self._count += 1
+                    w.chunk_written()
+                    if now - self._chunk_born >= self._max_age:
+                        self._flush_locked()
         if record.plan_events:
             self._plan_events(record)
-
-    def _fast(self, record: CycleRecord) -> bool:
-        """`write` for the usual record: its messages by compiled calls; False, and nothing
-        written but maybe an empty chunk opened, for any other record."""
-        assert self._frames is not None
-        t_ns = self._log_time(record.t, commit=False)
-        w = self._w
-        now = time.monotonic()
-        if not w.chunk_open:
-            w.begin_chunk(t_ns)
-            self._chunk_born = now
-        pub = time.time_ns()
-        got = self._frames.write(record, self._count, t_ns, pub)
-        if got == NO_FIT:
-            return False
-        self._last_log_time = t_ns
-        if self._fox is not None:
-            if got == OK and self._fox_in_frames:
-                self._fox.after_cycle_frames(record, t_ns, pub)
-            else:
-                self._fox.cycle(record, t_ns, pub)
-        self._count += 1
-        w.chunk_written()
-        if now - self._chunk_born >= self._max_age:
-            self._flush_locked()
-        return True
 
     def _reference_write(self, record: CycleRecord) -> None:
         """`write` by the reference encoder: any record; the errors are worded here."""
