@@ -97,7 +97,7 @@ def put_packed_matrix(
 
 
 @njit_inline
-def put_packed_varints(buf: U8, at: int, field: int, payload: U8) -> int:
+def put_packed_varints(buf: U8, at: int, field: int, payload: bytes) -> int:
     """The packed field whose payload (varints already) is ``payload``, nothing when empty."""
     n = len(payload)
     if n == 0:
@@ -110,7 +110,7 @@ def put_packed_varints(buf: U8, at: int, field: int, payload: U8) -> int:
 
 
 @njit_inline
-def put_packed_small_uints(buf: U8, at: int, field: int, values: U8) -> int:
+def put_packed_small_uints(buf: U8, at: int, field: int, values: bytes) -> int:
     """The packed field of ``values`` (each < 256), nothing when empty."""
     n = len(values)
     if n == 0:
@@ -161,9 +161,9 @@ def put_cycle(
     a_rows: NDArray[np.float64],
     b: NDArray[np.float64],
     distances: NDArray[np.float64],
-    points: U8,
-    obstacles: U8,
-    active: U8,
+    points: bytes,
+    obstacles: bytes,
+    active: bytes,
 ) -> int:
     """The Cycle at ``buf[at]`` in encode_cycle's field order; the index after it.
     ``plan_status`` < 0: a planner without a plan layer (fields 25–27 left out)."""

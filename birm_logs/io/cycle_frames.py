@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,11 +70,11 @@ def frame_cycle(
     a_rows: F64,
     b: F64,
     distances: F64,
-    points: U8,
+    points: bytes,
     n_points: int,
-    obstacles: U8,
+    obstacles: bytes,
     n_obstacles: int,
-    active: U8,
+    active: bytes,
     fox: bool,
     tf_channel: int,
     js_channel: int,
@@ -172,8 +172,9 @@ def _usual_types_only() -> None:
     arrays = (f1,) * 10
     scalars = (i, f, f, i, f, f, i, f1, i, f2, f1, f1, u8ro, i, u8ro, i, u8ro)
     fox = (nt.boolean, i, i, f1, nt.Array(nt.uint8, 2, "C"), nt.Array(nt.int64, 1, "C"))
-    frame_cycle.compile((*head, *arrays, *scalars, *fox))
-    frame_cycle.disable_compile()
+    kernel: Any = frame_cycle
+    kernel.compile((*head, *arrays, *scalars, *fox))
+    kernel.disable_compile()
 
 
 Packed = tuple[F64, NDArray[np.uint8], NDArray[np.int64]]
@@ -235,8 +236,8 @@ class CycleFrames:
         try:
             status = _STATUS_CODE.get(rec.status)  # type: ignore[call-overload]
             plan_status = _PLAN_CODE.get(rec.plan_status)
-            active = rec.active
-            active = bytes(active) if type(active) is list or type(active) is tuple else None
+            listed = rec.active
+            active = bytes(listed) if type(listed) is list or type(listed) is tuple else None
             if status is None or plan_status is None or active is None or not _LITTLE:
                 return NO_FIT
             index, iterations = int(rec.index), int(rec.iterations)

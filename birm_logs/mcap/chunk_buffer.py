@@ -76,17 +76,17 @@ class ChunkBuffer:
 
     def __init__(self, capacity: int) -> None:
         self.state: I64 = np.zeros(2, np.int64)
-        self._state = memoryview(self.state)  # Python writes through memoryviews: no numpy
+        self._state = self.state.data  # Python writes through memoryviews: no numpy
         self._set(np.empty(max(capacity, 1 << 12), np.uint8))  # call per message
         self._set_idx(np.empty((max(capacity // 256, 64), 3), np.uint64))
 
     def _set(self, buf: U8) -> None:
         self.buf = buf
-        self._buf = memoryview(buf)
+        self._buf = buf.data
 
     def _set_idx(self, idx: U64) -> None:
         self.idx = idx
-        self._idx = memoryview(idx).cast("B").cast("Q")
+        self._idx = idx.data.cast("B").cast("Q")
 
     @property
     def size(self) -> int:

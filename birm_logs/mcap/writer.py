@@ -173,8 +173,8 @@ class McapFileWriter:
         channels, counts = np.unique(rows[:, 0], return_counts=True)
         for cid, k in zip(channels.tolist(), counts.tolist(), strict=True):
             self._counts[cid] = self._counts.get(cid, 0) + k
-        crc = zlib.crc32(data)
-        comp = self._cctx.compress(data)
+        crc = zlib.crc32(data.data)
+        comp = self._cctx.compress(data.data)
         body_len = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(comp)
         chunk = b"".join(
             [
