@@ -15,13 +15,13 @@ from collections.abc import Callable
 from typing import Any, Final
 
 import numpy as np
+from numba import njit as _numba_njit
 from numpy.typing import NDArray
 
 from birm_logs.format.cycle_wire import cycle_size_bound, put_cycle
 from birm_logs.format.foxglove_robot import put_joint_states, put_tf
 from birm_logs.format.names import PLAN_STATUS_VALUES, STATUS_VALUES
 from birm_logs.mcap.chunk_buffer import MESSAGE_HEAD, POS, ROWS, ChunkBuffer, frame_message
-from planner.jit import njit
 from planner.planners.cycle_record import CycleRecord
 
 OK, NO_ROOM, NO_FIT, OK_WITHOUT_FOXGLOVE = 0, 1, 2, 3
@@ -36,7 +36,7 @@ F64 = NDArray[np.float64]
 _compiled: list[bool] = []
 
 
-@njit
+@_numba_njit(cache=True, nogil=False, error_model="numpy")
 def frame_cycle(
     buf: U8,
     idx: NDArray[np.uint64],
@@ -82,11 +82,14 @@ def frame_cycle(
     fox_tpl: NDArray[np.uint8],
     fox_lay: NDArray[np.int64],
 ) -> int:
-    """One Cycle message into the chunk: OK; NO_ROOM (nothing written: grow the chunk, call
-    again); NO_FIT (the record does not fit the URDF, or an active index is not a uint32:
-    nothing written, the reference path words the error). With ``fox``, the cycle's /tf and
-    /joint_states follow it (foxglove_robot.put_tf, put_joint_states); OK_WITHOUT_FOXGLOVE: a
-    cycle without a base pose, written without them."""
+    """One Cycle message into the chunk (compiled holding the GIL, unlike planner.jit's
+    kernels: a ~1 µs call gains nothing from releasing it, and each release lets the I/O
+    thread take the GIL from the control loop for up to a switch interval).
+
+    OK; NO_ROOM (nothing written: grow the chunk, call again); NO_FIT (the record does not
+    fit the URDF: nothing written, the reference path words the error). With ``fox``, the
+    cycle's /tf and /joint_states follow it (foxglove_robot.put_tf, put_joint_states);
+    OK_WITHOUT_FOXGLOVE: a cycle without a base pose, written without them."""
     n = n_joints
     nd = distances.size
     if not (

@@ -76,6 +76,7 @@ class ChunkBuffer:
 
     def __init__(self, capacity: int) -> None:
         self.state: I64 = np.zeros(2, np.int64)
+        self._spares: list[U8] = []
         self._state = self.state.data  # Python writes through memoryviews: no numpy
         self._set(np.empty(max(capacity, 1 << 12), np.uint8))  # call per message
         self._set_idx(np.empty((max(capacity // 256, 64), 3), np.uint64))
@@ -132,13 +133,26 @@ class ChunkBuffer:
         st[ROWS] = row + 1
 
     def take(self) -> tuple[U8, U64]:
-        """The chunk's bytes and index rows (the caller owns them from now on); empty after."""
+        """The chunk's bytes and index rows (the caller owns them until it hands the bytes
+        back with `recycle`); empty after."""
         pos, rows = self._state[POS], self._state[ROWS]
         data, idx = self.buf[:pos], self.idx[:rows].copy()
-        # a fresh buffer for the next chunk: the I/O thread still reads this one
-        self._set(np.empty(len(self.buf), np.uint8))
+        # another buffer for the next chunk (the I/O thread still reads this one): a written
+        # one handed back if there is one, its pages already mapped (a fresh one page-faults
+        # every other cycle as it fills)
+        spare = self._spares.pop() if self._spares else None
+        if spare is None or len(spare) < len(self.buf):
+            spare = np.empty(len(self.buf), np.uint8)
+        self._set(spare)
         self._state[POS] = self._state[ROWS] = 0
         return data, idx
+
+    def recycle(self, data: U8) -> None:
+        """``data`` from `take` is written: its buffer may take a later chunk (called from the
+        I/O thread; a list append is atomic)."""
+        base = data.base if isinstance(data.base, np.ndarray) else None
+        if base is not None and len(self._spares) < 2:
+            self._spares.append(base)
 
 
 def message_index_entries(idx: U64) -> dict[int, bytes]:

@@ -199,6 +199,7 @@ class McapFileWriter:
             at += len(rec)
             pieces.append(rec)
         blob = b"".join(pieces)
+        self.chunk.recycle(data)
         self._write(blob)
         if self._fsync:
             os.fsync(self._file.fileno())
