@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
+from numpy.typing import NDArray
 
 from birm_logs.format.foxglove_messages import (
     FOXGLOVE_DESCRIPTORS,
@@ -26,7 +27,7 @@ from birm_logs.format.foxglove_messages import (
     string_descriptor_set,
     string_message,
 )
-from birm_logs.format.foxglove_robot import robot_frames, tf_and_joint_states
+from birm_logs.format.foxglove_robot import pack_layouts, robot_frames, tf_and_joint_states
 from birm_logs.format.foxglove_scene import NearestPair, nearest_pair_update, static_scene
 from birm_logs.format.names import STRING_SCHEMA, FoxgloveTopic
 from planner.errors import PlannerError
@@ -89,18 +90,23 @@ class FoxgloveRun:
             poses = {k: f.fixed[i] for k, i in enumerate(f.fixed)}
             self._tf_fixed = frame_transforms(fixed, poses, 0) if fixed else None
         self._tf_values = np.zeros(self._tf.n_values)
-        self._entries = self._tf_values.reshape(1 + self.n, 7)
         self._js = None if f is None else joint_states(f.joint_names)
         self._js_values = np.zeros(2 * self.n)
+        self._packed: tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None = None
+        self._packed_ns = (0, 0)
         self._period_s = 1.0 / scene_rate_hz if scene_rate_hz > 0 else math.inf
-        self._next_scene_t = -math.inf
-        self._status = "ok"
+        self.next_scene_t = -math.inf
+        """Log time (s) from which the next nearest-pair line is due."""
+        self.status = "ok"
+        """The last cycle's status (a /birm/log line when it changes)."""
         self._nearest: NearestPair | None = None
         if f is not None and info.obstacles and info.d_s is not None:
             try:
                 self._nearest = NearestPair(info, f)
             except (PlannerError, ValueError, KeyError, TypeError):
                 self._nearest = None  # a scenario the planner cannot rebuild: no line
+        if self._nearest is None:
+            self.next_scene_t = math.inf  # never due
 
     def static_messages(self, t_ns: int) -> list[tuple[str, bytes]]:
         """/robot_description, the static /birm/scene (bridge, capsules) and the fixed links on
@@ -124,12 +130,22 @@ class FoxgloveRun:
         elif len(q) != self.n:
             return None
         else:
-            self.frames.entries(pose, q, self._entries)
+            self.frames.entries(pose, q, self._tf_values.reshape(1 + self.n, 7))
         return self._tf.encode(t_ns, v)
 
     def tf_and_joint_states(self, record: CycleRecord, t_ns: int) -> tuple[bytes, bytes] | None:
         """`tf` and `joint_states` in one compiled call for the usual record (float64 arrays
         of the URDF's sizes, a serial chain); None otherwise (then call them one by one)."""
+        args = self.kernel_inputs(record, t_ns)
+        if args is None:
+            return None
+        tf, js = tf_and_joint_states(t_ns, *args)
+        return tf.tobytes(), js.tobytes()
+
+    def kernel_inputs(self, record: CycleRecord, t_ns: int) -> tuple[Any, ...] | None:
+        """The arguments after ``t_ns`` of `foxglove_robot.tf_and_joint_states` for ``record``
+        (base pose, q, q̇, the chain, the value buffers, both templates' layouts), or None
+        when the record is not the usual one (see `tf_and_joint_states`)."""
         f, q, dq, pose = self.frames, record.q, record.dq, record.base_pose
         if (
             f is None
@@ -146,18 +162,32 @@ class FoxgloveRun:
             or len(pose) != 7
         ):
             return None
-        tf, js = tf_and_joint_states(
-            t_ns,
+        return (
             pose,
             q,
             dq,
-            *f.kernel_args,
+            f.kernel_chain,
             self._tf_values,
             self._js_values,
             *self._tf.layout(t_ns),
             *self._js.layout(t_ns),
         )
-        return tf.tobytes(), js.tobytes()
+
+    def packed(self, t_ns: int) -> tuple[np.ndarray, NDArray[np.uint8], NDArray[np.int64]] | None:
+        """(chain, templates, layout) of `foxglove_robot.put_tf` / `put_joint_states` for a
+        message at ``t_ns``, or None without a serial chain (then use `tf_and_joint_states`'s
+        callers). Rebuilt only when the seconds' varint length changes."""
+        lo, hi = self._packed_ns
+        if lo <= t_ns < hi:
+            return self._packed
+        f = self.frames
+        if f is None or f.chain is None or self._js is None:
+            return None
+        tpl, lay = pack_layouts(self._tf.layout(t_ns), self._js.layout(t_ns))
+        sec_lo, sec_hi = self._tf.seconds_range
+        self._packed = (f.kernel_chain, tpl, lay)
+        self._packed_ns = (sec_lo * 1_000_000_000, sec_hi * 1_000_000_000)
+        return self._packed
 
     def joint_states(self, record: CycleRecord, t_ns: int) -> bytes | None:
         q, dq, n = record.q, record.dq, self.n
@@ -170,9 +200,9 @@ class FoxgloveRun:
 
     def scene(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """The nearest-pair line when its period has passed (log time), else None."""
-        if self._nearest is None or record.t < self._next_scene_t:
+        if self._nearest is None or record.t < self.next_scene_t:
             return None
-        self._next_scene_t = record.t + self._period_s
+        self.next_scene_t = record.t + self._period_s
         try:
             got = self._nearest.measure(record)
         except (PlannerError, ValueError):
@@ -185,9 +215,9 @@ class FoxgloveRun:
     def status_log(self, record: CycleRecord, t_ns: int) -> bytes | None:
         """A /birm/log line when the cycle's status differs from the previous cycle's."""
         status = record.status
-        if status == self._status:
+        if status == self.status:
             return None
-        previous, self._status = self._status, status
+        previous, self.status = self.status, status
         text = f"cycle {record.index}: status {previous} -> {status}"
         return log_message(t_ns, _STATUS_LEVEL.get(status, "warning"), text)
 

@@ -12,15 +12,13 @@ time, through the chunk indexes. The cost: zstd no longer finds the joint positi
 
 from __future__ import annotations
 
-from array import array
-
 import numpy as np
 from mcap.opcode import Opcode
 
-Piece = tuple[bytes, dict[int, "array[int]"], int, int]
+Piece = tuple[bytes, dict[int, bytes], int, int]
 
 
-def split_chunk(data: bytes, index: dict[int, array[int]], apart: frozenset[int]) -> list[Piece]:
+def split_chunk(data: bytes, index: dict[int, bytes], apart: frozenset[int]) -> list[Piece]:
     """``data`` (Schema and Channel records, then message records back to back; ``index``: each
     channel's (log time, offset) pairs) as (data, index, start time, end time) of two chunks:
     the messages of the channels not in ``apart``, then of those in it, each in their order,
@@ -56,13 +54,13 @@ def split_chunk(data: bytes, index: dict[int, array[int]], apart: frozenset[int]
         spans = zip(starts[run_from[runs]].tolist(), starts[run_to[runs]].tolist(), strict=True)
         body = b"".join([*preamble, *(view[a:b] for a, b in spans)])
         new = start + np.cumsum(lengths[mine]) - lengths[mine]
-        sub: dict[int, array[int]] = {}
+        sub: dict[int, bytes] = {}
         ch, t = channel[mine], times[mine]
         for c in cids:
             sel = ch == c
             if sel.any():
                 pairs = np.column_stack([t[sel], new[sel].astype(np.uint64)])
-                sub[c] = array("Q", pairs.astype(np.uint64).tobytes())
+                sub[c] = pairs.astype("<u8").tobytes()
         pieces.append((body, sub, int(t.min()), int(t.max())))
     return pieces
 

@@ -6,6 +6,7 @@ read as any damaged chunk always did."""
 
 from __future__ import annotations
 
+import math
 import struct
 from collections import Counter
 from pathlib import Path
@@ -34,7 +35,9 @@ BIRM = {str(Topic.CYCLE), str(Topic.NAMES), str(Topic.EVENT)}
 @pytest.fixture
 def log(tmp_path: Path) -> Path:
     path = tmp_path / "apart.mcap"
-    with birm_logs.Recorder(path, synthetic_run_info(), watchdog=False) as rec:
+    with birm_logs.Recorder(
+        path, synthetic_run_info(), watchdog=False, flush_interval_s=math.inf
+    ) as rec:
         for r in synthetic_cycles(CYCLES):
             rec.write(r)
             if r.index == 120:
