@@ -1,9 +1,9 @@
-"""ke-plan's per-cycle arithmetic compiled (planner/jit.py): the plan-tracking weights W and the
-platform's motion at the end effector.
+"""ke-plan's per-cycle arithmetic compiled (planner/jit.py): the plan-tracking weights W, the
+platform's motion at the end effector, and the plan's interpolation.
 
 As numpy on 5×5 and 3×5 arrays the weights took 11 calls (inv, solve, diag, where, …; ≈ 50 µs a
-cycle) and the cross product alone ≈ 30 µs (np.cross's axis handling), against a cycle budget of
-1 ms; as scalar loops both take about a microsecond.
+cycle), the cross product alone ≈ 30 µs (np.cross's axis handling) and the two plan samples
+≈ 20 µs, against a cycle budget of 1 ms; as scalar loops each takes a microsecond or two.
 """
 
 from __future__ import annotations
