@@ -15,6 +15,9 @@ latency while re-plans run beside it (issue 13).
    each mode is printed: times are whatever the (shared) machine gave; the p99 target is 1 ms
    (issue 13). `cpu_*` is the cycle thread's own CPU time per step (time.thread_time): what
    the cycle computes, without the time it waited for a core or for the interpreter lock.
+   With `--realtime`, `response_*` is from the cycle's clock tick to its command: the step plus
+   how late the cycle started (the sleep's wake-up, and in `thread` mode the wait for the
+   interpreter lock the worker holds, which the step's own time does not see).
    `--set KEY=VALUE` passes ke-plan settings (cycle_solver=alm: the paper's solver;
    replan_thread_switch_interval_s=0.005: CPython's default switch interval).
 """
@@ -93,19 +96,23 @@ def bench_latency(
     planner.reset()
     steps = np.empty(cycles)
     cpu = np.empty(cycles)
+    late = np.zeros(cycles)
     busy = np.zeros(cycles, dtype=bool)
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
     for k in range(cycles):
         t = k * sc.dt
+        x_ref, xdot_ref = sc.path.sample(t + sc.dt)  # the simulator's part, before the tick
+        pose = drift.pose(t)
         if realtime:
             wait = start + t - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
-        x_ref, xdot_ref = sc.path.sample(t + sc.dt)
-        inp = CycleInput(t, k, q, dq, x_ref, xdot_ref, drift.pose(t))
+        inp = CycleInput(t, k, q, dq, x_ref, xdot_ref, pose)
         busy[k] = getattr(planner.source, "_pending", None) is not None
         c0, t0 = time.thread_time(), time.perf_counter()
+        if realtime:
+            late[k] = t0 - (start + t)
         rec = planner.step(inp)
         steps[k] = time.perf_counter() - t0
         cpu[k] = time.thread_time() - c0
@@ -114,6 +121,7 @@ def bench_latency(
     planner.close()  # type: ignore[attr-defined]
     solve = np.array([e.solve_time_s for e in events if np.isfinite(e.solve_time_s)])
     during = steps[busy]
+    response = late + steps  # from the cycle's clock tick to its command
     out = {
         "mode": mode,
         "settings": settings or {},
@@ -130,6 +138,11 @@ def bench_latency(
         "busy_median_us": 1e6 * float(np.median(during)) if during.size else None,
         "busy_p99_us": 1e6 * float(np.percentile(during, 99)) if during.size else None,
         "busy_max_ms": 1e3 * float(during.max()) if during.size else None,
+        "response_median_us": 1e6 * float(np.median(response)),
+        "response_p99_us": 1e6 * float(np.percentile(response, 99)),
+        "busy_response_p99_us": (
+            1e6 * float(np.percentile(response[busy], 99)) if during.size else None
+        ),
         "replans": len(events),
         "accepted": sum(e.accepted for e in events),
         "replan_median_s": float(np.median(solve)) if solve.size else None,
