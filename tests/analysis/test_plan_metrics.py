@@ -4,6 +4,7 @@ states and its `replan` events, checked against the log itself; other logs have 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from typer.testing import CliRunner
@@ -54,9 +55,9 @@ def test_info_and_compare_show_the_plan_figures() -> None:
     assert info.exit_code == 0, info.output
     row = compare_metrics(KE_PLAN)
     assert f"ok {row['plan_ok_cycles']}, none 0, stale 0, failed 0" in info.output
-    assert f"re-plans             {row['replans']} ({row['replans_accepted']} accepted" in (
-        info.output
-    )
+    # the label column is as wide as the longest label (a log with more channels has longer ones)
+    replans = rf"^re-plans +{row['replans']} \({row['replans_accepted']} accepted"
+    assert re.search(replans, info.output, re.MULTILINE)
     plain = runner.invoke(app, ["info", str(KE_ALM)])
     assert plain.exit_code == 0 and "re-plans" not in plain.output
     # the table has the plan rows even when the first log has none
