@@ -14,7 +14,11 @@ Where (`mode`):
   back (after its sleep, and after each compiled kernel or daqp call, which release it) waits
   up to the interpreter's switch interval for it: CPython's 5 ms gave busy cycles a p99 of
   5.4 ms (tests/benchmarks/RESULTS.md). While the worker lives the switch interval is
-  `thread_switch_interval_s` (restored by `close()`).
+  `thread_switch_interval_s` (restored by `close()`). That bounds the wait only while the worker
+  runs: on a loaded machine the OS can preempt the worker while it holds the lock, and the cycle
+  then waits until the worker is scheduled again (measured beside a CPU-bound Python worker at
+  load 15–19: the paced cycle started 6–12 ms later than with no worker, whatever the switch
+  interval; beside the same worker in a process, no later at all).
 - `"process"` — a worker process (its own interpreter: nothing the worker does can delay a
   cycle); the plan comes back as arrays. What a live controller should use.
 
