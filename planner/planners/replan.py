@@ -17,8 +17,9 @@ Where (`mode`):
   `thread_switch_interval_s` (restored by `close()`). That bounds the wait only while the worker
   runs: on a loaded machine the OS can preempt the worker while it holds the lock, and the cycle
   then waits until the worker is scheduled again (measured beside a CPU-bound Python worker at
-  load 15–19: the paced cycle started 6–12 ms later than with no worker, whatever the switch
-  interval; beside the same worker in a process, no later at all).
+  load 15–19, median over 380 paced cycles: the cycle started 11–13 ms later than with no worker
+  at CPython's 5 ms, still 3–9 ms later at 1 ms or 0.25 ms; beside the same worker in a process,
+  no later at all).
 - `"process"` — a worker process (its own interpreter: nothing the worker does can delay a
   cycle); the plan comes back as arrays. What a live controller should use.
 
