@@ -23,7 +23,6 @@ tests/analysis/test_measured_kernel.py holds the results equal to the reference 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -31,69 +30,11 @@ from numpy.typing import NDArray
 
 from birm_logs.analysis.clearance_kernel import segment_distance
 from planner.jit import njit
+from planner.robot.chain_frames import chain_frames_into
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
-
-
-@njit
-def _joint_frames(
-    q: FloatArray,
-    parent: IntArray,
-    place_R: FloatArray,
-    place_p: FloatArray,
-    axis: FloatArray,
-    prismatic: BoolArray,
-    R: FloatArray,
-    p: FloatArray,
-    M: FloatArray,
-    L: FloatArray,
-    lp: FloatArray,
-) -> None:
-    """Joint frames R (n, 3, 3), p (n, 3) in the base frame, into R and p (M, L, lp: scratch)."""
-    for k in range(q.shape[0]):
-        w0, w1, w2 = axis[k, 0], axis[k, 1], axis[k, 2]
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
-        if prismatic[k]:
-            for i in range(3):
-                for j in range(3):
-                    M[i, j] = 0.0
-                M[i, i] = 1.0
-            t0 = w0 * q[k]
-            t1 = w1 * q[k]
-            t2 = w2 * q[k]
-        else:
-            c = math.cos(q[k])
-            s = math.sin(q[k])
-            v = 1.0 - c
-            M[0, 0] = c + v * w0 * w0
-            M[0, 1] = v * w0 * w1 - s * w2
-            M[0, 2] = v * w0 * w2 + s * w1
-            M[1, 0] = v * w1 * w0 + s * w2
-            M[1, 1] = c + v * w1 * w1
-            M[1, 2] = v * w1 * w2 - s * w0
-            M[2, 0] = v * w2 * w0 - s * w1
-            M[2, 1] = v * w2 * w1 + s * w0
-            M[2, 2] = c + v * w2 * w2
-        PR = place_R[k]
-        for i in range(3):
-            for j in range(3):
-                L[i, j] = PR[i, 0] * M[0, j] + PR[i, 1] * M[1, j] + PR[i, 2] * M[2, j]
-            lp[i] = place_p[k, i] + PR[i, 0] * t0 + PR[i, 1] * t1 + PR[i, 2] * t2
-        a = parent[k]
-        if a < 0:
-            for i in range(3):
-                for j in range(3):
-                    R[k, i, j] = L[i, j]
-                p[k, i] = lp[i]
-        else:
-            for i in range(3):
-                for j in range(3):
-                    R[k, i, j] = R[a, i, 0] * L[0, j] + R[a, i, 1] * L[1, j] + R[a, i, 2] * L[2, j]
-                p[k, i] = R[a, i, 0] * lp[0] + R[a, i, 1] * lp[1] + R[a, i, 2] * lp[2] + p[a, i]
 
 
 @njit
@@ -220,7 +161,7 @@ def measured_cycles(
     for c in range(q.shape[0]):
         if not valid[c]:
             continue
-        _joint_frames(q[c], parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
+        chain_frames_into(q[c], parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
         ke[c] = _kinetic_energy(dq[c], R, p, axis, prismatic, support, mass, lever, inertia, axes)
         for i in range(3):
             if ee_joint < 0:

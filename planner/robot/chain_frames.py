@@ -31,8 +31,39 @@ def chain_frames(
     n = q.shape[0]
     R = np.empty((n, 3, 3))
     p = np.empty((n, 3))
-    M = np.empty((3, 3))
-    for k in range(n):
+    chain_frames_into(
+        q,
+        parent,
+        place_R,
+        place_p,
+        axis,
+        prismatic,
+        R,
+        p,
+        np.empty((3, 3)),
+        np.empty((3, 3)),
+        np.empty(3),
+    )
+    return R, p
+
+
+@njit
+def chain_frames_into(
+    q: FloatArray,
+    parent: NDArray[np.int64],
+    place_R: FloatArray,
+    place_p: FloatArray,
+    axis: FloatArray,
+    prismatic: NDArray[np.bool_],
+    R: FloatArray,
+    p: FloatArray,
+    M: FloatArray,
+    L: FloatArray,
+    lp: FloatArray,
+) -> None:
+    """`chain_frames` into R (n, 3, 3) and p (n, 3), allocating nothing (M, L (3, 3) and lp (3,):
+    scratch), for loops over many states (birm_logs' measured columns)."""
+    for k in range(q.shape[0]):
         w0, w1, w2 = axis[k, 0], axis[k, 1], axis[k, 2]
         t0 = 0.0
         t1 = 0.0
@@ -60,8 +91,6 @@ def chain_frames(
             M[2, 2] = c + v * w2 * w2
         # local = placement · motion
         PR = place_R[k]
-        L = np.empty((3, 3))
-        lp = np.empty(3)
         for i in range(3):
             for j in range(3):
                 L[i, j] = PR[i, 0] * M[0, j] + PR[i, 1] * M[1, j] + PR[i, 2] * M[2, j]
@@ -77,4 +106,3 @@ def chain_frames(
                 for j in range(3):
                     R[k, i, j] = R[a, i, 0] * L[0, j] + R[a, i, 1] * L[1, j] + R[a, i, 2] * L[2, j]
                 p[k, i] = R[a, i, 0] * lp[0] + R[a, i, 1] * lp[1] + R[a, i, 2] * lp[2] + p[a, i]
-    return R, p
