@@ -203,6 +203,9 @@ def replay_closed_loop(
     poses = _columns(frame, "base_pose", 7)
     if poses is None:  # a field log without a platform pose: the nominal one
         poses = _nominal_poses(len(frame))
+    # writeable, as a simulated pose is: the recorder's compiled encoder refuses read-only
+    # vectors (Arrow's zero-copy columns are), and its reference encoder costs ~50x more
+    poses = np.array(poses, dtype=np.float64, order="C")
     q0 = frame[[f"q_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
     dq0 = frame[[f"dq_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
 

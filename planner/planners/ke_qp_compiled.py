@@ -43,7 +43,9 @@ holds keep its chunk alive (a list of kept records holds up to CHUNK_CYCLES × t
 count of G per chunk, where a record of its own would hold its rows only)."""
 
 _NO_PLAN = np.zeros(0)
-_NO_PLAN.flags.writeable = False
+"""Every compiled record's ``plan_velocity``: shared, which is safe as it has no element, and
+writeable, as the recorder's compiled encoder takes writeable float64 vectors only (a read-only
+one is refused, at ~0.8 ms per call, and goes to the reference encoder)."""
 
 
 class CompiledKeQp:
