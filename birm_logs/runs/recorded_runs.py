@@ -257,7 +257,10 @@ def _open_loop_inputs(
         xdot_ref = np.array([r[1] for r in ref]).reshape(-1, 3)
     if pose is None:
         pose = _nominal_poses(len(frame))
-    return {"q": q, "dq": dq, "x_ref": x_ref, "xdot_ref": xdot_ref, "base_pose": pose}
+    found = {"q": q, "dq": dq, "x_ref": x_ref, "xdot_ref": xdot_ref, "base_pose": pose}
+    # writeable copies: the records hold views of them, and the recorder's compiled encoder
+    # refuses read-only vectors (Arrow's zero-copy columns are) for its ~50x slower reference
+    return {k: np.array(v, dtype=np.float64, order="C") for k, v in found.items()}
 
 
 def recorded_states(

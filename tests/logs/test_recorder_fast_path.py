@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from birm_logs.io import cycle_frames
-from birm_logs.runs.recorded_runs import record_simulation, replay_closed_loop
+from birm_logs.runs.recorded_runs import record_simulation, replay_closed_loop, replay_open_loop
 from planner.world.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2] / "sample_logs"
@@ -37,3 +37,11 @@ def test_simulated_and_replayed_ke_qp_records_take_the_compiled_encoder(
     replay_closed_loop(ROOT / "bridge-i.ke-qp.mcap", "ke-qp", tmp_path / "replay.mcap")
     assert len(refusals) > 60
     assert refusals.count(cycle_frames.NO_FIT) <= 2  # the first cycle of a new name table
+
+
+def test_open_loop_replayed_records_take_the_compiled_encoder(
+    tmp_path: Path, refusals: list[int]
+) -> None:
+    replay_open_loop(ROOT / "bridge-i.ke-qp.mcap", "ke-qp", tmp_path / "open.mcap")
+    assert len(refusals) > 60
+    assert refusals.count(cycle_frames.NO_FIT) <= 2
