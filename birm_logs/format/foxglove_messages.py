@@ -30,6 +30,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import NDArray
 
 from birm_logs.format.cycle_encoder import varint
+from birm_logs.format.cycle_wire import put_varint
 from birm_logs.format.names import FoxgloveTopic
 from planner.jit import njit, njit_inline
 
@@ -167,17 +168,6 @@ class PatchedMessage:
         return self._tpl, self._len, self._ts_at, self._val_at
 
 
-@njit_inline
-def _varint_into(buf: NDArray[np.uint8], at: int, value: int) -> int:
-    """Write ``value`` (≥ 0) as a varint at ``buf[at]``; the index after it."""
-    while value >= 128:
-        buf[at] = (value & 127) | 128
-        value >>= 7
-        at += 1
-    buf[at] = value
-    return at + 1
-
-
 @njit
 def patch(
     t_ns: int,
@@ -271,9 +261,9 @@ def put_template(
     for i in range(n_stamps):
         o = at + stamps[o_ts + row * n_stamps + i]
         buf[o] = 8
-        o = _varint_into(buf, o + 1, sec)
+        o = put_varint(buf, o + 1, sec)
         buf[o] = 16
-        _varint_into(buf, o + 1, nanos)
+        put_varint(buf, o + 1, nanos)
     vb = values.view(np.uint8)
     for i in range(n_values):
         o = at + vals[o_val + row * n_values + i]
