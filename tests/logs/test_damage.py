@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import random
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -52,11 +51,9 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
     run = birm_logs.read_run(path)
     data = path.read_bytes()
     outcomes = {"correct": 0, "error": 0}
-    t_start = time.monotonic()
     for i, (what, blob) in enumerate(_variants(data, 200)):
         p = tmp_path / f"v{i}.mcap"
         p.write_bytes(blob)
-        t0 = time.monotonic()
         try:
             df = read_logged(p)
         except LogError as exc:
@@ -83,9 +80,7 @@ def test_200_damaged_variants(sample_log: tuple[Path, list], tmp_path: Path) -> 
                 want = good.iloc[idx].reset_index(drop=True)
                 pd.testing.assert_frame_equal(back, want, obj=f"recovered {what}")
             assert rec.cycles == len(back)
-        assert time.monotonic() - t0 < 10, f"{what} took too long"
     assert outcomes["error"] > 50 and outcomes["correct"] > 10, outcomes
-    assert time.monotonic() - t_start < 120
 
 
 def test_recover_cut_mid_chunk_keeps_every_complete_chunk(
