@@ -12,8 +12,9 @@ keeping safety before tracking:
    command is the solver's best point clipped to the velocity/position interval.
 
 With daqp on a prism bridge (`ke-qp`) the usual cycle, fallbacks 1–2 included, runs as one
-compiled call (planner/planners/ke_qp_compiled.py); the methods below are the general path, and
-the path of every cycle that call does not finish.
+compiled call (planner/planners/ke_qp_compiled.py), and so it does with the PHR-ALM (`ke-alm`,
+planner/planners/ke_alm_compiled.py); the methods below are the general path, and the path of
+every cycle that call does not finish.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from planner.planners.base import (
     VelocitySolution,
 )
 from planner.planners.cycle_record import CycleRecord, Status
+from planner.planners.ke_alm_compiled import compiled_cycle
 from planner.planners.ke_qp_compiled import CompiledKeQp
 from planner.qp.problem import VelocityQP
 from planner.qp.solvers.base import QPSolver, SolveResult
@@ -77,7 +79,7 @@ class KineticEnergyPlanner(VelocityPlannerBase):
     def step(self, inp: CycleInput) -> CycleRecord:
         if not self._compiled_looked_for:
             own_cycle = type(self) is KineticEnergyPlanner  # a subclass (ke-plan) has its own
-            self._compiled = CompiledKeQp.of(self) if self.compiled_cycle and own_cycle else None
+            self._compiled = compiled_cycle(self) if self.compiled_cycle and own_cycle else None
             self._compiled_looked_for = True
         fast = self._compiled
         if fast is not None:

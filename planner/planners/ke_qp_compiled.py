@@ -2,8 +2,9 @@
 take it, the call's fixed arguments, and the closed-loop step that builds the record from it.
 
 A `KineticEnergyPlanner` with `DaqpSolver` (the daqp layout `daqp_direct` knows), the collision
-dampers of a prism bridge as its one constraint and a serial chain qualifies; every other planner
-(`ke-alm`, `ke-plan`, the baselines, a general polytope bridge) keeps the general path. A cycle
+dampers of a prism bridge as its one constraint and a serial chain qualifies (`ke-alm`'s
+`ALMSolver` has its own, ke_alm_compiled.py, a subclass); every other planner (`ke-plan`, the
+baselines, a general polytope bridge) keeps the general path. A cycle
 the compiled call does not finish (see ke_qp_kernel.py) goes through the general path too, with
 the planner's memory untouched, so the records are what the general path gives (to rounding:
 the end-effector position and Jacobian come from the chain's frames, not pinocchio's).
@@ -54,9 +55,7 @@ class CompiledKeQp:
     def __init__(self, planner: Any, ca: CollisionAvoidance, settings: ctypes.Structure) -> None:
         self.planner = planner
         self.ca = ca
-        self.settings = settings  # kept alive: the compiled code reads it by address
-        self.settings_address = ctypes.addressof(settings)
-        self.check_tol = float(planner.solver.check_tol)
+        self._solver_setup(settings)
         self.relax_weight = float(planner.relax_weight)
         model = planner.model
         self.n = model.n
@@ -109,19 +108,20 @@ class CompiledKeQp:
         solver = getattr(planner, "solver", None)
         if type(solver) is not DaqpSolver or not daqp_direct.available():
             return None
-        if len(planner.constraints) != 1 or type(planner.constraints[0]) is not CollisionAvoidance:
-            return None
-        ca = planner.constraints[0]
-        if ca._prisms is None or ca._general is not None or not ca._prisms_in_order:
-            return None  # a general polytope: the numpy path every cycle
-        model = planner.model
-        if ca._chain(model) is None or model.model.frames[model.ee_frame_id].parentJoint < 1:
+        ca = compiled_constraint(planner)
+        if ca is None:
             return None
         try:
             settings = daqp_direct.settings_struct(solver.settings)
         except TypeError:
             return None
         return cls(planner, ca, settings)
+
+    def _solver_setup(self, settings: Any) -> None:
+        """The solver's fixed inputs of the compiled call (daqp's settings struct)."""
+        self.settings = settings  # kept alive: the compiled code reads it by address
+        self.settings_address = ctypes.addressof(settings)
+        self.check_tol = float(self.planner.solver.check_tol)
 
     def names(self, row_set: int, idx: NDArray[np.int64], r: int) -> tuple[list[str], list[str]]:
         """The record names of the kept rows `idx[:r]` (`CollisionAvoidance._rows_named`'s),
@@ -176,7 +176,8 @@ class CompiledKeQp:
         if k == CHUNK_CYCLES:
             self._new_chunk()
             k = 0
-        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = entry(
+        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = self._solve(
+            entry,
             q,
             dq,
             dq if anchor is None else anchor,
@@ -186,13 +187,6 @@ class CompiledKeQp:
             pose if prev is None else prev,
             prev is not None,
             M,
-            self.model_args,
-            self.cycle_args,
-            self.collision_args,
-            self.settings_address,
-            self.check_tol,
-            self.relax_weight,
-            self._out,
             k,
         )
         if code == NOT_DONE:
@@ -240,18 +234,71 @@ class CompiledKeQp:
             }
         )
 
+    def _solve(
+        self,
+        entry: Any,
+        q: FloatArray,
+        dq: FloatArray,
+        anchor: FloatArray,
+        x_ref: FloatArray,
+        xdot_ref: FloatArray,
+        pose: FloatArray,
+        before: FloatArray,
+        has_prev: bool,
+        M: FloatArray,
+        k: int,
+    ) -> Any:
+        """The compiled call `entry` (`KERNEL` or its kept overload) of slot k: (code, n_rows,
+        row_set, min_clr, n_active, iterations, residual, kinetic_energy, solve_ns)."""
+        return entry(
+            q,
+            dq,
+            anchor,
+            x_ref,
+            xdot_ref,
+            pose,
+            before,
+            has_prev,
+            M,
+            self.model_args,
+            self.cycle_args,
+            self.collision_args,
+            self.settings_address,
+            self.check_tol,
+            self.relax_weight,
+            self._out,
+            k,
+        )
+
+    KERNEL: Any = staticmethod(ke_qp_slot)
+    """The compiled slot function `_solve` calls."""
+
     def _dispatch(self, *args: Any) -> Any:
-        """`ke_qp_slot` through numba's dispatcher (which types every argument, the namedtuples
+        """`KERNEL` through numba's dispatcher (which types every argument, the namedtuples
         of tables included: microseconds); the overload it chose for the usual vectors is kept
         and called directly from then on."""
-        out = ke_qp_slot(*args)
-        dispatcher: Any = ke_qp_slot
+        dispatcher: Any = self.KERNEL
+        out = dispatcher(*args)
         overloads = getattr(dispatcher, "overloads", None)  # none under NUMBA_DISABLE_JIT=1
         if overloads is not None and all(_usual(a, a.shape) for a in args[:7]):
             cres = overloads.get(tuple(dispatcher.typeof_pyval(a) for a in args))
             if cres is not None:
                 self._entry = cres.entry_point
         return out
+
+
+def compiled_constraint(planner: Any) -> CollisionAvoidance | None:
+    """The planner's one constraint when a compiled cycle can evaluate it: the collision dampers
+    of a prism bridge, on a serial chain with the end effector on a joint; else None."""
+    if len(planner.constraints) != 1 or type(planner.constraints[0]) is not CollisionAvoidance:
+        return None
+    ca: CollisionAvoidance = planner.constraints[0]
+    if ca._prisms is None or ca._general is not None or not ca._prisms_in_order:
+        return None  # a general polytope: the numpy path every cycle
+    model = planner.model
+    if ca._chain(model) is None or model.model.frames[model.ee_frame_id].parentJoint < 1:
+        return None
+    return ca
 
 
 _V3 = (3,)

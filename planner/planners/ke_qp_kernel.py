@@ -28,18 +28,15 @@ from numpy.typing import NDArray
 
 from planner.jit import njit
 from planner.planners.ke_qp_parts import (
-    _ee_kinematics,
     _finite,
     _finite2,
-    _is_identity,
     _now_ns,
+    cycle_setup,
+    relaxed_cost,
+    write_command,
 )
 from planner.qp.solvers.daqp_direct import RESULT_WORDS, quadprog
 from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
-from planner.robot.chain_frames import chain_frames
-from planner.robot.frames import quat_matrix
-from planner.robot.velocity_bounds import _bounds
-from planner.safety.collision_kernel import OK, damper_cycle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -137,18 +134,8 @@ def _solve_relaxed(
     the point in work's x."""
     _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work
     n = H.shape[0]
-    m = J.shape[0]
     p = G.shape[0]
-    for i in range(n):
-        s = 0.0
-        for r in range(m):
-            s += J[r, i] * xt[r]
-        fr[i] = 0.0 - w * s
-        for j in range(n):
-            s = 0.0
-            for r in range(m):
-                s += J[r, i] * J[r, j]
-            Hr[i, j] = H[i, j] + w * s
+    relaxed_cost(H, J, xt, w, Hr, fr)
     bu = bu_all[: n + p]
     bl = bl_all[: n + p]
     for c in range(n):
@@ -210,108 +197,34 @@ def ke_qp_cycle(
     out = (code, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
     min_clr, n_active, active, iterations, residual, kinetic_energy, solve_ns), the cycles first
     (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
-    chain, ee_joint, ee_p = model
-    parent, place_R, place_p, axis, prismatic, support = chain
-    q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
-    use_rows, feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
-    (
-        code,
-        dq_cmd,
-        lower_out,
-        upper_out,
-        x_world,
-        xdot_task,
-        n_rows,
-        row_idx,
-        row_set,
-        G_out,
-        h_out,
-        d_out,
-        min_clr,
-        n_active,
-        active_out,
-        iterations,
-        residual,
-        kinetic_energy,
-        solve_ns,
-    ) = out
     x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    code = out[0]
     code[k] = NOT_DONE
-    if not (
-        _finite(q)
-        and _finite(dq)
-        and _finite(anchor)
-        and _finite(x_ref)
-        and _finite(xdot_ref)
-        and _finite(pk)
-        and _finite(before)
-    ):
-        return NOT_DONE  # the general path names the field
+    ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
+        q,
+        dq,
+        anchor,
+        x_ref,
+        xdot_ref,
+        pk,
+        before,
+        has_prev,
+        H,
+        model,
+        cycle,
+        collision,
+        x,
+        J,
+        out,
+        k,
+    )
+    if not ready:
+        return NOT_DONE
     n = q.shape[0]
     m = 3
-    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
-    _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
-    identity = _is_identity(pk)
-    Rb = quat_matrix(pk[3:7])
-    xt = xdot_task[k]
-    for i in range(3):
-        if identity:
-            xb = x_ref[i]
-            vb = xdot_ref[i]
-        else:
-            xb = Rb[0, i] * (x_ref[0] - pk[0]) + Rb[1, i] * (x_ref[1] - pk[1])
-            xb += Rb[2, i] * (x_ref[2] - pk[2])
-            vb = Rb[0, i] * xdot_ref[0] + Rb[1, i] * xdot_ref[1] + Rb[2, i] * xdot_ref[2]
-        xt[i] = vb + kp * (xb - vb * dt - x[i])
-    for i in range(3):
-        if identity:
-            x_world[k, i] = x[i]
-        else:
-            x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
-    lo, hi, crossed, safe_lo, safe_hi = _bounds(
-        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
-    )
-    res = damper_cycle(
-        q,
-        pk,
-        before if has_prev else pk,
-        has_prev and feedforward,
-        chain,
-        shapes,
-        prisms,
-        damper,
-        ddq_prof,
-        n_fixed,
-    )
-    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
-    if status != OK:
-        return NOT_DONE
-    rows = idx.shape[0]
-    n_rows[k] = rows
-    min_clr[k] = mc
-    bits = 0
-    for r in range(rows):
-        row_idx[k, r] = idx[r]
-        if idx[r] < 63:
-            bits |= 1 << idx[r]
-        h_out[k, r] = hs[r]
-        d_out[k, r] = ds[r]
-        for c in range(n):
-            G_out[k, r, c] = Gs[r, c]
-    row_set[k] = bits
-    p = rows if use_rows else 0
-    G = G_out[k, :p]
-    h = h_out[k, :p]
-    if not (
-        _finite2(H)
-        and _finite2(J)
-        and _finite(xt)
-        and _finite2(G)
-        and _finite(h)
-        and _finite(lo)
-        and _finite(hi)
-    ):
-        return NOT_DONE
+    xt = out[5][k]
+    G = out[9][k, :p]
+    h = out[10][k, :p]
     A = A_all[: m + p]
     bu = bu_all[: n + m + p]
     bl = bl_all[: n + m + p]
@@ -367,24 +280,8 @@ def ke_qp_cycle(
             lo, hi = safe_lo, safe_hi
     else:
         return NOT_DONE
-    solve_ns[k] = _now_ns() - t0
-    for c in range(n):
-        dq_cmd[k, c] = xs[c]
-        lower_out[k, c] = lo[c]
-        upper_out[k, c] = hi[c]
-    n_active[k] = act.shape[0]
-    for i in range(act.shape[0]):
-        active_out[k, i] = act[i]
-    iterations[k] = iters
-    residual[k] = worst
-    # ½ q̇ᵀ M q̇ in the order numpy evaluates `0.5 * dq @ M @ dq`
-    ke = 0.0
-    for j in range(n):
-        s = 0.0
-        for i in range(n):
-            s += 0.5 * xs[i] * H[i, j]
-        ke += s * xs[j]
-    kinetic_energy[k] = ke
+    out[18][k] = _now_ns() - t0
+    write_command(xs, lo, hi, act, iters, worst, H, out, k)
     code[k] = done
     return done
 

@@ -1,6 +1,7 @@
-"""Small compiled helpers of the `ke-qp` cycle (ke_qp_kernel.py): finiteness tests, the
-identity pose, the end effector's position and Jacobian from the chain's frames, and a monotonic
-clock for the solve time."""
+"""Compiled parts of the `ke-qp` cycle (ke_qp_kernel.py) that `ke-alm`'s (ke_alm_kernel.py)
+shares: the cycle's QP data before the solve (`cycle_setup`), the command's outputs after it
+(`write_command`), the relaxed fallbacks' cost, and small helpers (finiteness tests, the identity
+pose, the end effector's position and Jacobian from the chain's frames, a monotonic clock)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.jit import njit
+from planner.robot.chain_frames import chain_frames
+from planner.robot.frames import quat_matrix
+from planner.robot.velocity_bounds import _bounds
+from planner.safety.collision_kernel import OK, damper_cycle
 
 FloatArray = NDArray[np.float64]
 
@@ -85,6 +90,174 @@ def _now_ns() -> int:
     ts = np.zeros(2, dtype=np.int64)
     _clock_gettime(_CLOCK_MONOTONIC, ts.ctypes.data)
     return int(ts[0] * 1_000_000_000 + ts[1])
+
+
+@njit
+def _not_ready() -> tuple[
+    bool, FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray, int
+]:
+    none = np.zeros(0)
+    return False, none, none, np.zeros(0, dtype=np.bool_), none, none, 0
+
+
+@njit
+def cycle_setup(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pk: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    H: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    x: FloatArray,
+    J: FloatArray,
+    out: tuple[Any, ...],
+    k: int,
+) -> tuple[bool, FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray, int]:
+    """The QP data of one cycle, before its solve (`ke_qp_kernel.ke_qp_cycle`'s arguments and
+    outputs): the end effector (x, J, base frame), slot k's x_world, xdot_task and damper rows
+    (n_rows, row_idx, row_set, G, h, d, min_clr), and (ready, lower, upper, crossed, safe_lower,
+    safe_upper, rows given to the solver); not ready when an input or QP datum is not finite or
+    the damper kernel does not answer (the general path's cycle)."""
+    chain, ee_joint, ee_p = model
+    parent, place_R, place_p, axis, prismatic, support = chain
+    q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
+    use_rows, feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
+    x_world, xdot_task, n_rows, row_idx, row_set, G_out, h_out, d_out, min_clr = out[4:13]
+    if not (
+        _finite(q)
+        and _finite(dq)
+        and _finite(anchor)
+        and _finite(x_ref)
+        and _finite(xdot_ref)
+        and _finite(pk)
+        and _finite(before)
+    ):
+        return _not_ready()  # the general path names the field
+    n = q.shape[0]
+    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
+    _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
+    identity = _is_identity(pk)
+    Rb = quat_matrix(pk[3:7])
+    xt = xdot_task[k]
+    for i in range(3):
+        if identity:
+            xb = x_ref[i]
+            vb = xdot_ref[i]
+        else:
+            xb = Rb[0, i] * (x_ref[0] - pk[0]) + Rb[1, i] * (x_ref[1] - pk[1])
+            xb += Rb[2, i] * (x_ref[2] - pk[2])
+            vb = Rb[0, i] * xdot_ref[0] + Rb[1, i] * xdot_ref[1] + Rb[2, i] * xdot_ref[2]
+        xt[i] = vb + kp * (xb - vb * dt - x[i])
+    for i in range(3):
+        if identity:
+            x_world[k, i] = x[i]
+        else:
+            x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
+    lo, hi, crossed, safe_lo, safe_hi = _bounds(
+        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
+    )
+    res = damper_cycle(
+        q,
+        pk,
+        before if has_prev else pk,
+        has_prev and feedforward,
+        chain,
+        shapes,
+        prisms,
+        damper,
+        ddq_prof,
+        n_fixed,
+    )
+    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
+    if status != OK:
+        return _not_ready()
+    rows = idx.shape[0]
+    n_rows[k] = rows
+    min_clr[k] = mc
+    bits = 0
+    for r in range(rows):
+        row_idx[k, r] = idx[r]
+        if idx[r] < 63:
+            bits |= 1 << idx[r]
+        h_out[k, r] = hs[r]
+        d_out[k, r] = ds[r]
+        for c in range(n):
+            G_out[k, r, c] = Gs[r, c]
+    row_set[k] = bits
+    p = rows if use_rows else 0
+    G = G_out[k, :p]
+    h = h_out[k, :p]
+    if not (
+        _finite2(H)
+        and _finite2(J)
+        and _finite(xt)
+        and _finite2(G)
+        and _finite(h)
+        and _finite(lo)
+        and _finite(hi)
+    ):
+        return _not_ready()
+    return True, lo, hi, crossed, safe_lo, safe_hi, p
+
+
+@njit
+def write_command(
+    xs: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    act: NDArray[np.int64],
+    iters: int,
+    worst: float,
+    H: FloatArray,
+    out: tuple[Any, ...],
+    k: int,
+) -> None:
+    """Slot k's command xs, its bounds, active set, iterations, residual and kinetic energy."""
+    n = xs.shape[0]
+    dq_cmd, lower_out, upper_out = out[1:4]
+    n_active, active_out, iterations, residual, kinetic_energy = out[13:18]
+    for c in range(n):
+        dq_cmd[k, c] = xs[c]
+        lower_out[k, c] = lo[c]
+        upper_out[k, c] = hi[c]
+    n_active[k] = act.shape[0]
+    for i in range(act.shape[0]):
+        active_out[k, i] = act[i]
+    iterations[k] = iters
+    residual[k] = worst
+    # ½ q̇ᵀ M q̇ in the order numpy evaluates `0.5 * dq @ M @ dq`
+    ke = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(n):
+            s += 0.5 * xs[i] * H[i, j]
+        ke += s * xs[j]
+    kinetic_energy[k] = ke
+
+
+@njit
+def relaxed_cost(
+    H: FloatArray, J: FloatArray, xt: FloatArray, w: float, Hr: FloatArray, fr: FloatArray
+) -> None:
+    """`KineticEnergyPlanner._relaxed`'s cost: Hr = H + w JᵀJ, fr = −w Jᵀẋ (task in the cost)."""
+    n = H.shape[0]
+    m = J.shape[0]
+    for i in range(n):
+        s = 0.0
+        for r in range(m):
+            s += J[r, i] * xt[r]
+        fr[i] = 0.0 - w * s
+        for j in range(n):
+            s = 0.0
+            for r in range(m):
+                s += J[r, i] * J[r, j]
+            Hr[i, j] = H[i, j] + w * s
 
 
 def _clock() -> tuple[Any, int]:

@@ -1,0 +1,201 @@
+"""One `ke-alm` control cycle compiled as a whole: `ke-qp`'s compiled cycle (ke_qp_kernel.py) with
+the paper's PHR-ALM (planner/qp/solvers/alm_kernel.py) in place of DAQP.
+
+The same steps as `KineticEnergyPlanner.step` with an `ALMSolver` (inner "newton"): the cycle's
+QP data (`ke_qp_parts.cycle_setup`), QP (21) solved from the solver's warm-start memory; a solve
+that does not converge keeps its point when that meets the constraints to `accept_residual`
+(`solve_velocity`'s rule), else the fallbacks in `solve_velocity`'s order (the task in the cost,
+then also the acceleration limit dropped), each an ALM solve from the memory the one before left
+(none after a failed solve: `ALMSolver.reset`). The memory to keep after the cycle is written to
+`memory_out`; the caller commits it (planner/planners/ke_alm_compiled.py), so a cycle that
+returns `NOT_DONE` (a case `alm_solve` leaves to the Python solver, the last fallback, or any of
+`ke_qp_kernel`'s) leaves the solver as it was, and the general path runs it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.jit import njit
+from planner.planners.ke_qp_kernel import (
+    DONE_BOUNDS_RELAXED,
+    DONE_OK,
+    DONE_SAFE_RELAXED,
+    DONE_TASK_RELAXED,
+    NOT_DONE,
+)
+from planner.planners.ke_qp_parts import (
+    _finite,
+    _finite2,
+    _now_ns,
+    cycle_setup,
+    relaxed_cost,
+    write_command,
+)
+from planner.qp.solvers.alm_kernel import (
+    ALM_FAILED,
+    ALM_OK,
+    ALM_UNCOVERED,
+    alm_solve,
+)
+from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_NO_MEMORY = (-1, -1, -1)
+"""The shape of an `ALMSolver` without warm-start memory (its `_shape` None)."""
+
+
+@njit
+def memory_out(b: int, n: int, max_rows: int) -> tuple[FloatArray, FloatArray]:
+    """The solver's memory after each of `b` cycles: multipliers (m + 2n + rows), q̇ (n)."""
+    return np.empty((b, 3 + 2 * n + max_rows)), np.empty((b, n))
+
+
+@njit
+def ke_alm_cycle(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pk: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    H: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings: tuple[float, ...],
+    memory: tuple[FloatArray, tuple[int, int, int], float, FloatArray],
+    accept_residual: float,
+    relax_weight: float,
+    out: tuple[Any, ...],
+    memory_slots: tuple[FloatArray, FloatArray],
+    k: int,
+) -> tuple[int, int, int, float]:
+    """One cycle into slot k of `out` (`ke_qp_kernel.block_out`; the arguments as
+    `ke_qp_kernel.ke_qp_cycle`'s), from the solver's memory (y, (m, n, p) or `_NO_MEMORY`, ρ,
+    q̇ or an empty array); (code, memory kept (1) or forgotten (0), its m and ρ); the memory's
+    y and q̇ are in slot k of `memory_slots`."""
+    n = q.shape[0]
+    x = np.empty(3)
+    J = np.empty((3, n))
+    code = out[0]
+    code[k] = NOT_DONE
+    ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
+        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision, x, J, out,
+        k,
+    )  # fmt: skip
+    if not ready:
+        return NOT_DONE, 0, 0, 0.0
+    xt = out[5][k]
+    G = out[9][k, :p]
+    h = out[10][k, :p]
+    y_slot = memory_slots[0][k]
+    x_slot = memory_slots[1][k]
+    xs = np.empty(n)
+    no_x = np.empty(0)
+    f = np.zeros(n)
+    y_prev, shape_prev, rho_prev, x_prev = memory
+    t0 = _now_ns()
+    status, outer, _, rho, eq, bnd, ineq, act = alm_solve(
+        H, f, J, xt, lo, hi, G, h, settings, y_prev, shape_prev, rho_prev, x_prev, xs, x_slot,
+        y_slot,
+    )  # fmt: skip
+    if status == ALM_UNCOVERED:
+        return NOT_DONE, 0, 0, 0.0
+    done = NOT_DONE
+    kept = 0
+    m_kept = 3
+    worst = 0.0
+    if status == ALM_OK:
+        done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
+        kept = 1
+        worst = max(eq, bnd, ineq)
+    elif status == ALM_FAILED:
+        # `solve_velocity`: the point of a solve that stops short, clipped, when it meets the
+        # constraints to accept_residual (the solver has forgotten its memory)
+        for c in range(n):
+            xs[c] = min(max(xs[c], lo[c]), hi[c])
+        eq, _, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
+        worst = max(eq, ineq)
+        if worst <= accept_residual:
+            done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
+    if done == NOT_DONE:  # infeasible or failed: the task in the cost
+        Hr = np.empty((n, n))
+        fr = np.empty(n)
+        relaxed_cost(H, J, xt, relax_weight, Hr, fr)
+        if not (_finite2(Hr) and _finite(fr)):
+            return NOT_DONE, 0, 0, 0.0
+        J0 = np.empty((0, n))
+        x0 = np.empty(0)
+        m_kept = 0
+        for level in range(2):
+            if level == 1:
+                lo, hi = safe_lo, safe_hi  # also the acceleration limit dropped
+            status, outer, _, rho, eq, bnd, ineq, act = alm_solve(
+                Hr, fr, J0, x0, lo, hi, G, h, settings, y_prev[:0], _NO_MEMORY, 0.0, no_x, xs,
+                x_slot, y_slot,
+            )  # fmt: skip
+            if status == ALM_UNCOVERED:
+                return NOT_DONE, 0, 0, 0.0
+            if status == ALM_OK:
+                done = DONE_TASK_RELAXED if level == 0 else DONE_SAFE_RELAXED
+                kept = 1
+                worst = max(eq, bnd, ineq)
+                break
+        if done == NOT_DONE:
+            return NOT_DONE, 0, 0, 0.0  # the last fallback (`infeasible`): the general path
+    out[18][k] = _now_ns() - t0
+    write_command(xs, lo, hi, act, outer, worst, H, out, k)
+    code[k] = done
+    return done, kept, m_kept, rho
+
+
+@njit
+def ke_alm_slot(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pose: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    H: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings: tuple[float, ...],
+    memory: tuple[FloatArray, tuple[int, int, int], float, FloatArray],
+    accept_residual: float,
+    relax_weight: float,
+    out: tuple[Any, ...],
+    memory_slots: tuple[FloatArray, FloatArray],
+    k: int,
+) -> tuple[int, int, int, float, int, int, float, float, int, int, int, float]:
+    """`ke_alm_cycle` for one closed-loop cycle, and slot k's scalars as `ke_qp_slot` returns
+    them, then the memory's (kept, m, ρ)."""
+    code, kept, m_kept, rho = ke_alm_cycle(
+        q, dq, anchor, x_ref, xdot_ref, pose, before, has_prev, H, model, cycle, collision,
+        settings, memory, accept_residual, relax_weight, out, memory_slots, k,
+    )  # fmt: skip
+    return (
+        code,
+        out[6][k],
+        out[8][k],
+        out[12][k],
+        out[13][k],
+        out[15][k],
+        out[16][k],
+        out[17][k],
+        out[18][k],
+        kept,
+        m_kept,
+        rho,
+    )
