@@ -52,7 +52,7 @@ one is refused, at ~0.8 ms per call, and goes to the reference encoder)."""
 class CompiledKeQp:
     """The compiled cycle's fixed inputs for one `ke-qp` planner (a `KineticEnergyPlanner`)."""
 
-    def __init__(self, planner: Any, ca: CollisionAvoidance, settings: ctypes.Structure) -> None:
+    def __init__(self, planner: Any, ca: CollisionAvoidance, settings: Any) -> None:
         self.planner = planner
         self.ca = ca
         self._solver_setup(settings)

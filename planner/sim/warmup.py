@@ -17,14 +17,18 @@ from planner.world.scenario import load_scenario
 
 
 def warm_up() -> float:
-    """Run two cycles of `ke-alm` and `ke-qp` with collision rows on the built-in Bridge-I, with
-    a moving platform (every compiled path a cycle takes); seconds it took."""
+    """Run two cycles of `ke-alm` and `ke-qp`, each on its compiled cycle and its general path,
+    with collision rows on the built-in Bridge-I and a moving platform (every compiled path a
+    cycle takes); seconds it took."""
     t0 = time.perf_counter()
     sc = load_scenario("bridge-i")
-    for name in ("ke-alm", "ke-qp"):
+    for name, compiled in (("ke-alm", True), ("ke-alm", False), ("ke-qp", True), ("ke-qp", False)):
+        planner = make_planner(name, sc, collision=True)
+        # the general paths too: the cycles a compiled one leaves to them use other kernels
+        planner.compiled_cycle = compiled  # type: ignore[attr-defined]
         simulate(
             sc,
-            make_planner(name, sc, collision=True),
+            planner,
             ListSink(),
             cycles=2,
             base_poses=lambda k, _t: pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k),

@@ -60,7 +60,11 @@ from planner.world.scenario import Scenario, load_scenario
 GENERAL = "ke-qp general path"
 """`ke-qp` with `compiled_cycle=False`: the numpy/pinocchio cycle (what `step` was before the
 compiled cycle, planner/planners/ke_qp_compiled.py), for a before/after in the same run."""
-PLANNERS = ("ke-qp", GENERAL, "ke-alm", "wpinv", "pnn")
+ALM_GENERAL = "ke-alm general path"
+"""`ke-alm` with `compiled_cycle=False`: the numpy/pinocchio cycle and the Python PHR-ALM (what
+`step` was before ke-alm's compiled cycle, planner/planners/ke_alm_compiled.py)."""
+PLANNERS = ("ke-qp", GENERAL, "ke-alm", ALM_GENERAL, "wpinv", "pnn")
+_GENERAL_OF = {GENERAL: "ke-qp", ALM_GENERAL: "ke-alm"}
 DEFAULT_CYCLES = 3000
 QUICK_CYCLES = 300
 LOOP_TARGET_US = 40.0
@@ -95,8 +99,8 @@ class TimingSink:
 
 def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> dict[str, Any]:
     """One closed-loop run of `n` cycles; per-cycle ns (cycle, inside the sink) and wall s."""
-    planner = make_planner("ke-qp" if name == GENERAL else name, scenario, collision=True)
-    if name == GENERAL:
+    planner = make_planner(_GENERAL_OF.get(name, name), scenario, collision=True)
+    if name in _GENERAL_OF:
         planner.compiled_cycle = False  # type: ignore[attr-defined]
     simulate(scenario, planner, _Drop(), cycles=5)  # compiled paths loaded, caches warm
     if log:
@@ -256,6 +260,15 @@ def run(
             2.5,
         )
     )
+    if ALM_GENERAL in planners and "ke-alm" in planners:
+        ratios.append(
+            ratio(
+                "ke-alm general path (log) / ke-alm (log) whole loop",
+                med(f"{ALM_GENERAL} (log)"),
+                med("ke-alm (log)"),
+                "ke-alm (compiled cycle)",
+            )
+        )
     ratios.append(ratio(f"pink / {replay_key}", p, med(replay_key), "pink solve_ik"))
     ratios.append(ratio(f"{replay_key} / daqp floor", med(replay_key), f, "daqp floor"))
     ratios.append(ratio(f"pink / {marginal}", p, replay_us, "pink solve_ik"))

@@ -3,6 +3,7 @@ waits on a compile)."""
 
 from __future__ import annotations
 
+from planner.planners import ke_alm_kernel
 from planner.qp.solvers import alm_kkt, residuals
 from planner.robot import velocity_bounds as bounds
 from planner.safety import collision_kernel
@@ -18,6 +19,7 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
         residuals.mu_from_signed,
         residuals.qp_data_finite,
         alm_kkt.independent_rows,
+        ke_alm_kernel.ke_alm_slot,
     ]
     for k in kernels:
         assert k.signatures, f"{k.__name__} was not compiled by warm_up"  # type: ignore[attr-defined]

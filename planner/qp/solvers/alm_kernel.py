@@ -179,7 +179,7 @@ def alm_solve(
     b: FloatArray,
     settings: tuple[float, ...],
     y_prev: FloatArray,
-    shape_prev: IntArray,
+    shape_prev: tuple[int, int, int],
     rho_prev: float,
     x_prev: FloatArray,
     x_out: FloatArray,
