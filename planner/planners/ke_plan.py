@@ -43,6 +43,7 @@ from planner.planners.base import (
 )
 from planner.planners.cycle_record import CycleRecord, PlanStatus
 from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.ke_plan_compiled import CompiledKePlan
 from planner.planners.path_plan import PathPlan
 from planner.qp.problem import VelocityQP
 from planner.qp.solvers.base import QPSolver
@@ -50,9 +51,7 @@ from planner.robot.model import JointLimits, RobotModel
 
 FloatArray = NDArray[np.float64]
 
-SELF_MOTION_INERTIA_MAX = 1.0e6
-"""kg·m² (kg for a prismatic joint): the weight of a joint that cannot move without moving the
-end effector (its self-motion inertia is unbounded); large enough to pin it to the plan."""
+SELF_MOTION_INERTIA_MAX = plan_tracking_kernel.SELF_MOTION_INERTIA_MAX
 
 
 def self_motion_inertia(M: FloatArray, J: FloatArray) -> FloatArray:
@@ -137,12 +136,21 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         self._paper_qp: VelocityQP | None = None
         self._events_seen = 0
         self._prev_pose: tuple[float, FloatArray] | None = None
+        self._compiled_plan: CompiledKePlan | None = None
+        self._compiled_plan_looked_for = False
+        """As `KineticEnergyPlanner._compiled_looked_for`, for ke-plan's own compiled cycle."""
 
     def reset(self) -> None:
         super().reset()
         self.source.reset()
         self._events_seen = 0
         self._prev_pose = None
+        self._compiled_plan_looked_for = False
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        state["_compiled_plan"], state["_compiled_plan_looked_for"] = None, False
+        return state
 
     def close(self) -> None:
         """Stops the plan source's worker, if it has one."""
@@ -207,15 +215,28 @@ class PlanTrackingPlanner(KineticEnergyPlanner):
         return super()._relaxed(replace(qp, H=paper.H, f=paper.f), lower, upper)
 
     def step(self, inp: CycleInput) -> CycleRecord:
-        self._view = self.source.view(inp)
+        self._view = view = self.source.view(inp)
         self._u = None
-        record = super().step(inp)
-        plan = self._view.plan
-        record.plan_status = self._view.status
+        if not self._compiled_plan_looked_for:
+            own_cycle = type(self) is PlanTrackingPlanner
+            self._compiled_plan = (
+                CompiledKePlan.of(self) if self.compiled_cycle and own_cycle else None
+            )
+            self._compiled_plan_looked_for = True
+        fast = self._compiled_plan
+        plan = view.plan
+        record = None
+        if fast is not None:
+            # the usual cycle: one compiled call (ke_plan_kernel.py), or None and then the
+            # general path below with nothing changed
+            record = fast.step(inp, plan if view.status == "ok" else None)
+        if record is None:
+            record = super().step(inp)
+            record.plan_velocity = (
+                np.full(self.model.n, np.nan) if self._u is None else np.asarray(self._u, float)
+            )
+        record.plan_status = view.status
         record.plan_version = 0 if plan is None else plan.version
-        record.plan_velocity = (
-            np.full(self.model.n, np.nan) if self._u is None else np.asarray(self._u, float)
-        )
         events = getattr(self.source, "events", [])
         if len(events) > self._events_seen:
             record.plan_events = [json.dumps(asdict(e)) for e in events[self._events_seen :]]

@@ -18,6 +18,10 @@ from planner.robot.frames import quat_matrix
 
 FloatArray = NDArray[np.float64]
 
+SELF_MOTION_INERTIA_MAX = 1.0e6
+"""kg·m² (kg for a prismatic joint): the weight of a joint that cannot move without moving the
+end effector (its self-motion inertia is unbounded); large enough to pin it to the plan."""
+
 
 @njit
 def _cholesky(A: FloatArray) -> FloatArray:

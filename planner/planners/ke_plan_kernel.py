@@ -1,0 +1,365 @@
+"""One `ke-plan` cycle-layer cycle compiled as a whole: what `PlanTrackingPlanner.step` does on
+its usual path (planner/planners/ke_plan.py), from the measured state and the plan to the
+command and every number of the record.
+
+It is `ke_qp_kernel.ke_qp_cycle` (the same bounds, damper rows, DAQP call, residuals and first
+two fallbacks, built from the same compiled parts) with ke-plan's three differences:
+- the platform feedforward: ẋ_task −= Rᵀ(ṗ + ω × (x_ref − p)) from the last two poses
+  (`PlanTrackingPlanner.prepare`);
+- with a usable plan the cost ½q̇ᵀ(M + diag w)q̇ − (w∘u)ᵀq̇, u = v_plan(t + Δt) + k_q(q_plan(t) − q)
+  and w = φ max(self-motion inertia, floor) (`PlanTrackingPlanner.build_qp`);
+- the fallbacks relax the task on the paper's cost alone (`PlanTrackingPlanner._relaxed`).
+
+The kinetic energy of the record is ½q̇ᵀMq̇ (M, not the plan's cost). A cycle off that path
+returns `NOT_DONE` and goes through the planner's general path (ke_plan_compiled.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.jit import njit
+from planner.planners.ke_qp_kernel import (
+    DONE_BOUNDS_RELAXED,
+    DONE_OK,
+    DONE_SAFE_RELAXED,
+    DONE_TASK_RELAXED,
+    NOT_DONE,
+    _solve_relaxed,
+    cycle_work,
+)
+from planner.planners.ke_qp_parts import _ee_kinematics, _finite, _finite2, _is_identity, _now_ns
+from planner.planners.plan_tracking_kernel import (
+    platform_motion_at,
+    plan_tracking_velocity,
+    self_motion_inertia,
+)
+from planner.qp.solvers.daqp_direct import quadprog
+from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
+from planner.robot.chain_frames import chain_frames
+from planner.robot.frames import quat_matrix
+from planner.robot.velocity_bounds import _bounds
+from planner.safety.collision_kernel import OK, damper_cycle
+
+FloatArray = NDArray[np.float64]
+
+
+@njit
+def _same_bits(a: FloatArray, b: FloatArray) -> bool:
+    """a and b bit for bit (`prepare` compares the poses' bytes)."""
+    ia = a.view(np.int64)
+    ib = b.view(np.int64)
+    for i in range(ia.shape[0]):
+        if ia[i] != ib[i]:
+            return False
+    return True
+
+
+@njit
+def ke_plan_cycle(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pk: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    M: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    plan: tuple[Any, ...],
+    feedforward: tuple[Any, ...],
+    work: tuple[Any, ...],
+    out: tuple[Any, ...],
+    u_out: FloatArray,
+    k: int,
+) -> int:
+    """One cycle into slot k of `out` (ke_qp_kernel.block_out) and of `u_out` (the record's
+    plan_velocity: u, or NaN without a plan); returns the code (ke_qp_kernel's codes).
+
+    The arguments up to `relax_weight` are `ke_qp_cycle`'s (M = M(q)), and
+    plan = (use, q_nodes, v_nodes, t0, h, t, dt, gain, phi, floor, cap): use the plan term;
+    feedforward = (on, earlier pose, span_s): `on` when the setting is on and an earlier pose
+    of a positive span exists (the term is skipped, as `prepare` skips it, when the two poses
+    are the same bits)."""
+    chain, ee_joint, ee_p = model
+    parent, place_R, place_p, axis, prismatic, support = chain
+    q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
+    use_rows, ca_feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
+    use_plan, q_nodes, v_nodes, t0_plan, h_plan, t_now, dt_plan, gain, phi, floor, cap = plan
+    ff_on, ff_earlier, ff_span = feedforward
+    (
+        code,
+        dq_cmd,
+        lower_out,
+        upper_out,
+        x_world,
+        xdot_task,
+        n_rows,
+        row_idx,
+        row_set,
+        G_out,
+        h_out,
+        d_out,
+        min_clr,
+        n_active,
+        active_out,
+        iterations,
+        residual,
+        kinetic_energy,
+        solve_ns,
+    ) = out
+    x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    H = work[11]  # the relaxed QP's H scratch, free until a fallback: the plan's cost here
+    code[k] = NOT_DONE
+    if not (
+        _finite(q)
+        and _finite(dq)
+        and _finite(anchor)
+        and _finite(x_ref)
+        and _finite(xdot_ref)
+        and _finite(pk)
+        and _finite(before)
+        and _finite(ff_earlier)
+    ):
+        return NOT_DONE  # the general path names the field
+    n = q.shape[0]
+    m = 3
+    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
+    _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
+    identity = _is_identity(pk)
+    Rb = quat_matrix(pk[3:7])
+    xt = xdot_task[k]
+    for i in range(3):
+        if identity:
+            xb = x_ref[i]
+            vb = xdot_ref[i]
+        else:
+            xb = Rb[0, i] * (x_ref[0] - pk[0]) + Rb[1, i] * (x_ref[1] - pk[1])
+            xb += Rb[2, i] * (x_ref[2] - pk[2])
+            vb = Rb[0, i] * xdot_ref[0] + Rb[1, i] * xdot_ref[1] + Rb[2, i] * xdot_ref[2]
+        xt[i] = vb + kp * (xb - vb * dt - x[i])
+    if ff_on and not _same_bits(ff_earlier, pk):
+        moving = platform_motion_at(ff_earlier, pk, ff_span, x_ref)
+        for i in range(3):
+            if identity:
+                xt[i] = xt[i] - moving[i]
+            else:
+                xt[i] = xt[i] - (Rb[0, i] * moving[0] + Rb[1, i] * moving[1] + Rb[2, i] * moving[2])
+    for i in range(3):
+        if identity:
+            x_world[k, i] = x[i]
+        else:
+            x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
+    lo, hi, crossed, safe_lo, safe_hi = _bounds(
+        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
+    )
+    res = damper_cycle(
+        q,
+        pk,
+        before if has_prev else pk,
+        has_prev and ca_feedforward,
+        chain,
+        shapes,
+        prisms,
+        damper,
+        ddq_prof,
+        n_fixed,
+    )
+    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
+    if status != OK:
+        return NOT_DONE
+    rows = idx.shape[0]
+    n_rows[k] = rows
+    min_clr[k] = mc
+    bits = 0
+    for r in range(rows):
+        row_idx[k, r] = idx[r]
+        if idx[r] < 63:
+            bits |= 1 << idx[r]
+        h_out[k, r] = hs[r]
+        d_out[k, r] = ds[r]
+        for c in range(n):
+            G_out[k, r, c] = Gs[r, c]
+    row_set[k] = bits
+    p = rows if use_rows else 0
+    G = G_out[k, :p]
+    h = h_out[k, :p]
+    # the cost: the paper's (H = M, f = 0), plus the plan's term when there is a plan
+    u = u_out[k]
+    if use_plan:
+        uk = plan_tracking_velocity(q_nodes, v_nodes, t0_plan, h_plan, t_now, dt_plan, gain, q)
+        smi = self_motion_inertia(M, J, cap)
+        for i in range(n):
+            u[i] = uk[i]
+            w = phi * max(smi[i], floor)
+            f[i] = 0.0 - w * uk[i]
+            for j in range(n):
+                H[i, j] = M[i, j]
+            H[i, i] = M[i, i] + w
+    else:
+        for i in range(n):
+            u[i] = np.nan
+            f[i] = 0.0
+            for j in range(n):
+                H[i, j] = M[i, j]
+    if not (
+        _finite2(H)
+        and _finite(f)
+        and _finite2(J)
+        and _finite(xt)
+        and _finite2(G)
+        and _finite(h)
+        and _finite(lo)
+        and _finite(hi)
+    ):
+        return NOT_DONE
+    A = A_all[: m + p]
+    bu = bu_all[: n + m + p]
+    bl = bl_all[: n + m + p]
+    for c in range(n):
+        bu[c] = hi[c]
+        bl[c] = lo[c]
+    for r in range(m):
+        for c in range(n):
+            A[r, c] = J[r, c]
+        bu[n + r] = xt[r]
+        bl[n + r] = xt[r]
+    for r in range(p):
+        for c in range(n):
+            A[m + r, c] = G[r, c]
+        bu[n + m + r] = h[r]
+    t0 = _now_ns()
+    flag, iters = quadprog(
+        H,
+        f,
+        A,
+        bu,
+        bl,
+        sense_all[: n + m + p],
+        n,
+        settings_address,
+        xs,
+        lam[: n + m + p],
+        problem,
+        result,
+    )
+    done = NOT_DONE
+    if flag == 1 or flag == 2:
+        if not _finite(xs):
+            return NOT_DONE
+        eq, bnd, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
+        worst = max(eq, bnd, ineq)
+        if not worst <= check_tol:
+            return NOT_DONE  # the general path's acceptance test of a near miss
+        done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
+    elif flag == -1:  # infeasible: the fallbacks on the paper's cost, in solve_velocity's order
+        ok, iters, worst, act = _solve_relaxed(
+            M, J, xt, lo, hi, G, h, relax_weight, settings_address, check_tol, work
+        )
+        if ok:
+            done = DONE_TASK_RELAXED
+        else:
+            ok, iters, worst, act = _solve_relaxed(
+                M, J, xt, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol, work
+            )
+            if not ok:
+                return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
+            done = DONE_SAFE_RELAXED
+            lo, hi = safe_lo, safe_hi
+    else:
+        return NOT_DONE
+    solve_ns[k] = _now_ns() - t0
+    for c in range(n):
+        dq_cmd[k, c] = xs[c]
+        lower_out[k, c] = lo[c]
+        upper_out[k, c] = hi[c]
+    n_active[k] = act.shape[0]
+    for i in range(act.shape[0]):
+        active_out[k, i] = act[i]
+    iterations[k] = iters
+    residual[k] = worst
+    # ½ q̇ᵀ M q̇ in the order numpy evaluates `0.5 * dq @ M @ dq`
+    ke = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(n):
+            s += 0.5 * xs[i] * M[i, j]
+        ke += s * xs[j]
+    kinetic_energy[k] = ke
+    code[k] = done
+    return done
+
+
+@njit
+def ke_plan_slot(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    x_ref: FloatArray,
+    xdot_ref: FloatArray,
+    pose: FloatArray,
+    before: FloatArray,
+    has_prev: bool,
+    M: FloatArray,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    plan: tuple[Any, ...],
+    feedforward: tuple[Any, ...],
+    out: tuple[Any, ...],
+    u_out: FloatArray,
+    k: int,
+) -> tuple[int, int, int, float, int, int, float, float, int]:
+    """`ke_plan_cycle` for one closed-loop cycle into slot k, and the slot's scalars (code,
+    n_rows, row_set, min_clr, n_active, iterations, residual, kinetic_energy, solve_ns), as
+    `ke_qp_kernel.ke_qp_slot` (arrays stay in the caller's outputs: no boxing per cycle)."""
+    work = cycle_work(q.shape[0], out[7].shape[1])
+    code = ke_plan_cycle(
+        q,
+        dq,
+        anchor,
+        x_ref,
+        xdot_ref,
+        pose,
+        before,
+        has_prev,
+        M,
+        model,
+        cycle,
+        collision,
+        settings_address,
+        check_tol,
+        relax_weight,
+        plan,
+        feedforward,
+        work,
+        out,
+        u_out,
+        k,
+    )
+    return (
+        code,
+        out[6][k],
+        out[8][k],
+        out[12][k],
+        out[13][k],
+        out[15][k],
+        out[16][k],
+        out[17][k],
+        out[18][k],
+    )
+
+
+assert (DONE_OK, DONE_BOUNDS_RELAXED, DONE_TASK_RELAXED, DONE_SAFE_RELAXED) == (1, 2, 3, 4)
