@@ -22,9 +22,9 @@ from numpy.typing import NDArray
 
 from planner.planners.base import CycleInput, _check_inputs
 from planner.planners.cycle_record import CycleRecord
+from planner.planners.ke_plan_kernel import ke_plan_slot
 from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, _usual
 from planner.planners.ke_qp_kernel import DONE_OK, NOT_DONE
-from planner.planners.ke_plan_kernel import ke_plan_slot
 from planner.planners.plan_tracking_kernel import SELF_MOTION_INERTIA_MAX as _CAP
 
 FloatArray = NDArray[np.float64]
@@ -46,6 +46,7 @@ class CompiledKePlan(CompiledKeQp):
             float(tracking.plan_inertia_floor),
         )
         self.feedforward = bool(tracking.platform_feedforward)
+        self.accept_residual = float(planner.accept_residual)
         self._u_views: list[FloatArray] = []
         self._u_out = np.zeros((0, self.n))
         self._plan_of: Any = None
@@ -57,6 +58,8 @@ class CompiledKePlan(CompiledKeQp):
             1.0,
         )
         self._no_pose = np.zeros(7)
+        self.codes = [0] * 5
+        """Cycles by the call's code (ke_qp_kernel: NOT_DONE, the general path's, first)."""
 
     def _new_chunk(self) -> None:
         super()._new_chunk()
@@ -77,6 +80,8 @@ class CompiledKePlan(CompiledKeQp):
 
     @classmethod
     def of(cls, planner: Any) -> CompiledKePlan | None:
+        if not hasattr(planner, "tracking"):
+            return None  # not a PlanTrackingPlanner (ke-qp has a compiled cycle of its own)
         found = super().of(planner)
         return found if isinstance(found, CompiledKePlan) else None
 
@@ -134,12 +139,14 @@ class CompiledKePlan(CompiledKeQp):
             self.settings_address,
             self.check_tol,
             self.relax_weight,
+            self.accept_residual,
             plan_args,
             ff_args,
             self._out,
             self._u_out,
             k,
         )
+        self.codes[code] += 1
         if code == NOT_DONE:
             return None
         self._slot = k + 1

@@ -33,8 +33,8 @@ from planner.planners.ke_qp_kernel import (
 )
 from planner.planners.ke_qp_parts import _ee_kinematics, _finite, _finite2, _is_identity, _now_ns
 from planner.planners.plan_tracking_kernel import (
-    platform_motion_at,
     plan_tracking_velocity,
+    platform_motion_at,
     self_motion_inertia,
 )
 from planner.qp.solvers.daqp_direct import quadprog
@@ -45,6 +45,7 @@ from planner.robot.velocity_bounds import _bounds
 from planner.safety.collision_kernel import OK, damper_cycle
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 @njit
@@ -52,10 +53,32 @@ def _same_bits(a: FloatArray, b: FloatArray) -> bool:
     """a and b bit for bit (`prepare` compares the poses' bytes)."""
     ia = a.view(np.int64)
     ib = b.view(np.int64)
+    same = True
     for i in range(ia.shape[0]):
-        if ia[i] != ib[i]:
-            return False
-    return True
+        same = same and ia[i] == ib[i]
+    return same
+
+
+@njit
+def _near_miss(
+    xs: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    J: FloatArray,
+    xt: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    accept: float,
+) -> tuple[bool, float, IntArray]:
+    """`KineticEnergyPlanner.solve_velocity`'s test of a solver error's point: xs (NaN, ±inf as
+    0, as the error's result holds it) clipped to [lo, hi] in place; (accepted: task and rows
+    met to `accept`, that residual, its active set)."""
+    for i in range(xs.shape[0]):
+        v = xs[i] if np.isfinite(xs[i]) else 0.0
+        xs[i] = min(max(v, lo[i]), hi[i])  # np.clip's order: the lower bound, then the upper
+    eq, _, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
+    worst = max(eq, ineq)
+    return worst <= accept, worst, act
 
 
 @njit
@@ -75,6 +98,7 @@ def ke_plan_cycle(
     settings_address: int,
     check_tol: float,
     relax_weight: float,
+    accept_residual: float,
     plan: tuple[Any, ...],
     feedforward: tuple[Any, ...],
     work: tuple[Any, ...],
@@ -85,7 +109,8 @@ def ke_plan_cycle(
     """One cycle into slot k of `out` (ke_qp_kernel.block_out) and of `u_out` (the record's
     plan_velocity: u, or NaN without a plan); returns the code (ke_qp_kernel's codes).
 
-    The arguments up to `relax_weight` are `ke_qp_cycle`'s (M = M(q)), and
+    The arguments up to `relax_weight` are `ke_qp_cycle`'s (M = M(q)), `accept_residual` the
+    planner's (a solver error's point clipped to the bounds is the command within it), and
     plan = (use, q_nodes, v_nodes, t0, h, t, dt, gain, phi, floor, cap): use the plan term;
     feedforward = (on, earlier pose, span_s): `on` when the setting is on and an earlier pose
     of a positive span exists (the term is skipped, as `prepare` skips it, when the two poses
@@ -253,15 +278,18 @@ def ke_plan_cycle(
         result,
     )
     done = NOT_DONE
-    if flag == 1 or flag == 2:
-        if not _finite(xs):
-            return NOT_DONE
+    accepted = False
+    if (flag == 1 or flag == 2) and _finite(xs):
         eq, bnd, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
         worst = max(eq, bnd, ineq)
-        if not worst <= check_tol:
-            return NOT_DONE  # the general path's acceptance test of a near miss
+        accepted = worst <= check_tol
+    if not accepted and flag != -1:
+        # the solver's error (no convergence, a point that misses, another exit): its point,
+        # clipped to the bounds, is the command if it meets the constraints to accept_residual
+        accepted, worst, act = _near_miss(xs, lo, hi, J, xt, G, h, accept_residual)
+    if accepted:
         done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
-    elif flag == -1:  # infeasible: the fallbacks on the paper's cost, in solve_velocity's order
+    else:  # infeasible: the fallbacks on the paper's cost, in solve_velocity's order
         ok, iters, worst, act = _solve_relaxed(
             M, J, xt, lo, hi, G, h, relax_weight, settings_address, check_tol, work
         )
@@ -275,8 +303,6 @@ def ke_plan_cycle(
                 return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
             done = DONE_SAFE_RELAXED
             lo, hi = safe_lo, safe_hi
-    else:
-        return NOT_DONE
     solve_ns[k] = _now_ns() - t0
     for c in range(n):
         dq_cmd[k, c] = xs[c]
@@ -316,6 +342,7 @@ def ke_plan_slot(
     settings_address: int,
     check_tol: float,
     relax_weight: float,
+    accept_residual: float,
     plan: tuple[Any, ...],
     feedforward: tuple[Any, ...],
     out: tuple[Any, ...],
@@ -342,6 +369,7 @@ def ke_plan_slot(
         settings_address,
         check_tol,
         relax_weight,
+        accept_residual,
         plan,
         feedforward,
         work,

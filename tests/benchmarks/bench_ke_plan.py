@@ -18,6 +18,9 @@ latency while re-plans run beside it (issue 13).
    With `--realtime`, `response_*` is from the cycle's clock tick to its command: the step plus
    how late the cycle started (the sleep's wake-up, and in `thread` mode the wait for the
    interpreter lock the worker holds, which the step's own time does not see).
+   `--paths compiled general` runs each mode on the compiled cycle layer
+   (planner/planners/ke_plan_compiled.py, the default) and on the general path it falls back
+   to, one after the other (before/after at the same load).
    `--set KEY=VALUE` passes ke-plan settings (cycle_solver=alm: the paper's solver;
    replan_thread_switch_interval_s=0.005: CPython's default switch interval).
 """
@@ -85,9 +88,11 @@ def bench_latency(
     drift_m: float,
     realtime: bool,
     settings: dict[str, Any] | None = None,
+    path: str = "compiled",
 ) -> dict[str, Any]:
     sc = load_scenario("bridge-i")
     planner = make_planner("ke-plan", sc, replan=mode, **(settings or {}))
+    planner.compiled_cycle = path == "compiled"  # type: ignore[attr-defined]
     if mode in ("thread", "process"):
         _warm_worker(planner, sc)
     servo = servo_for(sc, 0)
@@ -124,6 +129,7 @@ def bench_latency(
     response = late + steps  # from the cycle's clock tick to its command
     out = {
         "mode": mode,
+        "path": path,
         "settings": settings or {},
         "cycles": cycles,
         "realtime": realtime,
@@ -166,6 +172,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--drift", type=float, default=0.1)
     ap.add_argument("--solvers", nargs="+", default=list(HORIZON_SOLVERS))
     ap.add_argument("--modes", nargs="+", default=["off", "sync", "thread", "process"])
+    ap.add_argument(
+        "--paths",
+        nargs="+",
+        default=["compiled"],
+        choices=["compiled", "general"],
+        help="the cycle layer's path: the compiled cycle (default) and/or the general one",
+    )
     ap.add_argument("--json", default=None)
     ap.add_argument("--realtime", action="store_true", help="start each cycle on a 20 ms clock")
     ap.add_argument(
@@ -179,7 +192,11 @@ def main(argv: list[str] | None = None) -> int:
     settings = dict(_setting(kv) for kv in ns.set)
     result = {
         "solvers": bench_solvers(ns.solvers),
-        "latency": [bench_latency(m, ns.cycles, ns.drift, ns.realtime, settings) for m in ns.modes],
+        "latency": [
+            bench_latency(m, ns.cycles, ns.drift, ns.realtime, settings, path)
+            for m in ns.modes
+            for path in ns.paths
+        ],
     }
     if ns.json:
         Path(ns.json).write_text(json.dumps(result, indent=1), encoding="utf-8")
