@@ -11,7 +11,8 @@ latency while re-plans run beside it (issue 13).
    the re-plans' solve times. The simulator is the same loop as `birm simulate` without a
    recorder; with `--realtime` each cycle starts on a 20 ms clock, as on a controller, so the
    background worker runs between cycles as it would there. The thread and process workers are
-   started (and have made one plan) before the timed cycles. The load average before and after
+   started (and have made one plan) before the timed cycles; in the other modes one cycle is
+   run before them (it loads the compiled code). The load average before and after
    each mode is printed: times are whatever the (shared) machine gave; the p99 target is 1 ms
    (issue 13). `cpu_*` is the cycle thread's own CPU time per step (time.thread_time): what
    the cycle computes, without the time it waited for a core or for the interpreter lock.
@@ -95,6 +96,10 @@ def bench_latency(
     planner.compiled_cycle = path == "compiled"  # type: ignore[attr-defined]
     if mode in ("thread", "process"):
         _warm_worker(planner, sc)
+    else:  # the first cycle loads (or compiles) the compiled code: not a cycle to time
+        x_ref, xdot_ref = sc.path.sample(sc.dt)
+        planner.reset()
+        planner.step(CycleInput(0.0, 0, sc.q0.copy(), np.zeros(5), x_ref, xdot_ref))
     servo = servo_for(sc, 0)
     drift = disturbance_for(sc, 0, drift_m)
     q, dq = sc.q0.copy(), np.zeros(5)
