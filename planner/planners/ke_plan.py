@@ -23,6 +23,10 @@ reference's rate in the world; in the base frame of a moving platform the target
 −Rᵀ(ṗ + ω × (x_ref − p)). The cycle estimates ṗ and ω from the last two measured base poses (the
 same poses the collision rows' feedforward uses), so under drift the arm does not lag the path by
 |ṗ|/k_p (4–8 mm at 0.1 m drift with k_p = 2/s for every planner without it, tests/safety/SWEEP.md).
+
+With daqp on a prism bridge the cycle, its first two fallbacks included, runs as one compiled call
+(planner/planners/ke_plan_compiled.py: a paced cycle ~2.5× cheaper); the methods below are the
+general path, the reference it is tested against, and the path of every cycle it does not finish.
 """
 
 from __future__ import annotations

@@ -4,9 +4,10 @@ planners can take it, its fixed arguments, and the closed-loop step that builds 
 A `PlanTrackingPlanner` qualifies as `ke-qp` does (`CompiledKeQp.of`: `DaqpSolver`, the collision
 dampers of a prism bridge as its one constraint, a serial chain). The plan source is asked as on
 the general path (`PlanTrackingPlanner.step`); the plan's nodes go into the call as arrays. A cycle
-the call does not finish (a state that is not finite, a pair the compiled distance cannot answer,
-a solver exit outside the first two fallbacks, a point that misses the constraints) goes through
-the general path, with the planner's memory untouched, so the records are what the general path
+the call does not finish goes through the general path, with the planner's memory untouched:
+a state (or plan) that is not finite, a pair the compiled distance cannot answer (damper_cycle's
+status), QP data that are not finite, and the last fallback (`infeasible`: even the relaxed QP
+without the acceleration limit has no accepted point). So the records are what the general path
 gives (to rounding: the end-effector position and Jacobian, hence the plan weights W, come from
 the chain's frames, not pinocchio's). tests/planner/test_ke_plan_compiled.py holds the two
 together.
