@@ -24,6 +24,7 @@ from planner.planners.base import Planner
 from planner.planners.cycle_record import CycleRecord, CycleSink, RunInfo
 from planner.planners.open_loop import RecordedStates, open_loop_records
 from planner.planners.registry import make_planner
+from planner.sim.closed_loop_block import PoseTable
 from planner.sim.run_info import run_info_for
 from planner.sim.simulator import SimulationResult, simulate
 from planner.world.scenario import Scenario, parse_scenario
@@ -203,14 +204,11 @@ def replay_closed_loop(
     poses = _columns(frame, "base_pose", 7)
     if poses is None:  # a field log without a platform pose: the nominal one
         poses = _nominal_poses(len(frame))
-    # writeable, as a simulated pose is: the recorder's compiled encoder refuses read-only
-    # vectors (Arrow's zero-copy columns are), and its reference encoder costs ~50x more
-    poses = np.array(poses, dtype=np.float64, order="C")
+    # a table (writeable, as a simulated pose is: the recorder's compiled encoder refuses
+    # read-only vectors, Arrow's zero-copy columns are): the compiled blocks read it directly
+    base_pose = PoseTable(poses)
     q0 = frame[[f"q_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
     dq0 = frame[[f"dq_{i}" for i in range(n)]].iloc[0].to_numpy(dtype=float)
-
-    def base_pose(k: int, _t: float) -> np.ndarray:
-        return poses[min(k, len(poses) - 1)]
 
     return record_to(
         out,

@@ -68,6 +68,16 @@ class CompiledKeQp:
             int(frame.parentJoint) - 1,
             np.array(frame.placement.translation, dtype=float),
         )
+        joints = range(1, self.n + 1)
+        inertias = model.model.inertias
+        self.bodies = (
+            np.array([inertias[k].mass for k in joints], dtype=float),
+            np.array([inertias[k].lever for k in joints], dtype=float),
+            np.array([inertias[k].inertia for k in joints], dtype=float),
+        )
+        """Each joint's body (mass, centre of mass, inertia about it, in the joint's frame): M(q)
+        computed in compiled code (ke_qp_parts._mass_matrix) by the closed-loop blocks."""
+        self.has_armature = bool(np.any(np.asarray(model.model.armature) != 0.0))
         lim = planner.limits
         self.cycle_args = (
             lim.q_min,
@@ -147,7 +157,7 @@ class CompiledKeQp:
         bulk: a view made one at a time costs several times more)."""
         out = block_out(CHUNK_CYCLES, self.n, self.max_rows)
         self._out = out
-        self._views = tuple(list(out[i]) for i in (1, 2, 3, 4, 5, 7, 9, 10, 11, 14))
+        self._views = views_of(out)
         self._slot = 0
 
     def step(self, inp: CycleInput) -> CycleRecord | None:
@@ -199,25 +209,54 @@ class CompiledKeQp:
             return None
         self._slot = k + 1
         views = self._views
-        dq_cmd = views[0][k]
         ca.queries += ca._n_pair_rows
         ca._prev_pose = pose.copy()
         ca._last = None  # no `rows` call made this cycle
-        planner._last_command = dq_cmd
+        planner._last_command = views[0][k]
+        return self.record(
+            views,
+            k,
+            (code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns),
+            float(inp.t),
+            int(inp.index),
+            q,
+            dq,
+            x_ref,
+            xdot_ref,
+            pose,
+        )
+
+    def record(
+        self,
+        views: tuple[list[Any], ...],
+        k: int,
+        scalars: tuple[Any, ...],
+        t: float,
+        index: int,
+        q: FloatArray,
+        dq: FloatArray,
+        x_ref: FloatArray,
+        xdot_ref: FloatArray,
+        pose: FloatArray,
+    ) -> CycleRecord:
+        """The record of the cycle in slot k of an output block (`views_of` its arrays), with
+        its scalars as `ke_qp_slot` returns them, and the cycle's inputs (the per-cycle step and
+        the closed-loop blocks of planner/sim/closed_loop_block.py share it)."""
+        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = scalars
         hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
         if hit is None:
             hit = self.names(row_set, views[5][k], r)
-        if planner.use_constraint_rows:
+        if self.planner.use_constraint_rows:
             G, h = views[6][k][:r], views[7][k][:r]
         else:
             G, h = self._no_rows, self._no_b
         return self._record(
             {
-                "t": float(inp.t),
-                "index": int(inp.index),
+                "t": t,
+                "index": index,
                 "q": q,
                 "dq": dq,
-                "dq_cmd": dq_cmd,
+                "dq_cmd": views[0][k],
                 "lower": views[1][k],
                 "upper": views[2][k],
                 "x": views[3][k],
@@ -252,6 +291,12 @@ class CompiledKeQp:
             if cres is not None:
                 self._entry = cres.entry_point
         return out
+
+
+def views_of(out: tuple[Any, ...]) -> tuple[list[Any], ...]:
+    """Per-cycle views of a `block_out`'s record arrays (dq_cmd, lower, upper, x, xdot_task,
+    row_idx, G, h, d, active), split in bulk: a view made one at a time costs several times more."""
+    return tuple(list(out[i]) for i in (1, 2, 3, 4, 5, 7, 9, 10, 11, 14))
 
 
 _V3 = (3,)

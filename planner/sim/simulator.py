@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.planners.base import CycleInput, Planner
-from planner.planners.cycle_record import CycleRecord, CycleSink
+from planner.planners.cycle_record import CycleSink
 from planner.robot.frames import IDENTITY_POSE
+from planner.sim.closed_loop_block import KeQpBlocks
 from planner.world.disturbance import PlatformDisturbance, make_disturbance
 from planner.world.scenario import Scenario
 from planner.world.scenario_schema import check_run_cycles, check_seed
@@ -89,6 +90,8 @@ class SimulationResult:
     q: FloatArray
     dq: FloatArray
     status_counts: dict[str, int] = field(default_factory=dict)
+    block_cycles: int = 0
+    """Cycles run in compiled blocks (planner/sim/closed_loop_block.py); the rest by `step`."""
 
 
 def simulate(
@@ -103,38 +106,68 @@ def simulate(
     q0: FloatArray | None = None,
     dq0: FloatArray | None = None,
     progress: Callable[[int, int], None] | None = None,
+    compiled_blocks: bool = True,
 ) -> SimulationResult:
     """Run the closed loop for `cycles` (default: the whole path) and hand every
     cycle's record to `sink`. `base_poses` overrides the seeded disturbance
-    (closed-loop replay of a recorded one)."""
+    (closed-loop replay of a recorded one; a `PoseTable` keeps the compiled blocks).
+
+    A planner with a compiled cycle (`ke-qp`) runs its cycles in compiled blocks
+    (planner/sim/closed_loop_block.py), path, drift and servo included, unless
+    `compiled_blocks` is False (then cycle by cycle, as every other planner)."""
     n_cycles = check_run_cycles(scenario.cycles if cycles is None else cycles)
     check_seed(seed)
     dt = scenario.dt
     servo = servo_for(scenario, seed)
-    if base_poses is None:
+    drift: PlatformDisturbance | None = None
+    pose_source = base_poses
+    if pose_source is None:
         drift = disturbance_for(scenario, seed, platform_drift_m)
         moving = drift.lateral.scale or drift.heading.scale or drift.along.scale
+        seeded = drift
 
-        def base_poses(_k: int, t: float) -> FloatArray:
-            return drift.pose(t) if moving else IDENTITY_POSE.copy()
+        def pose_source(_k: int, t: float) -> FloatArray:
+            return seeded.pose(t) if moving else IDENTITY_POSE.copy()
 
     q = np.array(scenario.q0 if q0 is None else q0, dtype=float)
     dq = np.zeros_like(q) if dq0 is None else np.array(dq0, dtype=float)
     planner.reset()
+    blocks = (
+        KeQpBlocks.of(planner, scenario.path, drift, base_poses, servo, dt)
+        if compiled_blocks and q.shape == dq.shape == (_joints(planner),)
+        else None
+    )
     counts: dict[str, int] = {}
     report_every = max(1, n_cycles // 200)
-    for k in range(n_cycles):
+    k = 0
+    while k < n_cycles:
+        if blocks is not None:
+            # cycles in compiled blocks; the one a block does not finish goes on below
+            records = blocks.run(k, n_cycles - k, q, dq)
+            for record in records:
+                sink.write(record)
+                counts[record.status] = counts.get(record.status, 0) + 1
+                if progress is not None and (k % report_every == 0 or k == n_cycles - 1):
+                    progress(k + 1, n_cycles)
+                k += 1
+            q, dq = blocks.q_next, blocks.dq_next
+            if blocks.finished_block:
+                continue
         t = k * dt
         x_ref, xdot_ref = scenario.path.sample(t + dt)
-        record: CycleRecord = planner.step(
-            CycleInput(t, k, q, dq, x_ref, xdot_ref, base_poses(k, t))
-        )
+        record = planner.step(CycleInput(t, k, q, dq, x_ref, xdot_ref, pose_source(k, t)))
         sink.write(record)
         counts[record.status] = counts.get(record.status, 0) + 1
         q, dq = servo.step(q, dq, record.dq_cmd)
         if progress is not None and (k % report_every == 0 or k == n_cycles - 1):
             progress(k + 1, n_cycles)
-    return SimulationResult(n_cycles, q, dq, counts)
+        k += 1
+    return SimulationResult(n_cycles, q, dq, counts, 0 if blocks is None else blocks.cycles_done)
+
+
+def _joints(planner: Planner) -> int:
+    model = getattr(planner, "model", None)
+    return int(getattr(model, "n", -1))
 
 
 def cycles_for_duration(scenario: Scenario, seconds: float) -> int:

@@ -9,16 +9,20 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from planner.planners.cycle_record import ListSink
 from planner.planners.registry import make_planner
 from planner.robot.frames import pose_from_xy_yaw
+from planner.sim.closed_loop_block import PoseTable
 from planner.sim.simulator import simulate
 from planner.world.scenario import load_scenario
 
 
 def warm_up() -> float:
     """Run two cycles of `ke-alm` and `ke-qp` with collision rows on the built-in Bridge-I, with
-    a moving platform (every compiled path a cycle takes); seconds it took."""
+    a moving platform (every compiled path a cycle takes), and two of `ke-qp` in a compiled block
+    (planner/sim/closed_loop_block.py); seconds it took."""
     t0 = time.perf_counter()
     sc = load_scenario("bridge-i")
     for name in ("ke-alm", "ke-qp"):
@@ -29,4 +33,6 @@ def warm_up() -> float:
             cycles=2,
             base_poses=lambda k, _t: pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k),
         )
+    poses = PoseTable(np.array([pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k) for k in range(2)]))
+    simulate(sc, make_planner("ke-qp", sc, collision=True), ListSink(), cycles=2, base_poses=poses)
     return time.perf_counter() - t0

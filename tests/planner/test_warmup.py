@@ -6,6 +6,7 @@ from __future__ import annotations
 from planner.qp.solvers import alm_kkt, residuals
 from planner.robot import velocity_bounds as bounds
 from planner.safety import collision_kernel
+from planner.sim import closed_loop_kernel
 from planner.sim.warmup import warm_up
 
 
@@ -18,6 +19,7 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
         residuals.mu_from_signed,
         residuals.qp_data_finite,
         alm_kkt.independent_rows,
+        closed_loop_kernel.ke_qp_block,
     ]
     for k in kernels:
         assert k.signatures, f"{k.__name__} was not compiled by warm_up"  # type: ignore[attr-defined]

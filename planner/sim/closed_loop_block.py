@@ -1,0 +1,238 @@
+"""`simulate`'s cycles in compiled blocks for the planners that have a compiled cycle (`ke-qp`:
+planner/planners/ke_qp_compiled.py), the path, drift and servo included
+(planner/sim/closed_loop_kernel.py).
+
+A simulation is not real time, so computing up to `BLOCK_CYCLES` cycles in one call and then
+handing their records to the sink one by one, in order, gives the sink what the per-cycle loop
+gives it. A cycle the compiled code does not finish ends the block; `simulate` runs that one
+through `planner.step` (the general path) and starts the next block after it. The planner's
+memory (previous command, previous pose, query count) is left as its own step leaves it.
+
+The records are those of the per-cycle loop to rounding: M(q) comes from the chain's bodies here,
+from `pin.crba` there (tests/planner/test_closed_loop_block.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.planners.base import Planner
+from planner.planners.cycle_record import CycleRecord
+from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, views_of
+from planner.planners.ke_qp_kernel import block_out
+from planner.sim.closed_loop_kernel import (
+    POSE_DRIFT,
+    POSE_IDENTITY,
+    POSE_TABLE,
+    block_inputs,
+    ke_qp_block,
+)
+from planner.world.disturbance import DriftSignal, PlatformDisturbance
+from planner.world.path import WaypointPath
+
+FloatArray = NDArray[np.float64]
+
+BLOCK_CYCLES = CHUNK_CYCLES
+"""Cycles per compiled call. The records of a block share its output arrays (as the per-cycle
+step's chunks do), and the gap before a block's first record holds the whole block's compute
+(about 4 ms): with 256 cycles a block that is 0.4 % of the cycles, below a p99's reach."""
+
+
+class PoseTable:
+    """Recorded platform poses as a `simulate` pose source: row k for cycle k, the last row after
+    the end (closed-loop replay). Being a table, not a function, the blocks read it directly."""
+
+    def __init__(self, poses: FloatArray) -> None:
+        # writeable and C-ordered: the records hold rows of it, and the recorder's compiled
+        # encoder refuses read-only vectors
+        self.poses = np.array(poses, dtype=np.float64, order="C")
+        if self.poses.ndim != 2 or self.poses.shape[1] != 7 or self.poses.shape[0] == 0:
+            raise ValueError(f"a pose table is (rows ≥ 1, 7), got {self.poses.shape}")
+
+    def __call__(self, k: int, _t: float) -> FloatArray:
+        return self.poses[min(k, len(self.poses) - 1)]  # type: ignore[no-any-return]
+
+
+def _path_tables(path: Any) -> tuple[FloatArray, ...] | None:
+    if type(path) is not WaypointPath:
+        return None
+    starts: FloatArray = np.array(path._start_list, dtype=np.float64)  # type: ignore[attr-defined]
+    w = path.waypoints
+    return (starts, np.ascontiguousarray(w[:-1]), np.diff(w, axis=0), path.durations.copy(), w)
+
+
+def _signal_rows(signals: tuple[DriftSignal, ...]) -> tuple[FloatArray, ...] | None:
+    """The drift tables of `drift_pose` (along, lateral, heading), or None when a moving signal
+    has other than the four drawn terms (its Python value then sums with np.sum)."""
+    rows = []
+    for sig in signals:
+        if sig.scale != 0.0 and sig._terms is None:  # type: ignore[attr-defined]
+            return None
+        if sig.amplitudes.size == 4:
+            rows.append((sig.amplitudes, sig.periods, sig.phases))
+        else:  # a still signal: its terms are never evaluated
+            rows.append((np.zeros(4), np.ones(4), np.zeros(4)))
+    return (
+        np.array([float(s.scale) for s in signals]),
+        np.array([r[0] for r in rows], dtype=float),
+        np.array([r[1] for r in rows], dtype=float),
+        np.array([r[2] for r in rows], dtype=float),
+        np.array([float(s._at_zero) for s in signals]),  # type: ignore[attr-defined]
+        np.array([float(s.ramp_s) for s in signals]),
+    )
+
+
+_NO_DRIFT = (
+    np.zeros(3),
+    np.zeros((3, 4)),
+    np.ones((3, 4)),
+    np.zeros((3, 4)),
+    np.zeros(3),
+    np.ones(3),
+)
+_NO_TABLE = np.zeros((1, 7))
+
+
+class KeQpBlocks:
+    """The closed loop of one `ke-qp` run in compiled blocks (see the module docstring)."""
+
+    def __init__(
+        self,
+        fast: CompiledKeQp,
+        path: tuple[FloatArray, ...],
+        pose_mode: int,
+        drift: tuple[FloatArray, ...],
+        table: FloatArray,
+        servo: tuple[FloatArray, FloatArray],
+        dt: float,
+    ) -> None:
+        self.fast = fast
+        self.path = path
+        self.pose_mode = pose_mode
+        self.drift = drift
+        self.table = table
+        self.servo = servo
+        self.dt = dt
+        self.command_anchor = fast.planner.accel_band == "command"
+        self.cycles_done = 0
+        """Cycles these blocks finished (the rest of a run went through `planner.step`)."""
+        self.fallbacks = 0
+        """Blocks ended early by a cycle the compiled code does not finish."""
+        self.finished_block = False
+        """The last `run` did every cycle it was asked for."""
+        self.q_next, self.dq_next = np.empty(0), np.empty(0)
+
+    @classmethod
+    def of(
+        cls,
+        planner: Planner,
+        path: Any,
+        drift: PlatformDisturbance | None,
+        base_poses: Callable[[int, float], FloatArray] | None,
+        servo: Any,
+        dt: float,
+    ) -> KeQpBlocks | None:
+        """The blocks of this run, or None when a cycle of it must go through `planner.step`:
+        another planner, a model with armature, another path type, another pose source than the
+        seeded drift or a `PoseTable`, a drift signal of other than four terms."""
+        if type(planner) is not KineticEnergyPlanner or not planner.compiled_cycle:
+            return None
+        fast = CompiledKeQp.of(planner)
+        tables = _path_tables(path)
+        if fast is None or fast.has_armature or tables is None:
+            return None
+        if base_poses is None:
+            assert drift is not None
+            signals = (drift.along, drift.lateral, drift.heading)
+            rows = _signal_rows(signals)
+            if rows is None:
+                return None
+            moving = any(s.scale for s in signals)
+            mode, table = (POSE_DRIFT if moving else POSE_IDENTITY), _NO_TABLE
+        elif type(base_poses) is PoseTable:
+            mode, rows, table = POSE_TABLE, _NO_DRIFT, base_poses.poses
+        else:
+            return None
+        gain = np.array([g for g, _ in servo._per_joint], dtype=float)
+        decay = np.array([d for _, d in servo._per_joint], dtype=float)
+        return cls(fast, tables, mode, rows, table, (gain, decay), dt)
+
+    def run(self, k0: int, todo: int, q: FloatArray, dq: FloatArray) -> list[CycleRecord]:
+        """The records of cycles k0 … from the measured q, q̇ (at most `todo`); fewer when a cycle
+        is left to `planner.step`. `q_next`, `dq_next`: the state after the last one."""
+        fast = self.fast
+        planner, ca, n = fast.planner, fast.ca, fast.n
+        b = min(todo, BLOCK_CYCLES)
+        out = block_out(b, n, fast.max_rows)
+        inputs = block_inputs(b, n)
+        self.q_next, self.dq_next = np.empty(n), np.empty(n)
+        last = planner._last_command
+        prev = ca._prev_pose
+        q = np.ascontiguousarray(q, dtype=float)
+        dq = np.ascontiguousarray(dq, dtype=float)
+        done = ke_qp_block(
+            k0,
+            b,
+            self.dt,
+            q,
+            dq,
+            dq if last is None else last,
+            self.command_anchor,
+            q[:0] if prev is None else prev,
+            prev is not None,
+            self.path,
+            self.pose_mode,
+            self.drift,
+            self.table,
+            self.servo,
+            fast.bodies,
+            fast.model_args,
+            fast.cycle_args,
+            fast.collision_args,
+            fast.settings_address,
+            fast.check_tol,
+            fast.relax_weight,
+            out,
+            inputs,
+            self.q_next,
+            self.dq_next,
+        )
+        self.cycles_done += done
+        self.finished_block = done == b
+        if done < b:
+            self.fallbacks += 1
+        if done == 0:
+            return []
+        views = views_of(out)
+        scalars = zip(
+            *(out[i][:done].tolist() for i in (0, 6, 8, 12, 13, 15, 16, 17, 18)), strict=True
+        )
+        q_in, dq_in, xref_in, xdref_in, pose_in = (list(a) for a in inputs)
+        dt = self.dt
+        record = fast.record
+        records = [
+            record(
+                views,
+                j,
+                s,
+                (k0 + j) * dt,
+                k0 + j,
+                q_in[j],
+                dq_in[j],
+                xref_in[j],
+                xdref_in[j],
+                pose_in[j],
+            )
+            for j, s in zip(range(done), scalars, strict=False)
+        ]
+        # the planner's memory as its own step leaves it after the last of these cycles
+        planner._last_command = views[0][done - 1]
+        ca._prev_pose = pose_in[done - 1].copy()
+        ca.queries += ca._n_pair_rows * done
+        ca._last = None
+        return records
