@@ -12,8 +12,13 @@ reference sampling, platform pose, the planner's `step`, the sink, the servo. Ea
 A timing sink in front of the real one stamps `perf_counter_ns` after every `write`: the gap
 between two stamps is one whole cycle (path → step → sink → servo), and the time inside the
 recorder's `write` is its own cost in the loop. Per cycle, the best of the repeats (preemption by
-other jobs filtered out); median and p99 of that, and the raw p99 of all samples; cycles/s is
-1 / median (one core), `wall_cycles_per_s` in the JSON the wall rate of the best run. Closed-loop
+other jobs filtered out); the mean of that (what the targets and ratios take: `ke-qp` runs in
+compiled blocks of 256 cycles, and the gap before a block's first record holds the whole block,
+so the median gap understates a cycle, and the p99 reaches a block only when blocks are ≥ 1 % of
+the gaps), its median and p99, and the raw p99 of all samples; cycles/s is 1 / mean (one core),
+`wall_cycles_per_s` in the JSON the wall rate of the best run. `ke-qp cycle by cycle` is the loop
+before the blocks (one compiled cycle call per cycle from Python), `ke-qp general path` the
+numpy/pinocchio cycle. Closed-loop
 replay (`birm_logs.runs.recorded_runs.replay_closed_loop` of a recorded `ke-qp` log) is stamped
 the same way (its `simulate` is handed the timing sink), and also timed as a whole command the
 way the issue did: the marginal wall cost per cycle between a short and a long log.
@@ -60,7 +65,10 @@ from planner.world.scenario import Scenario, load_scenario
 GENERAL = "ke-qp general path"
 """`ke-qp` with `compiled_cycle=False`: the numpy/pinocchio cycle (what `step` was before the
 compiled cycle, planner/planners/ke_qp_compiled.py), for a before/after in the same run."""
-PLANNERS = ("ke-qp", GENERAL, "ke-alm", "wpinv", "pnn")
+PER_CYCLE = "ke-qp cycle by cycle"
+"""`ke-qp` with `simulate(compiled_blocks=False)`: its compiled cycle called once per cycle from
+the Python loop (`simulate` before the compiled blocks, planner/sim/closed_loop_block.py)."""
+PLANNERS = ("ke-qp", PER_CYCLE, GENERAL, "ke-alm", "wpinv", "pnn")
 DEFAULT_CYCLES = 3000
 QUICK_CYCLES = 300
 LOOP_TARGET_US = 40.0
@@ -95,9 +103,11 @@ class TimingSink:
 
 def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> dict[str, Any]:
     """One closed-loop run of `n` cycles; per-cycle ns (cycle, inside the sink) and wall s."""
-    planner = make_planner("ke-qp" if name == GENERAL else name, scenario, collision=True)
+    base = "ke-qp" if name in (GENERAL, PER_CYCLE) else name
+    planner = make_planner(base, scenario, collision=True)
     if name == GENERAL:
         planner.compiled_cycle = False  # type: ignore[attr-defined]
+    blocks = name != PER_CYCLE
     simulate(scenario, planner, _Drop(), cycles=5)  # compiled paths loaded, caches warm
     if log:
         info = run_info_for(scenario, planner, {"seed": 0, "mode": "simulate"})
@@ -108,7 +118,7 @@ def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> di
     sink = TimingSink(inner, n)
     t0 = time.perf_counter_ns()
     sink.ends[0] = t0
-    simulate(scenario, planner, sink, cycles=n)
+    simulate(scenario, planner, sink, cycles=n, compiled_blocks=blocks)
     wall = (time.perf_counter_ns() - t0) / 1e9
     if log:
         rec.close()
@@ -116,10 +126,15 @@ def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> di
 
 
 def _stats(samples: Sequence[np.ndarray]) -> dict[str, float]:
+    """Per cycle over the repeats, each cycle's best (preemption filtered out: the runs are
+    deterministic, so a block starts at the same cycle in every repeat): its mean (with compiled
+    blocks the gap before a block's first record holds the whole block, so the median gap is not a
+    cycle's cost, the mean is), median and p99, and the raw p99 of all samples."""
     a = np.stack(samples)
     best = a.min(axis=0).astype(float) / 1e3
     raw = a.astype(float).ravel() / 1e3
     return {
+        "mean_us": float(best.mean()),
         "median_us": float(np.median(best)),
         "p99_us": float(np.percentile(best, 99)),
         "raw_p99_us": float(np.percentile(raw, 99)),
@@ -225,7 +240,7 @@ def run(
     by: dict[str, dict[str, Any]] = {}
     for key, s in samples.items():
         r = {"name": key, **_stats(s["cycle"])}
-        r["cycles_per_s"] = 1e6 / r["median_us"]
+        r["cycles_per_s"] = 1e6 / r["mean_us"]
         if key in walls:
             r["wall_cycles_per_s"] = n / min(walls[key])
         if s.get("sink") and "log" in key:
@@ -233,10 +248,18 @@ def run(
         rows.append(r)
         by[key] = r
     marginal = "ke-qp closed-loop replay, whole command (wall, marginal)"
-    rows.append({"name": marginal, "median_us": replay_us, "cycles_per_s": 1e6 / replay_us})
+    rows.append(
+        {
+            "name": marginal,
+            "mean_us": replay_us,
+            "median_us": replay_us,
+            "cycles_per_s": 1e6 / replay_us,
+        }
+    )
 
     def med(key: str) -> float:
-        return float(by[key]["median_us"]) if key in by else float("nan")
+        """The per-cycle cost the ratios and targets take: the mean (see `_stats`)."""
+        return float(by[key]["mean_us"]) if key in by else float("nan")
 
     p, f = med(pink.name), med(floor.name)
     ratios = []
@@ -270,8 +293,8 @@ def run(
         )
     ratios = [q for q in ratios if np.isfinite(q["value"])]
     targets = [
-        target("ke-qp (log) whole loop median µs", med("ke-qp (log)"), LOOP_TARGET_US),
-        target(f"{replay_key} median µs", med(replay_key), LOOP_TARGET_US),
+        target("ke-qp (log) whole loop mean µs", med("ke-qp (log)"), LOOP_TARGET_US),
+        target(f"{replay_key} mean µs", med(replay_key), LOOP_TARGET_US),
     ]
     if "ke-qp (log)" in by:
         targets.append(
@@ -299,8 +322,8 @@ def print_report(res: dict[str, Any], out: Any = None) -> None:
         file=out,
     )
     print(
-        f"{'':40s} {'median µs':>10s} {'p99 µs':>10s} {'raw p99':>10s} {'cycles/s':>10s}"
-        f" {'recorder med/p99 µs':>20s}",
+        f"{'':58s} {'mean µs':>10s} {'median µs':>10s} {'p99 µs':>10s} {'raw p99':>10s}"
+        f" {'cycles/s':>10s} {'recorder med/p99 µs':>20s}",
         file=out,
     )
     for r in res["rows"]:
@@ -308,7 +331,8 @@ def print_report(res: dict[str, Any], out: Any = None) -> None:
         rec = r.get("recorder")
         rec_s = f"{rec['median_us']:9.2f}/{rec['p99_us']:<9.2f}" if rec else ""
         print(
-            f"{r['name']:58s} {r['median_us']:10.2f} {r.get('p99_us', float('nan')):10.2f} "
+            f"{r['name']:58s} {r['mean_us']:10.2f} {r['median_us']:10.2f}"
+            f" {r.get('p99_us', float('nan')):10.2f} "
             f"{r.get('raw_p99_us', float('nan')):10.2f} {rate} {rec_s:>20s}",
             file=out,
         )

@@ -528,6 +528,7 @@ def loop_details(data: dict[str, Any]) -> str:
         rows.append(
             [
                 r["name"],
+                _fmt(r.get("mean_us", r["median_us"]), 4),
                 _fmt(r["median_us"], 4),
                 _fmt(r.get("p99_us", float("nan")), 4),
                 _fmt(r.get("raw_p99_us", float("nan")), 4),
@@ -538,8 +539,10 @@ def loop_details(data: dict[str, Any]) -> str:
     return "\n".join(
         [
             f"`simulate` on `{cfg['scenario']}` with collision rows, {cfg['cycles']} cycles, "
-            f"{cfg['repeats']} repeats interleaved with the baselines; per cycle the best repeat "
-            "(median and p99 of that; raw p99 over all samples); cycles/s = 1 / median, one core. "
+            f"{cfg['repeats']} repeats interleaved with the baselines; mean: the best repeat's "
+            "time per cycle (ke-qp runs in compiled blocks: the gap before a block's first record "
+            "holds the block); per cycle the best repeat (median and p99 of that; raw p99 over all "
+            "samples); cycles/s = 1 / mean, one core. "
             "`drop`: a sink that keeps nothing; `log`: the MCAP Recorder as `birm simulate` uses "
             "it (its `write` time in the last column). pink and daqp run on the states of the "
             "recorded `ke-qp` run.",
@@ -547,6 +550,7 @@ def loop_details(data: dict[str, Any]) -> str:
             md_table(
                 (
                     "loop",
+                    "mean µs",
                     "median µs",
                     "p99 µs",
                     "raw p99 µs",
