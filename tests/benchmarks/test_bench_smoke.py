@@ -84,12 +84,13 @@ def test_loop_bench_runs(run_all: ModuleType) -> None:
     for key in ("ke-qp (drop)", "ke-qp (log)", "ke-qp closed-loop replay (log)"):
         r = by[key]
         assert 0 < r["median_us"] <= r["p99_us"] and r["cycles_per_s"] > 0
+        assert r["mean_us"] > 0
     for key in ("ke-qp (log)", "ke-qp closed-loop replay (log)"):
         assert 0 < by[key]["recorder"]["median_us"] < by[key]["median_us"]
     names = {q["name"] for q in res["ratios"]}
     assert "pink / ke-qp (log) whole loop" in names
     assert "ke-qp (log) whole loop / daqp floor" in names
-    assert {t["name"] for t in res["targets"]} >= {"ke-qp (log) whole loop median µs"}
+    assert {t["name"] for t in res["targets"]} >= {"ke-qp (log) whole loop mean µs"}
     md = run_all.loop_details(res)
     assert "ke-qp (log)" in md and "Recorder.write" in md
     bench_loop.print_report(res, out=open("/dev/null", "w"))  # noqa: SIM115
