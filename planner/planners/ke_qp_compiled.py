@@ -106,7 +106,7 @@ class CompiledKeQp:
         self._entry: Any = None
         """The compiled overload of `ke_qp_slot` for the usual vectors (see `_dispatch`)."""
         self._out: tuple[Any, ...] = ()
-        self._views: tuple[list[Any], ...] = ()
+        self._views: tuple[Any, ...] = ()
         self._slot = CHUNK_CYCLES  # a chunk is made on the first step
         self._record = _RecordMaker()
 
@@ -228,7 +228,7 @@ class CompiledKeQp:
 
     def record(
         self,
-        views: tuple[list[Any], ...],
+        views: tuple[Any, ...],
         k: int,
         scalars: tuple[Any, ...],
         t: float,
@@ -245,9 +245,9 @@ class CompiledKeQp:
         code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = scalars
         hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
         if hit is None:
-            hit = self.names(row_set, views[5][k], r)
+            hit = self.names(row_set, views[8][k], r)
         if self.planner.use_constraint_rows:
-            G, h = views[6][k][:r], views[7][k][:r]
+            G, h = views[5][k][:r], views[6][k][:r]
         else:
             G, h = self._no_rows, self._no_b
         return self._record(
@@ -265,10 +265,10 @@ class CompiledKeQp:
                 "xdot_task": views[4][k],
                 "a_rows": G,
                 "b": h,
-                "distances": views[8][k][:r],
+                "distances": views[7][k][:r],
                 "distance_points": list(hit[0]),
                 "distance_obstacles": list(hit[1]),
-                "active": views[9][k][:n_active].tolist(),
+                "active": views[9][k, :n_active].tolist() if n_active else [],
                 "iterations": iterations,
                 "residual": residual,
                 "solve_time": solve_ns * 1e-9,
@@ -293,10 +293,11 @@ class CompiledKeQp:
         return out
 
 
-def views_of(out: tuple[Any, ...]) -> tuple[list[Any], ...]:
-    """Per-cycle views of a `block_out`'s record arrays (dq_cmd, lower, upper, x, xdot_task,
-    row_idx, G, h, d, active), split in bulk: a view made one at a time costs several times more."""
-    return tuple(list(out[i]) for i in (1, 2, 3, 4, 5, 7, 9, 10, 11, 14))
+def views_of(out: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Per-cycle views of a `block_out`'s record arrays (dq_cmd, lower, upper, x, xdot_task, G, h,
+    d), split in bulk: a view made one at a time costs several times more; then its row_idx and
+    active arrays as they are (a record reads them only on a name-cache miss, an active set)."""
+    return (*(list(out[i]) for i in (1, 2, 3, 4, 5, 9, 10, 11)), out[7], out[14])
 
 
 _V3 = (3,)

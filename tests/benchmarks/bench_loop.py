@@ -16,7 +16,9 @@ other jobs filtered out); the mean of that (what the targets and ratios take: `k
 compiled blocks of 256 cycles, and the gap before a block's first record holds the whole block,
 so the median gap understates a cycle, and the p99 reaches a block only when blocks are ≥ 1 % of
 the gaps), its median and p99, and the raw p99 of all samples; cycles/s is 1 / mean (one core),
-`wall_cycles_per_s` in the JSON the wall rate of the best run. `ke-qp cycle by cycle` is the loop
+`wall_cycles_per_s` in the JSON the wall rate of the best run, `cpu_us` the process CPU time per
+cycle of the best run (the recorder's I/O thread included; preemption excluded, so it holds under
+load where a 4 ms block is rarely left alone). `ke-qp cycle by cycle` is the loop
 before the blocks (one compiled cycle call per cycle from Python), `ke-qp general path` the
 numpy/pinocchio cycle. Closed-loop
 replay (`birm_logs.runs.recorded_runs.replay_closed_loop` of a recorded `ke-qp` log) is stamped
@@ -116,13 +118,15 @@ def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> di
     else:
         inner = _Drop()
     sink = TimingSink(inner, n)
+    cpu = time.process_time()
     t0 = time.perf_counter_ns()
     sink.ends[0] = t0
     simulate(scenario, planner, sink, cycles=n, compiled_blocks=blocks)
     wall = (time.perf_counter_ns() - t0) / 1e9
+    cpu = time.process_time() - cpu
     if log:
         rec.close()
-    return {"cycle_ns": np.diff(sink.ends), "sink_ns": sink.inside, "wall_s": wall}
+    return {"cycle_ns": np.diff(sink.ends), "sink_ns": sink.inside, "wall_s": wall, "cpu_s": cpu}
 
 
 def _stats(samples: Sequence[np.ndarray]) -> dict[str, float]:
@@ -163,11 +167,16 @@ def replay_once(log: Path, name: str, out: Path) -> dict[str, Any]:
     real = rr.simulate
     sinks: list[TimingSink] = []
 
+    cpus: list[float] = []
+
     def timed(scenario: Scenario, planner: Any, sink: CycleSink, **kw: Any) -> Any:
         ts = TimingSink(sink, int(kw["cycles"]))
         sinks.append(ts)
+        cpu = time.process_time()
         ts.ends[0] = time.perf_counter_ns()
-        return real(scenario, planner, ts, **kw)
+        got = real(scenario, planner, ts, **kw)
+        cpus.append(time.process_time() - cpu)
+        return got
 
     rr.simulate = timed  # type: ignore[assignment]
     try:
@@ -177,7 +186,12 @@ def replay_once(log: Path, name: str, out: Path) -> dict[str, Any]:
     finally:
         rr.simulate = real
     (ts,) = sinks
-    return {"cycle_ns": np.diff(ts.ends[: ts.k + 1]), "sink_ns": ts.inside[: ts.k], "wall_s": wall}
+    return {
+        "cycle_ns": np.diff(ts.ends[: ts.k + 1]),
+        "sink_ns": ts.inside[: ts.k],
+        "wall_s": wall,
+        "cpu_s": cpus[0],
+    }
 
 
 def replay_marginal_us(logs: dict[int, Path], name: str, tmp: Path) -> float:
@@ -210,12 +224,14 @@ def run(
     floor = daqp_contender(scenario, inputs, "rows")
     samples: dict[str, dict[str, list[np.ndarray]]] = {}
     walls: dict[str, list[float]] = {}
+    cpus: dict[str, list[float]] = {}
 
     def add(key: str, r: dict[str, Any]) -> None:
         s = samples.setdefault(key, {"cycle": [], "sink": []})
         s["cycle"].append(r["cycle_ns"])
         s["sink"].append(r["sink_ns"])
         walls.setdefault(key, []).append(r["wall_s"])
+        cpus.setdefault(key, []).append(r["cpu_s"])
 
     replay_key = "ke-qp closed-loop replay (log)"
     with tempfile.TemporaryDirectory(prefix="birm-bench-loop-") as d:
@@ -243,6 +259,7 @@ def run(
         r["cycles_per_s"] = 1e6 / r["mean_us"]
         if key in walls:
             r["wall_cycles_per_s"] = n / min(walls[key])
+            r["cpu_us"] = min(cpus[key]) / n * 1e6
         if s.get("sink") and "log" in key:
             r["recorder"] = _stats(s["sink"])
         rows.append(r)
@@ -323,7 +340,7 @@ def print_report(res: dict[str, Any], out: Any = None) -> None:
     )
     print(
         f"{'':58s} {'mean µs':>10s} {'median µs':>10s} {'p99 µs':>10s} {'raw p99':>10s}"
-        f" {'cycles/s':>10s} {'recorder med/p99 µs':>20s}",
+        f" {'cycles/s':>10s} {'CPU µs':>8s} {'recorder med/p99 µs':>20s}",
         file=out,
     )
     for r in res["rows"]:
@@ -333,7 +350,8 @@ def print_report(res: dict[str, Any], out: Any = None) -> None:
         print(
             f"{r['name']:58s} {r['mean_us']:10.2f} {r['median_us']:10.2f}"
             f" {r.get('p99_us', float('nan')):10.2f} "
-            f"{r.get('raw_p99_us', float('nan')):10.2f} {rate} {rec_s:>20s}",
+            f"{r.get('raw_p99_us', float('nan')):10.2f} {rate}"
+            f" {r.get('cpu_us', float('nan')):8.2f} {rec_s:>20s}",
             file=out,
         )
     for q in res["ratios"]:
