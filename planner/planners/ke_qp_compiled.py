@@ -67,6 +67,16 @@ class CompiledKeQp:
             int(frame.parentJoint) - 1,
             np.array(frame.placement.translation, dtype=float),
         )
+        joints = range(1, self.n + 1)
+        inertias = model.model.inertias
+        self.bodies = (
+            np.array([inertias[k].mass for k in joints], dtype=float),
+            np.array([inertias[k].lever for k in joints], dtype=float),
+            np.array([inertias[k].inertia for k in joints], dtype=float),
+        )
+        """Each joint's body (mass, centre of mass, inertia about it, in the joint's frame): M(q)
+        computed in compiled code (ke_qp_parts._mass_matrix) by the closed-loop blocks."""
+        self.has_armature = bool(np.any(np.asarray(model.model.armature) != 0.0))
         lim = planner.limits
         self.cycle_args = (
             lim.q_min,
@@ -95,7 +105,7 @@ class CompiledKeQp:
         self._entry: Any = None
         """The compiled overload of `ke_qp_slot` for the usual vectors (see `_dispatch`)."""
         self._out: tuple[Any, ...] = ()
-        self._views: tuple[list[Any], ...] = ()
+        self._views: tuple[Any, ...] = ()
         self._slot = CHUNK_CYCLES  # a chunk is made on the first step
         self._record = _RecordMaker()
 
@@ -147,7 +157,7 @@ class CompiledKeQp:
         bulk: a view made one at a time costs several times more)."""
         out = block_out(CHUNK_CYCLES, self.n, self.max_rows)
         self._out = out
-        self._views = tuple(list(out[i]) for i in (1, 2, 3, 4, 5, 7, 9, 10, 11, 14))
+        self._views = views_of(out)
         self._slot = 0
 
     def step(self, inp: CycleInput) -> CycleRecord | None:
@@ -193,25 +203,54 @@ class CompiledKeQp:
             return None
         self._slot = k + 1
         views = self._views
-        dq_cmd = views[0][k]
         ca.queries += ca._n_pair_rows
         ca._prev_pose = pose.copy()
         ca._last = None  # no `rows` call made this cycle
-        planner._last_command = dq_cmd
+        planner._last_command = views[0][k]
+        return self.record(
+            views,
+            k,
+            (code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns),
+            float(inp.t),
+            int(inp.index),
+            q,
+            dq,
+            x_ref,
+            xdot_ref,
+            pose,
+        )
+
+    def record(
+        self,
+        views: tuple[Any, ...],
+        k: int,
+        scalars: tuple[Any, ...],
+        t: float,
+        index: int,
+        q: FloatArray,
+        dq: FloatArray,
+        x_ref: FloatArray,
+        xdot_ref: FloatArray,
+        pose: FloatArray,
+    ) -> CycleRecord:
+        """The record of the cycle in slot k of an output block (`views_of` its arrays), with
+        its scalars as `ke_qp_slot` returns them, and the cycle's inputs (the per-cycle step and
+        the closed-loop blocks of planner/sim/closed_loop_block.py share it)."""
+        code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns = scalars
         hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
         if hit is None:
-            hit = self.names(row_set, views[5][k], r)
-        if planner.use_constraint_rows:
-            G, h = views[6][k][:r], views[7][k][:r]
+            hit = self.names(row_set, views[8][k], r)
+        if self.planner.use_constraint_rows:
+            G, h = views[5][k][:r], views[6][k][:r]
         else:
             G, h = self._no_rows, self._no_b
         return self._record(
             {
-                "t": float(inp.t),
-                "index": int(inp.index),
+                "t": t,
+                "index": index,
                 "q": q,
                 "dq": dq,
-                "dq_cmd": dq_cmd,
+                "dq_cmd": views[0][k],
                 "lower": views[1][k],
                 "upper": views[2][k],
                 "x": views[3][k],
@@ -220,10 +259,10 @@ class CompiledKeQp:
                 "xdot_task": views[4][k],
                 "a_rows": G,
                 "b": h,
-                "distances": views[8][k][:r],
+                "distances": views[7][k][:r],
                 "distance_points": list(hit[0]),
                 "distance_obstacles": list(hit[1]),
-                "active": views[9][k][:n_active].tolist(),
+                "active": views[9][k, :n_active].tolist() if n_active else [],
                 "iterations": iterations,
                 "residual": residual,
                 "solve_time": solve_ns * 1e-9,
@@ -299,6 +338,11 @@ def compiled_constraint(planner: Any) -> CollisionAvoidance | None:
     if ca._chain(model) is None or model.model.frames[model.ee_frame_id].parentJoint < 1:
         return None
     return ca
+def views_of(out: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Per-cycle views of a `block_out`'s record arrays (dq_cmd, lower, upper, x, xdot_task, G, h,
+    d), split in bulk: a view made one at a time costs several times more; then its row_idx and
+    active arrays as they are (a record reads them only on a name-cache miss, an active set)."""
+    return (*(list(out[i]) for i in (1, 2, 3, 4, 5, 9, 10, 11)), out[7], out[14])
 
 
 _V3 = (3,)

@@ -7,6 +7,7 @@ from planner.planners import ke_alm_kernel
 from planner.qp.solvers import alm_kkt, residuals
 from planner.robot import velocity_bounds as bounds
 from planner.safety import collision_kernel
+from planner.sim import closed_loop_kernel
 from planner.sim.warmup import warm_up
 
 
@@ -20,6 +21,7 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
         residuals.qp_data_finite,
         alm_kkt.independent_rows,
         ke_alm_kernel.ke_alm_slot,
+        closed_loop_kernel.ke_qp_block,
     ]
     for k in kernels:
         assert k.signatures, f"{k.__name__} was not compiled by warm_up"  # type: ignore[attr-defined]
