@@ -338,6 +338,8 @@ def compiled_constraint(planner: Any) -> CollisionAvoidance | None:
     if ca._chain(model) is None or model.model.frames[model.ee_frame_id].parentJoint < 1:
         return None
     return ca
+
+
 def views_of(out: tuple[Any, ...]) -> tuple[Any, ...]:
     """Per-cycle views of a `block_out`'s record arrays (dq_cmd, lower, upper, x, xdot_task, G, h,
     d), split in bulk: a view made one at a time costs several times more; then its row_idx and
