@@ -162,9 +162,9 @@ class CompiledKePlan(CompiledKeQp):
         planner._u = self._u_views[k] if plan is not None else None
         hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
         if hit is None:
-            hit = self.names(row_set, views[5][k], r)
+            hit = self.names(row_set, views[8][k], r)
         if planner.use_constraint_rows:
-            G, hrow = views[6][k][:r], views[7][k][:r]
+            G, hrow = views[5][k][:r], views[6][k][:r]
         else:
             G, hrow = self._no_rows, self._no_b
         record = self._record(
@@ -182,10 +182,10 @@ class CompiledKePlan(CompiledKeQp):
                 "xdot_task": views[4][k],
                 "a_rows": G,
                 "b": hrow,
-                "distances": views[8][k][:r],
+                "distances": views[7][k][:r],
                 "distance_points": list(hit[0]),
                 "distance_obstacles": list(hit[1]),
-                "active": views[9][k][:n_active].tolist(),
+                "active": views[9][k, :n_active].tolist() if n_active else [],
                 "iterations": iterations,
                 "residual": residual,
                 "solve_time": solve_ns * 1e-9,
