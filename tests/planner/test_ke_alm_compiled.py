@@ -76,6 +76,20 @@ def test_closed_loop_with_the_band_on_the_previous_command() -> None:
     assert not left
 
 
+@pytest.mark.parametrize(
+    "solver_settings", [{"warm": False}, {"polish": False, "scale": False}, {"tol": 1e-8}]
+)
+def test_closed_loop_with_other_solver_settings(solver_settings: dict[str, Any]) -> None:
+    """The settings the kernel reads (`alm_kernel.settings_tuple`) are the solver's."""
+    scenario = load_scenario("bridge-i")
+    general, compiled, left = _planners(scenario, solver_settings=solver_settings)
+    ref = _closed(scenario, general, 300)
+    _assert_close(ref, _closed(scenario, compiled, 300), tol=1e-9)
+    assert not left
+    if not solver_settings.get("warm", True):
+        assert compiled.solver._shape is None
+
+
 def test_open_loop_fallbacks_and_general_cycles_hand_the_memory_over() -> None:
     """Recorded states with random velocities and offsets, cycle by cycle: QPs infeasible, then
     also without the acceleration limit, then without a solution (the general path's cycles,
