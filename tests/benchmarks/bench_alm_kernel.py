@@ -8,9 +8,10 @@ Method. QP (21) of every cycle of the log (M and J from the model at the recorde
 velocity, bounds and damper rows as logged), solved in order with the warm start of the run: the
 Python solver's memory before each solve is kept, and the compiled one is timed from that same
 memory. Per QP the best of the repeats (preemption filtered out), then median and p99 over the
-QPs. The compiled figure is a call from Python (`alm_solve`'s dispatcher typing its arguments, a
-few µs) and so an upper bound on the solve inside the compiled cycle (whose records' solve_time
-shows it). The outer/inner iteration counts of the two are compared as they are timed.
+QPs. The compiled solve is timed through numba's dispatcher (which types its 16 arguments) and
+through the overload's entry point (what a caller that keeps it pays: unboxing the arguments);
+both are calls from Python, so upper bounds on the solve inside the compiled cycle (whose
+records' solve_time shows it). The outer/inner iteration counts are compared as they are timed.
 """
 
 from __future__ import annotations
@@ -33,9 +34,36 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "solvers"))
 
-from test_alm_kernel import _compiled, _recorded_qps
+from test_alm_kernel import _recorded_qps
 
+from planner.qp.problem import VelocityQP
 from planner.qp.solvers.alm import ALMSolver
+from planner.qp.solvers.alm_kernel import alm_solve, settings_tuple
+
+
+def _args(solver: ALMSolver, qp: VelocityQP) -> tuple[Any, ...]:
+    """`alm_solve`'s arguments for qp from the solver's memory (as tests/solvers/
+    test_alm_kernel.py builds them)."""
+    n = qp.n
+    k = qp.J.shape[0] + 2 * n + qp.A.shape[0]
+    return (
+        qp.H,
+        qp.linear,
+        qp.J,
+        qp.xdot,
+        qp.lower,
+        qp.upper,
+        qp.A,
+        qp.b,
+        settings_tuple(solver),
+        np.zeros(0) if solver._y is None else solver._y,
+        (-1, -1, -1) if solver._shape is None else solver._shape,
+        float(solver._rho),
+        np.zeros(0) if solver._x is None else solver._x,
+        np.empty(n),
+        np.empty(n),
+        np.empty(k),
+    )
 
 
 def run(log: str, repeats: int) -> dict[str, Any]:
@@ -45,24 +73,40 @@ def run(log: str, repeats: int) -> dict[str, Any]:
     for qp in qps:  # the run's warm start: the memory before each solve
         memories.append((solver._shape, solver._y, solver._rho, solver._x))
         solver.solve(qp)
-    py = np.full(len(qps), np.iinfo(np.int64).max)
-    jit = np.full(len(qps), np.iinfo(np.int64).max)
+    args = []
+    for i, qp in enumerate(qps):
+        solver._shape, solver._y, solver._rho, solver._x = memories[i]
+        args.append(_args(solver, qp))
+    py, disp, entry_ns = (np.full(len(qps), np.iinfo(np.int64).max) for _ in range(3))
     same = 0
     clock = time.perf_counter_ns
-    _compiled(ALMSolver(), qps[0])  # compiled (or loaded from the cache) before timing
+    alm_solve(*args[0])  # compiled (or loaded from the cache) before timing
+    dispatcher: Any = alm_solve
+    overloads = getattr(dispatcher, "overloads", None)
+    entry = alm_solve
+    if overloads is not None:  # the overload itself, as the compiled cycle's caller keeps it
+        entry = overloads[tuple(dispatcher.typeof_pyval(a) for a in args[0])].entry_point
     for _ in range(repeats):
         for i, qp in enumerate(qps):
             solver._shape, solver._y, solver._rho, solver._x = memories[i]
+            a = args[i]
             t0 = clock()
-            _, outer, inner, _ = _compiled(solver, qp)
+            _, outer, inner, *_ = alm_solve(*a)
             t1 = clock()
-            res = solver.solve(qp)
+            entry(*a)
             t2 = clock()
-            jit[i] = min(jit[i], t1 - t0)
-            py[i] = min(py[i], t2 - t1)
+            res = solver.solve(qp)
+            t3 = clock()
+            disp[i] = min(disp[i], t1 - t0)
+            entry_ns[i] = min(entry_ns[i], t2 - t1)
+            py[i] = min(py[i], t3 - t2)
             same += outer == res.iterations and inner == res.inner_iterations
     rows = []
-    for name, ns in (("alm python (ALMSolver.solve)", py), ("alm compiled (alm_solve)", jit)):
+    for name, ns in (
+        ("alm python (ALMSolver.solve)", py),
+        ("alm compiled (alm_solve dispatcher)", disp),
+        ("alm compiled (its overload's entry)", entry_ns),
+    ):
         us = ns / 1e3
         rows.append(
             {
@@ -72,16 +116,16 @@ def run(log: str, repeats: int) -> dict[str, Any]:
                 "qps": len(qps),
             }
         )
-    ratio = rows[0]["median_us"] / rows[1]["median_us"]
+    ratio = rows[0]["median_us"] / rows[2]["median_us"]
     return {
         "bench": "alm_kernel",
         "config": {"log": log, "repeats": repeats, "same_counts": same / (repeats * len(qps))},
         "rows": rows,
         "ratios": [
             {
-                "name": "alm python / alm compiled, per solve",
+                "name": "alm python / alm compiled (entry), per solve",
                 "value": ratio,
-                "baseline": "alm compiled",
+                "baseline": "alm compiled (its overload's entry)",
                 "goal": None,
                 "met": None,
             }
@@ -98,7 +142,7 @@ def main() -> None:
     args = ap.parse_args()
     res = run(args.log, args.repeats)
     for r in res["rows"]:
-        print(f"{r['name']:34s} median {r['median_us']:8.1f} µs  p99 {r['p99_us']:8.1f} µs")
+        print(f"{r['name']:38s} median {r['median_us']:8.1f} µs  p99 {r['p99_us']:8.1f} µs")
     for r in res["ratios"]:
         print(f"{r['name']}: {r['value']:.1f}×")
     print(f"outer and inner iterations equal on {res['config']['same_counts']:.1%} of the solves")
