@@ -62,8 +62,23 @@ def _path_tables(path: Any) -> tuple[FloatArray, ...] | None:
     if type(path) is not WaypointPath:
         return None
     starts: FloatArray = np.array(path._start_list, dtype=np.float64)  # type: ignore[attr-defined]
-    w = path.waypoints
-    return (starts, np.ascontiguousarray(w[:-1]), np.diff(w, axis=0), path.durations.copy(), w)
+    w = _plain(path.waypoints, copy=True)
+    return (starts, _plain(w[:-1], copy=True), np.diff(w, axis=0), _plain(path.durations, True), w)
+
+
+def _plain(a: Any, copy: bool = False) -> FloatArray:
+    """`a` as the one array type the block kernel is compiled for (float64, C-ordered, writeable):
+    another layout or a read-only array would make numba compile another version of it, seconds
+    inside a run. As it is when it already is one (and `copy` is not asked for)."""
+    if (
+        not copy
+        and type(a) is np.ndarray
+        and a.dtype == np.float64
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
+        return a
+    return np.array(a, dtype=np.float64, order="C")
 
 
 def _signal_rows(signals: tuple[DriftSignal, ...]) -> tuple[FloatArray, ...] | None:
@@ -173,17 +188,16 @@ class KeQpBlocks:
         self.q_next, self.dq_next = np.empty(n), np.empty(n)
         last = planner._last_command
         prev = ca._prev_pose
-        q = np.ascontiguousarray(q, dtype=float)
-        dq = np.ascontiguousarray(dq, dtype=float)
+        q, dq = _plain(q), _plain(dq)
         done = ke_qp_block(
             k0,
             b,
             self.dt,
             q,
             dq,
-            dq if last is None else last,
+            dq if last is None else _plain(last),
             self.command_anchor,
-            q[:0] if prev is None else prev,
+            q[:0] if prev is None else _plain(prev),
             prev is not None,
             self.path,
             self.pose_mode,
