@@ -34,6 +34,15 @@ def njit_inline(fn: F) -> F:
     return cast(F, _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn))
 
 
+def njit_keeping_gil(fn: F) -> F:
+    """`njit`, but the call keeps the interpreter lock: for the outermost call of a cycle that a
+    Python thread runs beside (ke-plan's re-plan worker). Releasing it for a few microseconds
+    of compiled work hands the interpreter to that thread, and taking it back waits up to the
+    switch interval (planner/planners/replan.py); the functions it calls are compiled into it,
+    so only the outermost one decides."""
+    return cast(F, _numba_njit(cache=True, nogil=False, error_model="numpy")(fn))
+
+
 _F64 = np.dtype(np.float64)
 
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_keeping_gil
 from planner.planners.ke_qp_kernel import (
     DONE_BOUNDS_RELAXED,
     DONE_OK,
@@ -325,7 +325,7 @@ def ke_plan_cycle(
     return done
 
 
-@njit
+@njit_keeping_gil
 def ke_plan_slot(
     q: FloatArray,
     dq: FloatArray,
@@ -351,7 +351,11 @@ def ke_plan_slot(
 ) -> tuple[int, int, int, float, int, int, float, float, int]:
     """`ke_plan_cycle` for one closed-loop cycle into slot k, and the slot's scalars (code,
     n_rows, row_set, min_clr, n_active, iterations, residual, kinetic_energy, solve_ns), as
-    `ke_qp_kernel.ke_qp_slot` (arrays stay in the caller's outputs: no boxing per cycle)."""
+    `ke_qp_kernel.ke_qp_slot` (arrays stay in the caller's outputs: no boxing per cycle).
+
+    It keeps the interpreter lock (`njit_keeping_gil`): in `thread` mode a release of ~30 µs
+    would give the re-plan worker the interpreter, and the cycle would wait up to the switch
+    interval (0.25 ms) to get it back after the call."""
     work = cycle_work(q.shape[0], out[7].shape[1])
     code = ke_plan_cycle(
         q,

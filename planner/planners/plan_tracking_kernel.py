@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_keeping_gil
 from planner.robot.frames import quat_matrix
 
 FloatArray = NDArray[np.float64]
@@ -161,3 +161,19 @@ def plan_tracking_velocity(
     for i in range(q.shape[0]):
         u[i] = v_next[i] + gain * (q_now[i] - q[i])
     return u
+
+
+@njit_keeping_gil
+def plan_deviation(
+    q_nodes: FloatArray, v_nodes: FloatArray, t0: float, h: float, t: float, q: FloatArray
+) -> float:
+    """max_i |q_i − q_plan,i(t)|, the first of equal ones as Python's `max` takes it (the
+    re-planner's joint test, asked every cycle). It keeps the interpreter lock
+    (`njit_keeping_gil`): called from the cycle beside the re-plan thread."""
+    _, q_plan = plan_sample(q_nodes, v_nodes, t0, h, t)
+    worst = 0.0
+    for i in range(q.shape[0]):
+        d = abs(q[i] - q_plan[i])
+        if i == 0 or d > worst:
+            worst = d
+    return worst

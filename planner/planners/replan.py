@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from planner.planners.base import CycleInput
 from planner.planners.ke_plan import PlanView
 from planner.planners.path_plan import PathPlan, PathPlanner, PathPlanSettings
+from planner.planners.plan_tracking_kernel import plan_deviation
 from planner.robot.platform_motion import ZERO_RATE, pose_rate
 
 FloatArray = NDArray[np.float64]
@@ -276,9 +277,10 @@ class Replanner:
             return ""
         if _pose_distance(np.asarray(inp.base_pose, float), plan.pose_at(t)) > s.pose_tolerance_m:
             return "pose"
-        _, q_plan = plan.sample(t)
-        q = np.asarray(inp.q, float).tolist()
-        if max(abs(a - b) for a, b in zip(q, q_plan.tolist(), strict=True)) > s.joint_tolerance:
+        q = np.asarray(inp.q, dtype=float)
+        if q.shape != plan.q.shape[1:]:
+            raise ValueError(f"q has shape {q.shape}, the plan's joints {plan.q.shape[1:]}")
+        if plan_deviation(plan.q, plan.v, plan.t0, plan.h, t, q) > s.joint_tolerance:
             return "joints"
         return ""
 

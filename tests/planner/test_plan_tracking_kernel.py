@@ -78,6 +78,19 @@ def test_plan_sample_is_linear_velocity_and_its_integral() -> None:
         np.testing.assert_allclose(qt, q[j] + v[j] * tau + 0.5 * a * tau * tau, atol=1e-14)
 
 
+def test_plan_deviation_is_the_largest_joint_offset_from_the_plan() -> None:
+    """The re-planner's joint test (replan.Replanner._reason), compiled, against the Python
+    `max` over the joints it replaced."""
+    rng = np.random.default_rng(3)
+    q_nodes, v_nodes = rng.normal(size=(4, 5)), rng.normal(size=(4, 5))
+    for t in (0.0, 1.3, 2.0, 5.9, 8.0):
+        q = rng.normal(size=5)
+        _, q_plan = kernel.plan_sample(q_nodes, v_nodes, 1.0, 2.0, t)
+        expected = max(abs(a - b) for a, b in zip(q.tolist(), q_plan.tolist(), strict=True))
+        assert kernel.plan_deviation(q_nodes, v_nodes, 1.0, 2.0, t, q) == expected
+    assert kernel.plan_deviation(q_nodes, v_nodes, 1.0, 2.0, 0.0, q_nodes[0].copy()) == 0.0
+
+
 def _short_scenario() -> Scenario:
     """Bridge-I's first segment only (P1 → P2, 30 s), as tests/planner/test_ke_plan.py."""
     text = builtin_scenario_text("bridge-i")
