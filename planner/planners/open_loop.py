@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 
 from planner.errors import InvalidStateError
 from planner.planners.base import CycleInput, Planner
+from planner.planners.block_records import BlockRecord, SolvedBlock
 from planner.planners.cycle_record import CycleRecord
 from planner.planners.ke import KineticEnergyPlanner
-from planner.planners.ke_qp_compiled import STATUS_OF_CODE, CompiledKeQp
+from planner.planners.ke_qp_compiled import CompiledKeQp
 from planner.planners.ke_qp_kernel import NOT_DONE, block_out
 
 FloatArray = NDArray[np.float64]
@@ -179,70 +180,22 @@ class _BatchPlan:
     def _emit(
         self, states: RecordedStates, out: tuple[Any, ...], start: int, stop: int
     ) -> Iterator[CycleRecord]:
-        fixed, planner, ca = self.fixed, self.planner, self.ca
-        (code_a, dq_cmd_a, lower_a, upper_a, x_a, xdot_task_a, n_rows_a, row_idx, row_set_a) = out[
-            :9
-        ]
-        G_a, h_a, d_a, min_clr_a, n_active_a, active_a, iters_a, residual_a, ke_a = out[9:18]
-        solve_ns_a = out[18]
-        use_rows = planner.use_constraint_rows
-        no_rows, no_b = fixed._no_rows, fixed._no_b
-        t = states.t[start:stop].tolist()
-        index = states.index[start:stop].tolist()
-        q, dq = list(states.q[start:stop]), list(states.dq[start:stop])
-        x_ref, xdot_ref = list(states.x_ref[start:stop]), list(states.xdot_ref[start:stop])
-        pose = list(states.base_pose[start:stop])
-        dq_cmd, lower, upper = list(dq_cmd_a), list(lower_a), list(upper_a)
-        x, xdot_task = list(x_a), list(xdot_task_a)
-        n_rows, n_active = n_rows_a.tolist(), n_active_a.tolist()
-        iters, residual = iters_a.tolist(), residual_a.tolist()
-        ke = ke_a.tolist()
-        solve_s = (solve_ns_a * 1e-9).tolist()
-        min_clr = min_clr_a.tolist()
-        codes = code_a.tolist()
-        row_sets = row_set_a.tolist()
-        G_all, h_all, d_all = list(G_a), list(h_a), list(d_a)
-        active = active_a.tolist()
-        record = fixed._record
-        names = fixed.names
-        status = STATUS_OF_CODE
-        for j in range(stop - start):
-            code = codes[j]
+        """The block's records in order: a `BlockRecord` (fields made on first access) for a
+        cycle the compiled loop solved, `planner.step`'s record for one it left."""
+        planner, ca = self.planner, self.ca
+        block = SolvedBlock(self.fixed, states, out, start, stop)
+        new = object.__new__
+        codes = block.codes
+        for j, code in enumerate(codes):
             if code == NOT_DONE:
                 # off the compiled path: the planner's own step, with the memory it would have
                 k = start + j
                 ca._prev_pose = None if k == 0 else states.base_pose[k - 1].copy()
                 yield planner.step(states.cycle(k))
                 continue
-            r = n_rows[j]
-            hit = names(row_sets[j], row_idx[j], r)
-            yield record(
-                {
-                    "t": t[j],
-                    "index": index[j],
-                    "q": q[j],
-                    "dq": dq[j],
-                    "dq_cmd": dq_cmd[j],
-                    "lower": lower[j],
-                    "upper": upper[j],
-                    "x": x[j],
-                    "x_ref": x_ref[j],
-                    "xdot_ref": xdot_ref[j],
-                    "xdot_task": xdot_task[j],
-                    "a_rows": G_all[j][:r] if use_rows else no_rows,
-                    "b": h_all[j][:r] if use_rows else no_b,
-                    "distances": d_all[j][:r],
-                    "distance_points": list(hit[0]),
-                    "distance_obstacles": list(hit[1]),
-                    "active": active[j][: n_active[j]],
-                    "iterations": iters[j],
-                    "residual": residual[j],
-                    "solve_time": solve_s[j],
-                    "status": status[code],
-                    "kinetic_energy": ke[j],
-                    "base_pose": pose[j],
-                    "min_clearance": min_clr[j],
-                }
-            )
+            record: BlockRecord = new(BlockRecord)
+            record._block = block
+            record._j = j
+            yield record
         if codes[-1] != NOT_DONE:  # as step leaves it (a step above set it otherwise)
-            planner._last_command = dq_cmd[-1]
+            planner._last_command = out[1][-1]
