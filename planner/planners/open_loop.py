@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.errors import InvalidStateError
@@ -88,6 +87,15 @@ class _BatchPlan:
         self.fixed = fixed
         self.planner = fixed.planner
         self.ca = fixed.ca
+        pm = fixed.planner.model.model
+        bodies = list(pm.inertias)[1:]  # body k moved by joint k (0: the universe)
+        self.inertia_args = (
+            np.array([b.mass for b in bodies], dtype=float),
+            np.array([b.lever for b in bodies], dtype=float).reshape(-1, 3),
+            np.array([b.inertia for b in bodies], dtype=float).reshape(-1, 3, 3),
+            np.array(pm.armature, dtype=float),
+        )
+        """M(q)'s data for `open_loop_kernel.mass_matrices` (mass, centre, inertia, armature)."""
 
     @classmethod
     def of(cls, planner: Planner, states: RecordedStates | None) -> _BatchPlan | None:
@@ -145,17 +153,14 @@ class _BatchPlan:
         start: int,
         stop: int,
     ) -> tuple[Any, ...]:
-        from planner.planners.open_loop_kernel import open_loop_block
+        from planner.planners.open_loop_kernel import mass_matrices, open_loop_block
 
         fixed = self.fixed
-        model = self.planner.model
-        n = model.n
+        n = fixed.n
         b = stop - start
         M = np.empty((b, n, n))
-        pm, pd = model.model, model.data
-        crba = pin.crba
-        for j in range(b):
-            M[j] = crba(pm, pd, q[start + j])
+        # pinocchio's crba to rounding (~1e-15 relative), without a Python call per cycle
+        mass_matrices(q[start:stop], fixed.model_args[0], *self.inertia_args, M)
         out = block_out(b, n, fixed.max_rows)
         prev = pose[start - 1] if start > 0 else pose[start]
         open_loop_block(
