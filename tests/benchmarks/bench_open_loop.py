@@ -8,8 +8,12 @@ to MCAP by the Recorder; its cycles are read back (`read_cycles`) as `birm repla
 open-loop` reads them. Contenders, each over every recorded state, run one after the other in
 each repeat (so a burst of load on this shared machine hits all of them); best of the repeats:
 
-* ``batched``: `open_loop_records(planner, states)` (planner/planners/open_loop.py), every
-  record built and dropped;
+* ``batched``: `open_loop_records(planner, states)` (planner/planners/open_loop.py): every cycle
+  solved, its record made (one object: planner/planners/block_records.py) and dropped, no field
+  read (a record's fields are built on the first read);
+* ``batched, fields read``: the same, and one field of every record read, which builds all its
+  fields (the views of the block's arrays, the names, the active set): what a consumer that uses
+  every record (the recorder, a list kept for analysis) pays;
 * ``cycle by cycle``: the same with `batched=False` (`planner.step` per cycle: `ke-qp`'s compiled
   cycle, planner/planners/ke_qp_compiled.py);
 * ``general path``: cycle by cycle with `compiled_cycle=False` (`KineticEnergyPlanner`'s numpy /
@@ -75,6 +79,14 @@ def _drain(planner: Any, states: RecordedStates, batched: bool) -> Callable[[], 
     def run() -> None:
         for _ in open_loop_records(planner, states, batched=batched):
             pass
+
+    return run
+
+
+def _drain_fields(planner: Any, states: RecordedStates) -> Callable[[], None]:
+    def run() -> None:
+        for r in open_loop_records(planner, states, batched=True):
+            r.dq_cmd  # noqa: B018  # builds every field of the record
 
     return run
 
@@ -161,6 +173,7 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
         statuses = {s: sum(r.status == s for r in got) for s in sorted({r.status for r in got})}
         contenders: dict[str, Callable[[], Any]] = {
             "batched": _drain(planner_b, states, True),
+            "batched, fields read": _drain_fields(planner_b, states),
             "cycle by cycle": _drain(planner_c, states, False),
             "general path, cycle by cycle": _drain(planner_g, states, False),
             "pink solve_ik (no rows)": _pink(scenario, states),
@@ -215,6 +228,7 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
 
     ratios = [
         ratio("batched", "cycle by cycle"),
+        ratio("batched, fields read", "cycle by cycle"),
         ratio("batched", "general path, cycle by cycle"),
         ratio("cycle by cycle", "general path, cycle by cycle"),
         ratio("batched", "pink solve_ik (no rows)"),
@@ -229,6 +243,12 @@ def run(cycles: int, repeats: int) -> dict[str, Any]:
             "value": by["batched"]["cpu_us"],
             "limit": 1e6 / TARGET_CYCLES_PER_S,
             "met": bool(by["batched"]["cpu_us"] <= 1e6 / TARGET_CYCLES_PER_S),
+        },
+        {
+            "name": "open loop ke-qp batched, fields read, µs/cycle (CPU) [issue 18: >= 100k/s]",
+            "value": by["batched, fields read"]["cpu_us"],
+            "limit": 1e6 / TARGET_CYCLES_PER_S,
+            "met": bool(by["batched, fields read"]["cpu_us"] <= 1e6 / TARGET_CYCLES_PER_S),
         },
         {
             "name": "open loop batched records == cycle by cycle (1e-12)",
