@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import os
 import struct
-import zlib
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +36,7 @@ from birm_logs.errors import (
     TruncatedLogError,
 )
 from birm_logs.mcap.constants import MAGIC
+from birm_logs.mcap.crc import crc32
 
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
@@ -189,7 +190,7 @@ class McapFile:
             head = struct.pack(
                 "<BQQQ", OP_FOOTER, 20, footer.summary_start, footer.summary_offset_start
             )
-            if zlib.crc32(head, zlib.crc32(data)) != footer.summary_crc:
+            if crc32(head, crc32(data, 0)) != footer.summary_crc:
                 raise CorruptLogError(
                     "summary section fails its CRC", self.path, offset=footer.summary_start
                 )
@@ -236,7 +237,7 @@ class McapFile:
             return False
         crc = 0
         for at in range(0, end, _CRC_BLOCK):
-            crc = zlib.crc32(self.read_at(at, min(_CRC_BLOCK, end - at)), crc)
+            crc = crc32(self.read_at(at, min(_CRC_BLOCK, end - at)), crc)
         return crc == want
 
     # -- chunks -----------------------------------------------------------------------------
@@ -301,6 +302,17 @@ def iter_records(
         p += 9 + ln
 
 
+_local = threading.local()
+
+
+def _decompressor() -> zstandard.ZstdDecompressor:
+    """This thread's zstd context, made once (a context is not for two threads at a time)."""
+    dz: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
+    if dz is None:
+        dz = _local.zstd = zstandard.ZstdDecompressor()
+    return dz
+
+
 def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
     """Decompress a Chunk record body and check its CRC."""
     try:
@@ -333,7 +345,7 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
                 raise CorruptChunkError(
                     "zstd frame size disagrees with the chunk", path, offset=offset
                 )
-            data = zstandard.ZstdDecompressor().decompress(comp, max_output_size=usize)
+            data = _decompressor().decompress(comp, max_output_size=usize)
         elif compression == "lz4":
             import lz4.frame  # type: ignore[import-not-found]
 
@@ -352,7 +364,7 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
         raise LogError("lz4 chunks need the lz4 package", path) from None
     if len(data) != usize:
         raise CorruptChunkError("chunk decompresses to the wrong size", path, offset=offset)
-    if crc != 0 and zlib.crc32(data) != crc:
+    if crc != 0 and crc32(data, 0) != crc:
         raise CorruptChunkError("chunk fails its CRC", path, offset=offset)
     return ChunkData(offset, data, start, end)
 
