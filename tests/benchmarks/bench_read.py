@@ -9,7 +9,8 @@ Two logs: synthetic cycles (birm_logs.testing, 8 distance pairs, random values: 
 poorly, an upper bound of the bytes per cycle) and a recorded closed-loop `ke-qp` run of
 `bridge-i` (the Foxglove channels included, as every birm log carries them, in chunks of their
 own that the reader leaves closed: the "needed chunks" floor is what it must decompress and
-check). Times are the process's CPU time, best of the repeats (the code is single-threaded:
+check; with zlib's CRC-32, as the floor was first measured, and with the one the reader uses,
+ISA-L's). Times are the process's CPU time, best of the repeats (the code is single-threaded:
 "per core").
 """
 
@@ -37,6 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_logs import birm_write, plain_read
 
 import birm_logs
+from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
+from birm_logs.mcap.crc import crc32 as reader_crc32
 from birm_logs.mcap.reader import McapFile
 from birm_logs.runs.recorded_runs import record_simulation
 from birm_logs.testing import synthetic_cycles
@@ -46,6 +49,14 @@ TARGET_CYCLES_PER_S = 1_000_000.0
 NEEDED = "zstd + crc32, needed chunks"
 """The integrity floor of the strict reader: decompress and check the chunks it opens (those
 holding the birm channels) and, when it leaves others closed, the file's data-section CRC."""
+NEEDED_READER = "zstd + reader's crc32, needed"
+"""The same floor with the CRC-32 the reader checks with (birm_logs/mcap/crc.py: ISA-L's where
+installed), the floor of the reader as it is built."""
+LOGGED = "logged columns only"
+"""`birm_logs.io.log_reader.read_cycles_arrow`: the table of what the log holds, without the
+columns the analysis derives per cycle (measured kinetic energy, tracking error, clearance:
+forward kinematics, M(q) and capsule–polytope distances, birm_logs/analysis/measured_kernel.py)
+that `birm_logs.read_cycles_arrow` adds."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
 
 
@@ -93,16 +104,28 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
 
     needed, skips = _needed(path, chunks)
 
-    def needed_zstd_crc() -> None:
-        for c in needed:
-            zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
-        if skips:  # the data-section CRC that vouches for the chunks left closed
-            with McapFile(path) as f:
-                footer = f.footer()
-                assert footer is not None and f.data_section_intact(footer)
+    with McapFile(path) as f:
+        footer = f.footer()
+        assert footer is not None and (not skips or f.data_section_intact(footer))
+        data_end = footer.summary_start - 13  # the DataEnd record: its CRC covers what is before
+
+    def needed_with(crc: Callable[[bytes, int], int]) -> Callable[[], None]:
+        def run() -> None:
+            for c in needed:
+                crc(dz.decompress(c.data, max_output_size=c.uncompressed_size), 0)
+            if skips:  # the data-section CRC that vouches for the chunks left closed
+                value = 0
+                with open(path, "rb") as f:
+                    for at in range(0, data_end, 8 << 20):
+                        value = crc(f.read(min(8 << 20, data_end - at)), value)
+
+        return run
 
     def arrow() -> None:
         birm_logs.read_cycles_arrow(path)
+
+    def logged() -> None:
+        logged_cycles_arrow(path)
 
     row: dict[str, Any] = {
         "log": path.name,
@@ -114,7 +137,9 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     for name, fn in (
         ("zstd", zstd),
         ("zstd + crc32", zstd_crc),
-        (NEEDED, needed_zstd_crc),
+        (NEEDED, needed_with(zlib.crc32)),
+        (NEEDED_READER, needed_with(reader_crc32)),
+        (LOGGED, logged),
         ("read_cycles_arrow", arrow),
     ):
         row[name] = _cpu(fn, repeat)
@@ -137,7 +162,14 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
     targets: list[dict[str, Any]] = []
     for r in rows:
         arrow = r["read_cycles_arrow"]
-        for base in ("zstd", "zstd + crc32", NEEDED, "plain decode loop"):
+        for base in (
+            "zstd",
+            "zstd + crc32",
+            NEEDED,
+            NEEDED_READER,
+            LOGGED,
+            "plain decode loop",
+        ):
             if base in r:
                 ratios.append(
                     {
@@ -181,7 +213,15 @@ def print_report(res: dict[str, Any]) -> None:
             f"{r['needed_bytes_per_cycle']:.0f} in the chunks the reader opens; zstd "
             f"{r['zstd GB/s']:.2f} GB/s of output"
         )
-        for key in ("zstd", "zstd + crc32", NEEDED, "read_cycles_arrow", "plain decode loop"):
+        for key in (
+            "zstd",
+            "zstd + crc32",
+            NEEDED,
+            NEEDED_READER,
+            LOGGED,
+            "read_cycles_arrow",
+            "plain decode loop",
+        ):
             if key in r:
                 print(
                     f"  {key:28s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
