@@ -168,16 +168,30 @@ def _seed(run: RunInfo) -> int:
     return int(value) if isinstance(value, int | float) else 0
 
 
+REPLAYED_VECTORS = frozenset({"q", "dq", "x_ref", "xdot_ref", "base_pose"})
+"""The vector fields a replay reads from a log (columns ``q_0`` …), with ``t`` and ``index``."""
+
+
+def _replayed(column: str) -> bool:
+    if column in ("t", "index"):
+        return True
+    field, _, i = column.rpartition("_")
+    return field in REPLAYED_VECTORS and i.isdigit()
+
+
 def _replay_inputs(
     log: Path, planner_name: str, mode: str, *, require_cycles: bool
 ) -> tuple[RunInfo, Scenario, pd.DataFrame, Planner, RunInfo]:
     """The recorded run, its scenario and cycles, the planner to replay them with, and the
     replay's own run description."""
-    from birm_logs.io.log_reader import read_cycles, read_run
+    from birm_logs.io.log_reader import read_cycles_arrow, read_run
 
     run = read_run(log)
     scenario = scenario_of_log(run, log)
-    frame = read_cycles(log)
+    table = read_cycles_arrow(log)
+    # only the columns a replay feeds the planner: the list columns (a_rows, names, ...) cost
+    # ~25 us a cycle in pandas, 5x the whole read
+    frame = table.select([c for c in table.column_names if _replayed(c)]).to_pandas()
     if require_cycles and len(frame) == 0:
         raise LogError(f"{log}: no cycles to replay", log)
     planner = make_planner(planner_name, scenario)
