@@ -30,9 +30,11 @@ from planner.planners.ke_qp_kernel import NOT_DONE, block_out
 
 FloatArray = NDArray[np.float64]
 
-BLOCK_CYCLES = 2048
-"""Cycles per compiled call: large enough that the call's cost vanishes, small enough that the
-block's arrays (about 3 kB per cycle) stay in cache-friendly sizes."""
+BLOCK_CYCLES = 512
+"""Cycles per compiled call: enough that the call's own cost is small per cycle, few
+enough that a block's outputs (~4 kB a cycle: G holds every damper row; ~2 MB) come from memory
+the allocator reuses once a consumer has dropped a block's records. At 2048 cycles (8 MB) each
+block took fresh pages from the system: 0.67 page faults a cycle, ~1.5 µs of a ~15 µs cycle."""
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ single-threaded, and on a shared machine the CPU time is the cost a core pays); 
 (≥ 100,000 cycles/s, issue 18) is read on the CPU time. The batched records are also compared
 with the cycle-by-cycle ones (to 1e-12; solve times excepted) and with the general path's. The
 latency of one cycle (median and p99, each cycle's best over the repeats) is timed for the
-cycle-by-cycle contenders; a batched cycle has none of its own (blocks of 2048).
+cycle-by-cycle contenders; a batched cycle has none of its own (blocks of 512).
 """
 
 from __future__ import annotations
