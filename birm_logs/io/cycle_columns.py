@@ -197,6 +197,73 @@ def _fixed_columns(
     return [(f"{name}_{i}", pa.array(mat[:, i], mask=mask[:, i])) for i in range(width)]
 
 
+FixedParts = dict[str, list[tuple[np.ndarray, np.ndarray]]]
+"""A vector field's (offsets, values) in each decoded chunk, in order (`parts_to_arrow`)."""
+
+
+def _fixed_columns_of_parts(
+    name: str, parts: list[tuple[np.ndarray, np.ndarray]], n: int, nominal: int
+) -> list[tuple[str, pa.Array]]:
+    """`_fixed_columns` of the parts concatenated, written straight into the columns when every
+    cycle has the same width (the usual log): no concatenation of the field's values first."""
+    counts = [np.diff(o) for o, _ in parts]
+    width = max([nominal, *(int(c.max()) for c in counts if c.size)])
+    if not n or not all((c == width).all() for c in counts):
+        offsets, values = _concat_list(parts)
+        return _fixed_columns(name, offsets, values, n, nominal)
+    columns = [np.empty(n) for _ in range(width)]
+    at = 0
+    for c, (_, values) in zip(counts, parts, strict=True):
+        m = c.size
+        mat = values.reshape(m, width)
+        for i in range(width):
+            columns[i][at : at + m] = mat[:, i]
+        at += m
+    return [(f"{name}_{i}", pa.array(columns[i])) for i in range(width)]
+
+
+def _concat_list(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """One field's (offsets, values) of the parts as `Columns.concat` joins them."""
+    joined = Columns.concat([_one_list("f", o, v) for o, v in parts])
+    return joined.lists["f"]
+
+
+def _one_list(name: str, offsets: np.ndarray, values: np.ndarray) -> Columns:
+    c = Columns(len(offsets) - 1)
+    c.lists[name] = (offsets, values)
+    return c
+
+
+FIXED_FIELDS = (*JOINT_FIELDS, *VECTOR_WIDTHS, "base_pose", "plan_velocity")
+"""The vector fields the table has one column per entry of."""
+
+
+def parts_to_arrow(
+    parts: list[Columns],
+    names: NameTable,
+    path: Path,
+    schema_version: int,
+    joints: Joints | None,
+    *,
+    measured_only: bool = False,
+) -> pa.Table:
+    """``columns_to_arrow(Columns.concat(parts), ...)``, the same table, without joining the
+    vector fields of the chunks before they are split into their columns (a copy of ~40 % of a
+    cycle's bytes into memory used once)."""
+    if measured_only or len(parts) < 2:
+        return columns_to_arrow(
+            Columns.concat(parts), names, path, schema_version, joints, measured_only=measured_only
+        )
+    rest = Columns.concat(
+        [
+            Columns(p.n, p.scalars, {k: v for k, v in p.lists.items() if k not in FIXED_FIELDS})
+            for p in parts
+        ]
+    )
+    fixed = {name: [p.lists[name] for p in parts] for name in FIXED_FIELDS}
+    return columns_to_arrow(rest, names, path, schema_version, joints, fixed_parts=fixed)
+
+
 def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
     if offsets[-1] < 2**31 - 1:
         return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)), values)
@@ -230,23 +297,31 @@ def columns_to_arrow(
     joints: Joints | None,
     *,
     measured_only: bool = False,
+    fixed_parts: FixedParts | None = None,
 ) -> pa.Table:
     """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
     widest record when the log's URDF is unusable. ``measured_only`` (a field log): ``t``,
     ``index`` and the vector columns of ``measured_fields``; the planner's columns are absent,
-    not NaN."""
+    not NaN. ``fixed_parts`` (`parts_to_arrow`): the vector fields of FIXED_FIELDS per chunk,
+    ``cols`` holding the others."""
     if measured_only:
         return _measured_table(cols, path, schema_version, joints)
     n = cols.n
+
+    def fixed_columns(name: str, width: int) -> list[tuple[str, pa.Array]]:
+        if fixed_parts is not None:
+            return _fixed_columns_of_parts(name, fixed_parts[name], n, width)
+        return _fixed_columns(name, *cols.lists[name], n, width)
+
     n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
         ("t", pa.array(cols.scalars["t"])),
         ("index", pa.array(cols.scalars["index"])),
     ]
     for name in JOINT_FIELDS:
-        out += _fixed_columns(name, *cols.lists[name], n, n_joints)
+        out += fixed_columns(name, n_joints)
     for name, width in VECTOR_WIDTHS.items():
-        out += _fixed_columns(name, *cols.lists[name], n, width)
+        out += fixed_columns(name, width)
     for name in LIST_FIELDS:
         offsets, values = cols.lists[name]
         if name == "distance_points":
@@ -267,11 +342,11 @@ def columns_to_arrow(
             )
         else:
             out.append((RENAMED.get(name, name), pa.array(cols.scalars[name])))
-    out += _fixed_columns("base_pose", *cols.lists["base_pose"], n, POSE_WIDTH)
+    out += fixed_columns("base_pose", POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
         # a planner with a plan layer (ke-plan): its columns, absent from every other log
-        out += _fixed_columns("plan_velocity", *cols.lists["plan_velocity"], n, n_joints)
+        out += fixed_columns("plan_velocity", n_joints)
         out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
         out.append(
             (

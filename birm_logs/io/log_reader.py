@@ -15,7 +15,6 @@ import pyarrow as pa
 from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, LogError, NotBirmLogError
-from birm_logs.format.columns import Columns
 from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
@@ -25,6 +24,7 @@ from birm_logs.io.cycle_columns import (
     is_field_log,
     iter_columns,
     log_joints,
+    parts_to_arrow,
     records,
 )
 from birm_logs.io.log_file import LogFile
@@ -43,9 +43,9 @@ def log_cycles_arrow(log: LogFile) -> pa.Table:
     """``read_cycles_arrow`` of an open log."""
     names = NameTable()
     joints = log_joints(log)
-    cols = Columns.concat(list(iter_columns(log, names, per_chunk=True)))
-    return columns_to_arrow(
-        cols, names, log.path, log.schema_version, joints, measured_only=is_field_log(log)
+    parts = list(iter_columns(log, names, per_chunk=True))
+    return parts_to_arrow(
+        parts, names, log.path, log.schema_version, joints, measured_only=is_field_log(log)
     )
 
 
