@@ -16,15 +16,32 @@ until a field has been read.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from planner.planners.cycle_record import CycleRecord
 from planner.planners.ke_qp_compiled import STATUS_OF_CODE, CompiledKeQp
 
-if TYPE_CHECKING:
-    from planner.planners.open_loop import RecordedStates
+
+class RecordedStates(Protocol):
+    """`open_loop.RecordedStates` as read here (that module imports this one)."""
+
+    @property
+    def t(self) -> np.ndarray: ...
+    @property
+    def index(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def dq(self) -> np.ndarray: ...
+    @property
+    def x_ref(self) -> np.ndarray: ...
+    @property
+    def xdot_ref(self) -> np.ndarray: ...
+    @property
+    def base_pose(self) -> np.ndarray: ...
+
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(CycleRecord))
 
