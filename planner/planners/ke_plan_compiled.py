@@ -25,7 +25,7 @@ from planner.planners.base import CycleInput, _check_inputs
 from planner.planners.cycle_record import CycleRecord
 from planner.planners.ke_plan_kernel import ke_plan_slot
 from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, _usual
-from planner.planners.ke_qp_kernel import DONE_OK, NOT_DONE
+from planner.planners.ke_qp_kernel import NOT_DONE
 from planner.planners.plan_tracking_kernel import SELF_MOTION_INERTIA_MAX as _CAP
 
 FloatArray = NDArray[np.float64]
@@ -160,40 +160,17 @@ class CompiledKePlan(CompiledKeQp):
         planner._last_command = dq_cmd
         planner._prev_pose = (t, pose_copy)
         planner._u = self._u_views[k] if plan is not None else None
-        hit = self._row_names.get(row_set) if self.max_rows <= 63 else None
-        if hit is None:
-            hit = self.names(row_set, views[8][k], r)
-        if planner.use_constraint_rows:
-            G, hrow = views[5][k][:r], views[6][k][:r]
-        else:
-            G, hrow = self._no_rows, self._no_b
-        record = self._record(
-            {
-                "t": t,
-                "index": int(inp.index),
-                "q": q,
-                "dq": dq,
-                "dq_cmd": dq_cmd,
-                "lower": views[1][k],
-                "upper": views[2][k],
-                "x": views[3][k],
-                "x_ref": x_ref,
-                "xdot_ref": xdot_ref,
-                "xdot_task": views[4][k],
-                "a_rows": G,
-                "b": hrow,
-                "distances": views[7][k][:r],
-                "distance_points": list(hit[0]),
-                "distance_obstacles": list(hit[1]),
-                "active": views[9][k, :n_active].tolist() if n_active else [],
-                "iterations": iterations,
-                "residual": residual,
-                "solve_time": solve_ns * 1e-9,
-                "status": "ok" if code == DONE_OK else "relaxed",
-                "kinetic_energy": ke,
-                "base_pose": pose,
-                "min_clearance": min_clr,
-            }
+        record = self.record(
+            views,
+            k,
+            (code, r, row_set, min_clr, n_active, iterations, residual, ke, solve_ns),
+            t,
+            int(inp.index),
+            q,
+            dq,
+            x_ref,
+            xdot_ref,
+            pose,
         )
         record.plan_velocity = self._u_views[k]
         return record

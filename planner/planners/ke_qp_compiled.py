@@ -31,6 +31,7 @@ from planner.planners.ke_qp_kernel import (
 )
 from planner.qp.solvers import daqp_direct
 from planner.qp.solvers.reference import DaqpSolver
+from planner.robot.chain_mass import chain_bodies
 from planner.safety.collision import CollisionAvoidance
 
 FloatArray = NDArray[np.float64]
@@ -67,15 +68,10 @@ class CompiledKeQp:
             int(frame.parentJoint) - 1,
             np.array(frame.placement.translation, dtype=float),
         )
-        joints = range(1, self.n + 1)
-        inertias = model.model.inertias
-        self.bodies = (
-            np.array([inertias[k].mass for k in joints], dtype=float),
-            np.array([inertias[k].lever for k in joints], dtype=float),
-            np.array([inertias[k].inertia for k in joints], dtype=float),
-        )
-        """Each joint's body (mass, centre of mass, inertia about it, in the joint's frame): M(q)
-        computed in compiled code (ke_qp_parts._mass_matrix) by the closed-loop blocks."""
+        self.bodies = chain_bodies(model.model)
+        """Each joint's body (mass, centre of mass, inertia about it, in the joint's frame, and
+        armature): M(q) computed in compiled code (chain_mass.mass_matrix_into) by the closed-loop
+        blocks and the batched open loop."""
         self.has_armature = bool(np.any(np.asarray(model.model.armature) != 0.0))
         lim = planner.limits
         self.cycle_args = (

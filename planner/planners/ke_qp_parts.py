@@ -1,8 +1,7 @@
 """Compiled parts of the `ke-qp` cycle (ke_qp_kernel.py) that `ke-alm`'s (ke_alm_kernel.py)
 shares: the cycle's QP data before the solve (`cycle_setup`), the command's outputs after it
 (`write_command`), the relaxed fallbacks' cost, and small helpers (finiteness tests, the identity
-pose, the end effector's position and Jacobian from the chain's frames, a monotonic clock, and
-the mass matrix of a serial chain for the closed-loop blocks, planner/sim/closed_loop_kernel.py)."""
+pose, the end effector's position and Jacobian from the chain's frames, a monotonic clock)."""
 
 from __future__ import annotations
 
@@ -286,79 +285,3 @@ if _disabled_jit():  # NUMBA_DISABLE_JIT=1 (planner/jit.py): the same clock, fro
 
     def _now_ns() -> int:  # the compiled one above calls clock_gettime through numba
         return _time.monotonic_ns()
-
-
-@njit
-def _mass_matrix(
-    Rj: FloatArray,
-    pj: FloatArray,
-    axis: FloatArray,
-    prismatic: NDArray[np.bool_],
-    support: NDArray[np.bool_],
-    mass: FloatArray,
-    lever: FloatArray,
-    inertia: FloatArray,
-    H: FloatArray,
-) -> None:
-    """M(q) (n, n) of a serial chain into H, from the joint frames in the base frame
-    (`chain_frames`) and each joint's body (pinocchio's `model.inertias[k + 1]`: mass, centre of
-    mass `lever` and rotational inertia about it, in the joint's frame): the sum over the bodies of
-    m_b J_v,bᵀ J_v,b + J_ω,bᵀ I_b J_ω,b, J_v,b the Jacobian of its centre of mass. The same matrix
-    as `pin.crba` to rounding (another order of operations; no armature: a model with one keeps
-    `pin.crba`)."""
-    n = axis.shape[0]
-    z = np.empty((n, 3))
-    for k in range(n):
-        for i in range(3):
-            z[k, i] = Rj[k, i, 0] * axis[k, 0] + Rj[k, i, 1] * axis[k, 1] + Rj[k, i, 2] * axis[k, 2]
-    for i in range(n):
-        for j in range(n):
-            H[i, j] = 0.0
-    v = np.empty((n, 3))
-    w = np.empty((n, 3))
-    Iw = np.empty((3, 3))
-    RI = np.empty((3, 3))
-    c = np.empty(3)
-    for b in range(n):
-        m = mass[b]
-        for i in range(3):
-            c[i] = pj[b, i] + (
-                Rj[b, i, 0] * lever[b, 0] + Rj[b, i, 1] * lever[b, 1] + Rj[b, i, 2] * lever[b, 2]
-            )
-        for i in range(3):
-            for j in range(3):
-                RI[i, j] = (
-                    Rj[b, i, 0] * inertia[b, 0, j]
-                    + Rj[b, i, 1] * inertia[b, 1, j]
-                    + Rj[b, i, 2] * inertia[b, 2, j]
-                )
-        for i in range(3):
-            for j in range(3):
-                Iw[i, j] = RI[i, 0] * Rj[b, j, 0] + RI[i, 1] * Rj[b, j, 1] + RI[i, 2] * Rj[b, j, 2]
-        for k in range(n):
-            if not support[b, k]:
-                continue
-            if prismatic[k]:
-                for i in range(3):
-                    v[k, i] = z[k, i]
-                    w[k, i] = 0.0
-            else:  # z × (c − o)
-                rx, ry, rz = c[0] - pj[k, 0], c[1] - pj[k, 1], c[2] - pj[k, 2]
-                v[k, 0] = z[k, 1] * rz - z[k, 2] * ry
-                v[k, 1] = z[k, 2] * rx - z[k, 0] * rz
-                v[k, 2] = z[k, 0] * ry - z[k, 1] * rx
-                for i in range(3):
-                    w[k, i] = z[k, i]
-        for k in range(n):
-            if not support[b, k]:
-                continue
-            for j in range(k, n):
-                if not support[b, j]:
-                    continue
-                s = m * (v[k, 0] * v[j, 0] + v[k, 1] * v[j, 1] + v[k, 2] * v[j, 2])
-                for i in range(3):
-                    s += w[k, i] * (Iw[i, 0] * w[j, 0] + Iw[i, 1] * w[j, 1] + Iw[i, 2] * w[j, 2])
-                H[k, j] += s
-    for k in range(n):
-        for j in range(k + 1, n):
-            H[j, k] = H[k, j]

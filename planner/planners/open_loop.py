@@ -89,14 +89,7 @@ class _BatchPlan:
         self.fixed = fixed
         self.planner = fixed.planner
         self.ca = fixed.ca
-        pm = fixed.planner.model.model
-        bodies = list(pm.inertias)[1:]  # body k moved by joint k (0: the universe)
-        self.inertia_args = (
-            np.array([b.mass for b in bodies], dtype=float),
-            np.array([b.lever for b in bodies], dtype=float).reshape(-1, 3),
-            np.array([b.inertia for b in bodies], dtype=float).reshape(-1, 3, 3),
-            np.array(pm.armature, dtype=float),
-        )
+        self.inertia_args = fixed.bodies
         """M(q)'s data for `open_loop_kernel.mass_matrices` (mass, centre, inertia, armature)."""
 
     @classmethod

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from planner.jit import njit
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, ke_qp_cycle
 from planner.robot.chain_frames import chain_frames_into
+from planner.robot.chain_mass import mass_matrix_into
 
 FloatArray = NDArray[np.float64]
 
@@ -85,19 +86,8 @@ def mass_matrices(
     armature: FloatArray,
     M: FloatArray,
 ) -> None:
-    """M(q) of every state q (N, n) into M (N, n, n): the joint-space inertia matrix pinocchio's
-    `crba` gives (its python binding's symmetric one), by composite rigid bodies over the chain.
-
-    chain = `SerialChain.arrays`; body k (moved by joint k): `mass[k]`, centre of mass `lever[k]`
-    and rotational inertia about it `inertia[k]` (3, 3) in joint k's frame (pinocchio's
-    `model.inertias[k + 1]`); `armature` (n,) added to the diagonal as crba adds it.
-
-    Everything is expressed in the base frame about its origin: body k's centre c, first moment
-    h = m c, inertia about the origin I_O = R I Rᵀ + m (|c|² E − c cᵀ); the composites summed
-    from the tip; joint j's motion (v_O, ω) = (o_j × z_j, z_j) (revolute) or (z_j, 0)
-    (prismatic), and M[i, j] = v_i · p_j + ω_i · L_j for i on j's path to the base, with (p_j, L_j)
-    the momentum of j's composite moving with joint j's unit motion. The same matrix as
-    pinocchio's to rounding (its sums run in local frames)."""
+    """M(q) of every state q (N, n) into M (N, n, n) (`chain_mass.mass_matrix_into`); chain =
+    `SerialChain.arrays`, the bodies `chain_mass.chain_bodies`'."""
     parent, place_R, place_p, axis, prismatic, support = chain
     N, n = q.shape
     R = np.empty((n, 3, 3))
@@ -105,80 +95,10 @@ def mass_matrices(
     scratch_M = np.empty((3, 3))
     scratch_L = np.empty((3, 3))
     scratch_p = np.empty(3)
-    cm = np.empty(n)
-    ch = np.empty((n, 3))
-    cI = np.empty((n, 3, 3))
-    v = np.empty((n, 3))
-    w = np.empty((n, 3))
-    c = np.empty(3)
-    RI = np.empty((3, 3))
     for k in range(N):
         chain_frames_into(
             q[k], parent, place_R, place_p, axis, prismatic, R, p, scratch_M, scratch_L, scratch_p
         )
-        for b in range(n):
-            m = mass[b]
-            for i in range(3):
-                c[i] = p[b, i] + R[b, i, 0] * lever[b, 0] + R[b, i, 1] * lever[b, 1]
-                c[i] += R[b, i, 2] * lever[b, 2]
-            for i in range(3):
-                for j in range(3):
-                    RI[i, j] = (
-                        R[b, i, 0] * inertia[b, 0, j]
-                        + R[b, i, 1] * inertia[b, 1, j]
-                        + R[b, i, 2] * inertia[b, 2, j]
-                    )
-            cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
-            for i in range(3):
-                for j in range(3):
-                    s = RI[i, 0] * R[b, j, 0] + RI[i, 1] * R[b, j, 1] + RI[i, 2] * R[b, j, 2]
-                    s -= m * c[i] * c[j]
-                    if i == j:
-                        s += m * cc
-                    cI[b, i, j] = s
-                ch[b, i] = m * c[i]
-            cm[b] = m
-        for b in range(n - 1, -1, -1):
-            a = parent[b]
-            if a >= 0:
-                cm[a] += cm[b]
-                for i in range(3):
-                    ch[a, i] += ch[b, i]
-                    for j in range(3):
-                        cI[a, i, j] += cI[b, i, j]
-        for j in range(n):
-            z0 = R[j, 0, 0] * axis[j, 0] + R[j, 0, 1] * axis[j, 1] + R[j, 0, 2] * axis[j, 2]
-            z1 = R[j, 1, 0] * axis[j, 0] + R[j, 1, 1] * axis[j, 1] + R[j, 1, 2] * axis[j, 2]
-            z2 = R[j, 2, 0] * axis[j, 0] + R[j, 2, 1] * axis[j, 1] + R[j, 2, 2] * axis[j, 2]
-            if prismatic[j]:
-                v[j, 0], v[j, 1], v[j, 2] = z0, z1, z2
-                w[j, 0], w[j, 1], w[j, 2] = 0.0, 0.0, 0.0
-            else:
-                o0, o1, o2 = p[j, 0], p[j, 1], p[j, 2]
-                v[j, 0] = o1 * z2 - o2 * z1
-                v[j, 1] = o2 * z0 - o0 * z2
-                v[j, 2] = o0 * z1 - o1 * z0
-                w[j, 0], w[j, 1], w[j, 2] = z0, z1, z2
-        Mk = M[k]
-        for j in range(n):
-            m = cm[j]
-            v0, v1, v2 = v[j, 0], v[j, 1], v[j, 2]
-            w0, w1, w2 = w[j, 0], w[j, 1], w[j, 2]
-            h0, h1, h2 = ch[j, 0], ch[j, 1], ch[j, 2]
-            # p = m v + ω × h;  L = h × v + I_O ω
-            p0 = m * v0 + (w1 * h2 - w2 * h1)
-            p1 = m * v1 + (w2 * h0 - w0 * h2)
-            p2 = m * v2 + (w0 * h1 - w1 * h0)
-            L0 = (h1 * v2 - h2 * v1) + (cI[j, 0, 0] * w0 + cI[j, 0, 1] * w1 + cI[j, 0, 2] * w2)
-            L1 = (h2 * v0 - h0 * v2) + (cI[j, 1, 0] * w0 + cI[j, 1, 1] * w1 + cI[j, 1, 2] * w2)
-            L2 = (h0 * v1 - h1 * v0) + (cI[j, 2, 0] * w0 + cI[j, 2, 1] * w1 + cI[j, 2, 2] * w2)
-            for i in range(n):
-                if i == j or (i < j and support[j, i]):
-                    e = v[i, 0] * p0 + v[i, 1] * p1 + v[i, 2] * p2
-                    e += w[i, 0] * L0 + w[i, 1] * L1 + w[i, 2] * L2
-                    Mk[i, j] = e
-                    Mk[j, i] = e
-                elif i < j:
-                    Mk[i, j] = 0.0
-                    Mk[j, i] = 0.0
-            Mk[j, j] += armature[j]
+        mass_matrix_into(
+            R, p, parent, axis, prismatic, support, mass, lever, inertia, armature, M[k]
+        )

@@ -8,8 +8,8 @@ tables per call, the servo). Here those tables are unboxed once per block of cyc
 
 Each function repeats its Python reference operation for operation (`WaypointPath.sample`,
 `DriftSignal.__call__`, `pose_from_xy_yaw`, `FirstOrderServo.step`), so the inputs of every cycle
-are the ones `simulate`'s per-cycle loop computes; M(q) is `_mass_matrix`'s (pinocchio's to
-rounding). planner/sim/closed_loop_block.py builds the tables and the records.
+are the ones `simulate`'s per-cycle loop computes; M(q) is `chain_mass.mass_matrix_into`'s
+(pinocchio's to rounding). planner/sim/closed_loop_block.py builds the tables and the records.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from numpy.typing import NDArray
 
 from planner.jit import njit
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, ke_qp_cycle
-from planner.planners.ke_qp_parts import _mass_matrix
 from planner.robot.chain_frames import chain_frames
+from planner.robot.chain_mass import mass_matrix_into
 
 FloatArray = NDArray[np.float64]
 
@@ -145,11 +145,11 @@ def ke_qp_block(
     state of the next cycle. anchor0: the previous command (`command_anchor`, the acceleration
     band's centre) and before0 the previous pose (read when `has_prev0`), the planner's memory.
     path = (starts, w0, delta, durations, waypoints) (`path_sample`); servo = (gain, decay) (n,);
-    bodies = (mass, lever, inertia) of the chain's bodies (`_mass_matrix`); model, cycle,
-    collision: `ke_qp_cycle`'s."""
+    bodies = (mass, lever, inertia, armature) of the chain's bodies (`chain_mass.chain_bodies`);
+    model, cycle, collision: `ke_qp_cycle`'s."""
     starts, w0, delta, durations, waypoints = path
     gain, decay = servo
-    mass, lever, inertia = bodies
+    mass, lever, inertia, armature = bodies
     chain = model[0]
     parent, place_R, place_p, axis, prismatic, support = chain
     q_in, dq_in, xref_in, xdref_in, pose_in = inputs
@@ -192,7 +192,9 @@ def ke_qp_block(
             before = pose_in[j - 1]
             has_prev = True
         Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
-        _mass_matrix(Rj, pj, axis, prismatic, support, mass, lever, inertia, H)
+        mass_matrix_into(
+            Rj, pj, parent, axis, prismatic, support, mass, lever, inertia, armature, H
+        )
         code = ke_qp_cycle(
             q,
             dq,

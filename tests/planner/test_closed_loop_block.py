@@ -16,9 +16,9 @@ import pytest
 from test_ke_qp_compiled import _assert_close, _general
 
 from planner.planners.cycle_record import CycleRecord, ListSink
-from planner.planners.ke_qp_parts import _mass_matrix
 from planner.planners.registry import make_planner
 from planner.robot.chain_frames import chain_frames
+from planner.robot.chain_mass import chain_bodies, mass_matrix_into
 from planner.sim import closed_loop_block
 from planner.sim.closed_loop_block import PoseTable, _path_tables, _signal_rows
 from planner.sim.closed_loop_kernel import drift_pose, path_sample
@@ -109,18 +109,13 @@ def test_the_chains_mass_matrix_is_pinocchios() -> None:
     planner = make_planner("ke-qp", sc)
     model = planner.model  # type: ignore[attr-defined]
     chain = model.serial_chain()
-    inertias = model.model.inertias
-    bodies = [
-        np.array([inertias[k].mass for k in range(1, model.n + 1)]),
-        np.array([inertias[k].lever for k in range(1, model.n + 1)]),
-        np.array([inertias[k].inertia for k in range(1, model.n + 1)]),
-    ]
+    bodies = chain_bodies(model.model)
     H = np.empty((model.n, model.n))
     rng = np.random.default_rng(3)
     for _ in range(200):
         q = rng.uniform(sc.limits.q_min, sc.limits.q_max)
         R, p = chain_frames(q, *chain.arrays[:5])
-        _mass_matrix(R, p, chain.axis, chain.prismatic, chain.support, *bodies, H)
+        mass_matrix_into(R, p, chain.parent, chain.axis, chain.prismatic, chain.support, *bodies, H)
         M = pin.crba(model.model, model.data, q)
         np.testing.assert_allclose(H, M, rtol=0, atol=1e-13 * np.abs(M).max())
         assert np.array_equal(H, H.T)
