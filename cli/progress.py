@@ -34,14 +34,15 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
 def prepare_planner_code() -> None:
     """Compile (first run on this machine) or load the planner's compiled code, with a status
     line, before a progress bar starts."""
-    from birm_logs.runs.interrupts import deferred_interrupts
+    from birm_logs.runs.interrupts import deferred_interrupts, interrupt_pending
     from planner.sim.warmup import warm_up
 
     # a signal during the compile only sets a flag, acted on when it ends: raised at once it can
     # land in llvmlite's object-cache callback, where ctypes prints the exception and drops it
-    # (the command then ran on), or in compiled code as a SystemError
+    # (the command then ran on), or in compiled code as a SystemError; the compile stops at the
+    # next of its steps, so Ctrl-C on a cold cache does not wait for every kernel
     with (
-        stderr.status("preparing the planner's compiled code (built once per machine, ~10 s)"),
+        stderr.status("preparing the planner's compiled code (built once per machine, 1–2 min)"),
         deferred_interrupts(),
     ):
-        warm_up()
+        warm_up(stop=interrupt_pending)

@@ -61,6 +61,12 @@ def received_signal() -> int | None:
     return _received[0] if _received else None
 
 
+def interrupt_pending() -> bool:
+    """Whether a deferred SIGINT/SIGTERM waits to be acted on (work that can stop early, such as
+    the compile in `warm_up`, asks between its steps)."""
+    return bool(_pending)
+
+
 def raise_if_interrupted() -> None:
     if _pending:
         raise Interrupted(_pending[0])

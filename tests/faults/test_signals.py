@@ -106,9 +106,11 @@ def test_signals_during_simulate(tmp_path: Path) -> None:
 def test_signals_during_the_first_compile(tmp_path: Path) -> None:
     """A cold numba cache: the signal lands while the planner's code is being compiled (or runs
     compiled code in the warm-up); never a SystemError, nothing half-written. (SIGKILL there
-    is covered by the SIGKILL cases of a recording: nothing is recorded before the compile.)"""
+    is covered by the SIGKILL cases of a recording: nothing is recorded before the compile.)
+    SIGINT only: SIGTERM goes through the same deferred handler (`interrupts.SIGNALS`), and each
+    signal costs a cold compile of every kernel (1–2 min of a core), the suite's longest test."""
     runs = []
-    for sig in (INT, TERM):
+    for sig in (INT,):
         d = tmp_path / signal.Signals(sig).name
         cache = d / "numba-cache"  # one per process: its own compile, not the other's
         cache.mkdir(parents=True)
