@@ -31,7 +31,14 @@ from planner.planners.ke_qp_kernel import (
     _solve_relaxed,
     cycle_work,
 )
-from planner.planners.ke_qp_parts import _ee_kinematics, _finite, _finite2, _is_identity, _now_ns
+from planner.planners.ke_qp_parts import (
+    _finite,
+    _finite2,
+    _is_identity,
+    _now_ns,
+    cycle_setup,
+    write_command,
+)
 from planner.planners.plan_tracking_kernel import (
     plan_tracking_velocity,
     platform_motion_at,
@@ -39,10 +46,7 @@ from planner.planners.plan_tracking_kernel import (
 )
 from planner.qp.solvers.daqp_direct import quadprog
 from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
-from planner.robot.chain_frames import chain_frames
 from planner.robot.frames import quat_matrix
-from planner.robot.velocity_bounds import _bounds
-from planner.safety.collision_kernel import OK, damper_cycle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -115,107 +119,47 @@ def ke_plan_cycle(
     feedforward = (on, earlier pose, span_s): `on` when the setting is on and an earlier pose
     of a positive span exists (the term is skipped, as `prepare` skips it, when the two poses
     are the same bits)."""
-    chain, ee_joint, ee_p = model
-    parent, place_R, place_p, axis, prismatic, support = chain
-    q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
-    use_rows, ca_feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
     use_plan, q_nodes, v_nodes, t0_plan, h_plan, t_now, dt_plan, gain, phi, floor, cap = plan
     ff_on, ff_earlier, ff_span = feedforward
-    (
-        code,
-        dq_cmd,
-        lower_out,
-        upper_out,
-        x_world,
-        xdot_task,
-        n_rows,
-        row_idx,
-        row_set,
-        G_out,
-        h_out,
-        d_out,
-        min_clr,
-        n_active,
-        active_out,
-        iterations,
-        residual,
-        kinetic_energy,
-        solve_ns,
-    ) = out
+    code, xdot_task, G_out, h_out, solve_ns = out[0], out[5], out[9], out[10], out[18]
     x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
     H = work[11]  # the relaxed QP's H scratch, free until a fallback: the plan's cost here
     code[k] = NOT_DONE
-    if not (
-        _finite(q)
-        and _finite(dq)
-        and _finite(anchor)
-        and _finite(x_ref)
-        and _finite(xdot_ref)
-        and _finite(pk)
-        and _finite(before)
-        and _finite(ff_earlier)
-    ):
+    if not _finite(ff_earlier):
         return NOT_DONE  # the general path names the field
+    # ke-qp's QP data (M is its H: the finiteness of the plan's H is checked below)
+    ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
+        q,
+        dq,
+        anchor,
+        x_ref,
+        xdot_ref,
+        pk,
+        before,
+        has_prev,
+        M,
+        model,
+        cycle,
+        collision,
+        x,
+        J,
+        out,
+        k,
+    )
+    if not ready:
+        return NOT_DONE
     n = q.shape[0]
     m = 3
-    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
-    _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
-    identity = _is_identity(pk)
-    Rb = quat_matrix(pk[3:7])
     xt = xdot_task[k]
-    for i in range(3):
-        if identity:
-            xb = x_ref[i]
-            vb = xdot_ref[i]
-        else:
-            xb = Rb[0, i] * (x_ref[0] - pk[0]) + Rb[1, i] * (x_ref[1] - pk[1])
-            xb += Rb[2, i] * (x_ref[2] - pk[2])
-            vb = Rb[0, i] * xdot_ref[0] + Rb[1, i] * xdot_ref[1] + Rb[2, i] * xdot_ref[2]
-        xt[i] = vb + kp * (xb - vb * dt - x[i])
     if ff_on and not _same_bits(ff_earlier, pk):
         moving = platform_motion_at(ff_earlier, pk, ff_span, x_ref)
-        for i in range(3):
-            if identity:
+        if _is_identity(pk):
+            for i in range(3):
                 xt[i] = xt[i] - moving[i]
-            else:
-                xt[i] = xt[i] - (Rb[0, i] * moving[0] + Rb[1, i] * moving[1] + Rb[2, i] * moving[2])
-    for i in range(3):
-        if identity:
-            x_world[k, i] = x[i]
         else:
-            x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
-    lo, hi, crossed, safe_lo, safe_hi = _bounds(
-        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
-    )
-    res = damper_cycle(
-        q,
-        pk,
-        before if has_prev else pk,
-        has_prev and ca_feedforward,
-        chain,
-        shapes,
-        prisms,
-        damper,
-        ddq_prof,
-        n_fixed,
-    )
-    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
-    if status != OK:
-        return NOT_DONE
-    rows = idx.shape[0]
-    n_rows[k] = rows
-    min_clr[k] = mc
-    bits = 0
-    for r in range(rows):
-        row_idx[k, r] = idx[r]
-        if idx[r] < 63:
-            bits |= 1 << idx[r]
-        h_out[k, r] = hs[r]
-        d_out[k, r] = ds[r]
-        for c in range(n):
-            G_out[k, r, c] = Gs[r, c]
-    row_set[k] = bits
-    p = rows if use_rows else 0
+            Rb = quat_matrix(pk[3:7])
+            for i in range(3):
+                xt[i] = xt[i] - (Rb[0, i] * moving[0] + Rb[1, i] * moving[1] + Rb[2, i] * moving[2])
     G = G_out[k, :p]
     h = h_out[k, :p]
     # the cost: the paper's (H = M, f = 0), plus the plan's term when there is a plan
@@ -236,16 +180,7 @@ def ke_plan_cycle(
             f[i] = 0.0
             for j in range(n):
                 H[i, j] = M[i, j]
-    if not (
-        _finite2(H)
-        and _finite(f)
-        and _finite2(J)
-        and _finite(xt)
-        and _finite2(G)
-        and _finite(h)
-        and _finite(lo)
-        and _finite(hi)
-    ):
+    if not (_finite2(H) and _finite(f) and _finite(xt)):
         return NOT_DONE
     A = A_all[: m + p]
     bu = bu_all[: n + m + p]
@@ -304,23 +239,7 @@ def ke_plan_cycle(
             done = DONE_SAFE_RELAXED
             lo, hi = safe_lo, safe_hi
     solve_ns[k] = _now_ns() - t0
-    for c in range(n):
-        dq_cmd[k, c] = xs[c]
-        lower_out[k, c] = lo[c]
-        upper_out[k, c] = hi[c]
-    n_active[k] = act.shape[0]
-    for i in range(act.shape[0]):
-        active_out[k, i] = act[i]
-    iterations[k] = iters
-    residual[k] = worst
-    # ½ q̇ᵀ M q̇ in the order numpy evaluates `0.5 * dq @ M @ dq`
-    ke = 0.0
-    for j in range(n):
-        s = 0.0
-        for i in range(n):
-            s += 0.5 * xs[i] * M[i, j]
-        ke += s * xs[j]
-    kinetic_energy[k] = ke
+    write_command(xs, lo, hi, act, iters, worst, M, out, k)  # its kinetic energy: ½q̇ᵀMq̇
     code[k] = done
     return done
 
