@@ -6,8 +6,9 @@ and the joint bounds ~20 (≈ 20 µs). The same arithmetic as compiled scalar lo
 microseconds, and numba ships as wheels (no compiler needed on the user's machine).
 
 `cache=True` keeps the machine code in `__pycache__` (or numba's user cache when the package is
-read-only), so only the first run on a machine pays the compile (a few seconds). Setting
-`NUMBA_DISABLE_JIT=1` runs the same functions as plain Python (for debugging; slow).
+read-only), so only the first run on a machine pays the compile (about a minute on 2 cores,
+planner/sim/warmup.py). Setting `NUMBA_DISABLE_JIT=1` runs the same functions as plain Python
+(for debugging; slow).
 """
 
 from __future__ import annotations
@@ -30,7 +31,11 @@ def njit(fn: F) -> F:
 
 def njit_inline(fn: F) -> F:
     """`njit`, and inlined into its compiled callers (numba IR inlining): a small helper called
-    per pair would otherwise pay a call with a reference-count update per array argument."""
+    per pair would otherwise pay a call with a reference-count update per array argument. Also
+    for a large function with one compiled caller: a compiled function's machine code is built
+    with that of everything it calls (numba links and re-optimises the callees' code into each
+    caller), so a function called from one wrapper is otherwise compiled twice. Each call site
+    compiles an inlined body once more: not for a large function called from several places."""
     return cast(F, _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn))
 
 

@@ -14,12 +14,12 @@ returns `NOT_DONE` (a case `alm_solve` leaves to the Python solver, the last fal
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 from planner.planners.ke_qp_kernel import (
     DONE_BOUNDS_RELAXED,
     DONE_OK,
@@ -46,8 +46,10 @@ from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-_NO_MEMORY = (-1, -1, -1)
-"""The shape of an `ALMSolver` without warm-start memory (its `_shape` None)."""
+_NO_MEMORY = cast("tuple[int, int, int]", (np.int64(-1),) * 3)
+"""The shape of an `ALMSolver` without warm-start memory (its `_shape` None). numpy integers, not
+Python ints: numba types a global tuple of Python ints as literals, and `alm_solve` was then
+compiled a second time for that one argument (16 s of a cold compile)."""
 
 
 @njit
@@ -56,7 +58,10 @@ def memory_out(b: int, n: int, max_rows: int) -> tuple[FloatArray, FloatArray]:
     return np.empty((b, 3 + 2 * n + max_rows)), np.empty((b, n))
 
 
-@njit
+# inlined into its one caller, `ke_alm_slot`: compiled on its own too, it was optimised and
+# turned into machine code twice (once by itself, once inside the wrapper; ~25 % of ke-alm's
+# cold compile)
+@njit_inline
 def ke_alm_cycle(
     q: FloatArray,
     dq: FloatArray,

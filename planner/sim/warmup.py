@@ -1,8 +1,9 @@
 """Have every compiled inner loop of a planner cycle ready before a long job starts.
 
-The first run on a machine compiles them (planner/jit.py; 1–2 min on a 2-core machine); later
-runs load them from numba's cache in a fraction of a second. A command with a progress bar calls
-`warm_up()` first, under a status line, so the bar never sits at 0 % while code is being built.
+The first run on a machine compiles them (planner/jit.py; about 1 min on a 2-core machine, two
+processes compiling side by side: planner/sim/warmup_lanes.py); later runs load them from numba's
+cache in a few seconds. A command with a progress bar calls `warm_up()` first, under a status
+line, so the bar never sits at 0 % while code is being built.
 """
 
 from __future__ import annotations
@@ -14,35 +15,82 @@ import numpy as np
 
 from planner.planners.cycle_record import ListSink
 from planner.planners.registry import make_planner
+from planner.qp.solvers.alm import ALMSolver
+from planner.qp.solvers.alm_kernel import alm_solve, settings_tuple
 from planner.robot.frames import pose_from_xy_yaw
 from planner.sim.closed_loop_block import PoseTable
 from planner.sim.simulator import simulate
-from planner.world.scenario import load_scenario
+from planner.world.scenario import Scenario, load_scenario
 
 
-def warm_up(stop: Callable[[], bool] = lambda: False) -> float:
-    """Run two cycles of `ke-alm` and `ke-qp`, each on its compiled cycle and its general path,
-    with collision rows on the built-in Bridge-I and a moving platform (every compiled path a
-    cycle takes), and two of `ke-qp` in a compiled block (planner/sim/closed_loop_block.py);
-    seconds it took. `stop` is asked before each of these runs: when it says yes, the rest is
-    left to compile when first used (a cold compile takes a minute or more)."""
-    t0 = time.perf_counter()
-    sc = load_scenario("bridge-i")
-    for name, compiled in (("ke-alm", True), ("ke-alm", False), ("ke-qp", True), ("ke-qp", False)):
-        if stop():
-            return time.perf_counter() - t0
+def _alm_solver(_sc: Scenario) -> None:
+    """The compiled PHR-ALM alone, on a small QP, with the argument types `ke_alm_cycle` gives it:
+    the largest part of ke-alm's compiled cycle, built here so that it can be built beside
+    ke-qp's (which shares the rest of ke-alm's cycle) rather than after it."""
+    n, m, p = 5, 3, 2
+    H = np.eye(n)
+    J = np.zeros((m, n))
+    J[:, :m] = np.eye(m)
+    k = m + 2 * n + p
+    alm_solve(
+        H, np.zeros(n), J, np.full(m, 0.1), np.full(n, -1.0), np.full(n, 1.0), np.ones((p, n)),
+        np.ones(p), settings_tuple(ALMSolver()), np.zeros(k), (m, n, p), 1.0, np.zeros(n),
+        np.empty(n), np.empty(n), np.empty(k),
+    )  # fmt: skip
+
+
+def _poses(k: int, _t: float) -> np.ndarray:
+    return pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k)
+
+
+def _cycles(name: str, compiled: bool) -> Callable[[Scenario], None]:
+    """Two cycles of planner `name` with collision rows and a moving platform given as a function
+    (so cycle by cycle), on its compiled cycle or its general path: the cycles a compiled one
+    leaves to the general path use other kernels."""
+
+    def run(sc: Scenario) -> None:
         planner = make_planner(name, sc, collision=True)
-        # the general paths too: the cycles a compiled one leaves to them use other kernels
         planner.compiled_cycle = compiled  # type: ignore[attr-defined]
-        simulate(
-            sc,
-            planner,
-            ListSink(),
-            cycles=2,
-            base_poses=lambda k, _t: pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k),
-        )
-    if stop():
-        return time.perf_counter() - t0
-    poses = PoseTable(np.array([pose_from_xy_yaw(0.0, 1e-4 * k, 1e-5 * k) for k in range(2)]))
+        simulate(sc, planner, ListSink(), cycles=2, base_poses=_poses)
+
+    return run
+
+
+def _block(sc: Scenario) -> None:
+    """Two cycles of `ke-qp` in a compiled block (planner/sim/closed_loop_block.py)."""
+    poses = PoseTable(np.array([_poses(k, 0.0) for k in range(2)]))
     simulate(sc, make_planner("ke-qp", sc, collision=True), ListSink(), cycles=2, base_poses=poses)
+
+
+STEPS: dict[str, Callable[[Scenario], None]] = {
+    "ke-qp": _cycles("ke-qp", True),
+    "alm-solver": _alm_solver,
+    "ke-alm": _cycles("ke-alm", True),
+    "ke-qp block": _block,
+    "ke-alm general": _cycles("ke-alm", False),
+    "ke-qp general": _cycles("ke-qp", False),
+}
+"""The warm-up's steps in the order one process runs them; each compiles (or loads) a set of
+kernels. ke-qp's compiled cycle comes first: ke-alm's shares its QP setup (`cycle_setup`)."""
+
+
+def warm_up(stop: Callable[[], bool] = lambda: False, parallel: bool | None = None) -> float:
+    """Compile (or load from the cache) every compiled path a cycle of `ke-alm` and `ke-qp` takes,
+    with collision rows on the built-in Bridge-I and a moving platform, and `ke-qp`'s compiled
+    block; seconds it took. On a cold cache with two or more cores (`parallel` None: decided
+    here) the steps are compiled by worker processes side by side first (warmup_lanes.py), then
+    loaded here. `stop` is asked before each step, and every 50 ms while the workers compile
+    (they are then ended); when it says yes, the rest is left to compile when first used."""
+    from planner.sim import warmup_lanes
+
+    t0 = time.perf_counter()
+    if parallel is None:
+        parallel = warmup_lanes.worth_compiling_in_parallel()
+    if parallel and not warmup_lanes.compile_in_parallel(stop):
+        return time.perf_counter() - t0
+    sc = load_scenario("bridge-i")
+    for step in STEPS.values():
+        if stop():
+            break
+        step(sc)
     return time.perf_counter() - t0

@@ -128,6 +128,22 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
         assert one_line(err) and "interrupted by" in err and "SystemError" not in err, err
         assert (d / "run.mcap").read_bytes() == EARLIER
         assert leftovers(d / "run.mcap") == []
+        # the compile's worker processes (planner/sim/warmup_lanes.py) ended with it
+        assert _warm_up_workers_of(proc.pid) == [], "a compile worker outlived its command"
+
+
+def _warm_up_workers_of(pid: int) -> list[str]:
+    """Command lines of the running warm-up workers started by process `pid` (their first
+    argument), from /proc."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            args = cmdline.read_bytes().split(b"\0")
+        except OSError:  # ended meanwhile
+            continue
+        if b"planner.sim.warmup_lanes" in args and str(pid).encode() in args:
+            found.append(b" ".join(args).decode(errors="replace"))
+    return found
 
 
 @pytest.fixture(scope="module")
