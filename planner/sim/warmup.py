@@ -9,7 +9,7 @@ line, so the bar never sits at 0 % while code is being built.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -71,14 +71,26 @@ STEPS: dict[str, Callable[[Scenario], None]] = {
     "ke-qp general": _cycles("ke-qp", False),
 }
 """The warm-up's steps in the order one process runs them; each compiles (or loads) a set of
-kernels. ke-qp's compiled cycle comes first: ke-alm's shares its QP setup (`cycle_setup`)."""
+kernels. ke-qp's compiled cycle comes first: ke-alm's and ke-plan's share its QP setup
+(`cycle_setup`)."""
+
+LANE_STEPS: dict[str, Callable[[Scenario], None]] = {**STEPS, "ke-plan": _cycles("ke-plan", True)}
+"""`STEPS` and those only a cold cache runs, in a worker process (warmup_lanes.py): ke-plan's
+first cycle plans the whole path (1.5 s of CPU), too long to repeat before every command on a
+warm cache, where its compiled cycle loads from the cache when first used (a fraction of a
+second)."""
 
 
-def warm_up(stop: Callable[[], bool] = lambda: False, parallel: bool | None = None) -> float:
-    """Compile (or load from the cache) every compiled path a cycle of `ke-alm` and `ke-qp` takes,
-    with collision rows on the built-in Bridge-I and a moving platform, and `ke-qp`'s compiled
-    block; seconds it took. On a cold cache with two or more cores (`parallel` None: decided
-    here) the steps are compiled by worker processes side by side first (warmup_lanes.py), then
+def warm_up(
+    stop: Callable[[], bool] = lambda: False,
+    parallel: bool | None = None,
+    lanes: Sequence[Sequence[str]] | None = None,
+) -> float:
+    """Compile (or load from the cache) every compiled path a cycle of `ke-alm` and `ke-qp`
+    takes, with collision rows on the built-in Bridge-I and a moving platform, and `ke-qp`'s
+    compiled block; seconds it took. On a cold cache with two or more cores (`parallel` None:
+    decided here) worker processes compile `lanes` (default `warmup_lanes.LANES`, ke-plan's
+    cycle included; a caller may add steps of its own) side by side first, then `STEPS` are
     loaded here. `stop` is asked before each step, and every 50 ms while the workers compile
     (they are then ended); when it says yes, the rest is left to compile when first used."""
     from planner.sim import warmup_lanes
@@ -86,7 +98,7 @@ def warm_up(stop: Callable[[], bool] = lambda: False, parallel: bool | None = No
     t0 = time.perf_counter()
     if parallel is None:
         parallel = warmup_lanes.worth_compiling_in_parallel()
-    if parallel and not warmup_lanes.compile_in_parallel(stop):
+    if parallel and not warmup_lanes.compile_in_parallel(stop, lanes or warmup_lanes.LANES):
         return time.perf_counter() - t0
     sc = load_scenario("bridge-i")
     for step in STEPS.values():

@@ -15,6 +15,7 @@ through `stop`, and ends the workers) and exits when the process that started it
 
 from __future__ import annotations
 
+import importlib
 import os
 import subprocess
 import sys
@@ -22,10 +23,11 @@ import time
 from collections.abc import Callable, Sequence
 
 LANES: tuple[tuple[str, ...], ...] = (
-    ("alm-solver", "ke-alm"),
+    ("alm-solver", "ke-alm", "ke-plan"),
     ("ke-qp", "ke-qp block", "ke-alm general", "ke-qp general"),
 )
-"""Steps of `warmup.STEPS` per worker process (measured cold, 2 cores: about equal halves)."""
+"""Steps of `warmup.LANE_STEPS` per worker process (measured cold, 2 cores: about equal halves). A
+step may also be named "module:function", a function of the scenario (a caller's own step)."""
 
 POLL_S = 0.05
 
@@ -105,12 +107,16 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent, names = int(argv[0]), argv[1:]
     threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
-    from planner.sim.warmup import STEPS
+    from planner.sim.warmup import LANE_STEPS
     from planner.world.scenario import load_scenario
 
     sc = load_scenario("bridge-i")
     for name in names:
-        STEPS[name](sc)
+        if ":" in name:
+            module, function = name.split(":")
+            getattr(importlib.import_module(module), function)(sc)
+        else:
+            LANE_STEPS[name](sc)
     return 0
 
 
