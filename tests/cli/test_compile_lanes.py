@@ -7,6 +7,8 @@ import importlib
 import tempfile
 from pathlib import Path
 
+import pytest
+
 from birm_logs.runs.recording_warmup import record_and_read
 from cli.progress import COMPILE_LANES
 from planner.sim.warmup import LANE_STEPS
@@ -28,7 +30,11 @@ def test_every_step_of_the_lanes_exists() -> None:
     assert set(LANE_STEPS) <= set(named)
 
 
-def test_the_recorder_step_leaves_nothing_behind() -> None:
-    before = set(Path(tempfile.gettempdir()).glob("birm-warm-up-*"))
+def test_the_recorder_step_leaves_nothing_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a private temp dir: other processes' warm-ups (the CLI tests, other checkouts) make
+    # their own birm-warm-up-* directories in the shared one meanwhile
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     record_and_read(load_scenario("bridge-i"))
-    assert set(Path(tempfile.gettempdir()).glob("birm-warm-up-*")) == before
+    assert list(tmp_path.iterdir()) == []
