@@ -7,6 +7,7 @@ every case. Where it applies, the values are the reference's to rounding."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +25,7 @@ from birm_logs.analysis.series import (
     state_ok,
     tracking,
 )
+from planner.geometry.polytope import ConvexPolytope
 
 FloatArray = NDArray[np.float64]
 
@@ -80,7 +82,7 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
         nothing: tuple[Any, ...] = (
             z3, z, np.zeros((0, 1, 1, 3)), np.zeros((0, 1, 1)), z3, z3, z, z3, zb, zb,
         )  # fmt: skip
-        return nothing, (z3, z, zb)
+        return nothing, (z3, z, zb, np.zeros((0, 3)), np.zeros(0))
     f = lm.obstacles.features
     polys = tuple(
         np.ascontiguousarray(a)
@@ -109,7 +111,19 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
         idx = np.concatenate([np.arange(len(off)), np.zeros(width - len(off), np.intp)])
         normals[k] = nrm[idx]
         offsets[k] = off[idx]
-    return polys, (normals, offsets, none)
+    return polys, (normals, offsets, none, *obstacle_balls(lm.obstacles.polytopes))
+
+
+def obstacle_balls(polytopes: Sequence[ConvexPolytope]) -> tuple[FloatArray, FloatArray]:
+    """A ball holding each polytope: the mean of its extreme points and their largest distance
+    from it (grown by 1e-12 of itself against rounding), for the clearance's lower bounds."""
+    centres = np.zeros((len(polytopes), 3))
+    radii = np.zeros(len(polytopes))
+    for k, poly in enumerate(polytopes):
+        v = np.asarray(poly.extreme_vertices, float).reshape(-1, 3)
+        centres[k] = v.mean(axis=0)
+        radii[k] = np.sqrt(((v - centres[k]) ** 2).sum(axis=1)).max() * (1 + 1e-12)
+    return centres, radii
 
 
 def _column_block(table: pa.Table, names: list[str]) -> FloatArray:

@@ -12,8 +12,9 @@ at a few hundred ns. What it computes, as the reference does:
 - K = Σ_bodies ½ (m |v_c|² + ωᵀ I_c ω), the body velocities from the joint axes: the same
   quadratic form as ½ q̇ᵀ M q̇ with pinocchio's CRBA M (model.inertias: mass, centre of mass and
   rotational inertia about it in the joint frame, fixed links already merged);
-- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: facet-plane lower
-  bounds of every shape × obstacle pair, then the pairs in increasing bound, computed exactly
+- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: lower bounds of every
+  shape × obstacle pair (its facet planes', and a ball's about an obstacle that is no solid), then
+  the pairs in increasing bound, computed exactly
   (birm_logs/analysis/clearance_kernel.py) until a bound exceeds the best distance so far by
   more than PRUNE_SLACK (no later pair can be the minimum). The reference keeps every pair within
   the slack of its first pair's distance; both return the minimum over all pairs.
@@ -23,13 +24,14 @@ tests/analysis/test_measured_kernel.py holds the results equal to the reference 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from birm_logs.analysis.clearance_kernel import segment_distance
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 
 FloatArray = NDArray[np.float64]
@@ -97,21 +99,46 @@ def _kinetic_energy(
     return ke
 
 
-@njit
+@njit_inline
 def _world_point(
-    Rj: FloatArray,
-    pj: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    j: int,
     x: FloatArray,
+    s: int,
     Rb: FloatArray,
     pb: FloatArray,
+    c: int,
     tmp: FloatArray,
     out: FloatArray,
 ) -> None:
-    """out = Rb (Rj x + pj) + pb: a point of joint j's frame in the world."""
+    """out[s] = Rb[c] (R[j] x[s] + p[j]) + pb[c]: a point of joint j's frame in the world
+    (indexes, not array views: a view per point cost its reference counting)."""
     for i in range(3):
-        tmp[i] = (Rj[i, 0] * x[0] + Rj[i, 1] * x[1] + Rj[i, 2] * x[2]) + pj[i]
+        tmp[i] = (R[j, i, 0] * x[s, 0] + R[j, i, 1] * x[s, 1] + R[j, i, 2] * x[s, 2]) + p[j, i]
     for i in range(3):
-        out[i] = (Rb[i, 0] * tmp[0] + Rb[i, 1] * tmp[1] + Rb[i, 2] * tmp[2]) + pb[i]
+        out[s, i] = (Rb[c, i, 0] * tmp[0] + Rb[c, i, 1] * tmp[1] + Rb[c, i, 2] * tmp[2]) + pb[c, i]
+
+
+@njit_inline
+def _sphere_bound(A: FloatArray, B: FloatArray, s: int, centre: FloatArray, k: int) -> float:
+    """‖c_k − segment A_s B_s‖: with R_k the radius of a ball about c_k holding polytope k,
+    this minus R_k bounds the signed distance of the segment to it from below (outside: the
+    ball is nearer; inside: moving the segment by R_k − ‖·‖ away from c_k clears the ball, so
+    the penetration depth is at most that)."""
+    u0 = B[s, 0] - A[s, 0]
+    u1 = B[s, 1] - A[s, 1]
+    u2 = B[s, 2] - A[s, 2]
+    w0 = centre[k, 0] - A[s, 0]
+    w1 = centre[k, 1] - A[s, 1]
+    w2 = centre[k, 2] - A[s, 2]
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    t = (w0 * u0 + w1 * u1 + w2 * u2) / uu if uu > 0.0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    r0 = w0 - t * u0
+    r1 = w1 - t * u1
+    r2 = w2 - t * u2
+    return math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
 
 @njit
@@ -127,7 +154,7 @@ def measured_cycles(
     ee_p: FloatArray,
     shapes: tuple[IntArray, FloatArray, FloatArray, FloatArray],
     polys: tuple[Any, ...],
-    bounds: tuple[FloatArray, FloatArray, BoolArray],
+    bounds: tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray],
     prune_slack: float,
     ke: FloatArray,
     x_base: FloatArray,
@@ -141,7 +168,7 @@ def measured_cycles(
     shape_joint, shape_a, shape_b, radius = shapes
     # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
     normals, solid = polys[0], polys[8]
-    lb_normals, lb_offsets, lb_none = bounds
+    lb_normals, lb_offsets, lb_none, centre, ball = bounds
     n = q.shape[1]
     S = radius.shape[0]
     P = solid.shape[0]
@@ -176,19 +203,21 @@ def measured_cycles(
         if S == 0 or P == 0:
             clearance[c] = np.inf
             continue
-        Rb = base_R[c]
         for s in range(S):
             j = shape_joint[s]
-            _world_point(R[j], p[j], shape_a[s], Rb, base_p[c], tmp, A[s])
-            _world_point(R[j], p[j], shape_b[s], Rb, base_p[c], tmp, B[s])
+            _world_point(R, p, j, shape_a, s, base_R, base_p, c, tmp, A)
+            _world_point(R, p, j, shape_b, s, base_R, base_p, c, tmp, B)
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False
         for s in range(S):
             for k in range(P):
-                best = -np.inf
+                # the larger of two lower bounds: its facet planes (what bounds a box) and, for
+                # an obstacle that is no solid, a ball about it (what bounds a flat polygon in
+                # its plane; for a box the planes' bound is the tighter one where it matters)
+                best = -np.inf if solid[k] else _sphere_bound(A, B, s, centre, k) - ball[k]
                 if lb_none[k]:
-                    lb[s * P + k] = -np.inf
+                    lb[s * P + k] = best - radius[s]
                     continue
                 for f in range(lb_normals.shape[1]):
                     va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]

@@ -111,7 +111,8 @@ def iter_columns(
         return
     parts: list[Columns] = []
     size = 0
-    for cc in log.chunk_contents(cycles_only=True):
+    # each chunk is decoded (its values copied out) before the next is read into the buffers
+    for cc in log.chunk_contents(cycles_only=True, reuse_buffers=True):
         names.update(cc.names, log.path)
         if events is not None:
             events.extend(cc.events)
@@ -390,7 +391,10 @@ def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:
     for f in table.schema:
         unit = column_unit(f.name, joint_types)
         fields.append(f.with_metadata({UNIT_KEY: unit.encode()}) if unit else f)
-    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
+    # the same columns under the new schema (a cast to the same types did the same, slower)
+    return pa.Table.from_arrays(
+        table.columns, schema=pa.schema(fields, metadata=table.schema.metadata)
+    )
 
 
 def records(

@@ -46,7 +46,9 @@ from birm_logs.mcap.reader import (
     OP_MESSAGE,
     OP_METADATA,
     OP_SCHEMA,
+    ChunkBuffers,
     ChunkData,
+    ChunkView,
     McapFile,
     Summary,
     chunk_records,
@@ -74,7 +76,7 @@ class ChunkContent:
     """One decompressed chunk: its bytes, where each cycle payload starts and ends in them,
     the name-table and event payloads, and the chunk's byte range in the file."""
 
-    data: bytes
+    data: bytes | memoryview
     starts: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     ends: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     names: list[bytes] = field(default_factory=list)
@@ -269,19 +271,25 @@ class LogFile:
             self._data_intact = self.f.data_section_intact(self._footer)
         return foreign if self._data_intact else set()
 
-    def chunk_contents(self, *, cycles_only: bool = False) -> Iterator[ChunkContent]:
+    def chunk_contents(
+        self, *, cycles_only: bool = False, reuse_buffers: bool = False
+    ) -> Iterator[ChunkContent]:
         """Each chunk's messages in file order, one decompressed chunk held at a time (messages
         outside chunks come last, grouped into pieces of about BATCH_BYTES). ``cycles_only``:
-        chunks without cycles, names or events may be skipped (``_skippable``)."""
+        chunks without cycles, names or events may be skipped (``_skippable``).
+        ``reuse_buffers``: every indexed chunk is read and decompressed into the same buffers,
+        so a ``ChunkContent``'s ``data`` is valid only until the next one is yielded (its names
+        and events are copies and stay valid)."""
         if self._linear is None:
             skip = self._skippable() if cycles_only else set()
+            into = ChunkBuffers() if reuse_buffers else None
             for ci in self._chunk_order:
                 if ci.chunk_start_offset in skip:
                     continue
                 got = self._tolerate(
                     ci.chunk_start_offset,
                     ci.chunk_length,
-                    lambda ci=ci: self._split(self.f.chunk(ci)),  # type: ignore[misc]
+                    lambda ci=ci: self._split(self.f.chunk(ci, into)),  # type: ignore[misc]
                 )
                 if got is not None:
                     yield got
@@ -321,7 +329,7 @@ class LogFile:
         cc.offset, cc.length = offset, length
         return cc
 
-    def _split(self, cd: ChunkData) -> ChunkContent:
+    def _split(self, cd: ChunkData | ChunkView) -> ChunkContent:
         data = cd.data
         names, events = self.names_channel, self.event_channel
         known = np.zeros(1 << 16, np.bool_)
@@ -344,7 +352,7 @@ class LogFile:
             raise CorruptChunkError(why, self.path, offset=cd.offset)
         cc = ChunkContent(data, starts, ends)
         for kind, a, b in zip(kinds.tolist(), o_starts.tolist(), o_ends.tolist(), strict=True):
-            (cc.names if kind == OTHER_NAMES else cc.events).append(data[a:b])
+            (cc.names if kind == OTHER_NAMES else cc.events).append(bytes(data[a:b]))
         return cc
 
     # -- run description --------------------------------------------------------------------

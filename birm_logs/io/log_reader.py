@@ -109,7 +109,7 @@ def read_events(path: str | Path) -> pd.DataFrame:
     events: list[bytes] = []
     names = NameTable()
     with LogFile(path) as log:
-        for cc in log.chunk_contents(cycles_only=True):
+        for cc in log.chunk_contents(cycles_only=True, reuse_buffers=True):
             names.update(cc.names, log.path)
             events.extend(cc.events)
     rows = []

@@ -14,6 +14,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import overload
 
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -64,8 +65,9 @@ _PARSE_ERRORS = (
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _DATA_END_LEN = 9 + 4
-_CRC_BLOCK = 8 << 20
-"""Bytes read at a time for the data-section CRC."""
+_CRC_BLOCK = 1 << 20
+"""Bytes read at a time for the data-section CRC (into one reused buffer that stays in the
+L2 cache; a fresh 8 MiB bytes object per block cost its pages' first-touch faults)."""
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")
 
@@ -80,12 +82,12 @@ def parse_body(cls: type, body: bytes, path: Path, offset: int) -> object:
         ) from None
 
 
-def read_string(buf: bytes, p: int) -> tuple[str, int]:
+def read_string(buf: bytes | memoryview, p: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, p)
     end = p + 4 + n
     if end > len(buf):
         raise struct.error("string runs past its record")
-    return buf[p + 4 : end].decode("utf-8"), end
+    return str(buf[p + 4 : end], "utf-8"), end
 
 
 def read_map(buf: bytes, p: int) -> tuple[dict[str, str], int]:
@@ -115,6 +117,17 @@ class ChunkData:
 
 
 @dataclass
+class ChunkView:
+    """A decompressed, CRC-checked chunk read into `ChunkBuffers`: ``data`` is a read-only view
+    of them, valid until the next chunk is read into the same buffers."""
+
+    offset: int
+    data: memoryview
+    message_start_time: int
+    message_end_time: int
+
+
+@dataclass
 class Summary:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
@@ -122,6 +135,33 @@ class Summary:
     chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
     metadata_indexes: list[MetadataIndex] = field(default_factory=list)
+
+
+class ChunkBuffers:
+    """Two growable buffers a sequential read reuses for every chunk: the Chunk record as read
+    from the file and its decompressed bytes. Why: a new bytes object per chunk (the record,
+    its compressed part sliced off it, the decompressed data: ~1.5 MB per chunk) takes fresh
+    pages from the allocator that fault on first touch, which on this machine cost about as
+    much as the chunks' CRC; reused, they stay mapped (and mostly in cache)."""
+
+    def __init__(self) -> None:
+        self._record = bytearray()
+        self._data = bytearray()
+
+    @staticmethod
+    def _fit(buf: bytearray, n: int) -> bytearray:
+        # a larger one replaces it (views of the old one, still held, keep theirs alive)
+        return buf if len(buf) >= n else bytearray(max(n, 2 * len(buf)))
+
+    def record(self, n: int) -> memoryview:
+        """Room for a record body of ``n`` bytes (the previous one is overwritten)."""
+        self._record = self._fit(self._record, n)
+        return memoryview(self._record)[:n]
+
+    def data(self, n: int) -> memoryview:
+        """Room for ``n`` decompressed bytes (the previous chunk's are overwritten)."""
+        self._data = self._fit(self._data, n)
+        return memoryview(self._data)[:n]
 
 
 class McapFile:
@@ -166,6 +206,16 @@ class McapFile:
         if len(data) != length:
             raise TruncatedLogError("file shrank while reading", self.path, offset=offset)
         return data
+
+    def read_into(self, offset: int, out: memoryview) -> memoryview:
+        """`read_at` of ``len(out)`` bytes into ``out`` (no new bytes object); ``out``."""
+        length = len(out)
+        if offset < 0 or offset + length > self.size:
+            self.read_at(offset, length)  # raises the same error
+        self._f.seek(offset)
+        if self._f.readinto(out) != length:
+            raise TruncatedLogError("file shrank while reading", self.path, offset=offset)
+        return out
 
     # -- footer and summary -----------------------------------------------------------------
     def footer(self) -> Footer | None:
@@ -236,13 +286,17 @@ class McapFile:
         if want == 0:
             return False
         crc = 0
+        block = memoryview(bytearray(min(_CRC_BLOCK, end)))
         for at in range(0, end, _CRC_BLOCK):
-            crc = crc32(self.read_at(at, min(_CRC_BLOCK, end - at)), crc)
+            crc = crc32(self.read_into(at, block[: min(_CRC_BLOCK, end - at)]), crc)
         return crc == want
 
     # -- chunks -----------------------------------------------------------------------------
     def read_record(self, offset: int, expect: int, length: int | None = None) -> bytes:
         """The body of the record at ``offset``, which must have opcode ``expect``."""
+        return self.read_at(offset + 9, self._record_length(offset, expect, length))
+
+    def _record_length(self, offset: int, expect: int, length: int | None) -> int:
         head = self.read_at(offset, 9)
         op, ln = _REC.unpack(head)
         if op != expect or (length is not None and ln != length - 9):
@@ -251,11 +305,25 @@ class McapFile:
                 self.path,
                 offset=offset,
             )
-        return self.read_at(offset + 9, ln)
+        return int(ln)
 
-    def chunk(self, index: ChunkIndex) -> ChunkData:
-        body = self.read_record(index.chunk_start_offset, OP_CHUNK, index.chunk_length)
-        cd = decode_chunk(body, self.path, index.chunk_start_offset)
+    @overload
+    def chunk(self, index: ChunkIndex) -> ChunkData: ...
+    @overload
+    def chunk(self, index: ChunkIndex, into: ChunkBuffers) -> ChunkView: ...
+    @overload
+    def chunk(self, index: ChunkIndex, into: ChunkBuffers | None) -> ChunkData | ChunkView: ...
+
+    def chunk(self, index: ChunkIndex, into: ChunkBuffers | None = None) -> ChunkData | ChunkView:
+        """The chunk of ``index``, decompressed and checked (into ``into`` when given)."""
+        at = index.chunk_start_offset
+        ln = self._record_length(at, OP_CHUNK, index.chunk_length)
+        cd: ChunkData | ChunkView
+        if into is None or at + 9 + ln > self.size:  # (past the end: read_at says so)
+            cd = decode_chunk(self.read_at(at + 9, ln), self.path, at)
+        else:
+            body = self.read_into(at + 9, into.record(ln))
+            cd = decode_chunk_into(body, self.path, at, into)
         if (
             cd.message_start_time != index.message_start_time
             or cd.message_end_time != index.message_end_time
@@ -313,8 +381,37 @@ def _decompressor() -> zstandard.ZstdDecompressor:
     return dz
 
 
+def _zstd_into(comp: memoryview, usize: int, into: ChunkBuffers) -> memoryview | None:
+    """The zstd frame ``comp`` decompressed into ``into``'s data buffer; None when it does not
+    give exactly ``usize`` bytes that way (the caller then decides with ``decompress``, so a
+    damaged chunk gets the answer it always got)."""
+    out = into.data(usize)
+    try:
+        reader = _decompressor().stream_reader(comp, read_across_frames=False)
+        got = reader.readinto(out)
+    except (zstandard.ZstdError, ValueError, MemoryError):
+        return None
+    return out if got == usize else None
+
+
 def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
     """Decompress a Chunk record body and check its CRC."""
+    data, start, end = _decode(body, path, offset, None)
+    return ChunkData(offset, bytes(data), start, end)  # bytes already: no copy
+
+
+def decode_chunk_into(body: memoryview, path: Path, offset: int, into: ChunkBuffers) -> ChunkView:
+    """`decode_chunk` into ``into``'s data buffer (a damaged chunk gets the same errors)."""
+    data, start, end = _decode(body, path, offset, into)
+    # read-only as bytes are: numpy views of it then have the type the compiled scanners and
+    # parsers were compiled for (a writable array would compile each a second time)
+    return ChunkView(offset, memoryview(data).toreadonly(), start, end)
+
+
+def _decode(
+    body: bytes | memoryview, path: Path, offset: int, into: ChunkBuffers | None
+) -> tuple[bytes | memoryview, int, int]:
+    """The checked data of a Chunk record body and its message start and end times."""
     try:
         start, end, usize, crc = _CHUNK_FIXED.unpack_from(body, 0)
         compression, p = read_string(body, 28)
@@ -338,6 +435,7 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
             offset=offset,
         )
     comp = body[p:]
+    data: bytes | memoryview | None
     try:
         if compression == "zstd":
             size = zstandard.frame_content_size(comp)
@@ -345,7 +443,9 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
                 raise CorruptChunkError(
                     "zstd frame size disagrees with the chunk", path, offset=offset
                 )
-            data = _decompressor().decompress(comp, max_output_size=usize)
+            data = None if into is None else _zstd_into(memoryview(comp), usize, into)
+            if data is None:
+                data = _decompressor().decompress(comp, max_output_size=usize)
         elif compression == "lz4":
             import lz4.frame  # type: ignore[import-not-found]
 
@@ -366,10 +466,10 @@ def decode_chunk(body: bytes, path: Path, offset: int) -> ChunkData:
         raise CorruptChunkError("chunk decompresses to the wrong size", path, offset=offset)
     if crc != 0 and crc32(data, 0) != crc:
         raise CorruptChunkError("chunk fails its CRC", path, offset=offset)
-    return ChunkData(offset, data, start, end)
+    return data, start, end
 
 
-def chunk_records(cd: ChunkData, path: Path) -> Iterator[tuple[int, int, int]]:
+def chunk_records(cd: ChunkData | ChunkView, path: Path) -> Iterator[tuple[int, int, int]]:
     """(opcode, body start, body end) of each record of a decompressed chunk."""
     data = cd.data
     p = 0

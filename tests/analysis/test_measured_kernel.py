@@ -16,11 +16,17 @@ import pytest
 
 import birm_logs
 import birm_logs.testing
-from birm_logs.analysis.clearance import clearance_pairs
+from birm_logs.analysis.clearance import PRUNE_SLACK, clearance_pairs, shape_segments_world
 from birm_logs.analysis.cycle_table import measured_reference
 from birm_logs.analysis.logged_model import LoggedModel, logged_model
-from birm_logs.analysis.measured_columns import measured_columns
-from birm_logs.analysis.series import iter_series
+from birm_logs.analysis.measured_columns import (
+    kernel_model,
+    measured_columns,
+    obstacle_balls,
+    raw_from_table,
+)
+from birm_logs.analysis.measured_kernel import measured_cycles
+from birm_logs.analysis.series import base_rotations, iter_series, state_ok
 from birm_logs.io import log_reader
 from planner.errors import PlannerError
 from planner.robot.model import RobotModel
@@ -124,6 +130,54 @@ def test_random_states_read_the_reference_values(obstacles: object, spread: floa
     every = clearance_pairs(lm, s.joint_H[ok], s.pose[ok]).reshape(int(ok.sum()), -1).min(axis=1)
     np.testing.assert_allclose(fast["clearance"][ok], every, rtol=0, atol=TOL)
     assert (every < 0).any() and (every > 0).any()  # penetrating and clear cycles both seen
+
+
+def _clearance(lm: LoggedModel, table: pa.Table, slack: float) -> np.ndarray:
+    """The compiled loop's clearance column, pruning with ``slack`` (inf: no pair pruned)."""
+    km = kernel_model(lm)
+    assert km is not None
+    raw = raw_from_table(table, lm.n)
+    n = len(raw)
+    valid = state_ok(raw)
+    ke, x_base, clearance = np.full(n, np.nan), np.full((n, 3), np.nan), np.full(n, np.nan)
+    rot = np.ascontiguousarray(base_rotations(raw, valid))
+    pos = np.ascontiguousarray(raw.pose[:, :3])
+    model = (km.chain, km.bodies, km.ee_joint, km.ee_p, km.shapes, km.polys, km.bounds)
+    ok = measured_cycles(raw.q, raw.dq, rot, pos, valid, *model, slack, ke, x_base, clearance)
+    assert ok
+    return clearance
+
+
+@pytest.mark.parametrize(
+    "obstacles", [None, DEGENERATE, "synthetic"], ids=["boxes", "degenerate", "triangles"]
+)
+def test_the_pruned_minimum_is_the_exhaustive_one_bit_for_bit(obstacles: object) -> None:
+    """The lower bounds (facet planes; a ball about an obstacle that is no solid) only skip
+    pairs that cannot be the minimum: the column equals the minimum of every pair's exact
+    distance computed by the same function, bit for bit, and no bound exceeds its pair's
+    distance."""
+    lm = _bridge_model()
+    if obstacles == "synthetic":
+        lm = _with_obstacles(lm, birm_logs.testing.synthetic_run_info().obstacles)
+    elif obstacles is not None:
+        lm = _with_obstacles(lm, obstacles)  # type: ignore[arg-type]
+    table = _random_table(lm, 1500, seed=5, spread=0.3)
+    pruned = _clearance(lm, table, PRUNE_SLACK)
+    np.testing.assert_array_equal(pruned, _clearance(lm, table, np.inf))
+    # the balls' bounds against every pair's exact distance
+    assert lm.obstacles is not None
+    s, _ = next(iter_series(lm, [table.to_pandas()]))
+    ok = s.valid
+    A, B = shape_segments_world(lm, s.joint_H[ok], s.pose[ok])
+    exact = clearance_pairs(lm, s.joint_H[ok], s.pose[ok])  # (N, S, P)
+    centres, radii = obstacle_balls(lm.obstacles.polytopes)
+    u = B - A
+    for k in range(len(radii)):
+        w = centres[k] - A
+        uu = (u * u).sum(axis=-1)
+        t = np.clip((w * u).sum(axis=-1) / np.where(uu > 0, uu, 1.0), 0.0, 1.0)
+        ball = np.linalg.norm(w - t[..., None] * u, axis=-1) - radii[k] - lm.shape_radius
+        assert (ball <= exact[:, :, k] + 1e-12).all()
 
 
 def test_a_robot_without_obstacles_reads_the_reference_values() -> None:

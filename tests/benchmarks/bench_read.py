@@ -38,7 +38,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_logs import birm_write, plain_read
 
 import birm_logs
+from birm_logs.analysis.logged_model import logged_model
+from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
+from birm_logs.io.log_reader import read_run
 from birm_logs.mcap.crc import crc32 as reader_crc32
 from birm_logs.mcap.reader import McapFile
 from birm_logs.runs.recorded_runs import record_simulation
@@ -57,6 +60,12 @@ LOGGED = "logged columns only"
 columns the analysis derives per cycle (measured kinetic energy, tracking error, clearance:
 forward kinematics, M(q) and capsule–polytope distances, birm_logs/analysis/measured_kernel.py)
 that `birm_logs.read_cycles_arrow` adds."""
+CHUNKS = "reader: chunks read + checked"
+"""The strict reader's own chunk loop (`LogFile.chunk_contents`, cycles only, into reused
+buffers): the floor as the reader does it, plus finding the messages in each chunk."""
+PER_LOG = "per log: run model"
+"""What a read costs once per log whatever its length: the run description, the logged URDF's
+model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
 
 
@@ -124,6 +133,14 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     def arrow() -> None:
         birm_logs.read_cycles_arrow(path)
 
+    def reader_chunks() -> None:
+        with LogFile(path) as log:
+            for _ in log.chunk_contents(cycles_only=True, reuse_buffers=True):
+                pass
+
+    def run_model() -> None:
+        logged_model(read_run(path))
+
     def logged() -> None:
         logged_cycles_arrow(path)
 
@@ -139,6 +156,8 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         ("zstd + crc32", zstd_crc),
         (NEEDED, needed_with(zlib.crc32)),
         (NEEDED_READER, needed_with(reader_crc32)),
+        (CHUNKS, reader_chunks),
+        (PER_LOG, run_model),
         (LOGGED, logged),
         ("read_cycles_arrow", arrow),
     ):
@@ -167,6 +186,7 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
             "zstd + crc32",
             NEEDED,
             NEEDED_READER,
+            CHUNKS,
             LOGGED,
             "plain decode loop",
         ):
@@ -199,6 +219,19 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
     }
 
 
+def above_floor(r: dict[str, Any]) -> str:
+    """Where read_cycles_arrow's time goes above its integrity floor, per cycle."""
+    us = {k: v / r["cycles"] * 1e6 for k, v in r.items() if isinstance(v, float) and k != "file_mb"}
+    floor, read, logged = us[NEEDED_READER], us["read_cycles_arrow"], us[LOGGED]
+    return (
+        f"  floor (zstd + the reader's CRC of the needed chunks, data-section CRC) "
+        f"{floor:.2f} µs/cycle: read_cycles_arrow is {read / floor:.2f}x it, {read - floor:.2f}"
+        f" µs above: the reader's chunk loop {us[CHUNKS] - floor:+.2f}, parsing and Arrow "
+        f"{logged - us[CHUNKS]:.2f}, the measured columns and timestamps {read - logged:.2f} "
+        f"(of which the per-log model {us[PER_LOG]:.2f}); 1 µs/cycle is {1 / floor:.2f}x the floor"
+    )
+
+
 def print_report(res: dict[str, Any]) -> None:
     load = res["config"]["load_average"]
     print(
@@ -218,15 +251,18 @@ def print_report(res: dict[str, Any]) -> None:
             "zstd + crc32",
             NEEDED,
             NEEDED_READER,
+            CHUNKS,
+            PER_LOG,
             LOGGED,
             "read_cycles_arrow",
             "plain decode loop",
         ):
             if key in r:
                 print(
-                    f"  {key:28s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
+                    f"  {key:30s}: {n / r[key]:12,.0f} cycles/s  {r[key] / n * 1e6:8.3f} µs/cycle"
                     f"  (x{r[key] / r['read_cycles_arrow']:.3g} of read_cycles_arrow's time)"
                 )
+        print(above_floor(r))
     print()
     for q in res["ratios"]:
         print(f"{q['name']}: {q['value']:.3g}")

@@ -103,9 +103,9 @@ def test_the_strict_read_leaves_the_foxglove_chunks_closed(
     opened: list[int] = []
     chunk = McapFile.chunk
 
-    def counting(self: McapFile, index: object) -> object:
+    def counting(self: McapFile, index: object, *into: object) -> object:
         opened.append(index.chunk_start_offset)  # type: ignore[attr-defined]
-        return chunk(self, index)  # type: ignore[arg-type]
+        return chunk(self, index, *into)  # type: ignore[arg-type]
 
     monkeypatch.setattr(McapFile, "chunk", counting)
     table = birm_logs.read_cycles_arrow(log)
