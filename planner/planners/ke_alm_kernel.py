@@ -33,6 +33,7 @@ from planner.planners.ke_qp_parts import (
     _now_ns,
     cycle_setup,
     relaxed_cost,
+    setup_work,
     write_command,
 )
 from planner.qp.solvers.alm_kernel import (
@@ -85,11 +86,12 @@ def ke_alm_cycle(
     n = q.shape[0]
     x = np.empty(3)
     J = np.empty((3, n))
+    scratch = setup_work(x, J, out[7].shape[1])
     code = out[0]
     code[k] = NOT_DONE
     ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
-        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision, x, J, out,
-        k,
+        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision, scratch,
+        out, k,
     )  # fmt: skip
     if not ready:
         return NOT_DONE, 0, 0, 0.0

@@ -122,7 +122,7 @@ def ke_plan_cycle(
     use_plan, q_nodes, v_nodes, t0_plan, h_plan, t_now, dt_plan, gain, phi, floor, cap = plan
     ff_on, ff_earlier, ff_span = feedforward
     code, xdot_task, G_out, h_out, solve_ns = out[0], out[5], out[9], out[10], out[18]
-    x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    _, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
     H = work[11]  # the relaxed QP's H scratch, free until a fallback: the plan's cost here
     code[k] = NOT_DONE
     if not _finite(ff_earlier):
@@ -141,8 +141,7 @@ def ke_plan_cycle(
         model,
         cycle,
         collision,
-        x,
-        J,
+        work[18],  # its x and J are work's
         out,
         k,
     )

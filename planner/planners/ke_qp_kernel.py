@@ -33,6 +33,7 @@ from planner.planners.ke_qp_parts import (
     _now_ns,
     cycle_setup,
     relaxed_cost,
+    setup_work,
     write_command,
 )
 from planner.qp.solvers.daqp_direct import RESULT_WORDS, quadprog
@@ -61,6 +62,8 @@ def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
     (made once per block or call: the QP's data are views of them, no allocation per QP)."""
     m = 3
     cap = n + m + max_rows
+    x = np.empty(3)
+    J = np.empty((m, n))
     sense_task = np.zeros(cap, dtype=np.intc)
     sense_task[n : n + m] = 5
     bl = np.empty(cap)
@@ -68,8 +71,8 @@ def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
     bl_relaxed = np.empty(n + max_rows)
     bl_relaxed[n:] = _ROWS_LOWER
     return (
-        np.empty(3),  # x
-        np.empty((m, n)),  # J
+        x,
+        J,
         np.zeros(n),  # f of QP (21)
         np.zeros(10, dtype=np.int64),  # DAQP problem words
         np.zeros(RESULT_WORDS, dtype=np.int64),  # DAQP result words
@@ -86,6 +89,7 @@ def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
         np.zeros(n + max_rows, dtype=np.intc),  # sense of the relaxed QP (no equalities)
         np.empty((0, n)),  # no task rows (the relaxed QP's J in the residuals)
         np.empty(0),
+        setup_work(x, J, max_rows),  # cycle_setup's (x and J again)
     )
 
 
@@ -132,7 +136,9 @@ def _solve_relaxed(
     """`KineticEnergyPlanner._relaxed` QP solved as `DaqpSolver.solve` solves it: ½ q̇ᵀ(H + w
     JᵀJ)q̇ − w ẋᵀJ q̇ within the bounds and rows. (accepted, iterations, residual, active);
     the point in work's x."""
-    _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work
+    _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work[
+        :18
+    ]
     n = H.shape[0]
     p = G.shape[0]
     relaxed_cost(H, J, xt, w, Hr, fr)
@@ -197,7 +203,8 @@ def ke_qp_cycle(
     out = (code, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
     min_clr, n_active, active, iterations, residual, kinetic_energy, solve_ns), the cycles first
     (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
-    x, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    _, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    scratch = work[18]  # cycle_setup's: its x and J are work's
     code = out[0]
     code[k] = NOT_DONE
     ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
@@ -213,8 +220,7 @@ def ke_qp_cycle(
         model,
         cycle,
         collision,
-        x,
-        J,
+        scratch,
         out,
         k,
     )

@@ -11,10 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.jit import njit
-from planner.robot.chain_frames import chain_frames
-from planner.robot.frames import quat_matrix
-from planner.robot.velocity_bounds import _bounds
-from planner.safety.collision_kernel import OK, damper_cycle
+from planner.robot.chain_frames import chain_frames_into
+from planner.robot.frames import quat_matrix_into
+from planner.robot.velocity_bounds import _bounds_into
+from planner.safety.collision_kernel import OK, damper_into, damper_work
 
 FloatArray = NDArray[np.float64]
 
@@ -101,6 +101,31 @@ def _not_ready() -> tuple[
 
 
 @njit
+def setup_work(x: FloatArray, J: FloatArray, max_rows: int) -> tuple[Any, ...]:
+    """Scratch of `cycle_setup` for the end effector's x (3,) and J (3, n) and up to `max_rows`
+    damper rows: x, J, the joint frames and their scratch, the pose's R, the bounds, the
+    dampers' (`collision_kernel.damper_work`); made once per block (or call), so a cycle
+    allocates nothing."""
+    n = J.shape[1]
+    return (
+        x,
+        J,
+        np.empty((n, 3, 3)),  # joint frames: R
+        np.empty((n, 3)),  # p
+        np.empty((3, 3)),  # chain_frames_into's scratch
+        np.empty((3, 3)),
+        np.empty(3),
+        np.empty((3, 3)),  # R of the platform pose
+        np.empty(n),  # lower
+        np.empty(n),  # upper
+        np.zeros(n, dtype=np.bool_),  # crossed
+        np.empty(n),  # safe lower
+        np.empty(n),  # safe upper
+        damper_work(max_rows),
+    )
+
+
+@njit
 def cycle_setup(
     q: FloatArray,
     dq: FloatArray,
@@ -114,13 +139,13 @@ def cycle_setup(
     model: tuple[Any, ...],
     cycle: tuple[Any, ...],
     collision: tuple[Any, ...],
-    x: FloatArray,
-    J: FloatArray,
+    scratch: tuple[Any, ...],
     out: tuple[Any, ...],
     k: int,
 ) -> tuple[bool, FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray, int]:
     """The QP data of one cycle, before its solve (`ke_qp_kernel.ke_qp_cycle`'s arguments and
-    outputs): the end effector (x, J, base frame), slot k's x_world, xdot_task and damper rows
+    outputs): the end effector (x, J, base frame: scratch[0], scratch[1]; `scratch` is
+    `setup_work`'s), slot k's x_world, xdot_task and damper rows
     (n_rows, row_idx, row_set, G, h, d, min_clr), and (ready, lower, upper, crossed, safe_lower,
     safe_upper, rows given to the solver); not ready when an input or QP datum is not finite or
     the damper kernel does not answer (the general path's cycle)."""
@@ -129,6 +154,7 @@ def cycle_setup(
     q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
     use_rows, feedforward, shapes, prisms, damper, ddq_prof, n_fixed = collision
     x_world, xdot_task, n_rows, row_idx, row_set, G_out, h_out, d_out, min_clr = out[4:13]
+    x, J, Rj, pj, fM, fL, flp, Rb, lo, hi, crossed, safe_lo, safe_hi, dwork = scratch
     if not (
         _finite(q)
         and _finite(dq)
@@ -139,11 +165,10 @@ def cycle_setup(
         and _finite(before)
     ):
         return _not_ready()  # the general path names the field
-    n = q.shape[0]
-    Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
+    chain_frames_into(q, parent, place_R, place_p, axis, prismatic, Rj, pj, fM, fL, flp)
     _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
     identity = _is_identity(pk)
-    Rb = quat_matrix(pk[3:7])
+    quat_matrix_into(pk[3:7], Rb)
     xt = xdot_task[k]
     for i in range(3):
         if identity:
@@ -159,36 +184,24 @@ def cycle_setup(
             x_world[k, i] = x[i]
         else:
             x_world[k, i] = Rb[i, 0] * x[0] + Rb[i, 1] * x[1] + Rb[i, 2] * x[2] + pk[i]
-    lo, hi, crossed, safe_lo, safe_hi = _bounds(
-        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s
-    )
-    res = damper_cycle(
-        q,
-        pk,
-        before if has_prev else pk,
-        has_prev and feedforward,
-        chain,
-        shapes,
-        prisms,
-        damper,
-        ddq_prof,
-        n_fixed,
-    )
-    status, _, _, _, _, idx, Gs, hs, ds, mc, _ = res
+    _bounds_into(
+        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s,
+        lo, hi, crossed, safe_lo, safe_hi,
+    )  # fmt: skip
+    # the dampers' kept rows straight into slot k (the frames and R shared with the above)
+    status, rows, mc, _ = damper_into(
+        Rj, pj, Rb, pk, before if has_prev else pk, has_prev and feedforward, chain, shapes,
+        prisms, damper, ddq_prof, n_fixed, dwork, row_idx[k], G_out[k], h_out[k], d_out[k],
+    )  # fmt: skip
     if status != OK:
         return _not_ready()
-    rows = idx.shape[0]
     n_rows[k] = rows
     min_clr[k] = mc
     bits = 0
     for r in range(rows):
-        row_idx[k, r] = idx[r]
-        if idx[r] < 63:
-            bits |= 1 << idx[r]
-        h_out[k, r] = hs[r]
-        d_out[k, r] = ds[r]
-        for c in range(n):
-            G_out[k, r, c] = Gs[r, c]
+        i = row_idx[k, r]
+        if i < 63:
+            bits |= 1 << i
     row_set[k] = bits
     p = rows if use_rows else 0
     G = G_out[k, :p]

@@ -35,8 +35,15 @@ _rotation_entries = njit_inline(rotation_entries)
 def quat_matrix(q: FloatArray) -> FloatArray:
     """Rotation matrix of a unit quaternion xyzw, float array (`rotation_entries` compiled:
     planner/jit.py)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(q[0], q[1], q[2], q[3])
     R = np.empty((3, 3))
+    quat_matrix_into(q, R)
+    return R
+
+
+@njit
+def quat_matrix_into(q: FloatArray, R: FloatArray) -> None:
+    """`quat_matrix` into R (3, 3), allocating nothing (the per-cycle kernels' scratch)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(q[0], q[1], q[2], q[3])
     R[0, 0] = r00
     R[0, 1] = r01
     R[0, 2] = r02
@@ -46,7 +53,6 @@ def quat_matrix(q: FloatArray) -> FloatArray:
     R[2, 0] = r20
     R[2, 1] = r21
     R[2, 2] = r22
-    return R
 
 
 def pose_rotation_translation(pose: FloatArray) -> tuple[FloatArray, FloatArray]:

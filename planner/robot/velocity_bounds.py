@@ -133,6 +133,34 @@ def _bounds(
     crossed = np.zeros(n, dtype=np.bool_)
     pv_lo = np.empty(n)
     pv_hi = np.empty(n)
+    _bounds_into(
+        q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s,
+        lower, upper, crossed, pv_lo, pv_hi,
+    )  # fmt: skip
+    return lower, upper, crossed, pv_lo, pv_hi
+
+
+@njit
+def _bounds_into(
+    q: FloatArray,
+    dq: FloatArray,
+    anchor: FloatArray,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    dq_max: FloatArray,
+    ddq_max: FloatArray,
+    dt: float,
+    braking: bool,
+    margin_s: float,
+    lower: FloatArray,
+    upper: FloatArray,
+    crossed: BoolArray,
+    pv_lo: FloatArray,
+    pv_hi: FloatArray,
+) -> None:
+    """`_bounds` into lower, upper, crossed, pv_lo, pv_hi (n,), allocating nothing (the
+    per-cycle kernels' scratch)."""
+    n = q.shape[0]
     lead = dt + margin_s
     for i in range(n):
         a = ddq_max[i]
@@ -171,4 +199,5 @@ def _bounds(
             lower[i] = pinned
             upper[i] = pinned
             crossed[i] = True
-    return lower, upper, crossed, pv_lo, pv_hi
+        else:
+            crossed[i] = False

@@ -29,7 +29,8 @@ from numpy.typing import NDArray
 from planner.geometry.prism import PrismTables
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames
-from planner.robot.frames import quat_matrix
+from planner.robot.frames import quat_matrix, quat_matrix_into
+from planner.safety.damper_rows import kept_rows_into
 from planner.safety.kernel_inputs import DamperParams, KernelShapes
 
 FloatArray = NDArray[np.float64]
@@ -69,30 +70,92 @@ def damper_cycle(
     and those within influence).
 
     chain = `SerialChain.arrays` (parent, place_R, place_p, axis, prismatic, support);
-    prisms = `PrismSet.tables`;
+    prisms = `PrismTables`;
     ddq_max: the joints' acceleration limits for planner/safety/damper.py's profile (empty: no
-    profile).
+    profile). `damper_into` without its scratch: every array made here.
     """
     parent, place_R, place_p, axis, prismatic, _ = chain
-    shape_joint = shapes.joint
-    ck = prisms.c
-    dt = damper.dt
-    max_platform_speed = damper.max_platform_speed
     n = q.shape[0]
-    S = shape_joint.shape[0]
-    P = ck.shape[0]
-    dist = np.empty((S, P))
-    normal = np.empty((S, P, 3))
-    rpt = np.empty((S, P, 3))
-    opt = np.empty((S, P, 3))
-    G = np.zeros((S * P, n))
-    h = np.empty(S * P)
+    S = shapes.joint.shape[0]
+    P = prisms.c.shape[0]
     Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
     Rb = quat_matrix(pose[3:7])
+    work = damper_work(S * P)
+    idx = np.empty(S * P, dtype=np.int64)
+    G = np.empty((S * P, n))
+    h = np.empty(S * P)
+    d = np.empty(S * P)
+    status, m, min_clr, feed = damper_into(
+        Rj, pj, Rb, pose, prev_pose, use_prev, chain, shapes, prisms, damper, ddq_max, n_fixed,
+        work, idx, G, h, d,
+    )  # fmt: skip
+    dist, normal, rpt, opt, _ = work
+    return (
+        status,
+        dist[: S * P].reshape((S, P)),
+        normal[: S * P].reshape((S, P, 3)),
+        rpt[: S * P].reshape((S, P, 3)),
+        opt[: S * P].reshape((S, P, 3)),
+        idx[:m],
+        G[:m],
+        h[:m],
+        d[:m],
+        min_clr,
+        feed,
+    )
+
+
+@njit
+def damper_work(max_rows: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Scratch of `damper_into` for up to `max_rows` shape–prism rows: distance, normal, robot
+    and obstacle points (flat: each cycle views them as (S, P) and (S, P, 3)), R of the pose
+    before."""
+    return (
+        np.empty(max_rows),
+        np.empty((max_rows, 3)),
+        np.empty((max_rows, 3)),
+        np.empty((max_rows, 3)),
+        np.empty((3, 3)),
+    )
+
+
+@njit
+def damper_into(
+    Rj: FloatArray,
+    pj: FloatArray,
+    Rb: FloatArray,
+    pose: FloatArray,
+    prev_pose: FloatArray,
+    use_prev: bool,
+    chain: tuple[Any, ...],
+    shapes: KernelShapes,
+    prisms: PrismTables,
+    damper: DamperParams,
+    ddq_max: FloatArray,
+    n_fixed: int,
+    work: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    idx: NDArray[np.int64],
+    G: FloatArray,
+    h: FloatArray,
+    d: FloatArray,
+) -> tuple[int, int, float, bool]:
+    """The dampers of one cycle from the joint frames (Rj, pj: `chain_frames` of q) and Rb =
+    `quat_matrix(pose[3:7])`, allocating nothing: the pairs measured into `work`
+    (`damper_work`), the kept rows' indices, G, h and distance into idx, G, h, d (from row 0);
+    (status, kept rows, min clearance, v_obs used). The arguments after Rb as `damper_cycle`'s."""
+    dist_all, normal_all, rpt_all, opt_all, R0 = work
+    S = shapes.joint.shape[0]
+    P = prisms.c.shape[0]
+    dist = dist_all[: S * P].reshape((S, P))
+    normal = normal_all[: S * P].reshape((S, P, 3))
+    rpt = rpt_all[: S * P].reshape((S, P, 3))
+    opt = opt_all[: S * P].reshape((S, P, 3))
+    dt = damper.dt
+    max_platform_speed = damper.max_platform_speed
     pb = pose[:3]
     # the platform's motion since the last cycle (for v_obs), as _obstacle_velocity decides it
     feed = use_prev
-    R0 = quat_matrix(prev_pose[3:7])
+    quat_matrix_into(prev_pose[3:7], R0)
     p0 = prev_pose[:3]
     if feed:
         same = True
@@ -114,28 +177,13 @@ def damper_cycle(
     status, min_clr = _measure_pairs(
         Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
     )
+    rows = 0
     if status == OK:
-        _damper_rows(
-            Rj,
-            pj,
-            Rb,
-            pb,
-            R0,
-            p0,
-            feed,
-            chain,
-            shape_joint,
-            dist,
-            normal,
-            rpt,
-            opt,
-            damper,
-            ddq_max,
-            G,
-            h,
-        )
-    idx, Gs, hs, ds = select_rows(G, h, dist.reshape(-1), damper.influence, n_fixed)
-    return status, dist, normal, rpt, opt, idx, Gs, hs, ds, min_clr, feed
+        rows = kept_rows_into(
+            Rj, pj, Rb, pb, R0, p0, feed, chain[3], chain[4], chain[5], shapes.joint, dist,
+            normal, rpt, opt, damper, ddq_max, n_fixed, idx, G, h, d,
+        )  # fmt: skip
+    return status, rows, min_clr, feed
 
 
 @njit
@@ -170,11 +218,6 @@ def _measure_pairs(
     x0, x1, tiny = prisms.x0, prisms.x1, prisms.tiny
     S0 = features.shape[0]
     P, K = ck.shape
-    Aw = np.empty(3)
-    Bw = np.empty(3)
-    dab = np.empty(3)
-    seg = np.empty(3)
-    nw = np.empty(3)
     min_clr = np.inf
     for si in range(S0):
         j = shape_joint[si]
@@ -187,18 +230,20 @@ def _measure_pairs(
                 bb += Rj[j, i, m] * shape_b[si, m]
             rpt[si, 0, i] = ab  # scratch: the base-frame end points
             opt[si, 0, i] = bb
-        for i in range(3):
-            Aw[i] = (
-                Rb[i, 0] * rpt[si, 0, 0] + Rb[i, 1] * rpt[si, 0, 1] + Rb[i, 2] * rpt[si, 0, 2]
-            ) + pb[i]
-            Bw[i] = (
-                Rb[i, 0] * opt[si, 0, 0] + Rb[i, 1] * opt[si, 0, 1] + Rb[i, 2] * opt[si, 0, 2]
-            ) + pb[i]
-            dab[i] = Bw[i] - Aw[i]
-        xlo = min(Aw[0], Bw[0])
-        xhi = max(Aw[0], Bw[0])
-        uy = dab[1]
-        uz = dab[2]
+        # world end points A, B and B − A, as scalars (no scratch arrays)
+        a0, a1, a2 = rpt[si, 0, 0], rpt[si, 0, 1], rpt[si, 0, 2]
+        b0, b1, b2 = opt[si, 0, 0], opt[si, 0, 1], opt[si, 0, 2]
+        Ax = (Rb[0, 0] * a0 + Rb[0, 1] * a1 + Rb[0, 2] * a2) + pb[0]
+        Ay = (Rb[1, 0] * a0 + Rb[1, 1] * a1 + Rb[1, 2] * a2) + pb[1]
+        Az = (Rb[2, 0] * a0 + Rb[2, 1] * a1 + Rb[2, 2] * a2) + pb[2]
+        Bx = (Rb[0, 0] * b0 + Rb[0, 1] * b1 + Rb[0, 2] * b2) + pb[0]
+        By = (Rb[1, 0] * b0 + Rb[1, 1] * b1 + Rb[1, 2] * b2) + pb[1]
+        Bz = (Rb[2, 0] * b0 + Rb[2, 1] * b1 + Rb[2, 2] * b2) + pb[2]
+        dx, dy, dz = Bx - Ax, By - Ay, Bz - Az
+        xlo = min(Ax, Bx)
+        xhi = max(Ax, Bx)
+        uy = dy
+        uz = dz
         Ls = math.hypot(uy, uz)
         if Ls == 0.0:
             Lsafe = 1.0
@@ -224,26 +269,26 @@ def _measure_pairs(
             numin = np.inf
             numax = -np.inf
             for k in range(K):  # end point a, then b, against every edge
-                cl, d2 = _edge_candidate(Aw[1], Aw[2], V, Eh, Lk, Nk, ck, pm, k)
+                cl, d2 = _edge_candidate(Ay, Az, V, Eh, Lk, Nk, ck, pm, k)
                 if d2 < b0:
                     b0 = d2
                     k0 = k
                     c0 = cl
             for k in range(K):
-                cl, d2 = _edge_candidate(Bw[1], Bw[2], V, Eh, Lk, Nk, ck, pm, k)
+                cl, d2 = _edge_candidate(By, Bz, V, Eh, Lk, Nk, ck, pm, k)
                 if d2 < b1:
                     b1 = d2
                     k1 = k
                     c1 = cl
             # separating axis among the polygon's edge normals: both end points outside one edge
             for k in range(K):
-                ha = Aw[1] * Nk[pm, k, 0] + Aw[2] * Nk[pm, k, 1] - ck[pm, k]
-                hb = Bw[1] * Nk[pm, k, 0] + Bw[2] * Nk[pm, k, 1] - ck[pm, k]
+                ha = Ay * Nk[pm, k, 0] + Az * Nk[pm, k, 1] - ck[pm, k]
+                hb = By * Nk[pm, k, 0] + Bz * Nk[pm, k, 1] - ck[pm, k]
                 if min(ha, hb) > 0.0:
                     sep = True
             for k in range(K):  # polygon vertices against the segment
-                wy = V[pm, k, 0] - Aw[1]
-                wz = V[pm, k, 1] - Aw[2]
+                wy = V[pm, k, 0] - Ay
+                wz = V[pm, k, 1] - Az
                 sig = wy * e1y + wz * e1z
                 nu = -wy * e1z + wz * e1y
                 numin = min(numin, nu)
@@ -298,22 +343,23 @@ def _measure_pairs(
                     qy = V[pm, kk, 0]
                     qz = V[pm, kk, 1]
                     s = cc / Lsafe
-                for i in range(3):
-                    seg[i] = Aw[i] + s * dab[i]
-                gy = seg[1] - qy
-                gz = seg[2] - qz
+                sg0 = Ax + s * dx
+                sg1 = Ay + s * dy
+                sg2 = Az + s * dz
+                gy = sg1 - qy
+                gz = sg2 - qz
                 dd = math.hypot(gy, gz)
-                nw[0] = 0.0
+                nw0 = 0.0
                 if dd > tiny[pm]:
-                    nw[1] = gy / dd
-                    nw[2] = gz / dd
+                    nw1 = gy / dd
+                    nw2 = gz / dd
                 else:  # touching: the nearest edge's normal
-                    nw[1] = Nk[pm, kk, 0]
-                    nw[2] = Nk[pm, kk, 1]
+                    nw1 = Nk[pm, kk, 0]
+                    nw2 = Nk[pm, kk, 1]
                 # back to the base frame: Rbᵀ v (vectors), Rbᵀ (x − pb) (points)
                 for i in range(3):
-                    normal[slot, pm, i] = Rb[0, i] * nw[0] + Rb[1, i] * nw[1] + Rb[2, i] * nw[2]
-                sx, sy, sz = seg[0] - pb[0], seg[1] - pb[1], seg[2] - pb[2]
+                    normal[slot, pm, i] = Rb[0, i] * nw0 + Rb[1, i] * nw1 + Rb[2, i] * nw2
+                sx, sy, sz = sg0 - pb[0], sg1 - pb[1], sg2 - pb[2]
                 oy, oz = qy - pb[1], qz - pb[2]
                 for i in range(3):
                     rpt[slot, pm, i] = Rb[0, i] * sx + Rb[1, i] * sy + Rb[2, i] * sz
@@ -371,94 +417,6 @@ def _edge_candidate(
     cl = min(max(tau, 0.0), Lk[pm, k])
     r = tau - cl
     return cl, hh * hh + r * r
-
-
-@njit
-def _damper_rows(
-    Rj: FloatArray,
-    pj: FloatArray,
-    Rb: FloatArray,
-    pb: FloatArray,
-    R0: FloatArray,
-    p0: FloatArray,
-    feed: bool,
-    chain: tuple[Any, ...],
-    shape_joint: NDArray[np.int64],
-    dist: FloatArray,
-    normal: FloatArray,
-    rpt: FloatArray,
-    opt: FloatArray,
-    damper: DamperParams,
-    ddq_max: FloatArray,
-    G: FloatArray,
-    h: FloatArray,
-) -> None:
-    """Fill G (zeroed by the caller) and h."""
-    axis, prismatic, support = chain[3], chain[4], chain[5]
-    d_s, delta, influence, dt = damper.d_s, damper.delta, damper.influence, damper.dt
-    braking_share, min_accel = damper.braking_share, damper.min_accel
-    n = axis.shape[0]
-    S, P = dist.shape
-    seg = np.empty(3)
-    for si in range(S):
-        j = shape_joint[si]
-        for pm in range(P):
-            row = si * P + pm
-            d = dist[si, pm]
-            hr = delta * (d - d_s)
-            if d < influence:
-                nx, ny, nz = normal[si, pm, 0], normal[si, pm, 1], normal[si, pm, 2]
-                px, py, pz = rpt[si, pm, 0], rpt[si, pm, 1], rpt[si, pm, 2]
-                for k in range(n):
-                    if not support[j, k]:
-                        continue
-                    zx = (
-                        Rj[k, 0, 0] * axis[k, 0]
-                        + Rj[k, 0, 1] * axis[k, 1]
-                        + Rj[k, 0, 2] * axis[k, 2]
-                    )
-                    zy = (
-                        Rj[k, 1, 0] * axis[k, 0]
-                        + Rj[k, 1, 1] * axis[k, 1]
-                        + Rj[k, 1, 2] * axis[k, 2]
-                    )
-                    zz = (
-                        Rj[k, 2, 0] * axis[k, 0]
-                        + Rj[k, 2, 1] * axis[k, 1]
-                        + Rj[k, 2, 2] * axis[k, 2]
-                    )
-                    if prismatic[k]:
-                        g = nx * zx + ny * zy + nz * zz
-                    else:  # nᵀ (z × (p − o)) = z · ((p − o) × n)
-                        rx, ry, rz = px - pj[k, 0], py - pj[k, 1], pz - pj[k, 2]
-                        g = (
-                            zx * (ry * nz - rz * ny)
-                            + zy * (rz * nx - rx * nz)
-                            + zz * (rx * ny - ry * nx)
-                        )
-                    G[row, k] = -g
-                if ddq_max.shape[0] == n:
-                    # planner/safety/damper.py: the approach never has to be braked faster than κ
-                    # a_n
-                    a = 0.0
-                    for k in range(n):
-                        a += abs(G[row, k]) * ddq_max[k]
-                    a *= braking_share
-                    gap = d - d_s
-                    if a >= min_accel and gap * delta * delta > a:
-                        hr = math.sqrt(max(2.0 * a * gap - a * a / (delta * delta), 0.0))
-                if feed:
-                    # velocity (base frame) of the obstacle point fixed in the world
-                    ox, oy, oz = opt[si, pm, 0], opt[si, pm, 1], opt[si, pm, 2]
-                    vn = 0.0
-                    for i in range(3):
-                        wi = Rb[i, 0] * ox + Rb[i, 1] * oy + Rb[i, 2] * oz + pb[i] - p0[i]
-                        seg[i] = wi
-                    for i in range(3):
-                        before = R0[0, i] * seg[0] + R0[1, i] * seg[1] + R0[2, i] * seg[2]
-                        vn += normal[si, pm, i] * (opt[si, pm, i] - before) / dt
-                    hr -= vn
-            h[row] = hr
 
 
 @njit
