@@ -220,6 +220,27 @@ class CycleFrames:
         self._fox_channels = (tf_channel, js_channel)
         self._packed_ns = (0, 0)
 
+    @property
+    def fox_channels(self) -> tuple[int, int]:
+        """The /tf and /joint_states channels (0, 0 without them)."""
+        return self._fox_channels
+
+    @property
+    def layout_end(self) -> int:
+        """The log time from which the Foxglove layout `foxglove_layout` gave no longer holds."""
+        return self._packed_ns[1]
+
+    def foxglove_layout(self, log_time: int) -> tuple[bool, F64, U8, NDArray[np.int64]] | None:
+        """What `write` passes for /tf and /joint_states at ``log_time``: (written with the cycle,
+        chain, templates, layout); None when the caller must write them from here (`write` then
+        answers OK_WITHOUT_FOXGLOVE)."""
+        if self._fox is None:
+            return (False, *_NO_FOX)
+        lo, hi = self._packed_ns
+        if not lo <= log_time < hi and not self._refresh(log_time):
+            return None
+        return (True, *self._packed)
+
     def _refresh(self, log_time: int) -> bool:
         """The packed layout for ``log_time`` (it changes when the seconds' varint length
         does); False: no Foxglove messages from here."""

@@ -25,6 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
+import numpy as np
+
 from birm_logs.errors import LogError, RecorderClosedError, RecordError
 from birm_logs.format.cycle_encoder import (
     check_lengths,
@@ -51,10 +53,12 @@ from birm_logs.format.names import (
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import run_metadata
 from birm_logs.format.schema import file_descriptor_set
+from birm_logs.io.block_frames import BlockColumns, write_cycles
 from birm_logs.io.cycle_frames import NO_FIT, OK, CycleFrames
 from birm_logs.io.foxglove_channels import FoxgloveChannels
 from birm_logs.mcap.writer import McapFileWriter
 from planner.errors import ModelError
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleRecord, RunInfo
 from planner.robot.model import urdf_joints
 
@@ -225,6 +229,65 @@ class Recorder:
                         self._flush_locked()
         if record.plan_events:
             self._plan_events(record)
+
+    def write_block(self, block: CycleBlock) -> None:
+        """Append a block's cycles in order (a `planner.planners.cycle_block.BlockSink`): the
+        messages `write` of each of its records gives, byte for byte, the publish time aside
+        (one per compiled run of cycles). Runs of usual cycles go by one compiled call
+        (birm_logs.io.block_frames); a cycle that needs more (distance names new to the log, a
+        Foxglove scene or status line due) by `write` of its record. A failure (RecordError,
+        a closed recorder, the file's error) leaves the block's cycles before it written, as
+        `write` record by record does."""
+        cols = None
+        if self._frames is not None and (self._fox is None or self._fox_in_frames):
+            cols = BlockColumns.of(block, self._t0_ns)
+        j, n = 0, block.count
+        while j < n:
+            if cols is not None:
+                with self._lock:
+                    if self._closed:
+                        raise RecorderClosedError("write_block() on a closed recorder", self.path)
+                    done = self._write_run(cols, j)
+                if done:
+                    j += done
+                    continue
+            self.write(block.record(j))
+            j += 1
+
+    def _write_run(self, cols: BlockColumns, first: int) -> int:
+        """Cycles from ``first`` of ``cols.block`` up to the next one that needs its record (or
+        the chunk's end), by one compiled call; how many (0: ``first`` needs its record)."""
+        block, frames = cols.block, self._frames
+        assert frames is not None
+        dp, do = block.names(first)
+        if dp != self._last_dp or do != self._last_do:
+            self._new_names(dp, do)
+        if self._names_changed:
+            return 0  # a name the table has not got: `write` sends the table first
+        changes = block.name_changes
+        after = int(np.searchsorted(changes, first, "right"))
+        stop = int(changes[after]) if after < len(changes) else block.count
+        fox = self._fox
+        if fox is not None:
+            stop = cols.quiet_until(first, stop, fox.run.next_scene_t, fox.run.status)
+            if stop == first:
+                return 0
+        log_ns = np.maximum.accumulate(np.maximum(cols.log_ns[first:stop], self._last_log_time))
+        w = self._w
+        now = time.monotonic()
+        if not w.chunk_open:
+            w.begin_chunk(int(log_ns[0]))
+            self._chunk_born = now
+        done = write_cycles(
+            frames, cols, first, stop, log_ns, self._count, time.time_ns(), w.chunk_size
+        )
+        if done:
+            self._last_log_time = int(log_ns[done - 1])
+            self._count += done
+            w.chunk_written()
+            if now - self._chunk_born >= self._max_age:
+                self._flush_locked()
+        return done
 
     def _reference_write(self, record: CycleRecord) -> None:
         """`write` by the reference encoder: any record; the errors are worded here."""

@@ -369,6 +369,11 @@ class McapFileWriter:
         for cid, data in self._prologue.items():
             self.chunk.put_message(cid, log_time, log_time, data, 0)
 
+    @property
+    def chunk_size(self) -> int:
+        """The size (bytes) at which `chunk_written` seals the open chunk."""
+        return self._chunk_size
+
     def chunk_written(self) -> None:
         """After messages were added to the open chunk: seal it once it holds ``chunk_size``
         bytes (the recorder also seals it by age)."""

@@ -15,6 +15,7 @@ import threading
 from collections.abc import Iterator
 from types import FrameType
 
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleRecord, CycleSink
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -104,4 +105,16 @@ class InterruptibleSink:
 
     def write(self, record: CycleRecord) -> None:
         self.sink.write(record)
+        raise_if_interrupted()
+
+    def write_block(self, block: CycleBlock) -> None:
+        """A block whole to a sink that takes one, then the look at the flag. A signal already
+        in (it came while the block was computed) stops the run after the block's first cycle,
+        as record by record; so does one during a sink's `write` of a record."""
+        write_block = getattr(self.sink, "write_block", None)
+        if write_block is None or _pending:
+            for record in block.records():
+                self.write(record)
+            return
+        write_block(block)
         raise_if_interrupted()

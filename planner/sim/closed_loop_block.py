@@ -21,10 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.planners.base import Planner
-from planner.planners.cycle_record import CycleRecord
+from planner.planners.cycle_block import CycleBlock
+from planner.planners.cycle_record import CycleRecord, Status
 from planner.planners.ke import KineticEnergyPlanner
 from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, views_of
-from planner.planners.ke_qp_kernel import block_out
+from planner.planners.ke_qp_kernel import DONE_OK, block_out
 from planner.sim.closed_loop_kernel import (
     POSE_DRIFT,
     POSE_IDENTITY,
@@ -177,9 +178,10 @@ class KeQpBlocks:
         decay = np.array([d for _, d in servo._per_joint], dtype=float)
         return cls(fast, tables, mode, rows, table, (gain, decay), dt)
 
-    def run(self, k0: int, todo: int, q: FloatArray, dq: FloatArray) -> list[CycleRecord]:
-        """The records of cycles k0 … from the measured q, q̇ (at most `todo`); fewer when a cycle
-        is left to `planner.step`. `q_next`, `dq_next`: the state after the last one."""
+    def run(self, k0: int, todo: int, q: FloatArray, dq: FloatArray) -> CycleBlock | None:
+        """The block of cycles k0 … from the measured q, q̇ (at most `todo`); fewer when a cycle
+        is left to `planner.step`, None when it is the first. `q_next`, `dq_next`: the state
+        after the last one."""
         fast = self.fast
         planner, ca, n = fast.planner, fast.ca, fast.n
         b = min(todo, BLOCK_CYCLES)
@@ -221,32 +223,93 @@ class KeQpBlocks:
         if done < b:
             self.fallbacks += 1
         if done == 0:
-            return []
-        views = views_of(out)
-        scalars = zip(
-            *(out[i][:done].tolist() for i in (0, 6, 8, 12, 13, 15, 16, 17, 18)), strict=True
-        )
-        q_in, dq_in, xref_in, xdref_in, pose_in = (list(a) for a in inputs)
-        dt = self.dt
-        record = fast.record
-        records = [
-            record(
-                views,
-                j,
-                s,
-                (k0 + j) * dt,
-                k0 + j,
-                q_in[j],
-                dq_in[j],
-                xref_in[j],
-                xdref_in[j],
-                pose_in[j],
-            )
-            for j, s in zip(range(done), scalars, strict=False)
-        ]
+            return None
         # the planner's memory as its own step leaves it after the last of these cycles
-        planner._last_command = views[0][done - 1]
-        ca._prev_pose = pose_in[done - 1].copy()
+        planner._last_command = out[1][done - 1]
+        ca._prev_pose = inputs[4][done - 1].copy()
         ca.queries += ca._n_pair_rows * done
         ca._last = None
-        return records
+        return _cycle_block(fast, out, inputs, k0, done, self.dt)
+
+
+_SCALARS = (0, 6, 8, 12, 13, 15, 16, 17, 18)
+"""The `block_out` arrays of `CompiledKeQp.record`'s scalars, in its order."""
+_STATUS_NAMES: tuple[Status, ...] = ("ok", "relaxed")
+"""A block cycle's status: "ok" when its code is DONE_OK, else "relaxed" (`record`'s rule)."""
+
+
+def _cycle_block(
+    fast: CompiledKeQp,
+    out: tuple[Any, ...],
+    inputs: tuple[Any, ...],
+    k0: int,
+    done: int,
+    dt: float,
+) -> CycleBlock:
+    """The block of cycles k0 … k0 + done − 1 from the kernel's outputs and inputs; its records
+    are `fast.record`'s, made only when asked for."""
+    index = np.arange(k0, k0 + done, dtype=np.int64)
+    t = index * dt  # (k0 + j) * dt, as the per-cycle loop's floats
+    arrays = (out[1], out[2], out[3], out[4], out[5], out[9], out[10], out[11], out[7], out[14])
+    q_in, dq_in, xref_in, xdref_in, pose_in = inputs
+    n_rows = out[6]
+    row_set = out[8][:done]
+    if fast.max_rows <= 63:  # the row set names the rows (see CompiledKeQp.names)
+        changed = np.flatnonzero(row_set[1:] != row_set[:-1]) + 1
+        name_changes = np.concatenate((np.zeros(1, np.int64), changed))
+    else:
+        name_changes = np.arange(done, dtype=np.int64)
+
+    def record(j: int) -> CycleRecord:
+        scalars = tuple(out[i].item(j) for i in _SCALARS)
+        return fast.record(
+            arrays, j, scalars, (k0 + j) * dt, k0 + j, q_in[j], dq_in[j], xref_in[j],
+            xdref_in[j], pose_in[j],
+        )  # fmt: skip
+
+    def all_records() -> list[CycleRecord]:
+        views = views_of(out)
+        scalars = zip(*(out[i][:done].tolist() for i in _SCALARS), strict=True)
+        q, dq, xr, xdr, pose = (list(a) for a in inputs)
+        make = fast.record
+        return [
+            make(views, j, s, (k0 + j) * dt, k0 + j, q[j], dq[j], xr[j], xdr[j], pose[j])
+            for j, s in zip(range(done), scalars, strict=False)
+        ]
+
+    def names(j: int) -> tuple[list[str], list[str]]:
+        return fast.names(int(row_set[j]), out[7][j], int(n_rows[j]))
+
+    return CycleBlock(
+        count=done,
+        t=t,
+        index=index,
+        q=q_in,
+        dq=dq_in,
+        dq_cmd=out[1],
+        lower=out[2],
+        upper=out[3],
+        x=out[4],
+        x_ref=xref_in,
+        xdot_ref=xdref_in,
+        xdot_task=out[5],
+        base_pose=pose_in,
+        a_rows=out[9],
+        b=out[10],
+        n_rows=n_rows if fast.planner.use_constraint_rows else np.zeros(done, np.int64),
+        distances=out[11],
+        n_distances=n_rows,
+        active=out[14],
+        n_active=out[13],
+        iterations=out[15],
+        residual=out[16],
+        solve_time=out[18][:done] * 1e-9,
+        status=(out[0][:done] != DONE_OK).astype(np.int64),
+        status_names=_STATUS_NAMES,
+        kinetic_energy=out[17],
+        min_clearance=out[12],
+        name_changes=name_changes,
+        names=names,
+        record=record,
+        all_records=all_records,
+    )

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.planners.base import CycleInput, Planner
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleSink
 from planner.robot.frames import IDENTITY_POSE
 from planner.sim.closed_loop_block import KeQpBlocks
@@ -114,7 +115,10 @@ def simulate(
 
     A planner with a compiled cycle (`ke-qp`) runs its cycles in compiled blocks
     (planner/sim/closed_loop_block.py), path, drift and servo included, unless
-    `compiled_blocks` is False (then cycle by cycle, as every other planner)."""
+    `compiled_blocks` is False (then cycle by cycle, as every other planner). A sink with
+    `write_block` (planner/planners/cycle_block.py `BlockSink`) is handed each block whole,
+    any other one record by record; `progress` is then called once per block (with the last
+    count the per-record loop would report in it)."""
     n_cycles = check_run_cycles(scenario.cycles if cycles is None else cycles)
     check_seed(seed)
     dt = scenario.dt
@@ -139,17 +143,28 @@ def simulate(
     )
     counts: dict[str, int] = {}
     report_every = max(1, n_cycles // 200)
+    write_block = getattr(sink, "write_block", None)
     k = 0
     while k < n_cycles:
         if blocks is not None:
             # cycles in compiled blocks; the one a block does not finish goes on below
-            records = blocks.run(k, n_cycles - k, q, dq)
-            for record in records:
-                sink.write(record)
-                counts[record.status] = counts.get(record.status, 0) + 1
-                if progress is not None and (k % report_every == 0 or k == n_cycles - 1):
-                    progress(k + 1, n_cycles)
-                k += 1
+            block = blocks.run(k, n_cycles - k, q, dq)
+            if block is not None and write_block is not None:
+                write_block(block)  # a BlockSink: the arrays, not a record per cycle
+                _count_statuses(block, counts)
+                end = k + block.count
+                # the progress the per-record loop reports last among these cycles
+                last = end - 1 if end == n_cycles else (end - 1) // report_every * report_every
+                if progress is not None and last >= k:
+                    progress(last + 1, n_cycles)
+                k = end
+            elif block is not None:
+                for record in block.records():
+                    sink.write(record)
+                    counts[record.status] = counts.get(record.status, 0) + 1
+                    if progress is not None and (k % report_every == 0 or k == n_cycles - 1):
+                        progress(k + 1, n_cycles)
+                    k += 1
             q, dq = blocks.q_next, blocks.dq_next
             if blocks.finished_block:
                 continue
@@ -163,6 +178,16 @@ def simulate(
             progress(k + 1, n_cycles)
         k += 1
     return SimulationResult(n_cycles, q, dq, counts, 0 if blocks is None else blocks.cycles_done)
+
+
+def _count_statuses(block: CycleBlock, counts: dict[str, int]) -> None:
+    """Add the block's statuses to `counts`, new ones in the order they first occur (as the
+    per-record loop adds them)."""
+    codes = block.status[: block.count]
+    found, first, seen = np.unique(codes, return_index=True, return_counts=True)
+    for i in np.argsort(first):
+        name = block.status_names[int(found[i])]
+        counts[name] = counts.get(name, 0) + int(seen[i])
 
 
 def _joints(planner: Planner) -> int:

@@ -11,7 +11,11 @@ reference sampling, platform pose, the planner's `step`, the sink, the servo. Ea
 
 A timing sink in front of the real one stamps `perf_counter_ns` after every `write`: the gap
 between two stamps is one whole cycle (path → step → sink → servo), and the time inside the
-recorder's `write` is its own cost in the loop. Per cycle, the best of the repeats (preemption by
+recorder's `write` is its own cost in the loop. `ke-qp`'s compiled blocks reach the Recorder
+whole (`Recorder.write_block`, no record per cycle): the timing sink stamps the block's end
+for all its cycles and gives each cycle the block's time in the recorder over its cycles (the
+"Recorder.write in the loop" figure is then that share; the dropping sink, which has no
+`write_block`, still gets a record per cycle). Per cycle, the best of the repeats (preemption by
 other jobs filtered out); the mean of that (what the targets and ratios take: `ke-qp` runs in
 compiled blocks of 256 cycles, and the gap before a block's first record holds the whole block,
 so the median gap understates a cycle, and the p99 reaches a block only when blocks are ≥ 1 % of
@@ -58,6 +62,7 @@ from bench_planner import (
 from birm_logs.io.recorder import Recorder
 from birm_logs.runs.interrupts import InterruptibleSink
 from birm_logs.runs.recorded_runs import record_simulation, replay_closed_loop
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleRecord, CycleSink
 from planner.planners.registry import make_planner
 from planner.sim.run_info import run_info_for
@@ -105,6 +110,25 @@ class TimingSink:
         self.inside[k] = t1 - t0
         self.ends[k + 1] = t1
         self.k = k + 1
+
+    def write_block(self, block: CycleBlock) -> None:
+        """A block whole to a sink that takes one (the Recorder behind `InterruptibleSink`), else
+        record by record through `write`. Whole, the block's cycles end together: the first
+        one's gap holds the block, the others' are 0, and each cycle's time in the sink is the
+        block's `write_block` time over its cycles."""
+        inner = getattr(self.sink, "write_block", None)
+        if inner is None:
+            for record in block.records():
+                self.write(record)
+            return
+        clock = time.perf_counter_ns
+        t0 = clock()
+        inner(block)
+        t1 = clock()
+        k, n = self.k, block.count
+        self.inside[k : k + n] = (t1 - t0) // n
+        self.ends[k + 1 : k + n + 1] = t1
+        self.k = k + n
 
 
 def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> dict[str, Any]:
