@@ -205,10 +205,11 @@ def write_cycles(
     if on:  # the layout holds for log times below its upper end
         stop = first + int(np.searchsorted(log_times[: stop - first], frames.layout_end, "left"))
     block, c = cols.block, frames.chunk
+    kernel: Any = frame_cycles
     done = 0
     while first + done < stop:
         at = first + done
-        got, code = frame_cycles(
+        got, code = kernel(
             c.buf,
             c.idx,
             c.state,

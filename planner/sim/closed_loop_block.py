@@ -3,8 +3,9 @@ planner/planners/ke_qp_compiled.py), the path, drift and servo included
 (planner/sim/closed_loop_kernel.py).
 
 A simulation is not real time, so computing up to `BLOCK_CYCLES` cycles in one call and then
-handing their records to the sink one by one, in order, gives the sink what the per-cycle loop
-gives it. A cycle the compiled code does not finish ends the block; `simulate` runs that one
+handing them to the sink in order gives the sink what the per-cycle loop gives it: as a
+`CycleBlock` of arrays to a sink that takes one (planner/planners/cycle_block.py; the MCAP
+recorder), else as one record per cycle. A cycle the compiled code does not finish ends the block; `simulate` runs that one
 through `planner.step` (the general path) and starts the next block after it. The planner's
 memory (previous command, previous pose, query count) is left as its own step leaves it.
 
@@ -249,7 +250,7 @@ def _cycle_block(
     """The block of cycles k0 … k0 + done − 1 from the kernel's outputs and inputs; its records
     are `fast.record`'s, made only when asked for."""
     index = np.arange(k0, k0 + done, dtype=np.int64)
-    t = index * dt  # (k0 + j) * dt, as the per-cycle loop's floats
+    t = (index * dt).astype(np.float64, copy=False)  # (k0 + j) * dt, the per-cycle loop's floats
     arrays = (out[1], out[2], out[3], out[4], out[5], out[9], out[10], out[11], out[7], out[14])
     q_in, dq_in, xref_in, xdref_in, pose_in = inputs
     n_rows = out[6]

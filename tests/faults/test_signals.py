@@ -132,14 +132,16 @@ def test_signals_during_the_first_compile(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A Bridge-I run of 100,000 cycles (the path, then holding at P4): its replay is still
+    """A Bridge-I run of 300,000 cycles (the path, then holding at P4): its replay is still
     running when the signals come (a replay of the 1250-cycle sample logs can end before its
-    first flush, and the compiled blocks replay 25,000 cycles within about two flushes)."""
+    first flush; with the blocks handed to the recorder whole, a 100,000-cycle replay ended
+    between the second flush and the test's signal). ke-qp's compiled blocks record it in
+    about the time wpinv took for 100,000."""
     from birm_logs.runs.recorded_runs import record_simulation
     from planner.world.scenario import load_scenario
 
-    log = tmp_path_factory.mktemp("long") / "bridge-i.wpinv.mcap"
-    record_simulation(load_scenario("bridge-i"), "wpinv", log, cycles=100_000)
+    log = tmp_path_factory.mktemp("long") / "bridge-i.ke-qp.mcap"
+    record_simulation(load_scenario("bridge-i"), "ke-qp", log, cycles=300_000)
     return log
 
 
