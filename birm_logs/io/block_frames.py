@@ -138,6 +138,28 @@ def frame_cycles(
     return stop - first, OK
 
 
+_ready: list[bool] = []
+
+
+def compile_frame_cycles(n_joints: int) -> None:
+    """Have `frame_cycles` compiled (or loaded from numba's cache) before a run's first block,
+    by a call that writes nothing, with the argument types a block gives it: a cold compile
+    inside the loop would stall the run (and its progress bar) mid-way."""
+    if _ready:
+        return
+    n, f1, f2 = n_joints, np.zeros(1), np.zeros((1, 1))
+    i1 = np.zeros(2, np.int64)
+    vec = np.zeros((1, n))
+    kernel: Any = frame_cycles
+    kernel(
+        np.zeros(1, np.uint8), np.zeros((1, 3), np.uint64), np.zeros(2, np.int64), n, 0, 0, i1, 0,
+        0, 0, 1, f1, i1, vec, vec, vec, vec, vec, f2, f2, f2, f2, f2, i1, f1, f1, i1, f1, f1,
+        _NO_PLAN, np.zeros((1, 1, n)), f2, i1, f2, i1, b"", 0, b"", 0, b"", i1, False, 0, 0,
+        f1, np.zeros((5, 0), np.uint8), np.zeros(0, np.int64),
+    )  # fmt: skip
+    _ready.append(True)
+
+
 class BlockColumns:
     """What the recorder writes of a block beyond its arrays: the status wire codes, each
     cycle's active set as bytes, the log times before they are made monotonic."""

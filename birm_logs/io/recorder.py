@@ -53,7 +53,7 @@ from birm_logs.format.names import (
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import run_metadata
 from birm_logs.format.schema import file_descriptor_set
-from birm_logs.io.block_frames import BlockColumns, write_cycles
+from birm_logs.io.block_frames import BlockColumns, compile_frame_cycles, write_cycles
 from birm_logs.io.cycle_frames import NO_FIT, OK, CycleFrames
 from birm_logs.io.foxglove_channels import FoxgloveChannels
 from birm_logs.mcap.writer import McapFileWriter
@@ -172,6 +172,8 @@ class Recorder:
             if self._measured_only
             else CycleFrames(w.chunk, self._ch_cycle, len(self.joint_names))
         )
+        if self._frames is not None:
+            compile_frame_cycles(len(self.joint_names))  # (blocks' path: before, not in the run)
         # Foxglove's well-known channels (birm_logs.io.foxglove_channels); off: a minimal log
         self._fox = FoxgloveChannels(w, run_info, self._t0_ns) if foxglove else None
         self._fox_in_frames = (

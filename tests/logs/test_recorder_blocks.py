@@ -15,6 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 from birm_logs.errors import RecorderClosedError
+from birm_logs.io import block_frames
 from birm_logs.io.recorder import Recorder
 from birm_logs.runs import interrupts
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink
@@ -89,6 +90,8 @@ def test_a_block_writes_what_its_records_write(
     assert topics.count("/birm/names") > 20  # one per chunk and per new name table
     if foxglove:
         assert topics.count("/tf") > 3000 and topics.count("/birm/scene") > 2
+    # one compiled version, the one the recorder has ready before the run (no compile in it)
+    assert len(getattr(block_frames.frame_cycles, "signatures", [None])) == 1
 
 
 def test_the_names_change_inside_blocks(run: tuple[Any, list[Any]]) -> None:
