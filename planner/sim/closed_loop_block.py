@@ -5,9 +5,10 @@ planner/planners/ke_qp_compiled.py), the path, drift and servo included
 A simulation is not real time, so computing up to `BLOCK_CYCLES` cycles in one call and then
 handing them to the sink in order gives the sink what the per-cycle loop gives it: as a
 `CycleBlock` of arrays to a sink that takes one (planner/planners/cycle_block.py; the MCAP
-recorder), else as one record per cycle. A cycle the compiled code does not finish ends the block; `simulate` runs that one
-through `planner.step` (the general path) and starts the next block after it. The planner's
-memory (previous command, previous pose, query count) is left as its own step leaves it.
+recorder), else as one record per cycle. A cycle the compiled code does not finish ends the
+block; `simulate` runs that one through `planner.step` (the general path) and starts the next
+block after it. The planner's memory (previous command, previous pose, query count) is left
+as its own step leaves it.
 
 The records are those of the per-cycle loop to rounding: M(q) comes from the chain's bodies here,
 from `pin.crba` there (tests/planner/test_closed_loop_block.py).
