@@ -2,8 +2,9 @@
 
 The first run on a machine compiles them (planner/jit.py; worker processes compiling side by
 side, planner/sim/warmup_lanes.py: the CLI's three lanes took 139 s of CPU in all, about a minute
-on an idle 2-core machine); later runs load them from numba's cache in a second or two. A command with a progress bar calls `warm_up()` first, under a status
-line, so the bar never sits at 0 % while code is being built.
+on an idle 2-core machine); later runs load them from numba's cache in a second or two. A
+command with a progress bar calls `warm_up()` first, under a status line, so the bar never sits
+at 0 % while code is being built.
 """
 
 from __future__ import annotations
