@@ -9,6 +9,9 @@ at 0 % while code is being built.
 
 from __future__ import annotations
 
+import importlib
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 
@@ -107,3 +110,34 @@ def warm_up(
             break
         step(sc)
     return time.perf_counter() - t0
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def main(argv: list[str]) -> int:
+    """`python -m planner.sim.warmup PARENT_PID STEP...`: a worker of
+    `warmup_lanes.compile_in_parallel`, running the named steps of `LANE_STEPS`."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent, names = int(argv[0]), argv[1:]
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+    from planner.world.scenario import load_scenario
+
+    sc = load_scenario("bridge-i")
+    for name in names:
+        if ":" in name:
+            module, function = name.split(":")
+            getattr(importlib.import_module(module), function)(sc)
+        else:
+            LANE_STEPS[name](sc)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -9,13 +9,13 @@ same entry. So `compile_in_parallel` starts one process per lane, each running i
 ke-alm's compiled cycle (its ALM solver in one, ke-qp's cycle, whose QP setup ke-alm's reuses, in
 the other) so that neither waits long for the other.
 
-A worker ignores SIGINT (a Ctrl-C reaches the whole terminal process group; the caller decides,
-through `stop`, and ends the workers) and exits when the process that started it is gone.
+A worker (`python -m planner.sim.warmup`) ignores SIGINT (a Ctrl-C reaches the whole terminal
+process group; the caller decides, through `stop`, and ends the workers) and exits when the
+process that started it is gone.
 """
 
 from __future__ import annotations
 
-import importlib
 import os
 import subprocess
 import sys
@@ -72,7 +72,7 @@ def compile_in_parallel(
     fails leaves its kernels to the caller's own warm-up, which compiles what is not cached."""
     procs = [
         subprocess.Popen(
-            [sys.executable, "-m", "planner.sim.warmup_lanes", str(os.getpid()), *lane],
+            [sys.executable, "-m", "planner.sim.warmup", str(os.getpid()), *lane],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -91,34 +91,3 @@ def compile_in_parallel(
                 p.terminate()
         for p in procs:
             p.wait()
-
-
-def _exit_when_orphaned(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(0.5)
-    os._exit(1)
-
-
-def main(argv: list[str]) -> int:
-    """`python -m planner.sim.warmup_lanes PARENT_PID STEP...`: run the named warm-up steps."""
-    import signal
-    import threading
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent, names = int(argv[0]), argv[1:]
-    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
-    from planner.sim.warmup import LANE_STEPS
-    from planner.world.scenario import load_scenario
-
-    sc = load_scenario("bridge-i")
-    for name in names:
-        if ":" in name:
-            module, function = name.split(":")
-            getattr(importlib.import_module(module), function)(sc)
-        else:
-            LANE_STEPS[name](sc)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

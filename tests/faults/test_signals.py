@@ -141,7 +141,7 @@ def _warm_up_workers_of(pid: int) -> list[str]:
             args = cmdline.read_bytes().split(b"\0")
         except OSError:  # ended meanwhile
             continue
-        if b"planner.sim.warmup_lanes" in args and str(pid).encode() in args:
+        if b"planner.sim.warmup" in args and str(pid).encode() in args:
             found.append(b" ".join(args).decode(errors="replace"))
     return found
 
