@@ -3,7 +3,8 @@ usual path, from the measured state to the command and every number of the recor
 
 `ke_qp_cycle` runs, for one cycle, the platform frames and task velocity of
 `VelocityPlannerBase.prepare`, the joint bounds (`velocity_bounds._bounds`), the collision rows
-(`collision_kernel.damper_cycle`), QP (21) handed to DAQP's C entry point as `DaqpSolver` hands
+(`collision_kernel.damper_into`, into preallocated scratch), QP (21) handed to DAQP's C entry
+point as `DaqpSolver` hands
 it to the wrapper (`daqp_direct.quadprog`), its residuals and active set
 (`residuals.point_residuals`), and the first two fallbacks of `KineticEnergyPlanner.solve_velocity`
 (the task moved into the cost, then also the acceleration limit dropped). The end-effector position

@@ -100,6 +100,34 @@ def test_cycles_off_the_compiled_path_go_through_step() -> None:
     assert got[150].status == "relaxed"
 
 
+def test_a_cycle_does_not_depend_on_the_cycles_solved_before_it() -> None:
+    """A block reuses one set of scratch arrays (frames, bounds, damper distances and points)
+    from cycle to cycle: a cycle's record is the same bit for bit whatever the block solved before
+    it (here infeasible and crossed-bound cycles, which take the fallbacks, against none), on the
+    drifting log (the obstacle velocity from the previous pose)."""
+    scenario, states = _log("bridge-i.ke-alm.drift-0.2.mcap")
+    fields = {f.name: getattr(states, f.name)[:400].copy() for f in dataclasses.fields(states)}
+    fields["x_ref"][100:110] += 5.0
+    fields["dq"][120] = 10.0
+    full = RecordedStates(**fields)
+    start = 137
+    tail = RecordedStates(**{name: a[start:] for name, a in fields.items()})
+    after = list(open_loop_records(make_planner("ke-qp", scenario), full))[start + 1 :]
+    alone = list(open_loop_records(make_planner("ke-qp", scenario), tail))[
+        1:
+    ]  # has its pose before
+    assert len(after) == len(alone) == 400 - start - 1
+    for a, b in zip(after, alone, strict=True):
+        for f in dataclasses.fields(CycleRecord):
+            if f.name == "solve_time":
+                continue
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(va, np.ndarray):
+                assert va.tobytes() == vb.tobytes() and va.shape == vb.shape, (a.index, f.name)
+            else:
+                assert va == vb, (a.index, f.name)
+
+
 def test_a_non_finite_state_fails_at_its_cycle_as_cycle_by_cycle() -> None:
     scenario, states = _log("bridge-i.ke-qp.mcap")
     fields = {f.name: getattr(states, f.name)[:50].copy() for f in dataclasses.fields(states)}
