@@ -83,10 +83,14 @@ def test_loop_bench_runs(run_all: ModuleType) -> None:
     }
     for key in ("ke-qp (drop)", "ke-qp (log)", "ke-qp closed-loop replay (log)"):
         r = by[key]
-        assert 0 < r["median_us"] <= r["p99_us"] and r["cycles_per_s"] > 0
+        assert 0 <= r["median_us"] <= r["p99_us"] and r["cycles_per_s"] > 0
         assert r["mean_us"] > 0
+    assert by["ke-qp (drop)"]["median_us"] > 0  # a record per cycle to the dropping sink
     for key in ("ke-qp (log)", "ke-qp closed-loop replay (log)"):
-        assert 0 < by[key]["recorder"]["median_us"] < by[key]["median_us"]
+        # the Recorder takes the blocks whole: every cycle of a block ends with it (median gap
+        # 0), and each is given the block's time in the recorder over its cycles
+        assert by[key]["recorder"]["median_us"] > 0
+        assert by[key]["recorder"]["mean_us"] < by[key]["mean_us"]
     names = {q["name"] for q in res["ratios"]}
     assert "pink / ke-qp (log) whole loop" in names
     assert "ke-qp (log) whole loop / daqp floor" in names
