@@ -28,8 +28,9 @@ from planner.planners.ke_qp_kernel import (
     DONE_SAFE_RELAXED,
     DONE_TASK_RELAXED,
     NOT_DONE,
-    _solve_relaxed,
     cycle_work,
+    relaxed_fallbacks,
+    solve_task_qp,
 )
 from planner.planners.ke_qp_parts import (
     _finite,
@@ -44,7 +45,6 @@ from planner.planners.plan_tracking_kernel import (
     platform_motion_at,
     self_motion_inertia,
 )
-from planner.qp.solvers.daqp_direct import quadprog
 from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
 from planner.robot.frames import quat_matrix
 
@@ -122,7 +122,7 @@ def ke_plan_cycle(
     use_plan, q_nodes, v_nodes, t0_plan, h_plan, t_now, dt_plan, gain, phi, floor, cap = plan
     ff_on, ff_earlier, ff_span = feedforward
     code, xdot_task, G_out, h_out, solve_ns = out[0], out[5], out[9], out[10], out[18]
-    _, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    J, f, xs = work[1], work[2], work[5]
     H = work[11]  # the relaxed QP's H scratch, free until a fallback: the plan's cost here
     code[k] = NOT_DONE
     if not _finite(ff_earlier):
@@ -148,7 +148,6 @@ def ke_plan_cycle(
     if not ready:
         return NOT_DONE
     n = q.shape[0]
-    m = 3
     xt = xdot_task[k]
     if ff_on and not _same_bits(ff_earlier, pk):
         moving = platform_motion_at(ff_earlier, pk, ff_span, x_ref)
@@ -181,36 +180,8 @@ def ke_plan_cycle(
                 H[i, j] = M[i, j]
     if not (_finite2(H) and _finite(f) and _finite(xt)):
         return NOT_DONE
-    A = A_all[: m + p]
-    bu = bu_all[: n + m + p]
-    bl = bl_all[: n + m + p]
-    for c in range(n):
-        bu[c] = hi[c]
-        bl[c] = lo[c]
-    for r in range(m):
-        for c in range(n):
-            A[r, c] = J[r, c]
-        bu[n + r] = xt[r]
-        bl[n + r] = xt[r]
-    for r in range(p):
-        for c in range(n):
-            A[m + r, c] = G[r, c]
-        bu[n + m + r] = h[r]
     t0 = _now_ns()
-    flag, iters = quadprog(
-        H,
-        f,
-        A,
-        bu,
-        bl,
-        sense_all[: n + m + p],
-        n,
-        settings_address,
-        xs,
-        lam[: n + m + p],
-        problem,
-        result,
-    )
+    flag, iters = solve_task_qp(H, f, J, xt, G, h, lo, hi, settings_address, work)
     done = NOT_DONE
     accepted = False
     if (flag == 1 or flag == 2) and _finite(xs):
@@ -224,19 +195,12 @@ def ke_plan_cycle(
     if accepted:
         done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
     else:  # infeasible: the fallbacks on the paper's cost, in solve_velocity's order
-        ok, iters, worst, act = _solve_relaxed(
-            M, J, xt, lo, hi, G, h, relax_weight, settings_address, check_tol, work
-        )
-        if ok:
-            done = DONE_TASK_RELAXED
-        else:
-            ok, iters, worst, act = _solve_relaxed(
-                M, J, xt, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol, work
-            )
-            if not ok:
-                return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
-            done = DONE_SAFE_RELAXED
-            lo, hi = safe_lo, safe_hi
+        done, iters, worst, act, lo, hi = relaxed_fallbacks(
+            M, J, xt, lo, hi, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol,
+            work,
+        )  # fmt: skip
+        if done == NOT_DONE:
+            return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
     solve_ns[k] = _now_ns() - t0
     write_command(xs, lo, hi, act, iters, worst, M, out, k)  # its kinetic energy: ½q̇ᵀMq̇
     code[k] = done

@@ -174,6 +174,87 @@ def _solve_relaxed(
 
 
 @njit
+def solve_task_qp(
+    H: FloatArray,
+    f: FloatArray,
+    J: FloatArray,
+    xt: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    settings_address: int,
+    work: tuple[Any, ...],
+) -> tuple[int, int]:
+    """QP (21) with cost ½q̇ᵀHq̇ + fᵀq̇: J q̇ = ẋ_task, G q̇ ≤ h and lo ≤ q̇ ≤ hi, stacked into
+    work's arrays and solved by daqp; (exit flag, iterations), the point in work's x."""
+    problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[3:11]
+    n = H.shape[0]
+    m = J.shape[0]
+    p = G.shape[0]
+    A = A_all[: m + p]
+    bu = bu_all[: n + m + p]
+    bl = bl_all[: n + m + p]
+    for c in range(n):
+        bu[c] = hi[c]
+        bl[c] = lo[c]
+    for r in range(m):
+        for c in range(n):
+            A[r, c] = J[r, c]
+        bu[n + r] = xt[r]
+        bl[n + r] = xt[r]
+    for r in range(p):
+        for c in range(n):
+            A[m + r, c] = G[r, c]
+        bu[n + m + r] = h[r]
+    return quadprog(
+        H,
+        f,
+        A,
+        bu,
+        bl,
+        sense_all[: n + m + p],
+        n,
+        settings_address,
+        xs,
+        lam[: n + m + p],
+        problem,
+        result,
+    )
+
+
+@njit
+def relaxed_fallbacks(
+    H: FloatArray,
+    J: FloatArray,
+    xt: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    w: float,
+    settings_address: int,
+    check_tol: float,
+    work: tuple[Any, ...],
+) -> tuple[int, int, float, IntArray, FloatArray, FloatArray]:
+    """After an infeasible QP (21), `solve_velocity`'s fallbacks in order: the task relaxed
+    within the bounds, then within the safe bounds; (code, iterations, residual, active, the
+    bounds the point keeps), code NOT_DONE when neither is accepted (the general path's
+    `infeasible`)."""
+    ok, iters, worst, act = _solve_relaxed(
+        H, J, xt, lo, hi, G, h, w, settings_address, check_tol, work
+    )
+    if ok:
+        return DONE_TASK_RELAXED, iters, worst, act, lo, hi
+    ok, iters, worst, act = _solve_relaxed(
+        H, J, xt, safe_lo, safe_hi, G, h, w, settings_address, check_tol, work
+    )
+    return (DONE_SAFE_RELAXED if ok else NOT_DONE), iters, worst, act, safe_lo, safe_hi
+
+
+@njit
 def ke_qp_cycle(
     q: FloatArray,
     dq: FloatArray,
@@ -204,7 +285,7 @@ def ke_qp_cycle(
     out = (code, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
     min_clr, n_active, active, iterations, residual, kinetic_energy, solve_ns), the cycles first
     (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
-    _, J, f, problem, result, xs, lam, A_all, bu_all, bl_all, sense_all = work[:11]
+    J, f, xs = work[1], work[2], work[5]
     scratch = work[18]  # cycle_setup's: its x and J are work's
     code = out[0]
     code[k] = NOT_DONE
@@ -227,41 +308,11 @@ def ke_qp_cycle(
     )
     if not ready:
         return NOT_DONE
-    n = q.shape[0]
-    m = 3
     xt = out[5][k]
     G = out[9][k, :p]
     h = out[10][k, :p]
-    A = A_all[: m + p]
-    bu = bu_all[: n + m + p]
-    bl = bl_all[: n + m + p]
-    for c in range(n):
-        bu[c] = hi[c]
-        bl[c] = lo[c]
-    for r in range(m):
-        for c in range(n):
-            A[r, c] = J[r, c]
-        bu[n + r] = xt[r]
-        bl[n + r] = xt[r]
-    for r in range(p):
-        for c in range(n):
-            A[m + r, c] = G[r, c]
-        bu[n + m + r] = h[r]
     t0 = _now_ns()
-    flag, iters = quadprog(
-        H,
-        f,
-        A,
-        bu,
-        bl,
-        sense_all[: n + m + p],
-        n,
-        settings_address,
-        xs,
-        lam[: n + m + p],
-        problem,
-        result,
-    )
+    flag, iters = solve_task_qp(H, f, J, xt, G, h, lo, hi, settings_address, work)
     done = NOT_DONE
     if flag == 1 or flag == 2:
         if not _finite(xs):
@@ -272,19 +323,12 @@ def ke_qp_cycle(
             return NOT_DONE  # the general path's acceptance test of a near miss
         done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
     elif flag == -1:  # infeasible: the fallbacks, in solve_velocity's order
-        ok, iters, worst, act = _solve_relaxed(
-            H, J, xt, lo, hi, G, h, relax_weight, settings_address, check_tol, work
-        )
-        if ok:
-            done = DONE_TASK_RELAXED
-        else:
-            ok, iters, worst, act = _solve_relaxed(
-                H, J, xt, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol, work
-            )
-            if not ok:
-                return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
-            done = DONE_SAFE_RELAXED
-            lo, hi = safe_lo, safe_hi
+        done, iters, worst, act, lo, hi = relaxed_fallbacks(
+            H, J, xt, lo, hi, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol,
+            work,
+        )  # fmt: skip
+        if done == NOT_DONE:
+            return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
     else:
         return NOT_DONE
     out[18][k] = _now_ns() - t0
