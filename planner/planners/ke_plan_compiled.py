@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from planner.planners.base import CycleInput, _check_inputs
+from planner.planners.base import CycleInput
 from planner.planners.cycle_record import CycleRecord
 from planner.planners.ke_plan_kernel import ke_plan_slot
 from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, _usual
@@ -29,9 +29,6 @@ from planner.planners.ke_qp_kernel import NOT_DONE
 from planner.planners.plan_tracking_kernel import SELF_MOTION_INERTIA_MAX as _CAP
 
 FloatArray = NDArray[np.float64]
-
-_V3 = (3,)
-_V7 = (7,)
 
 
 class CompiledKePlan(CompiledKeQp):
@@ -90,19 +87,8 @@ class CompiledKePlan(CompiledKeQp):
         """The planner's record of this cycle with its plan velocity and without its other plan
         fields (the planner adds them), `plan` the plan to follow (None: the paper's QP alone);
         or None, nothing changed, when the compiled call does not finish the cycle."""
-        planner, ca, n = self.planner, self.ca, self.n
-        q, dq, x_ref, xdot_ref, pose = inp.q, inp.dq, inp.x_ref, inp.xdot_ref, inp.base_pose
-        entry = self._entry
-        if not (
-            entry is not None
-            and _usual(q, (n,))
-            and _usual(dq, (n,))
-            and _usual(x_ref, _V3)
-            and _usual(xdot_ref, _V3)
-            and _usual(pose, _V7)
-        ):
-            q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, n)
-            entry = self._dispatch
+        planner, ca = self.planner, self.ca
+        entry, q, dq, x_ref, xdot_ref, pose = self._inputs(inp)
         t = float(inp.t)
         dt, gain, phi, floor = self.tracking_args
         if plan is None:

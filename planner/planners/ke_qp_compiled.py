@@ -156,13 +156,14 @@ class CompiledKeQp:
         self._views = views_of(out)
         self._slot = 0
 
-    def step(self, inp: CycleInput) -> CycleRecord | None:
-        """The planner's record of this cycle, or None (nothing changed) when the compiled call
-        does not finish it (a state that is not finite among them: the general path says why)."""
-        planner, ca, n = self.planner, self.ca, self.n
+    def _inputs(
+        self, inp: CycleInput
+    ) -> tuple[Any, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The compiled entry to call and the cycle's q, q̇, x_ref, ẋ_ref and pose for it."""
+        n = self.n
         q, dq, x_ref, xdot_ref, pose = inp.q, inp.dq, inp.x_ref, inp.xdot_ref, inp.base_pose
         entry = self._entry
-        if not (
+        if (
             entry is not None
             and _usual(q, (n,))
             and _usual(dq, (n,))
@@ -170,10 +171,17 @@ class CompiledKeQp:
             and _usual(xdot_ref, _V3)
             and _usual(pose, _V7)
         ):
-            # the first call, or vectors of another type or layout: checked and converted as the
-            # general path does, and the compiled code typed for them (and compiled if need be)
-            q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, n)
-            entry = self._dispatch
+            return entry, q, dq, x_ref, xdot_ref, pose
+        # the first call, or vectors of another type or layout: checked and converted as the
+        # general path does, and the compiled code typed for them (and compiled if need be)
+        q, dq, x_ref, xdot_ref, pose = _check_inputs(inp, n)
+        return self._dispatch, q, dq, x_ref, xdot_ref, pose
+
+    def step(self, inp: CycleInput) -> CycleRecord | None:
+        """The planner's record of this cycle, or None (nothing changed) when the compiled call
+        does not finish it (a state that is not finite among them: the general path says why)."""
+        planner, ca = self.planner, self.ca
+        entry, q, dq, x_ref, xdot_ref, pose = self._inputs(inp)
         model = planner.model
         M = pin.crba(model.model, model.data, q)
         prev = ca._prev_pose
