@@ -4,9 +4,11 @@ planner/qp/solvers/alm_kernel.py, and the solver's warm-start memory carried fro
 
 A `KineticEnergyPlanner` with an `ALMSolver` whose inner loop is "newton" (the default, the one
 compiled) on a bridge `CompiledKeQp` takes qualifies. The memory (multipliers, ρ, q̇) stays the
-`ALMSolver`'s own: each cycle reads it from the solver and, when the compiled call finishes the
-cycle, writes back what `ALMSolver.solve` would have left, so a cycle on the general path (the
-call returns NOT_DONE and leaves the solver as it was) continues from the same memory.
+`ALMSolver`'s own: each call reads it from the solver and, after the cycles it finishes, writes
+back what `ALMSolver.solve` would have left after the last, so a cycle on the general path (the
+call returns NOT_DONE for it) continues from the same memory. One compiled entry,
+`ke_alm_block`, runs both the one cycle `step` gives and the closed-loop blocks of
+planner/sim/closed_loop_block.py (`run_block`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.planners.ke_alm_kernel import ke_alm_slot, memory_out
+from planner.planners.closed_loop_parts import NO_DRIFT, NO_PATH, NO_TABLE, POSE_GIVEN
+from planner.planners.ke_alm_kernel import MEMORY_KEPT, MEMORY_RESET, ke_alm_block, memory_out
 from planner.planners.ke_qp_compiled import (
     CHUNK_CYCLES,
     CompiledKeQp,
@@ -35,7 +38,7 @@ _PLAIN_FLAGS = 0x1 | 0x100 | 0x400  # C-contiguous, aligned, writeable (ke_qp_co
 class CompiledKeAlm(CompiledKeQp):
     """The compiled cycle of one `ke-alm` planner (a `KineticEnergyPlanner` with `ALMSolver`)."""
 
-    KERNEL: Any = staticmethod(ke_alm_slot)
+    KERNEL: Any = staticmethod(ke_alm_block)
 
     @classmethod
     def of(cls, planner: Any) -> CompiledKeAlm | None:
@@ -47,6 +50,29 @@ class CompiledKeAlm(CompiledKeQp):
         if ca is None:
             return None
         return cls(planner, ca, settings_tuple(solver))
+
+    def __init__(self, planner: Any, ca: Any, settings: Any) -> None:
+        super().__init__(planner, ca, settings)
+        n = self.n
+        self._one_cycle = (
+            0,
+            1,
+            float(planner.dt),
+            True,  # the band's centre is the anchor `step` gives
+            NO_PATH,
+            POSE_GIVEN,
+            NO_DRIFT,
+            NO_TABLE,
+            (np.zeros(n), np.zeros(n)),
+            self.bodies,
+            tuple(np.zeros((1, w)) for w in (n, n, 3, 3, 7)),
+            np.zeros(n),
+            np.zeros(n),
+        )
+        """`ke_alm_block`'s loop argument for the one cycle `step` gives (its path, drift, pose
+        table, servo and inputs not read; of the types a block's are, so one compiled version)."""
+        self._given = (np.zeros(3), np.zeros(3), np.zeros(7), np.zeros((n, n)))
+        """The given x_ref, ẋ_ref, pose and M(q) `ke_alm_block` does not read in a block."""
 
     def _solver_setup(self, settings: Any) -> None:
         self.settings = settings
@@ -60,6 +86,21 @@ class CompiledKeAlm(CompiledKeQp):
         memory = memory_out(CHUNK_CYCLES, self.n, self.max_rows)
         self._memory = memory
         self._memory_views = (list(memory[0]), list(memory[1]))
+
+    def memory_in(self) -> tuple[FloatArray, tuple[int, int, int], float, FloatArray]:
+        """The solver's warm-start memory as `ke_alm_block` takes it: (y, (m, n, p) or
+        (−1, −1, −1) for none, ρ, q̇ or an empty array)."""
+        solver = self.solver
+        y, shape, x = solver._y, solver._shape, solver._x
+        if y is None or shape is None:
+            y, shape = _EMPTY, _NO_MEMORY
+        elif not _plain(y):
+            y = np.array(y, dtype=np.float64)  # the kept overload takes plain vectors only
+        if x is None:
+            x = _EMPTY
+        elif not _plain(x):
+            x = np.array(x, dtype=np.float64)
+        return y, shape, float(solver._rho), x
 
     def _solve(
         self,
@@ -75,16 +116,6 @@ class CompiledKeAlm(CompiledKeQp):
         M: FloatArray,
         k: int,
     ) -> Any:
-        solver = self.solver
-        y, shape, x = solver._y, solver._shape, solver._x
-        if y is None or shape is None:
-            y, shape = _EMPTY, _NO_MEMORY
-        elif not _plain(y):
-            y = np.array(y, dtype=np.float64)  # the kept overload takes plain vectors only
-        if x is None:
-            x = _EMPTY
-        elif not _plain(x):
-            x = np.array(x, dtype=np.float64)
         res = entry(
             q,
             dq,
@@ -99,32 +130,75 @@ class CompiledKeAlm(CompiledKeQp):
             self.cycle_args,
             self.collision_args,
             self.settings,
-            (y, shape, float(solver._rho), x),
+            self.memory_in(),
             self.accept_residual,
             self.relax_weight,
             self._out,
             self._memory,
             k,
+            self._one_cycle,
         )
         if res[0] != NOT_DONE:
-            self._commit(res, k)
+            self.commit(res[10:], self._memory_views)
         return res[:9]
 
-    def _commit(self, res: tuple[Any, ...], k: int) -> None:
-        """What `ALMSolver.solve` leaves in the solver after the cycle's last solve."""
+    def run_block(
+        self,
+        q: FloatArray,
+        dq: FloatArray,
+        anchor: FloatArray,
+        before: FloatArray,
+        has_prev: bool,
+        out: tuple[Any, ...],
+        loop: tuple[Any, ...],
+    ) -> int:
+        """`ke_alm_block` over a closed-loop block (loop: its argument of that name, the cycles
+        into slots 0 … of `out`, a `block_out`) from the measured q, q̇ and the planner's memory
+        (anchor: its previous command or q̇, before: its previous pose, read when has_prev); the
+        cycles done. The solver's memory is then what it is after the last of them cycle by
+        cycle."""
+        memory = memory_out(len(out[0]), self.n, self.max_rows)
+        x_ref, xdot_ref, pose, M = self._given
+        res = self.KERNEL(
+            q,
+            dq,
+            anchor,
+            x_ref,
+            xdot_ref,
+            pose,
+            before,
+            has_prev,
+            M,
+            self.model_args,
+            self.cycle_args,
+            self.collision_args,
+            self.settings,
+            self.memory_in(),
+            self.accept_residual,
+            self.relax_weight,
+            out,
+            memory,
+            0,
+            loop,
+        )
+        self.commit(res[10:], memory)
+        return int(res[9])
+
+    def commit(self, memory: tuple[int, int, int, float], slots: Any) -> None:
+        """What `ALMSolver.solve` leaves in the solver after the last cycle `ke_alm_block` did:
+        memory = (source, m, p, ρ) as it returns them, the y and q̇ rows in slots."""
+        source, m, p, rho = memory
+        if source == MEMORY_KEPT:
+            return
         solver = self.solver
-        if not res[9]:
+        if source == MEMORY_RESET:
             solver.reset()
             return
-        if not solver.warm:
-            return
         n = self.n
-        m = int(res[10])
-        p = int(res[1]) if self.planner.use_constraint_rows else 0
-        solver._shape = (m, n, p)
-        solver._y = self._memory_views[0][k][: m + 2 * n + p]
-        solver._x = self._memory_views[1][k]
-        solver._rho = float(res[11])
+        solver._shape = (int(m), n, int(p))
+        solver._y = slots[0][source][: m + 2 * n + p]
+        solver._x = slots[1][source]
+        solver._rho = float(rho)
 
 
 def _plain(a: Any) -> bool:

@@ -1,14 +1,15 @@
 """`simulate`'s cycles in compiled blocks for the planners that have a compiled cycle (`ke-qp`:
-planner/planners/ke_qp_compiled.py), the path, drift and servo included
-(planner/sim/closed_loop_kernel.py).
+planner/planners/ke_qp_compiled.py, and `ke-alm`: ke_alm_compiled.py), the path, drift and servo
+included (planner/sim/closed_loop_kernel.py `ke_qp_block`, planner/planners/ke_alm_kernel.py
+`ke_alm_block`).
 
 A simulation is not real time, so computing up to `BLOCK_CYCLES` cycles in one call and then
 handing them to the sink in order gives the sink what the per-cycle loop gives it: as a
 `CycleBlock` of arrays to a sink that takes one (planner/planners/cycle_block.py; the MCAP
 recorder), else as one record per cycle. A cycle the compiled code does not finish ends the
 block; `simulate` runs that one through `planner.step` (the general path) and starts the next
-block after it. The planner's memory (previous command, previous pose, query count) is left
-as its own step leaves it.
+block after it. The planner's memory (previous command, previous pose, query count, and ke-alm's
+solver memory: multipliers, ρ, q̇) is left as its own step leaves it.
 
 The records are those of the per-cycle loop to rounding: M(q) comes from the chain's bodies here,
 from `pin.crba` there (tests/planner/test_closed_loop_block.py).
@@ -23,18 +24,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.planners.base import Planner
-from planner.planners.cycle_block import CycleBlock
-from planner.planners.cycle_record import CycleRecord, Status
-from planner.planners.ke import KineticEnergyPlanner
-from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, views_of
-from planner.planners.ke_qp_kernel import DONE_OK, block_out
-from planner.sim.closed_loop_kernel import (
+from planner.planners.closed_loop_parts import (
+    NO_DRIFT,
+    NO_TABLE,
     POSE_DRIFT,
     POSE_IDENTITY,
     POSE_TABLE,
-    block_inputs,
-    ke_qp_block,
 )
+from planner.planners.cycle_block import CycleBlock
+from planner.planners.cycle_record import CycleRecord, Status
+from planner.planners.ke import KineticEnergyPlanner
+from planner.planners.ke_alm_compiled import CompiledKeAlm, compiled_cycle
+from planner.planners.ke_qp_compiled import CHUNK_CYCLES, CompiledKeQp, views_of
+from planner.planners.ke_qp_kernel import DONE_OK, block_out
+from planner.sim.closed_loop_kernel import block_inputs, ke_qp_block
 from planner.world.disturbance import DriftSignal, PlatformDisturbance
 from planner.world.path import WaypointPath
 
@@ -105,19 +108,9 @@ def _signal_rows(signals: tuple[DriftSignal, ...]) -> tuple[FloatArray, ...] | N
     )
 
 
-_NO_DRIFT = (
-    np.zeros(3),
-    np.zeros((3, 4)),
-    np.ones((3, 4)),
-    np.zeros((3, 4)),
-    np.zeros(3),
-    np.ones(3),
-)
-_NO_TABLE = np.zeros((1, 7))
-
-
-class KeQpBlocks:
-    """The closed loop of one `ke-qp` run in compiled blocks (see the module docstring)."""
+class ClosedLoopBlocks:
+    """The closed loop of one `ke-qp` run in compiled blocks (see the module docstring);
+    `KeAlmBlocks` for `ke-alm`'s."""
 
     def __init__(
         self,
@@ -154,13 +147,13 @@ class KeQpBlocks:
         base_poses: Callable[[int, float], FloatArray] | None,
         servo: Any,
         dt: float,
-    ) -> KeQpBlocks | None:
+    ) -> ClosedLoopBlocks | None:
         """The blocks of this run, or None when a cycle of it must go through `planner.step`:
         another planner, a model with armature, another path type, another pose source than the
         seeded drift or a `PoseTable`, a drift signal of other than four terms."""
         if type(planner) is not KineticEnergyPlanner or not planner.compiled_cycle:
             return None
-        fast = CompiledKeQp.of(planner)
+        fast = compiled_cycle(planner)
         tables = _path_tables(path)
         if fast is None or fast.has_armature or tables is None:
             return None
@@ -171,14 +164,15 @@ class KeQpBlocks:
             if rows is None:
                 return None
             moving = any(s.scale for s in signals)
-            mode, table = (POSE_DRIFT if moving else POSE_IDENTITY), _NO_TABLE
+            mode, table = (POSE_DRIFT if moving else POSE_IDENTITY), NO_TABLE
         elif type(base_poses) is PoseTable:
-            mode, rows, table = POSE_TABLE, _NO_DRIFT, base_poses.poses
+            mode, rows, table = POSE_TABLE, NO_DRIFT, base_poses.poses
         else:
             return None
         gain = np.array([g for g, _ in servo._per_joint], dtype=float)
         decay = np.array([d for _, d in servo._per_joint], dtype=float)
-        return cls(fast, tables, mode, rows, table, (gain, decay), dt)
+        kind = KeAlmBlocks if isinstance(fast, CompiledKeAlm) else ClosedLoopBlocks
+        return kind(fast, tables, mode, rows, table, (gain, decay), dt)
 
     def run(self, k0: int, todo: int, q: FloatArray, dq: FloatArray) -> CycleBlock | None:
         """The block of cycles k0 … from the measured q, q̇ (at most `todo`); fewer when a cycle
@@ -193,32 +187,16 @@ class KeQpBlocks:
         last = planner._last_command
         prev = ca._prev_pose
         q, dq = _plain(q), _plain(dq)
-        done = ke_qp_block(
+        done = self._cycles(
             k0,
             b,
-            self.dt,
             q,
             dq,
             dq if last is None else _plain(last),
-            self.command_anchor,
             q[:0] if prev is None else _plain(prev),
             prev is not None,
-            self.path,
-            self.pose_mode,
-            self.drift,
-            self.table,
-            self.servo,
-            fast.bodies,
-            fast.model_args,
-            fast.cycle_args,
-            fast.collision_args,
-            fast.settings_address,
-            fast.check_tol,
-            fast.relax_weight,
             out,
             inputs,
-            self.q_next,
-            self.dq_next,
         )
         self.cycles_done += done
         self.finished_block = done == b
@@ -232,6 +210,89 @@ class KeQpBlocks:
         ca.queries += ca._n_pair_rows * done
         ca._last = None
         return _cycle_block(fast, out, inputs, k0, done, self.dt)
+
+    def _cycles(
+        self,
+        k0: int,
+        b: int,
+        q: FloatArray,
+        dq: FloatArray,
+        anchor: FloatArray,
+        before: FloatArray,
+        has_prev: bool,
+        out: tuple[Any, ...],
+        inputs: tuple[Any, ...],
+    ) -> int:
+        """The compiled call of cycles k0 … k0 + b − 1 into `out` and `inputs`; the cycles done
+        (anchor: the previous command or q̇, before: the previous pose, read when has_prev)."""
+        fast = self.fast
+        return int(
+            ke_qp_block(
+                k0,
+                b,
+                self.dt,
+                q,
+                dq,
+                anchor,
+                self.command_anchor,
+                before,
+                has_prev,
+                self.path,
+                self.pose_mode,
+                self.drift,
+                self.table,
+                self.servo,
+                fast.bodies,
+                fast.model_args,
+                fast.cycle_args,
+                fast.collision_args,
+                fast.settings_address,
+                fast.check_tol,
+                fast.relax_weight,
+                out,
+                inputs,
+                self.q_next,
+                self.dq_next,
+            )
+        )
+
+
+class KeAlmBlocks(ClosedLoopBlocks):
+    """The closed loop of one `ke-alm` run in compiled blocks: the same loop, the cycle that of
+    ke_alm_kernel.py, the solver's warm-start memory carried through each block and committed to
+    the `ALMSolver` after its last cycle done (`CompiledKeAlm.run_block`), so a cycle left to
+    `planner.step` starts from the memory the per-cycle path would give it."""
+
+    fast: CompiledKeAlm
+
+    def _cycles(
+        self,
+        k0: int,
+        b: int,
+        q: FloatArray,
+        dq: FloatArray,
+        anchor: FloatArray,
+        before: FloatArray,
+        has_prev: bool,
+        out: tuple[Any, ...],
+        inputs: tuple[Any, ...],
+    ) -> int:
+        loop = (
+            k0,
+            b,
+            self.dt,
+            self.command_anchor,
+            self.path,
+            self.pose_mode,
+            self.drift,
+            self.table,
+            self.servo,
+            self.fast.bodies,
+            inputs,
+            self.q_next,
+            self.dq_next,
+        )
+        return self.fast.run_block(q, dq, anchor, before, has_prev, out, loop)
 
 
 _SCALARS = (0, 6, 8, 12, 13, 15, 16, 17, 18)

@@ -1,112 +1,32 @@
 """Many closed-loop `ke-qp` cycles in one compiled call: the reference x_ref(t_{k+1}) of the
 waypoint path, the platform pose (the seeded drift or a recorded table), M(q) of the serial chain,
-the cycle itself (planner/planners/ke_qp_kernel.py `ke_qp_cycle`) and the first-order servo.
+the cycle itself (planner/planners/ke_qp_kernel.py `ke_qp_cycle`) and the first-order servo
+(those steps of the loop: planner/planners/closed_loop_parts.py, shared with `ke-alm`'s blocks,
+planner/planners/ke_alm_kernel.py `ke_alm_block`).
 
 Why: `simulate` spent about two thirds of a ke-qp cycle in Python around the one compiled cycle
 call (the path and drift in floats, `CycleInput`, `pin.crba`, unboxing ~60 arrays of the kernel's
 tables per call, the servo). Here those tables are unboxed once per block of cycles.
-
-Each function repeats its Python reference operation for operation (`WaypointPath.sample`,
-`DriftSignal.__call__`, `pose_from_xy_yaw`, `FirstOrderServo.step`), so the inputs of every cycle
-are the ones `simulate`'s per-cycle loop computes; M(q) is `chain_mass.mass_matrix_into`'s
-(pinocchio's to rounding). planner/sim/closed_loop_block.py builds the tables and the records.
+planner/sim/closed_loop_block.py builds the tables and the records.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.jit import njit
+from planner.planners.closed_loop_parts import (
+    chain_mass,
+    cycle_inputs,
+    planner_memory,
+    servo_step,
+)
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, ke_qp_cycle
-from planner.robot.chain_frames import chain_frames
-from planner.robot.chain_mass import mass_matrix_into
 
 FloatArray = NDArray[np.float64]
-
-POSE_IDENTITY, POSE_DRIFT, POSE_TABLE = 0, 1, 2
-"""How a block gets each cycle's platform pose: IDENTITY_POSE, the drift at t, table row k."""
-
-
-@njit
-def path_sample(
-    t: float,
-    starts: FloatArray,
-    w0: FloatArray,
-    delta: FloatArray,
-    durations: FloatArray,
-    waypoints: FloatArray,
-    x_ref: FloatArray,
-    xdot_ref: FloatArray,
-) -> None:
-    """`WaypointPath.sample(t)` into x_ref, xdot_ref (starts: the segments' start times and the
-    end; w0, delta: each segment's first point and its step to the next)."""
-    last = starts.shape[0] - 1
-    if t <= starts[0] or t >= starts[last]:
-        row = 0 if t <= starts[0] else waypoints.shape[0] - 1
-        for i in range(3):
-            x_ref[i] = waypoints[row, i]
-            xdot_ref[i] = 0.0
-        return
-    # bisect_right(starts, t) − 1, clamped to a segment
-    lo, hi = 0, starts.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if t < starts[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    seg = min(max(lo - 1, 0), last - 1)
-    T = durations[seg]
-    tau = min(max((t - starts[seg]) / T, 0.0), 1.0)
-    s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
-    ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau)
-    v = ds / T
-    for i in range(3):
-        x_ref[i] = w0[seg, i] + s * delta[seg, i]
-        xdot_ref[i] = v * delta[seg, i]
-
-
-@njit
-def drift_value(
-    t: float,
-    scale: float,
-    amplitudes: FloatArray,
-    periods: FloatArray,
-    phases: FloatArray,
-    at_zero: float,
-    ramp_s: float,
-) -> float:
-    """`DriftSignal.__call__(t)` for its four drawn terms."""
-    if scale == 0.0:
-        return 0.0
-    c = 2 * math.pi * t
-    raw = amplitudes[0] * math.sin(c / periods[0] + phases[0])
-    for i in range(1, amplitudes.shape[0]):
-        raw = raw + amplitudes[i] * math.sin(c / periods[i] + phases[i])
-    raw -= at_zero
-    ramp = 1.0 if t >= ramp_s else 0.5 - 0.5 * math.cos(math.pi * t / ramp_s)
-    return scale * raw * ramp
-
-
-@njit
-def drift_pose(t: float, drift: tuple[Any, ...], pose: FloatArray) -> None:
-    """`PlatformDisturbance.pose(t)` into pose; drift = (scale (3,), amplitudes, periods, phases
-    (3, 4), at_zero (3,), ramp_s (3,)) of the along, lateral and heading signals, in that order."""
-    scale, amplitudes, periods, phases, at_zero, ramp_s = drift
-    along = drift_value(t, scale[0], amplitudes[0], periods[0], phases[0], at_zero[0], ramp_s[0])
-    lateral = drift_value(t, scale[1], amplitudes[1], periods[1], phases[1], at_zero[1], ramp_s[1])
-    yaw = drift_value(t, scale[2], amplitudes[2], periods[2], phases[2], at_zero[2], ramp_s[2])
-    pose[0] = along
-    pose[1] = lateral
-    pose[2] = 0.0
-    pose[3] = 0.0
-    pose[4] = 0.0
-    pose[5] = math.sin(0.5 * yaw)
-    pose[6] = math.cos(0.5 * yaw)
 
 
 @njit
@@ -147,12 +67,8 @@ def ke_qp_block(
     path = (starts, w0, delta, durations, waypoints) (`path_sample`); servo = (gain, decay) (n,);
     bodies = (mass, lever, inertia, armature) of the chain's bodies (`chain_mass.chain_bodies`);
     model, cycle, collision: `ke_qp_cycle`'s."""
-    starts, w0, delta, durations, waypoints = path
-    gain, decay = servo
-    mass, lever, inertia, armature = bodies
     chain = model[0]
-    parent, place_R, place_p, axis, prismatic, support = chain
-    q_in, dq_in, xref_in, xdref_in, pose_in = inputs
+    pose_in = inputs[4]
     dq_cmd = out[1]
     n = q0.shape[0]
     work = cycle_work(n, out[7].shape[1])
@@ -160,41 +76,14 @@ def ke_qp_block(
     for i in range(n):
         q_next[i] = q0[i]
         dq_next[i] = dq0[i]
-    rows = pose_table.shape[0]
     for j in range(todo):
-        k = k0 + j
-        t = k * dt
-        q = q_in[j]
-        dq = dq_in[j]
-        for i in range(n):
-            q[i] = q_next[i]
-            dq[i] = dq_next[i]
-        x_ref = xref_in[j]
-        xdot_ref = xdref_in[j]
-        path_sample(t + dt, starts, w0, delta, durations, waypoints, x_ref, xdot_ref)
-        pose = pose_in[j]
-        if pose_mode == POSE_DRIFT:
-            drift_pose(t, drift, pose)
-        elif pose_mode == POSE_TABLE:
-            src = min(k, rows - 1)
-            for i in range(7):
-                pose[i] = pose_table[src, i]
-        else:
-            for i in range(6):
-                pose[i] = 0.0
-            pose[6] = 1.0
-        if j == 0:
-            anchor = anchor0 if command_anchor else dq
-            before = before0 if has_prev0 else pose
-            has_prev = has_prev0
-        else:
-            anchor = dq_cmd[j - 1] if command_anchor else dq
-            before = pose_in[j - 1]
-            has_prev = True
-        Rj, pj = chain_frames(q, parent, place_R, place_p, axis, prismatic)
-        mass_matrix_into(
-            Rj, pj, parent, axis, prismatic, support, mass, lever, inertia, armature, H
+        q, dq, x_ref, xdot_ref, pose = cycle_inputs(
+            j, k0 + j, dt, q_next, dq_next, path, pose_mode, drift, pose_table, inputs
         )
+        anchor, before, has_prev = planner_memory(
+            j, anchor0, command_anchor, before0, has_prev0, dq_cmd, pose_in, dq, pose
+        )
+        chain_mass(q, chain, bodies, H)
         code = ke_qp_cycle(
             q,
             dq,
@@ -217,12 +106,7 @@ def ke_qp_block(
         )
         if code == NOT_DONE:
             return j
-        # FirstOrderServo.step, joint by joint
-        for i in range(n):
-            c = dq_cmd[j, i]
-            diff = dq[i] - c
-            q_next[i] = q[i] + c * dt + diff * gain[i]
-            dq_next[i] = c + diff * decay[i]
+        servo_step(q, dq, dq_cmd[j], dt, servo, q_next, dq_next)
     return todo
 
 

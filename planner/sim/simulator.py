@@ -24,7 +24,7 @@ from planner.planners.base import CycleInput, Planner
 from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleSink
 from planner.robot.frames import IDENTITY_POSE
-from planner.sim.closed_loop_block import KeQpBlocks
+from planner.sim.closed_loop_block import ClosedLoopBlocks
 from planner.world.disturbance import PlatformDisturbance, make_disturbance
 from planner.world.scenario import Scenario
 from planner.world.scenario_schema import check_run_cycles, check_seed
@@ -113,7 +113,7 @@ def simulate(
     cycle's record to `sink`. `base_poses` overrides the seeded disturbance
     (closed-loop replay of a recorded one; a `PoseTable` keeps the compiled blocks).
 
-    A planner with a compiled cycle (`ke-qp`) runs its cycles in compiled blocks
+    A planner with a compiled cycle (`ke-qp`, `ke-alm`) runs its cycles in compiled blocks
     (planner/sim/closed_loop_block.py), path, drift and servo included, unless
     `compiled_blocks` is False (then cycle by cycle, as every other planner). A sink with
     `write_block` (planner/planners/cycle_block.py `BlockSink`) is handed each block whole,
@@ -137,7 +137,7 @@ def simulate(
     dq = np.zeros_like(q) if dq0 is None else np.array(dq0, dtype=float)
     planner.reset()
     blocks = (
-        KeQpBlocks.of(planner, scenario.path, drift, base_poses, servo, dt)
+        ClosedLoopBlocks.of(planner, scenario.path, drift, base_poses, servo, dt)
         if compiled_blocks and q.shape == dq.shape == (_joints(planner),)
         else None
     )

@@ -55,12 +55,12 @@ def worth_compiling_in_parallel() -> bool:
     cannot be asked, no: the warm-up then runs in this process, as without workers.)"""
     if cores() < 2:
         return False
-    from planner.planners.ke_alm_kernel import ke_alm_slot
+    from planner.planners.ke_alm_kernel import ke_alm_block
     from planner.planners.ke_qp_kernel import ke_qp_slot
     from planner.qp.solvers.alm_kernel import alm_solve
     from planner.sim.closed_loop_kernel import ke_qp_block
 
-    states = [_cached(k) for k in (ke_alm_slot, ke_qp_slot, ke_qp_block, alm_solve)]
+    states = [_cached(k) for k in (ke_alm_block, ke_qp_slot, ke_qp_block, alm_solve)]
     return None not in states and not all(states)
 
 

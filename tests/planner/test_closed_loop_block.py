@@ -15,13 +15,13 @@ import pinocchio as pin
 import pytest
 from test_ke_qp_compiled import _assert_close, _general
 
+from planner.planners.closed_loop_parts import drift_pose, path_sample
 from planner.planners.cycle_record import CycleRecord, ListSink
 from planner.planners.registry import make_planner
 from planner.robot.chain_frames import chain_frames
 from planner.robot.chain_mass import chain_bodies, mass_matrix_into
 from planner.sim import closed_loop_block
 from planner.sim.closed_loop_block import PoseTable, _path_tables, _signal_rows
-from planner.sim.closed_loop_kernel import drift_pose, path_sample
 from planner.sim.simulator import SimulationResult, disturbance_for, simulate
 from planner.world.scenario import Scenario, load_scenario
 

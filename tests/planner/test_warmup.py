@@ -28,7 +28,7 @@ def test_warm_up_compiles_every_kernel_a_cycle_uses() -> None:
         residuals.qp_data_finite,
         alm_kkt.independent_rows,
         alm_kernel.alm_solve,
-        ke_alm_kernel.ke_alm_slot,
+        ke_alm_kernel.ke_alm_block,
         ke_qp_kernel.ke_qp_slot,
         closed_loop_kernel.ke_qp_block,
     ]
