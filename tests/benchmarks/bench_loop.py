@@ -9,25 +9,26 @@ reference sampling, platform pose, the planner's `step`, the sink, the servo. Ea
 * ``drop``  into a sink that keeps nothing (the loop without logging);
 * ``log``   into the MCAP `Recorder` behind the CLI's `InterruptibleSink`, as `birm simulate` does.
 
-A timing sink in front of the real one stamps `perf_counter_ns` after every `write`: the gap
-between two stamps is one whole cycle (path → step → sink → servo), and the time inside the
-recorder's `write` is its own cost in the loop. `ke-qp`'s compiled blocks reach the Recorder
-whole (`Recorder.write_block`, no record per cycle): the timing sink stamps the block's end
-for all its cycles and gives each cycle the block's time in the recorder over its cycles (the
+A timing sink in front of the real one stamps `perf_counter_ns` after every `write`: the gap between
+two stamps is one whole cycle (path → step → sink → servo), and the time inside the recorder's
+`write` is its own cost in the loop. `ke-qp`'s and `ke-alm`'s compiled blocks reach the Recorder
+whole (`Recorder.write_block`, no record per cycle): the timing sink stamps the block's end for all
+its cycles and gives each cycle the block's time in the recorder over its cycles (the
 "Recorder.write in the loop" figure is then that share; the dropping sink, which has no
 `write_block`, still gets a record per cycle). Per cycle, the best of the repeats (preemption by
-other jobs filtered out); the mean of that (what the targets and ratios take: `ke-qp` runs in
-compiled blocks of 256 cycles, and the gap before a block's first record holds the whole block,
-so the median gap understates a cycle, and the p99 reaches a block only when blocks are ≥ 1 % of
-the gaps), its median and p99, and the raw p99 of all samples; cycles/s is 1 / mean (one core),
+other jobs filtered out); the mean of that (what the targets and ratios take: `ke-qp` and `ke-alm`
+run in compiled blocks of 256 cycles, and the gap before a block's first record holds the whole
+block, so the median gap understates a cycle, and the p99 reaches a block only when blocks are ≥ 1 %
+of the gaps), its median and p99, and the raw p99 of all samples; cycles/s is 1 / mean (one core),
 `wall_cycles_per_s` in the JSON the wall rate of the best run, `cpu_us` the process CPU time per
 cycle of the best run (the recorder's I/O thread included; preemption excluded, so it holds under
-load where a 4 ms block is rarely left alone). `ke-qp cycle by cycle` is the loop
-before the blocks (one compiled cycle call per cycle from Python), `ke-qp general path` the
-numpy/pinocchio cycle. Closed-loop
-replay (`birm_logs.runs.recorded_runs.replay_closed_loop` of a recorded `ke-qp` log) is stamped
-the same way (its `simulate` is handed the timing sink), and also timed as a whole command the
-way the issue did: the marginal wall cost per cycle between a short and a long log.
+load where a 4 ms block is rarely left alone). `ke-qp cycle by cycle` and `ke-alm cycle by cycle`
+are the loops before the blocks (one compiled cycle call per cycle from Python; their p99 is the
+latency a controller calling the cycle sees), `ke-qp general path` and `ke-alm general path` the
+numpy/pinocchio cycles. Closed-loop replay (`birm_logs.runs.recorded_runs.replay_closed_loop` of a
+recorded `ke-qp` log) is stamped the same way (its `simulate` is handed the timing sink), and also
+timed as a whole command the way the issue did: the marginal wall cost per cycle between a short and
+a long log.
 
 Baselines, interleaved with the loops in every repeat: pink's `solve_ik` on the same URDF and the
 states of the recorded `ke-qp` run (bench_planner.pink_cycle), and `daqp.solve` alone on the QPs
@@ -78,8 +79,11 @@ ALM_GENERAL = "ke-alm general path"
 PER_CYCLE = "ke-qp cycle by cycle"
 """`ke-qp` with `simulate(compiled_blocks=False)`: its compiled cycle called once per cycle from
 the Python loop (`simulate` before the compiled blocks, planner/sim/closed_loop_block.py)."""
-PLANNERS = ("ke-qp", PER_CYCLE, GENERAL, "ke-alm", ALM_GENERAL, "wpinv", "pnn")
-_BASE_OF = {GENERAL: "ke-qp", PER_CYCLE: "ke-qp", ALM_GENERAL: "ke-alm"}
+ALM_PER_CYCLE = "ke-alm cycle by cycle"
+"""`ke-alm` with `simulate(compiled_blocks=False)`: its compiled cycle called once per cycle from
+Python (the loop before its blocks, planner/sim/closed_loop_block.py `KeAlmBlocks`)."""
+PLANNERS = ("ke-qp", PER_CYCLE, GENERAL, "ke-alm", ALM_PER_CYCLE, ALM_GENERAL, "wpinv", "pnn")
+_BASE_OF = {GENERAL: "ke-qp", PER_CYCLE: "ke-qp", ALM_GENERAL: "ke-alm", ALM_PER_CYCLE: "ke-alm"}
 DEFAULT_CYCLES = 3000
 QUICK_CYCLES = 300
 LOOP_TARGET_US = 40.0
@@ -136,7 +140,7 @@ def loop_once(scenario: Scenario, name: str, n: int, log: bool, tmp: Path) -> di
     planner = make_planner(_BASE_OF.get(name, name), scenario, collision=True)
     if name in (GENERAL, ALM_GENERAL):
         planner.compiled_cycle = False  # type: ignore[attr-defined]
-    blocks = name != PER_CYCLE
+    blocks = name not in (PER_CYCLE, ALM_PER_CYCLE)
     simulate(scenario, planner, _Drop(), cycles=5)  # compiled paths loaded, caches warm
     if log:
         info = run_info_for(scenario, planner, {"seed": 0, "mode": "simulate"})
@@ -329,7 +333,7 @@ def run(
                 "ke-alm general path (log) / ke-alm (log) whole loop",
                 med(f"{ALM_GENERAL} (log)"),
                 med("ke-alm (log)"),
-                "ke-alm (compiled cycle)",
+                "ke-alm (compiled blocks)",
             )
         )
     ratios.append(ratio(f"pink / {replay_key}", p, med(replay_key), "pink solve_ik"))

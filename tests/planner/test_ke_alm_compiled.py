@@ -42,8 +42,10 @@ def _planners(scenario: Any, **settings: Any) -> tuple[Any, Any, list[int]]:
 
 
 def _closed(scenario: Any, planner: Any, cycles: int, **run: Any) -> list[CycleRecord]:
+    """`simulate` cycle by cycle: the compiled cycle `step` calls (the closed-loop blocks, which
+    run the same compiled code, are held to it in test_ke_alm_blocks.py)."""
     sink = ListSink()
-    simulate(scenario, planner, sink, cycles=cycles, **run)
+    simulate(scenario, planner, sink, cycles=cycles, compiled_blocks=False, **run)
     return sink.records
 
 
