@@ -267,7 +267,7 @@ def parts_to_arrow(
 
 def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
     if offsets[-1] < 2**31 - 1:
-        return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)), values)
+        return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32, copy=False)), values)
     return pa.LargeListArray.from_arrays(pa.array(offsets), values)
 
 
@@ -299,17 +299,21 @@ def columns_to_arrow(
     *,
     measured_only: bool = False,
     fixed_parts: FixedParts | None = None,
+    vectors: dict[str, list[np.ndarray]] | None = None,
 ) -> pa.Table:
     """The cycles table; per-joint columns are as wide as ``joints`` (the URDF's), or as the
     widest record when the log's URDF is unusable. ``measured_only`` (a field log): ``t``,
     ``index`` and the vector columns of ``measured_fields``; the planner's columns are absent,
     not NaN. ``fixed_parts`` (`parts_to_arrow`): the vector fields of FIXED_FIELDS per chunk,
-    ``cols`` holding the others."""
+    ``cols`` holding the others; ``vectors`` (birm_logs.io.direct_columns): those fields as
+    their columns already, each as wide as the table's."""
     if measured_only:
         return _measured_table(cols, path, schema_version, joints)
     n = cols.n
 
     def fixed_columns(name: str, width: int) -> list[tuple[str, pa.Array]]:
+        if vectors is not None:
+            return [(f"{name}_{i}", pa.array(c)) for i, c in enumerate(vectors[name])]
         if fixed_parts is not None:
             return _fixed_columns_of_parts(name, fixed_parts[name], n, width)
         return _fixed_columns(name, *cols.lists[name], n, width)

@@ -27,6 +27,7 @@ from birm_logs.io.cycle_columns import (
     parts_to_arrow,
     records,
 )
+from birm_logs.io.direct_columns import direct_table
 from birm_logs.io.log_file import LogFile
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
@@ -41,8 +42,11 @@ def read_cycles_arrow(path: str | Path) -> pa.Table:
 
 def log_cycles_arrow(log: LogFile) -> pa.Table:
     """``read_cycles_arrow`` of an open log."""
-    names = NameTable()
     joints = log_joints(log)
+    table = direct_table(log, joints)
+    if table is not None:
+        return table
+    names = NameTable()
     parts = list(iter_columns(log, names, per_chunk=True))
     return parts_to_arrow(
         parts, names, log.path, log.schema_version, joints, measured_only=is_field_log(log)
