@@ -5,11 +5,13 @@ comes from (the decoders' one map of the schema)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 I64 = NDArray[np.int64]
+Offsets = NDArray[np.signedinteger[Any]]
 
 DOUBLE_SCALARS = {
     1: "t",
@@ -44,7 +46,9 @@ UINT_LISTS = {15: "distance_points", 16: "distance_obstacles", 17: "active"}
 class Columns:
     n: int
     scalars: dict[str, np.ndarray] = field(default_factory=dict)
-    lists: dict[str, tuple[I64, np.ndarray]] = field(default_factory=dict)
+    lists: dict[str, tuple[Offsets, np.ndarray]] = field(default_factory=dict)
+    """Per repeated field, (offsets, values): int64 offsets, or int32 from the one-pass
+    reader (birm_logs/io/direct_columns.py), which counts them as the table does."""
 
     @staticmethod
     def concat(parts: list[Columns]) -> Columns:

@@ -42,6 +42,7 @@ from birm_logs.io.cycle_columns import (
     is_field_log,
 )
 from birm_logs.io.log_file import LogFile
+from birm_logs.mcap.record_scan import MESSAGE_HEADER
 
 I64 = NDArray[np.int64]
 VAR_DOUBLES = tuple(name for name in DOUBLE_LISTS.values() if name not in FIXED_FIELDS)
@@ -53,6 +54,8 @@ SCALARS_32 = (*FIXED32_SCALARS.values(), *VARINT_SCALARS.values())
 PLAN_VELOCITY = "plan_velocity"
 MAX_ENTRIES = 2**31 - 2
 """More entries in a list than int32 offsets count: the general path (a large list)."""
+MESSAGE_RECORD = 9 + MESSAGE_HEADER
+"""The fewest bytes a cycle takes in a chunk (an MCAP Message record of an empty message)."""
 ROOM = 2.0
 """A list's room: its entries per cycle in the first chunk, times the cycles, times this (room
 not written to takes no memory; a list that grows later in a run moves less often)."""
@@ -62,15 +65,15 @@ def _tables() -> tuple[I64, I64]:
     """(kind, slot) of every field number up to the largest known one (SKIP: unknown); a
     scalar's slot is its column in its store, a list's its place in LISTS."""
     by_name: dict[str, tuple[int, int]] = {}
-    for group, kind in (
+    for group, code in (
         (DOUBLE_SCALARS, dk.F64),
         (FIXED64_SCALARS, dk.FIX64),
         (FIXED32_SCALARS, dk.FIX32),
         (VARINT_SCALARS, dk.VARINT),
     ):
-        store = SCALARS_64 if kind in (dk.F64, dk.FIX64) else SCALARS_32
+        store = SCALARS_64 if code in (dk.F64, dk.FIX64) else SCALARS_32
         for name in group.values():
-            by_name[name] = (kind, store.index(name))
+            by_name[name] = (code, store.index(name))
     for i, name in enumerate(FIXED_FIELDS):
         by_name[name] = (dk.FIXED_LIST, i)
     for i, name in enumerate(LISTS):
@@ -179,12 +182,13 @@ class _Columns:
         columns; None when a vector field's width is not the table's in some cycle."""
         n, nfix = self.rows, len(self.widths)
         cols = Columns(n)
+        dtype: type
         for j, name in enumerate(SCALARS_64):
-            kind = np.float64 if name in DOUBLE_SCALARS.values() else np.uint64
-            cols.scalars[name] = self.column(j, kind)
+            dtype = np.float64 if name in DOUBLE_SCALARS.values() else np.uint64
+            cols.scalars[name] = self.column(j, dtype)
         for j, name in enumerate(SCALARS_32):
-            kind = np.uint32 if name in FIXED32_SCALARS.values() else np.int32
-            cols.scalars[name] = self.cols32[j * self.cap : j * self.cap + n].view(kind)
+            dtype = np.uint32 if name in FIXED32_SCALARS.values() else np.int32
+            cols.scalars[name] = self.cols32[j * self.cap : j * self.cap + n].view(dtype)
         vectors: dict[str, list[np.ndarray]] = {}
         planned = bool((cols.scalars["plan_status"] != 0).any())
         for s, name in enumerate(FIXED_FIELDS):
@@ -193,18 +197,21 @@ class _Columns:
                 return None
             b = int(self.base[s])
             vectors[name] = [self.column(b + i, np.float64) for i in range(int(self.widths[s]))]
-        values = [*(v.view(np.float64) for v in self.dvals), *self.uvals]
+        values: list[np.ndarray] = [*(v.view(np.float64) for v in self.dvals), *self.uvals]
         for s, name in enumerate(LISTS):
             cols.lists[name] = (self.offsets[s, : n + 1], values[s][: int(self.cursors[s])])
         return cols, vectors
 
 
 def _cycles_hint(log: LogFile) -> int:
-    """How many cycles the summary counts (rows to make room for first), 0 if it does not."""
+    """How many cycles the summary counts (rows to make room for first), 0 if it does not;
+    never more than the chunks' bytes could hold (a damaged or forged count costs a larger
+    allocation, never a wrong table: rows beyond it are made room for as they come)."""
     stats = log.summary.statistics if log.summary is not None else None
     count = stats.channel_message_counts.get(log.cycle_channel, 0) if stats else 0
-    # a hint only: a damaged or forged count costs an allocation, not a wrong table
-    return int(min(count, (log.f.size >> 4) + 1))
+    chunks = getattr(log, "_chunk_order", None)
+    room = sum(ci.uncompressed_size for ci in chunks) if chunks else log.f.size
+    return int(min(count, room // MESSAGE_RECORD + 1))
 
 
 def direct_table(log: LogFile, joints: Joints | None) -> pa.Table | None:

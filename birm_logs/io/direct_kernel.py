@@ -176,7 +176,7 @@ def parse_into(
             elif wt == 1:
                 if p + 8 > e:
                     return NEEDS_GENERAL
-                if k == F64 or k == FIX64:
+                if k in (F64, FIX64):
                     stage[i, s] = _u64(buf, p)
                 elif k == FIXED_LIST:  # one unpacked entry
                     c = count[s]
@@ -204,7 +204,7 @@ def parse_into(
                 if q < 0 or ln < 0 or ln > MAX_LENGTH or q + ln > e:
                     return NEEDS_GENERAL
                 stop = q + ln
-                if k == FIXED_LIST or k == DOUBLE_LIST:
+                if k in (FIXED_LIST, DOUBLE_LIST):
                     if ln & 7:
                         return NEEDS_GENERAL
                     n_new = ln >> 3

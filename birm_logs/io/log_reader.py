@@ -19,6 +19,7 @@ from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import (
+    Joints,
     NameTable,
     columns_to_arrow,
     is_field_log,
@@ -41,11 +42,16 @@ def read_cycles_arrow(path: str | Path) -> pa.Table:
 
 
 def log_cycles_arrow(log: LogFile) -> pa.Table:
-    """``read_cycles_arrow`` of an open log."""
+    """``read_cycles_arrow`` of an open log: a usual log in one pass into its columns
+    (birm_logs/io/direct_columns.py), any other the general way (`general_cycles_arrow`)."""
     joints = log_joints(log)
     table = direct_table(log, joints)
-    if table is not None:
-        return table
+    return general_cycles_arrow(log, joints) if table is None else table
+
+
+def general_cycles_arrow(log: LogFile, joints: Joints | None) -> pa.Table:
+    """``read_cycles_arrow`` of an open log through the general parser (per chunk, the protobuf
+    runtime for what it does not read), which reads every log and judges every damage."""
     names = NameTable()
     parts = list(iter_columns(log, names, per_chunk=True))
     return parts_to_arrow(
