@@ -12,7 +12,9 @@ block after it. The planner's memory (previous command, previous pose, query cou
 solver memory: multipliers, ρ, q̇) is left as its own step leaves it.
 
 The records are those of the per-cycle loop to rounding: M(q) comes from the chain's bodies here,
-from `pin.crba` there (tests/planner/test_closed_loop_block.py).
+from `pin.crba` there (tests/planner/test_closed_loop_block.py; for ke-alm, whose statuses and
+iteration counts stay the same, tests/planner/test_ke_alm_blocks.py, which also shows them equal
+bit for bit when the per-cycle step is given the chain's M).
 """
 
 from __future__ import annotations
