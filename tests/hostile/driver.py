@@ -18,6 +18,7 @@ import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+SAMPLE = ROOT / "sample_logs" / "bridge-i.ke-alm.mcap"
 TIME_LIMIT_S = 30.0
 
 
@@ -93,18 +94,23 @@ def run(cases: list[dict[str, object]], scratch: Path) -> list[dict[str, object]
 
 
 def _warm_up() -> None:
-    """Typer imports its value converters on the first parse: do it once, here."""
+    """Typer imports its value converters on the first parse, and numba loads the readers'
+    compiled code from its cache on first use (about 0.4 s of CPU, mostly numba's own set-up):
+    both once, here, on the intact sample log, so each forked case costs its own work."""
     from cli.app import app
 
-    err = sys.stderr
-    with open(os.devnull, "w") as sys.stderr:
+    out, err = sys.stdout, sys.stderr
+    with open(os.devnull, "w") as sys.stdout, open(os.devnull, "w") as sys.stderr:
         for argv in (
             ["simulate", "/nonexistent.toml", "-o", "/nonexistent.mcap", "--cycles", "2"],
             ["check", "/nonexistent.mcap"],
+            ["check", str(SAMPLE)],
+            ["info", str(SAMPLE)],
+            ["compare", str(SAMPLE)],
         ):
             with contextlib.suppress(SystemExit):
                 app(args=argv, prog_name="birm")
-    sys.stderr = err
+    sys.stdout, sys.stderr = out, err
 
 
 def main() -> None:
