@@ -190,7 +190,10 @@ def _recorded_qps(name: str) -> list[VelocityQP]:
     qps = []
     for row in cycles.itertuples():
         kin = model.kinematics(vec(row, "q", n))
-        rows = np.asarray(row.a_rows, dtype=float).reshape(-1, n)
+        # copies: the table's list cells are read-only views, and a read-only array is another
+        # numba type, for which the whole compiled ALM would be compiled again (~24 s of CPU)
+        # for this test alone; the planner hands it writeable arrays
+        rows = np.array(row.a_rows, dtype=float).reshape(-1, n)
         qps.append(
             VelocityQP(
                 H=kin.M,
@@ -199,7 +202,7 @@ def _recorded_qps(name: str) -> list[VelocityQP]:
                 lower=vec(row, "lower", n),
                 upper=vec(row, "upper", n),
                 A=rows,
-                b=np.asarray(row.b, dtype=float),
+                b=np.array(row.b, dtype=float),
             )
         )
     return qps
