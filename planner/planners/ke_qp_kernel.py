@@ -2,22 +2,24 @@
 usual path, from the measured state to the command and every number of the record.
 
 `ke_qp_cycle` runs, for one cycle, the platform frames and task velocity of
-`VelocityPlannerBase.prepare`, the joint bounds (`velocity_bounds._bounds`), the collision rows
-(`collision_kernel.damper_into`, into preallocated scratch), QP (21) handed to DAQP's C entry
-point as `DaqpSolver` hands
-it to the wrapper (`daqp_direct.quadprog`), its residuals and active set
-(`residuals.point_residuals`), and the first two fallbacks of `KineticEnergyPlanner.solve_velocity`
-(the task moved into the cost, then also the acceleration limit dropped). The end-effector position
-and Jacobian come from the serial chain (planner/robot/chain_frames.py); M(q) is pinocchio's,
-computed by the caller.
+`VelocityPlannerBase.prepare`, the joint bounds (`velocity_bounds._bounds`) and the collision
+rows (`collision_kernel.damper_into`'s steps, into preallocated scratch): `ke_qp_parts.cycle_setup`;
+then (`solve_cycle`) QP (21) handed to DAQP's C entry point as `DaqpSolver` hands it to the
+wrapper (`daqp_direct.quadprog`), its residuals and active set
+(`residuals.point_residuals_into`), and the first two fallbacks of
+`KineticEnergyPlanner.solve_velocity` (the task moved into the cost, then also the acceleration
+limit dropped). The end-effector position and Jacobian come from the serial chain
+(planner/robot/chain_frames.py); M(q) is pinocchio's, computed by the caller. Nothing is
+allocated per cycle.
 
 A cycle off that path (a pair the compiled distance cannot answer, QP data not finite, a solver
 exit the fallbacks do not cover, a point that misses the constraints) returns `NOT_DONE` and is
 left to the planner's general path, which handles every case.
 
-Two callers: the block loop of a batched open-loop replay (open_loop_kernel.py) and the closed
-loop's per-cycle step (`ke_qp_slot`, through planner/planners/ke_qp_compiled.py), so both give
-the same records bit for bit.
+Callers: the closed loop's per-cycle step (`ke_qp_slot`, through
+planner/planners/ke_qp_compiled.py) and compiled block (planner/sim/closed_loop_kernel.py); the
+block loop of a batched open-loop replay (open_loop_kernel.py) calls its two halves itself. So
+all give the same records bit for bit.
 """
 
 from __future__ import annotations
@@ -27,18 +29,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 from planner.planners.ke_qp_parts import (
     _finite,
     _finite2,
-    _now_ns,
     cycle_setup,
+    now_ns_into,
     relaxed_cost,
     setup_work,
     write_command,
 )
 from planner.qp.solvers.daqp_direct import RESULT_WORDS, quadprog
-from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals
+from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals_into
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -91,6 +93,9 @@ def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
         np.empty((0, n)),  # no task rows (the relaxed QP's J in the residuals)
         np.empty(0),
         setup_work(x, J, max_rows),  # cycle_setup's (x and J again)
+        np.empty(2 * n + max_rows, dtype=np.bool_),  # point_residuals_into's flags
+        np.zeros(2, dtype=np.int64),  # the clock's timespec
+        np.empty(2 * n + max_rows, dtype=np.int64),  # a relaxed QP's active set
     )
 
 
@@ -120,7 +125,7 @@ def block_out(b: int, n: int, max_rows: int) -> tuple[Any, ...]:
     )
 
 
-@njit
+@njit_inline
 def _solve_relaxed(
     H: FloatArray,
     J: FloatArray,
@@ -135,11 +140,12 @@ def _solve_relaxed(
     work: tuple[Any, ...],
 ) -> tuple[bool, int, float, IntArray]:
     """`KineticEnergyPlanner._relaxed` QP solved as `DaqpSolver.solve` solves it: ½ q̇ᵀ(H + w
-    JᵀJ)q̇ − w ẋᵀJ q̇ within the bounds and rows. (accepted, iterations, residual, active);
-    the point in work's x."""
+    JᵀJ)q̇ − w ẋᵀJ q̇ within the bounds and rows. (accepted, iterations, residual, active: a
+    view of work's scratch, valid until the next solve); the point in work's x."""
     _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work[
         :18
     ]
+    flags, active = work[19], work[21]
     n = H.shape[0]
     p = G.shape[0]
     relaxed_cost(H, J, xt, w, Hr, fr)
@@ -151,7 +157,7 @@ def _solve_relaxed(
     for r in range(p):
         bu[n + r] = h[r]
     if not (_finite2(Hr) and _finite(fr)):
-        return False, 0, 0.0, np.empty(0, dtype=np.int64)
+        return False, 0, 0.0, active[:0]
     flag, iters = quadprog(
         Hr,
         fr,
@@ -167,13 +173,13 @@ def _solve_relaxed(
         result,
     )
     if (flag != 1 and flag != 2) or not _finite(xs):
-        return False, 0, 0.0, np.empty(0, dtype=np.int64)
-    eq, bnd, ineq, act = point_residuals(xs, lo, hi, J0, x0, G, h, ACTIVE_TOL)
+        return False, 0, 0.0, active[:0]
+    eq, bnd, ineq, count = point_residuals_into(xs, lo, hi, J0, x0, G, h, ACTIVE_TOL, flags, active)
     worst = max(eq, bnd, ineq)
-    return worst <= check_tol, iters, worst, act
+    return worst <= check_tol, iters, worst, active[:count]
 
 
-@njit
+@njit_inline
 def solve_task_qp(
     H: FloatArray,
     f: FloatArray,
@@ -223,7 +229,7 @@ def solve_task_qp(
     )
 
 
-@njit
+@njit_inline
 def relaxed_fallbacks(
     H: FloatArray,
     J: FloatArray,
@@ -277,7 +283,8 @@ def ke_qp_cycle(
 ) -> int:
     """One cycle from the measured q, q̇ (n,), the acceleration band's centre `anchor` (n,), x_ref,
     ẋ_ref (3,) in the world frame, the platform pose `pk` and the one before it (`before`, used
-    when `has_prev`), and H = M(q); writes slot k of `out` (`block_out`) and returns its code.
+    when `has_prev`), and H = M(q); writes slot k of `out` (`block_out`) and returns its code:
+    `cycle_setup`, then `solve_cycle` (a block loop calls the two itself, open_loop_kernel.py).
 
     model = (chain arrays (6), ee joint, ee point in its frame);
     cycle = (q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp);
@@ -285,43 +292,66 @@ def ke_qp_cycle(
     out = (code, dq_cmd, lower, upper, x_world, xdot_task, n_rows, row_idx, row_set, G, h, d,
     min_clr, n_active, active, iterations, residual, kinetic_energy, solve_ns), the cycles first
     (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
-    J, f, xs = work[1], work[2], work[5]
-    scratch = work[18]  # cycle_setup's: its x and J are work's
-    code = out[0]
-    code[k] = NOT_DONE
+    out[0][k] = NOT_DONE
     ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
-        q,
-        dq,
-        anchor,
-        x_ref,
-        xdot_ref,
-        pk,
-        before,
-        has_prev,
-        H,
-        model,
-        cycle,
-        collision,
-        scratch,
-        out,
-        k,
-    )
+        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision,
+        work[18], out, k,
+    )  # fmt: skip
     if not ready:
         return NOT_DONE
-    xt = out[5][k]
-    G = out[9][k, :p]
-    h = out[10][k, :p]
-    t0 = _now_ns()
+    return solve_cycle(
+        H, lo, hi, crossed, safe_lo, safe_hi, p, settings_address, check_tol, relax_weight,
+        work, out, k,
+    )  # fmt: skip
+
+
+@njit
+def solve_cycle(
+    H: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    crossed: NDArray[np.bool_],
+    safe_lo: FloatArray,
+    safe_hi: FloatArray,
+    p: int,
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    work: tuple[Any, ...],
+    out: tuple[Any, ...],
+    k: int,
+) -> int:
+    """The second half of `ke_qp_cycle`, after `cycle_setup` made slot k's QP data (the bounds
+    and rows it returned, the end effector's J in `work`): QP (21) solved, checked, the
+    fallbacks after an infeasible one, slot k written; returns its code.
+
+    What it calls is inlined (`njit_inline`) and nothing is allocated (the active set goes
+    straight into `out`, a relaxed QP's into work's scratch): a compiled call copies every
+    array it is given (~7 words each) and updates its reference count on entry and exit."""
+    J, f, xs, flags, clock = work[1], work[2], work[5], work[19], work[20]
+    code, xdot_task, G_out, h_out, active_out, solve_ns = (
+        out[0], out[5], out[9], out[10], out[14], out[18],
+    )  # fmt: skip
+    xt = xdot_task[k]
+    G = G_out[k, :p]
+    h = h_out[k, :p]
+    t0 = now_ns_into(clock)
     flag, iters = solve_task_qp(H, f, J, xt, G, h, lo, hi, settings_address, work)
-    done = NOT_DONE
     if flag == 1 or flag == 2:
         if not _finite(xs):
             return NOT_DONE
-        eq, bnd, ineq, act = point_residuals(xs, lo, hi, J, xt, G, h, ACTIVE_TOL)
+        act_k = active_out[k]
+        eq, bnd, ineq, n_act = point_residuals_into(
+            xs, lo, hi, J, xt, G, h, ACTIVE_TOL, flags, act_k
+        )
         worst = max(eq, bnd, ineq)
         if not worst <= check_tol:
             return NOT_DONE  # the general path's acceptance test of a near miss
-        done = DONE_BOUNDS_RELAXED if crossed.any() else DONE_OK
+        pinned = False  # crossed.any(), without the call
+        for c in range(crossed.shape[0]):
+            pinned = pinned or crossed[c]
+        done = DONE_BOUNDS_RELAXED if pinned else DONE_OK
+        act = act_k[:n_act]
     elif flag == -1:  # infeasible: the fallbacks, in solve_velocity's order
         done, iters, worst, act, lo, hi = relaxed_fallbacks(
             H, J, xt, lo, hi, safe_lo, safe_hi, G, h, relax_weight, settings_address, check_tol,
@@ -331,7 +361,7 @@ def ke_qp_cycle(
             return NOT_DONE  # the last fallback (`infeasible`) stays on the general path
     else:
         return NOT_DONE
-    out[18][k] = _now_ns() - t0
+    solve_ns[k] = now_ns_into(clock) - t0
     write_command(xs, lo, hi, act, iters, worst, H, out, k)
     code[k] = done
     return done

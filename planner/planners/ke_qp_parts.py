@@ -10,16 +10,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.frames import quat_matrix_into
 from planner.robot.velocity_bounds import _bounds_into
-from planner.safety.collision_kernel import OK, damper_into, damper_work
+from planner.safety.collision_kernel import OK, damper_work, measure_pairs, platform_feed
+from planner.safety.damper_rows import kept_rows_into
 
 FloatArray = NDArray[np.float64]
 
 
-@njit
+@njit_inline
 def _is_identity(pose: FloatArray) -> bool:
     """The pose is IDENTITY_POSE bit for bit (`prepare` compares the bytes: −0.0 is not 0.0)."""
     bits = pose.view(np.int64)
@@ -29,7 +30,7 @@ def _is_identity(pose: FloatArray) -> bool:
     return bool(pose[6] == 1.0)
 
 
-@njit
+@njit_inline
 def _finite(a: FloatArray) -> bool:
     """Every entry finite (a loop: `np.isfinite(a).all()` allocates a temporary per call)."""
     ok = True
@@ -38,7 +39,7 @@ def _finite(a: FloatArray) -> bool:
     return ok
 
 
-@njit
+@njit_inline
 def _finite2(a: FloatArray) -> bool:
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
@@ -47,7 +48,7 @@ def _finite2(a: FloatArray) -> bool:
     return True
 
 
-@njit
+@njit_inline
 def _ee_kinematics(
     Rj: FloatArray,
     pj: FloatArray,
@@ -87,12 +88,17 @@ def _ee_kinematics(
 @njit
 def _now_ns() -> int:
     """A monotonic clock for the per-cycle solve time (compiled code has no time.perf_counter)."""
-    ts = np.zeros(2, dtype=np.int64)
+    return now_ns_into(np.zeros(2, dtype=np.int64))
+
+
+@njit_inline
+def now_ns_into(ts: NDArray[np.int64]) -> int:
+    """`_now_ns` with the caller's (2,) int64 scratch for the timespec (allocating nothing)."""
     _clock_gettime(_CLOCK_MONOTONIC, ts.ctypes.data)
     return int(ts[0] * 1_000_000_000 + ts[1])
 
 
-@njit
+@njit_inline
 def _not_ready() -> tuple[
     bool, FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray, int
 ]:
@@ -188,13 +194,31 @@ def cycle_setup(
         q, dq, anchor, q_min, q_max, dq_max, ddq_max, dt, braking, margin_s,
         lo, hi, crossed, safe_lo, safe_hi,
     )  # fmt: skip
-    # the dampers' kept rows straight into slot k (the frames and R shared with the above)
-    status, rows, mc, _ = damper_into(
-        Rj, pj, Rb, pk, before if has_prev else pk, has_prev and feedforward, chain, shapes,
-        prisms, damper, ddq_prof, n_fixed, dwork, row_idx[k], G_out[k], h_out[k], d_out[k],
-    )  # fmt: skip
+    # the dampers (`collision_kernel.damper_into`'s steps, called from here: a compiled call
+    # costs a reference-count update per array it is given, and damper_into would be given ~40
+    # every cycle): the pairs measured into dwork, the kept rows straight into slot k (the
+    # frames and R shared with the above)
+    dist_all, normal_all, rpt_all, opt_all, R0 = dwork
+    S = shapes.joint.shape[0]
+    P = prisms.c.shape[0]
+    dist = dist_all[: S * P].reshape((S, P))
+    normal = normal_all[: S * P].reshape((S, P, 3))
+    rpt = rpt_all[: S * P].reshape((S, P, 3))
+    opt = opt_all[: S * P].reshape((S, P, 3))
+    prev = before if has_prev else pk
+    feed = platform_feed(
+        pk, prev, has_prev and feedforward, Rb, R0, damper.dt, damper.max_platform_speed
+    )
+    pb = pk[:3]
+    status, mc = measure_pairs(
+        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
+    )
     if status != OK:
         return _not_ready()
+    rows = kept_rows_into(
+        Rj, pj, Rb, pb, R0, prev[:3], feed, axis, prismatic, support, shapes.joint, dist,
+        normal, rpt, opt, damper, ddq_prof, n_fixed, row_idx[k], G_out[k], h_out[k], d_out[k],
+    )  # fmt: skip
     n_rows[k] = rows
     min_clr[k] = mc
     bits = 0
@@ -219,7 +243,7 @@ def cycle_setup(
     return True, lo, hi, crossed, safe_lo, safe_hi, p
 
 
-@njit
+@njit_inline
 def write_command(
     xs: FloatArray,
     lo: FloatArray,
@@ -254,7 +278,7 @@ def write_command(
     kinetic_energy[k] = ke
 
 
-@njit
+@njit_inline
 def relaxed_cost(
     H: FloatArray, J: FloatArray, xt: FloatArray, w: float, Hr: FloatArray, fr: FloatArray
 ) -> None:
@@ -297,4 +321,7 @@ if _disabled_jit():  # NUMBA_DISABLE_JIT=1 (planner/jit.py): the same clock, fro
     import time as _time
 
     def _now_ns() -> int:  # the compiled one above calls clock_gettime through numba
+        return _time.monotonic_ns()
+
+    def now_ns_into(ts: NDArray[np.int64]) -> int:
         return _time.monotonic_ns()

@@ -1,7 +1,8 @@
 """The compiled loop of a batched open-loop replay of `ke-qp` (planner/planners/open_loop.py):
-`ke_qp_kernel.ke_qp_cycle` for every cycle of a block, each from its recorded state, with the
-pose of the cycle before as the dampers' memory; and M(q) of the block's states (`mass_matrices`:
-pinocchio's `crba` to rounding, without a Python call per cycle).
+`ke_qp_kernel.ke_qp_cycle` (its two halves, `cycle_setup` and `solve_cycle`) for every cycle of
+a block, each from its recorded state, with the pose of the cycle before as the dampers' memory;
+and M(q) of the block's states (`mass_matrices`: pinocchio's `crba` to rounding, without a
+Python call per cycle).
 
 A cycle off the compiled path has code `NOT_DONE` and is left to the cycle-by-cycle path, which
 handles every case.
@@ -15,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.jit import njit
-from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, ke_qp_cycle
+from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, solve_cycle
+from planner.planners.ke_qp_parts import cycle_setup
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.chain_mass import mass_matrix_into
 
@@ -47,31 +49,28 @@ def open_loop_block(
     N, n = q.shape
     max_rows = out[7].shape[1]
     work = cycle_work(n, max_rows)
+    scratch = work[18]
+    code = out[0]
     count = 0
     for k in range(N):
+        # `ke_qp_cycle`'s two halves called from here, on the tables unpacked once per block:
+        # a compiled call costs a reference-count update per array it is given (~100 for
+        # ke_qp_cycle), and what this loop passes on is held once, by this call
         has_prev = first_has_prev if k == 0 else True
         before = prev_pose if k == 0 else pose[k - 1]
-        code = ke_qp_cycle(
-            q[k],
-            dq[k],
-            dq[k],
-            x_ref[k],
-            xdot_ref[k],
-            pose[k],
-            before,
-            has_prev,
-            M[k],
-            model,
-            cycle,
-            collision,
-            settings_address,
-            check_tol,
-            relax_weight,
-            work,
-            out,
-            k,
-        )
-        if code != NOT_DONE:
+        H = M[k]
+        code[k] = NOT_DONE
+        ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
+            q[k], dq[k], dq[k], x_ref[k], xdot_ref[k], pose[k], before, has_prev, H, model,
+            cycle, collision, scratch, out, k,
+        )  # fmt: skip
+        if not ready:
+            continue
+        done = solve_cycle(
+            H, lo, hi, crossed, safe_lo, safe_hi, p, settings_address, check_tol, relax_weight,
+            work, out, k,
+        )  # fmt: skip
+        if done != NOT_DONE:
             count += 1
     return count
 

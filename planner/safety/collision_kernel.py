@@ -150,10 +150,35 @@ def damper_into(
     normal = normal_all[: S * P].reshape((S, P, 3))
     rpt = rpt_all[: S * P].reshape((S, P, 3))
     opt = opt_all[: S * P].reshape((S, P, 3))
-    dt = damper.dt
-    max_platform_speed = damper.max_platform_speed
     pb = pose[:3]
-    # the platform's motion since the last cycle (for v_obs), as _obstacle_velocity decides it
+    p0 = prev_pose[:3]
+    feed = platform_feed(pose, prev_pose, use_prev, Rb, R0, damper.dt, damper.max_platform_speed)
+    status, min_clr = measure_pairs(
+        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
+    )
+    rows = 0
+    if status == OK:
+        rows = kept_rows_into(
+            Rj, pj, Rb, pb, R0, p0, feed, chain[3], chain[4], chain[5], shapes.joint, dist,
+            normal, rpt, opt, damper, ddq_max, n_fixed, idx, G, h, d,
+        )  # fmt: skip
+    return status, rows, min_clr, feed
+
+
+@njit_inline
+def platform_feed(
+    pose: FloatArray,
+    prev_pose: FloatArray,
+    use_prev: bool,
+    Rb: FloatArray,
+    R0: FloatArray,
+    dt: float,
+    max_platform_speed: float,
+) -> bool:
+    """Whether the platform's motion since the last cycle feeds the obstacle velocity v_obs
+    into the rows, as `CollisionAvoidance._obstacle_velocity` decides it (a pose that moved, no
+    faster than `max_platform_speed`); R0 = `quat_matrix(prev_pose[3:7])` written here."""
+    pb = pose[:3]
     feed = use_prev
     quat_matrix_into(prev_pose[3:7], R0)
     p0 = prev_pose[:3]
@@ -174,20 +199,11 @@ def damper_into(
         ang = math.acos(cosang) / dt
         if lin > max_platform_speed or ang > max_platform_speed:
             feed = False
-    status, min_clr = _measure_pairs(
-        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
-    )
-    rows = 0
-    if status == OK:
-        rows = kept_rows_into(
-            Rj, pj, Rb, pb, R0, p0, feed, chain[3], chain[4], chain[5], shapes.joint, dist,
-            normal, rpt, opt, damper, ddq_max, n_fixed, idx, G, h, d,
-        )  # fmt: skip
-    return status, rows, min_clr, feed
+    return feed
 
 
 @njit
-def _measure_pairs(
+def measure_pairs(
     Rj: FloatArray,
     pj: FloatArray,
     Rb: FloatArray,

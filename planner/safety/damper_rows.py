@@ -47,7 +47,7 @@ def kept_rows_into(
 ) -> int:
     """The kept rows' indices, G, h and distance into idx, G, h, d_out (from row 0); returns
     how many. Rj, pj: the joint frames; Rb, pb and R0, p0: the platform pose and the one before
-    (base → world); dist, normal, rpt, opt (S, P, ·): `_measure_pairs`' (base frame)."""
+    (base → world); dist, normal, rpt, opt (S, P, ·): `measure_pairs`' (base frame)."""
     d_s, delta, influence, dt = damper.d_s, damper.delta, damper.influence, damper.dt
     braking_share, min_accel = damper.braking_share, damper.min_accel
     n = axis.shape[0]

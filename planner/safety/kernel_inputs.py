@@ -14,7 +14,7 @@ FloatArray = NDArray[np.float64]
 
 class KernelShapes(NamedTuple):
     """The measured shapes, end points in their joint's frame: the robot's shapes first, then
-    their features (see `_measure_pairs`)."""
+    their features (see `measure_pairs`)."""
 
     joint: NDArray[np.int64]
     """(S,) joint frame each shape rides on."""

@@ -100,6 +100,25 @@ def test_cycles_off_the_compiled_path_go_through_step() -> None:
     assert got[150].status == "relaxed"
 
 
+def test_the_compiled_block_takes_the_fallbacks_itself() -> None:
+    """The cycles made infeasible above are solved inside the compiled block by the first
+    fallback (the task in the cost), not handed to `planner.step`: the equality above holds the
+    block's own fallback path (its QP, residuals and active set) to the cycle-by-cycle one."""
+    from planner.planners.ke_qp_kernel import DONE_OK, DONE_TASK_RELAXED
+
+    scenario, states = _log("bridge-i.ke-qp.mcap")
+    n = 200
+    fields = {f.name: getattr(states, f.name)[:n].copy() for f in dataclasses.fields(states)}
+    fields["x_ref"][100:110] += 5.0
+    sub = RecordedStates(**fields)
+    plan = open_loop._BatchPlan.of(make_planner("ke-qp", scenario), sub)
+    assert plan is not None
+    arrays = [sub.q, sub.dq, sub.x_ref, sub.xdot_ref, sub.base_pose]
+    codes = plan._solve_block(*(np.ascontiguousarray(a) for a in arrays), 0, n)[0]
+    assert codes[100:110].tolist() == [DONE_TASK_RELAXED] * 10
+    assert set(codes[:100].tolist()) == {DONE_OK}
+
+
 def test_a_cycle_does_not_depend_on_the_cycles_solved_before_it() -> None:
     """A block reuses one set of scratch arrays (frames, bounds, damper distances and points)
     from cycle to cycle: a cycle's record is the same bit for bit whatever the block solved before

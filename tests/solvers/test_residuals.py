@@ -10,6 +10,7 @@ from planner.qp.solvers.residuals import (
     ACTIVE_TOL,
     mu_from_signed,
     point_residuals,
+    point_residuals_into,
     qp_data_finite,
 )
 
@@ -46,6 +47,26 @@ def test_point_residuals_equal_the_qp_methods() -> None:
         assert active.tolist() == qp.active_set(x, ACTIVE_TOL)
         active_seen += len(active)
     assert active_seen > 1000
+
+
+def test_point_residuals_into_writes_what_point_residuals_returns() -> None:
+    """The allocation-free form the compiled ke-qp cycle uses: the same residuals bit for bit and
+    the same active set, into reused scratch whose old contents (here garbage) do not leak in."""
+    rng = np.random.default_rng(9)
+    flags = np.ones(2 * 5 + 20, dtype=np.bool_)
+    active = np.full(2 * 5 + 20, -7, dtype=np.int64)
+    for k in range(500):
+        qp = _random_qp(rng, m=3, p=int(rng.integers(0, 20)))
+        x = rng.uniform(-1.2, 1.2, qp.n)
+        if k % 3 == 0:
+            x[:2] = qp.lower[:2]
+        args = (x, qp.lower, qp.upper, qp.J, qp.xdot, qp.A, qp.b, ACTIVE_TOL)
+        eq, bnd, ineq, want = point_residuals(*args)
+        got = point_residuals_into(*args, flags, active)
+        assert got[:3] == (eq, bnd, ineq)
+        assert active[: got[3]].tolist() == want.tolist() == qp.active_set(x, ACTIVE_TOL)
+        flags[:] = k % 2 == 0  # stale flags either way
+        active[:] = -7
 
 
 def test_mu_from_signed_maps_daqp_signs() -> None:

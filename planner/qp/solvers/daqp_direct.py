@@ -26,7 +26,7 @@ import numpy as np
 from numba import types
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit_inline
 
 FloatArray = NDArray[np.float64]
 
@@ -124,7 +124,7 @@ def _register() -> None:
 _register()
 
 
-@njit
+@njit_inline
 def quadprog(
     H: FloatArray,
     f: FloatArray,

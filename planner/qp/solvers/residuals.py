@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, njit_inline
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -29,6 +29,30 @@ def point_residuals(
 ) -> tuple[float, float, float, IntArray]:
     """(‖J x − ẋ‖∞, bound violation, row violation, active indices) of x: i = lower bound of
     joint i, n + i = upper bound, 2n + r = row r of A, active when its slack ≤ tol."""
+    m = 2 * x.shape[0] + A.shape[0]
+    active = np.empty(m, dtype=np.int64)
+    eq, bnd, ineq, count = point_residuals_into(
+        x, lower, upper, J, xdot, A, b, tol, np.zeros(m, dtype=np.bool_), active
+    )
+    return eq, bnd, ineq, active[:count]
+
+
+@njit_inline
+def point_residuals_into(
+    x: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    J: FloatArray,
+    xdot: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    tol: float,
+    flags: NDArray[np.bool_],
+    active: IntArray,
+) -> tuple[float, float, float, int]:
+    """`point_residuals` allocating nothing: the active indices, in increasing order, into
+    `active` (from 0; their count returned in place of the array), `flags` (≥ 2n + rows)
+    scratch."""
     n = x.shape[0]
     m = J.shape[0]
     p = A.shape[0]
@@ -40,7 +64,6 @@ def point_residuals(
         eq = max(eq, abs(s))
     bnd = 0.0
     ineq = 0.0
-    flags = np.zeros(2 * n + p, dtype=np.bool_)
     for k in range(n):
         lo = lower[k] - x[k]
         hi = x[k] - upper[k]
@@ -53,7 +76,12 @@ def point_residuals(
             s += A[r, k] * x[k]
         ineq = max(ineq, s)
         flags[2 * n + r] = s >= -tol
-    return eq, bnd, ineq, np.flatnonzero(flags)
+    count = 0
+    for i in range(2 * n + p):
+        if flags[i]:
+            active[count] = i
+            count += 1
+    return eq, bnd, ineq, count
 
 
 @njit
