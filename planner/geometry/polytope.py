@@ -129,17 +129,38 @@ def _stack(feats: list[PolytopeFeatures]) -> PolytopeFeatures:
     )
 
 
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """np.cross of 3-vectors (broadcast): the same products and differences in the same order,
+    without its axis handling, which cost more than the arithmetic on a polytope's few facets
+    (a log's model builds its obstacles' hulls once per read)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    c0 = a1 * b2 - a2 * b1
+    out = np.empty((*np.shape(c0), 3))
+    out[..., 0] = c0
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
+def _next(a: NDArray[Any], axis: int = 0) -> NDArray[Any]:
+    """np.roll(a, -1, axis) for axis 0 or 1: each entry's successor, the first after the last."""
+    if axis == 0:
+        return np.concatenate([a[1:], a[:1]])
+    return np.concatenate([a[:, 1:], a[:, :1]], axis=1)
+
+
 def _plane_basis(n: FloatArray) -> tuple[FloatArray, FloatArray]:
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, a)
+    u = _cross(n, a)
     u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
+    return u, _cross(n, u)
 
 
 def _polygon_halfplanes(poly: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Half-planes (m, c) of a convex polygon given counter-clockwise about its normal n."""
-    d = np.roll(poly, -1, axis=0) - poly
-    m = np.cross(d, n)
+    d = _next(poly) - poly
+    m = _cross(d, n)
     m /= np.linalg.norm(m, axis=1, keepdims=True)
     return m, np.einsum("ij,ij->i", m, poly)
 
@@ -194,7 +215,7 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
         simp = hull.simplices
         if ng == nF:  # no coplanar triangles: each triangle is a facet, oriented about its normal
             P0, P1, P2 = V[simp[:, 0]], V[simp[:, 1]], V[simp[:, 2]]
-            flip = np.einsum("ij,ij->i", np.cross(P1 - P0, P2 - P0), eqs[:, :3]) < 0
+            flip = np.einsum("ij,ij->i", _cross(P1 - P0, P2 - P0), eqs[:, :3]) < 0
             simp = np.where(flip[:, None], simp[:, [0, 2, 1]], simp)
             polys: list[IntArray] = list(simp)
             g_eq = eqs
@@ -210,8 +231,8 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
                 polys.append(idx[np.argsort(np.arctan2(q @ w, q @ u))])
         if ng == nF:
             T = V[simp]  # (F, 3, 3), counter-clockwise about the normal
-            d = np.roll(T, -1, axis=1) - T
-            m3 = np.cross(d, eqs[:, None, :3])
+            d = _next(T, axis=1) - T
+            m3 = _cross(d, eqs[:, None, :3])
             m3 /= np.linalg.norm(m3, axis=-1, keepdims=True)
             facets_n = list(eqs[:, :3])
             facets_b = list(-eqs[:, 3])
@@ -224,7 +245,7 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
                 facets_n.append(nrm)
                 facets_b.append(-float(g_eq[k, 3]))
                 facets_hp.append((m, c))
-            pairs = np.concatenate([np.column_stack([p, np.roll(p, -1)]) for p in polys])
+            pairs = np.concatenate([np.column_stack([p, _next(p)]) for p in polys])
         pairs = np.unique(np.sort(pairs, axis=1), axis=0)
         edge_arrays = (V[pairs[:, 0]], V[pairs[:, 1]])
         verts = ext
@@ -242,7 +263,7 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
         poly = (
             centroid + np.outer(flat2[hull2.vertices, 0], u) + np.outer(flat2[hull2.vertices, 1], w)
         )
-        if np.dot(np.cross(u, w), nrm) < 0:
+        if np.dot(_cross(u, w), nrm) < 0:
             poly = poly[::-1]
         for sgn in (1.0, -1.0):
             pp = poly if sgn > 0 else poly[::-1]
