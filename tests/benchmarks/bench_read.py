@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import zstandard
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -66,7 +67,14 @@ buffers): the floor as the reader does it, plus finding the messages in each chu
 PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
+LZ4_FLOOR = "lz4 + reader's crc32, needed"
+"""NEEDED_READER's floor if the chunks were lz4 frames (`lz4_floor`), data-section CRC from
+memory."""
+ZSTD_FLOOR_MEM = "zstd + reader's crc32, needed (mem)"
+"""NEEDED_READER computed as LZ4_FLOOR is (data-section CRC from memory): its zstd twin."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
+MESSAGE_RECORD = 9 + 22
+"""An MCAP Message record's bytes before its data (opcode, length, channel, sequence, times)."""
 
 
 def _cpu(fn: Callable[[], Any], repeat: int) -> float:
@@ -95,6 +103,57 @@ def _needed(path: Path, chunks: list[Chunk]) -> tuple[list[Chunk], bool]:
         c for c, ci in zip(chunks, order, strict=True) if wanted & set(ci.message_index_offsets)
     ]
     return keep, len(keep) < len(chunks)
+
+
+def channel_bytes(path: Path, cycles: int) -> dict[str, float]:
+    """Uncompressed bytes per cycle of each channel's Message records (header included)."""
+    out: dict[str, float] = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            out[channel.topic] = out.get(channel.topic, 0.0) + MESSAGE_RECORD + len(message.data)
+    return {k: v / cycles for k, v in sorted(out.items(), key=lambda kv: -kv[1])}
+
+
+def lz4_floor(
+    needed: list[Chunk], chunks: list[Chunk], data_end: int, skips: bool, repeat: int
+) -> dict[str, float]:
+    """The integrity floor if the chunks were lz4 frames (the reader reads them; the recorder
+    writes zstd only): each needed chunk recompressed with lz4 (default level), then the CPU
+    time of decompressing and checking them and of the data-section CRC over the section as
+    it would be with lz4 chunks; the same floor with zstd computed the same way (the data
+    section CRC from memory, not the file), and both sections' sizes."""
+    dz = zstandard.ZstdDecompressor()
+    plain = {id(c): dz.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks}
+    lz4s = {id(c): lz4.frame.compress(plain[id(c)]) for c in chunks}
+    lz4_end = data_end - sum(len(c.data) for c in chunks) + sum(len(v) for v in lz4s.values())
+
+    def section(size: int) -> bytes:
+        block = bytes(range(256)) * (1 << 12)
+        return (block * (size // len(block) + 1))[:size]
+
+    zstd_section, lz4_section = section(data_end), section(lz4_end)
+
+    def floor(decode: Callable[[Chunk], bytes], data: bytes) -> Callable[[], None]:
+        def run() -> None:
+            for c in needed:
+                reader_crc32(decode(c), 0)
+            if skips:
+                reader_crc32(data, 0)
+
+        return run
+
+    def zstd_chunk(c: Chunk) -> bytes:
+        return dz.decompress(c.data, max_output_size=c.uncompressed_size)
+
+    def lz4_chunk(c: Chunk) -> bytes:
+        return lz4.frame.decompress(lz4s[id(c)])  # type: ignore[no-any-return]
+
+    return {
+        LZ4_FLOOR: _cpu(floor(lz4_chunk, lz4_section), repeat),
+        ZSTD_FLOOR_MEM: _cpu(floor(zstd_chunk, zstd_section), repeat),
+        "lz4 data section MB": lz4_end / 1e6,
+        "zstd data section MB": data_end / 1e6,
+    }
 
 
 def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
@@ -165,6 +224,8 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     if plain:
         row["plain decode loop"] = _cpu(lambda: plain_read(path), 1)
     row["zstd GB/s"] = raw / row["zstd"] / 1e9
+    row.update(lz4_floor(needed, chunks, data_end, skips, repeat))
+    row["bytes per cycle by channel"] = channel_bytes(path, n)
     return row
 
 
@@ -263,6 +324,15 @@ def print_report(res: dict[str, Any]) -> None:
                     f"  (x{r[key] / r['read_cycles_arrow']:.3g} of read_cycles_arrow's time)"
                 )
         print(above_floor(r))
+        print(
+            f"  if the chunks were lz4 (recompressed, default level): floor "
+            f"{r[LZ4_FLOOR] / n * 1e6:.3f} µs/cycle against zstd's "
+            f"{r[ZSTD_FLOOR_MEM] / n * 1e6:.3f} measured the same way; data section "
+            f"{r['lz4 data section MB']:.1f} MB against "
+            f"{r['zstd data section MB']:.1f}"
+        )
+        by_channel = ", ".join(f"{k} {v:.0f}" for k, v in r["bytes per cycle by channel"].items())
+        print(f"  uncompressed bytes per cycle by channel: {by_channel}")
     print()
     for q in res["ratios"]:
         print(f"{q['name']}: {q['value']:.3g}")
