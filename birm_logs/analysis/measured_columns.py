@@ -175,10 +175,11 @@ def measured_columns(lm: LoggedModel, table: pa.Table) -> dict[str, FloatArray] 
     ke = np.full(n, np.nan)
     x_base = np.full((n, 3), np.nan)
     clearance = np.full(n, np.nan)
+    rotations = np.ascontiguousarray(base_rotations(raw, valid))
     ok = measured_cycles(
         raw.q,
         raw.dq,
-        np.ascontiguousarray(base_rotations(raw, valid)),
+        rotations,
         np.ascontiguousarray(raw.pose[:, :3]),
         valid,
         km.chain,
@@ -195,5 +196,5 @@ def measured_columns(lm: LoggedModel, table: pa.Table) -> dict[str, FloatArray] 
     )
     if not ok:
         return None
-    _, _, err = tracking(raw, None, valid, x_base, lm.dt)
+    _, _, err = tracking(raw, None, valid, x_base, lm.dt, rotations)
     return {"kinetic_energy": ke, "tracking_error": err, "clearance": clearance}

@@ -185,16 +185,24 @@ def base_rotations(raw: RawChunk, valid: BoolArray) -> FloatArray:
 
 
 def tracking(
-    raw: RawChunk, prev: RawChunk | None, valid: BoolArray, x_base: FloatArray, dt: float
+    raw: RawChunk,
+    prev: RawChunk | None,
+    valid: BoolArray,
+    x_base: FloatArray,
+    dt: float,
+    rotations: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(x_world, x_ref_now, tracking error) of a chunk from the end-effector positions x_base
     (N, 3) in the robot base: FK moved by the platform pose, the previous record's x_ref where
-    the step to it is no gap, and the distance between the two."""
+    the step to it is no gap, and the distance between the two. ``rotations``: the chunk's
+    `base_rotations`, when the caller has them already."""
     t_prev = np.concatenate([prev.t if prev else [np.nan], raw.t[:-1]])
     valid_prev = np.concatenate([state_ok(prev) if prev else [False], valid[:-1]])
     xref_prev = np.vstack([prev.x_ref if prev else np.full((1, 3), np.nan), raw.x_ref[:-1]])
     idx_prev = np.concatenate([prev.index if prev else [-(2**62)], raw.index[:-1]])
-    x_world = np.einsum("nij,nj->ni", base_rotations(raw, valid), x_base) + raw.pose[:, :3]
+    if rotations is None:
+        rotations = base_rotations(raw, valid)
+    x_world = np.einsum("nij,nj->ni", rotations, x_base) + raw.pose[:, :3]
     step_ok = valid & valid_prev & _steps_ok(idx_prev, t_prev, raw.index, raw.t, dt)
     x_ref_now = np.where(step_ok[:, None], xref_prev, np.nan)
     return x_world, x_ref_now, np.linalg.norm(x_ref_now - x_world, axis=1)
