@@ -111,6 +111,8 @@ class LogFile:
         self.truncated_at: int | None = None
         """Read tolerantly: the offset of the record the end of the file cuts."""
         self._data_intact: bool | None = None
+        self._known_ids: tuple[int, ...] | None = None
+        self._known = np.zeros(0, np.bool_)
         try:
             footer = self._footer = self.f.footer()
             if footer is None:
@@ -329,11 +331,20 @@ class LogFile:
         cc.offset, cc.length = offset, length
         return cc
 
+    def _known_channels(self) -> NDArray[np.bool_]:
+        """known[c]: channel c is defined (65536 entries), made once per set of channels (a
+        linear scan learns channels chunk by chunk)."""
+        ids = tuple(sorted(c for c in self.channels if 0 <= c < 1 << 16))
+        if self._known_ids != ids:
+            self._known = np.zeros(1 << 16, np.bool_)
+            self._known[list(ids)] = True
+            self._known_ids = ids
+        return self._known
+
     def _split(self, cd: ChunkData | ChunkView) -> ChunkContent:
         data = cd.data
         names, events = self.names_channel, self.event_channel
-        known = np.zeros(1 << 16, np.bool_)
-        known[[c for c in self.channels if 0 <= c < 1 << 16]] = True
+        known = self._known_channels()
         status, bad, starts, ends, kinds, o_starts, o_ends = scan_messages(
             np.frombuffer(data, np.uint8),
             OP_MESSAGE,
