@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit, njit_keeping_gil
+from planner.jit import njit, njit_inline, njit_keeping_gil
 from planner.planners.ke_qp_kernel import (
     DONE_BOUNDS_RELAXED,
     DONE_OK,
@@ -85,7 +85,7 @@ def _near_miss(
     return worst <= accept, worst, act
 
 
-@njit
+@njit_inline
 def ke_plan_cycle(
     q: FloatArray,
     dq: FloatArray,
