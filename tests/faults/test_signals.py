@@ -75,7 +75,12 @@ def test_signals_during_simulate(tmp_path: Path) -> None:
         d.mkdir()
         if earlier:
             (d / "run.mcap").write_bytes(EARLIER)
-        proc = birm("simulate", "bridge-i", "-o", "run.mcap", "--cycles", "100000", cwd=d)
+        # a planner that runs cycle by cycle (as ke-alm, the default, did before its compiled
+        # blocks): still running at its signal, and its recording grows slowly enough for the
+        # waits above (each recovers and reads the whole partial file)
+        proc = birm(
+            "simulate", "bridge-i", "-p", "wpinv", "-o", "run.mcap", "--cycles", "100000", cwd=d
+        )
         runs.append((sig, flushes, earlier, d, proc))
     flushed = []
     for sig, flushes, _, d, proc in runs:
