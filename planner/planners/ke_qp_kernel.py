@@ -125,7 +125,7 @@ def block_out(b: int, n: int, max_rows: int) -> tuple[Any, ...]:
     )
 
 
-@njit_inline
+@njit
 def _solve_relaxed(
     H: FloatArray,
     J: FloatArray,
@@ -229,7 +229,7 @@ def solve_task_qp(
     )
 
 
-@njit_inline
+@njit
 def relaxed_fallbacks(
     H: FloatArray,
     J: FloatArray,
@@ -325,9 +325,10 @@ def solve_cycle(
     and rows it returned, the end effector's J in `work`): QP (21) solved, checked, the
     fallbacks after an infeasible one, slot k written; returns its code.
 
-    What it calls is inlined (`njit_inline`) and nothing is allocated (the active set goes
-    straight into `out`, a relaxed QP's into work's scratch): a compiled call copies every
-    array it is given (~7 words each) and updates its reference count on entry and exit."""
+    What it calls on the usual path is inlined (`njit_inline`; the fallbacks, rare, are a call)
+    and nothing is allocated (the active set goes straight into `out`, a relaxed QP's into
+    work's scratch): a compiled call copies every array it is given (~7 words each) and
+    updates its reference count on entry and exit."""
     J, f, xs, flags, clock = work[1], work[2], work[5], work[19], work[20]
     code, xdot_task, G_out, h_out, active_out, solve_ns = (
         out[0], out[5], out[9], out[10], out[14], out[18],

@@ -20,7 +20,7 @@ from planner.safety.damper_rows import kept_rows_into
 FloatArray = NDArray[np.float64]
 
 
-@njit_inline
+@njit
 def _is_identity(pose: FloatArray) -> bool:
     """The pose is IDENTITY_POSE bit for bit (`prepare` compares the bytes: −0.0 is not 0.0)."""
     bits = pose.view(np.int64)
@@ -48,7 +48,7 @@ def _finite2(a: FloatArray) -> bool:
     return True
 
 
-@njit_inline
+@njit
 def _ee_kinematics(
     Rj: FloatArray,
     pj: FloatArray,
@@ -98,7 +98,7 @@ def now_ns_into(ts: NDArray[np.int64]) -> int:
     return int(ts[0] * 1_000_000_000 + ts[1])
 
 
-@njit_inline
+@njit
 def _not_ready() -> tuple[
     bool, FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray, int
 ]:
@@ -278,7 +278,7 @@ def write_command(
     kinetic_energy[k] = ke
 
 
-@njit_inline
+@njit
 def relaxed_cost(
     H: FloatArray, J: FloatArray, xt: FloatArray, w: float, Hr: FloatArray, fr: FloatArray
 ) -> None:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit, njit_inline
+from planner.jit import njit
 
 FloatArray = NDArray[np.float64]
 
@@ -47,7 +47,7 @@ def chain_frames(
     return R, p
 
 
-@njit_inline
+@njit
 def chain_frames_into(
     q: FloatArray,
     parent: NDArray[np.int64],

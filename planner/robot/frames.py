@@ -40,7 +40,7 @@ def quat_matrix(q: FloatArray) -> FloatArray:
     return R
 
 
-@njit_inline
+@njit
 def quat_matrix_into(q: FloatArray, R: FloatArray) -> None:
     """`quat_matrix` into R (3, 3), allocating nothing (the per-cycle kernels' scratch)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(q[0], q[1], q[2], q[3])

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit, njit_inline
+from planner.jit import njit
 from planner.robot.model import JointLimits
 
 FloatArray = NDArray[np.float64]
@@ -140,7 +140,7 @@ def _bounds(
     return lower, upper, crossed, pv_lo, pv_hi
 
 
-@njit_inline
+@njit
 def _bounds_into(
     q: FloatArray,
     dq: FloatArray,

@@ -165,7 +165,7 @@ def damper_into(
     return status, rows, min_clr, feed
 
 
-@njit_inline
+@njit
 def platform_feed(
     pose: FloatArray,
     prev_pose: FloatArray,
