@@ -21,6 +21,7 @@ from birm_logs.format.names import LogSource
 from birm_logs.io.outputs import KeepPartial, atomic_output
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
 from planner.planners.base import Planner
+from planner.planners.cycle_block import CycleBlock, write_records
 from planner.planners.cycle_record import CycleRecord, CycleSink, RunInfo
 from planner.planners.open_loop import RecordedStates, open_loop_records
 from planner.planners.registry import make_planner
@@ -45,6 +46,16 @@ class TeeSink:
     def write(self, record: CycleRecord) -> None:
         for s in self.sinks:
             s.write(record)
+
+    def write_block(self, block: CycleBlock) -> None:
+        """The block whole to each sink that takes one (the recorder, the live view), record
+        by record to the others."""
+        for s in self.sinks:
+            write_block = getattr(s, "write_block", None)
+            if write_block is None:
+                write_records(s.write, block)
+            else:
+                write_block(block)
 
 
 def record_to(

@@ -16,6 +16,8 @@ import time
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from birm_logs.format.cycle_encoder import encode_cycle
 from birm_logs.format.foxglove_run import FoxgloveRun, foxglove_schemas
 from birm_logs.format.names import (
@@ -26,6 +28,7 @@ from birm_logs.format.names import (
     Topic,
 )
 from birm_logs.format.schema import file_descriptor_set
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import CycleRecord, RunInfo
 
 if TYPE_CHECKING:
@@ -131,9 +134,31 @@ class LiveView:
                 return True
 
     def write(self, record: CycleRecord) -> None:
+        self._log_status(record)
+        self._display(record)
+
+    def write_block(self, block: CycleBlock) -> None:
+        """A compiled block of the closed loop: the same status lines as `write` of each of its
+        records (every change), and its last cycle displayed when one is due. Only the cycles
+        that change the status and the last one become records: the display shows a few
+        dozen cycles a second, so the per-cycle `write` was most of the live view's cost."""
+        if block.count == 0:
+            return
+        names, codes = block.status_names, block.status[: block.count]
+        previous = self._run.status
+        for j in (0, *(np.flatnonzero(codes[1:] != codes[:-1]) + 1).tolist()):
+            if names[codes[j]] != previous:
+                record = block.record(j)
+                previous = record.status
+                self._log_status(record)
+        self._display(block.record(block.count - 1))
+
+    def _log_status(self, record: CycleRecord) -> None:
         status = self._run.status_log(record, self._t0_ns + round(record.t * 1e9))
         if status is not None and self._subs.count:  # every change, not only displayed ones
             self._ch[FoxgloveTopic.LOG].log(status, log_time=self._t0_ns + round(record.t * 1e9))
+
+    def _display(self, record: CycleRecord) -> None:
         now = time.monotonic()
         if now < self._next:
             self._last = record

@@ -5,9 +5,11 @@
 1. The recorder per cycle with and without Foxglove's channels (``Recorder(...,
    foxglove=False)``), on real Bridge-I cycles of ke-alm (recorded once, written again and again;
    the two variants alternate, median of ``--repeat``). Goal: with / without <= 2.
-2. The live view: ``LiveView.write`` per cycle and a closed-loop simulation's cycle (planner +
-   recorder + live view) without a client and with a websockets client subscribed to every
-   channel. Goal: the live view's cost with a client <= 1 % of the loop's cycle (the whole loop
+2. The live view: its cost per cycle as the loop pays it (``simulate`` hands ke-alm's compiled
+   blocks through ``TeeSink`` to ``LiveView.write_block``), ``LiveView.write`` record by record
+   (what a sink without blocks pays), and a closed-loop simulation's cycle (planner + recorder +
+   live view), without a client and with a websockets client subscribed to every channel.
+   Goal: the live view's cost in the loop with a client <= 1 % of the loop's cycle (the whole loop
    with and without a client is printed too; on a shared 2-core machine it varies by ±30 %
    between runs, far more than the live view costs).
 
@@ -32,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from birm_logs.io.recorder import Recorder
 from birm_logs.runs.recorded_runs import TeeSink
 from birm_logs.viz.live_view import LiveView
+from planner.planners.cycle_block import CycleBlock
 from planner.planners.cycle_record import ListSink
 from planner.planners.registry import make_planner
 from planner.sim.run_info import run_info_for
@@ -50,6 +53,27 @@ def _cycles(n: int) -> tuple[Any, list[Any]]:
         r = base[k % len(base)]
         records.append(type(r)(**{**r.__dict__, "t": k * sc.dt, "index": k}))
     return run_info_for(sc, planner), records
+
+
+class _BlockList:
+    """Keeps the compiled blocks `simulate` hands to a sink that takes them."""
+
+    def __init__(self) -> None:
+        self.blocks: list[CycleBlock] = []
+
+    def write(self, record: Any) -> None:
+        raise AssertionError("the ke-alm closed loop hands blocks, not records")
+
+    def write_block(self, block: CycleBlock) -> None:
+        self.blocks.append(block)
+
+
+def _blocks(n: int) -> list[CycleBlock]:
+    """n cycles of ke-alm's closed loop on Bridge-I, as the compiled blocks the loop hands on."""
+    sc = load_scenario("bridge-i")
+    sink = _BlockList()
+    simulate(sc, make_planner("ke-alm", sc), sink, cycles=n)
+    return sink.blocks
 
 
 def recorder_cost(records: list[Any], info: Any, foxglove: bool, tmp: Path) -> float:
@@ -104,7 +128,9 @@ def live_costs(
     """LiveView.write alone over ``records``, and the closed-loop simulation's cycle (planner,
     recorder, live view) over ``cycles``; without and with a client, alternating, medians."""
     sc = load_scenario("bridge-i")
-    runs: dict[bool, list[tuple[float, float, int | None]]] = {False: [], True: []}
+    blocks = _blocks(len(records))
+    block_cycles = sum(b.count for b in blocks)
+    runs: dict[bool, list[tuple[float, float, float, int | None]]] = {False: [], True: []}
     for _ in range(repeat):
         for client in (False, True):
             live = LiveView(info, port=0)
@@ -115,20 +141,25 @@ def live_costs(
             for r in records:
                 live.write(r)
             write_us = (time.thread_time() - t0) / len(records) * 1e6
+            t0 = time.thread_time()
+            for b in blocks:
+                live.write_block(b)
+            block_us = (time.thread_time() - t0) / block_cycles * 1e6
             planner = make_planner("ke-alm", sc)
             with Recorder(tmp / f"live-{client}.mcap", info) as rec:
                 t0 = time.thread_time()
                 simulate(sc, planner, TeeSink(rec, live), cycles=cycles)
                 loop_us = (time.thread_time() - t0) / cycles * 1e6
             live.close()
-            runs[client].append((write_us, loop_us, None if c is None else c.messages))
+            runs[client].append((block_us, write_us, loop_us, None if c is None else c.messages))
             if c is not None:
                 c.close()
     return {
         ("client" if client else "no client"): {
-            "write_us": statistics.median(x[0] for x in rs),
-            "loop_us": statistics.median(x[1] for x in rs),
-            "received": rs[-1][2],
+            "block_us": statistics.median(x[0] for x in rs),
+            "write_us": statistics.median(x[1] for x in rs),
+            "loop_us": statistics.median(x[2] for x in rs),
+            "received": rs[-1][3],
             "n": len(rs),
         }
         for client, rs in runs.items()
@@ -147,7 +178,8 @@ def run(cycles: int, repeat: int, live_cycles: int) -> dict[str, Any]:
     without, with_ = statistics.median(costs[False]), statistics.median(costs[True])
     ratio = with_ / without
     loop_ratio = live["client"]["loop_us"] / live["no client"]["loop_us"]
-    share = live["client"]["write_us"] / live["no client"]["loop_us"]
+    share = live["client"]["block_us"] / live["no client"]["loop_us"]
+    record_share = live["client"]["write_us"] / live["no client"]["loop_us"]
     return {
         "bench": "foxglove",
         "config": {"cycles": cycles, "repeat": repeat, "live_cycles": live_cycles},
@@ -169,11 +201,18 @@ def run(cycles: int, repeat: int, live_cycles: int) -> dict[str, Any]:
                 "met": ratio <= 2.0,
             },
             {
-                "name": "LiveView.write with a client / simulate loop cycle",
+                "name": "live view in the loop (blocks) with a client / simulate loop cycle",
                 "value": share,
                 "baseline": f"closed-loop cycle ({live['no client']['loop_us']:.0f} µs)",
                 "goal": "<= 0.01",
                 "met": share <= 0.01,
+            },
+            {
+                "name": "LiveView.write record by record with a client / simulate loop cycle",
+                "value": record_share,
+                "baseline": f"closed-loop cycle ({live['no client']['loop_us']:.0f} µs)",
+                "goal": None,
+                "met": None,
             },
             {
                 "name": "simulate loop with a live client / without",
@@ -193,7 +232,8 @@ def print_report(res: dict[str, Any]) -> None:
             print(f"{r['name']:<40}: {r['median_us']:8.2f} µs/cycle (median of {len(r['all'])})")
         else:
             print(
-                f"{r['name']:<40}: LiveView.write {r['write_us']:6.2f} µs/cycle, "
+                f"{r['name']:<40}: in the loop (blocks) {r['block_us']:6.2f} µs/cycle, "
+                f"LiveView.write {r['write_us']:6.2f} µs/cycle, "
                 f"simulate loop {r['loop_us']:8.1f} µs/cycle (medians of {r['n']}), "
                 f"messages received {r['received']}"
             )
