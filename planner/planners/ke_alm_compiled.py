@@ -116,28 +116,10 @@ class CompiledKeAlm(CompiledKeQp):
         M: FloatArray,
         k: int,
     ) -> Any:
-        res = entry(
-            q,
-            dq,
-            anchor,
-            x_ref,
-            xdot_ref,
-            pose,
-            before,
-            has_prev,
-            M,
-            self.model_args,
-            self.cycle_args,
-            self.collision_args,
-            self.settings,
-            self.memory_in(),
-            self.accept_residual,
-            self.relax_weight,
-            self._out,
-            self._memory,
-            k,
-            self._one_cycle,
-        )
+        res = self._call(
+            entry, (q, dq, anchor, x_ref, xdot_ref, pose, before, has_prev, M), self._out,
+            self._memory, k, self._one_cycle,
+        )  # fmt: skip
         if res[0] != NOT_DONE:
             self.commit(res[10:], self._memory_views)
         return res[:9]
@@ -159,16 +141,26 @@ class CompiledKeAlm(CompiledKeQp):
         cycle."""
         memory = memory_out(len(out[0]), self.n, self.max_rows)
         x_ref, xdot_ref, pose, M = self._given
-        res = self.KERNEL(
-            q,
-            dq,
-            anchor,
-            x_ref,
-            xdot_ref,
-            pose,
-            before,
-            has_prev,
-            M,
+        res = self._call(
+            self.KERNEL, (q, dq, anchor, x_ref, xdot_ref, pose, before, has_prev, M), out,
+            memory, 0, loop,
+        )  # fmt: skip
+        self.commit(res[10:], memory)
+        return int(res[9])
+
+    def _call(
+        self,
+        entry: Any,
+        cycle: tuple[Any, ...],
+        out: tuple[Any, ...],
+        memory: tuple[FloatArray, FloatArray],
+        k: int,
+        loop: tuple[Any, ...],
+    ) -> Any:
+        """`entry` (`ke_alm_block` or its kept overload) on cycle = (q, q̇, anchor, x_ref, ẋ_ref,
+        pose, before, has_prev, M), this planner's tables and the solver's memory."""
+        return entry(
+            *cycle,
             self.model_args,
             self.cycle_args,
             self.collision_args,
@@ -178,11 +170,9 @@ class CompiledKeAlm(CompiledKeQp):
             self.relax_weight,
             out,
             memory,
-            0,
+            k,
             loop,
         )
-        self.commit(res[10:], memory)
-        return int(res[9])
 
     def commit(self, memory: tuple[int, int, int, float], slots: Any) -> None:
         """What `ALMSolver.solve` leaves in the solver after the last cycle `ke_alm_block` did:
