@@ -23,6 +23,8 @@ from cli.live import LiveWait as LiveWaitOption
 from cli.live import Port as PortOption
 from cli.live import start_live_view
 from cli.options import (
+    DEFAULT_COMPRESSION,
+    CompressionOption,
     Drift,
     LogPath,
     LogPaths,
@@ -120,6 +122,7 @@ def simulate(
     port: PortOption = 8765,
     live_wait: LiveWaitOption = 0.0,
     foxglove: FoxgloveOption = True,
+    compression: CompressionOption = DEFAULT_COMPRESSION,
 ) -> None:
     """Closed-loop run of a planner on a scenario, recording every cycle to MCAP."""
     from birm_logs.runs.recorded_runs import TeeSink, record_simulation
@@ -154,6 +157,7 @@ def simulate(
                 progress=update,
                 live=TeeSink(*sinks) if len(sinks) > 1 else (sinks[0] if sinks else None),
                 foxglove=foxglove,
+                compression=compression.value,
             )
     counts = ", ".join(f"{k} {v}" for k, v in sorted(result.status_counts.items()))
     out.print(f"wrote {output} ({result.cycles} cycles: {counts})")
@@ -175,6 +179,7 @@ def replay(
     workers: Workers = 1,
     scheduler: Scheduler = None,
     foxglove: FoxgloveOption = True,
+    compression: CompressionOption = DEFAULT_COMPRESSION,
 ) -> None:
     """Re-run logs through other planners; one MCAP per log and planner in the output directory."""
     _check_many(logs, workers, scheduler)
@@ -186,7 +191,9 @@ def replay(
     for name in planner:
         if name not in known:
             raise UnknownPlannerError(name, known)
-    tasks = plan_replays(logs, planner, output, mode.value, foxglove=foxglove)
+    tasks = plan_replays(
+        logs, planner, output, mode.value, foxglove=foxglove, compression=compression.value
+    )
     refuse_overwrite(logs, [t.out for t in tasks])
     output.mkdir(parents=True, exist_ok=True)
     prepare_planner_code()
@@ -270,13 +277,15 @@ def check(log: LogPath) -> None:
 
 @app.command()
 @handle_errors
-def recover(log: LogPath, output: OutFile) -> None:
+def recover(
+    log: LogPath, output: OutFile, compression: CompressionOption = DEFAULT_COMPRESSION
+) -> None:
     """Salvage every complete cycle of a truncated or damaged log into a valid file."""
     log = find_log(log)
     refuse_overwrite([log], [output])
     from birm_logs.io.recovery import recover as recover_log
 
-    typer.echo(recover_log(log, output).summary())
+    typer.echo(recover_log(log, output, compression=compression.value).summary())
 
 
 @app.command()

@@ -9,7 +9,7 @@ import typer
 
 from cli.errors import handle_errors
 from cli.files import refuse_overwrite
-from cli.options import Foxglove, OutFile
+from cli.options import DEFAULT_COMPRESSION, CompressionOption, Foxglove, OutFile
 
 import_app = typer.Typer(
     help="Field data (ROS 2 bags, CSV) into a measured-only birm log (source = field).",
@@ -77,6 +77,7 @@ def ros2(
         typer.Option(help="geometry_msgs/msg/PointStamped end-effector reference (world frame)."),
     ] = None,
     foxglove: Foxglove = True,
+    compression: CompressionOption = DEFAULT_COMPRESSION,
 ) -> None:
     """A ROS 2 bag (sqlite3 or MCAP storage) to a field log; stamps from the message headers."""
     from birm_logs.ingest.importer import field_robot, import_ros2
@@ -94,6 +95,7 @@ def ros2(
             joint_map=parse_joint_map(joint_map),
             topics=topics,
             foxglove=foxglove,
+            compression=compression.value,
         )
     )
 
@@ -114,6 +116,7 @@ def csv(
     ee_frame: EeFrame = None,
     joint_map: JointMap = None,
     foxglove: Foxglove = True,
+    compression: CompressionOption = DEFAULT_COMPRESSION,
 ) -> None:
     """A CSV of joint samples to a field log."""
     from birm_logs.ingest.importer import field_robot, import_csv
@@ -122,5 +125,12 @@ def csv(
     refuse_overwrite([table, *([urdf] if urdf else [])], [output])
     robot = field_robot(scenario, urdf, ee_frame)
     _report(
-        import_csv(table, output, robot, joint_map=parse_joint_map(joint_map), foxglove=foxglove)
+        import_csv(
+            table,
+            output,
+            robot,
+            joint_map=parse_joint_map(joint_map),
+            foxglove=foxglove,
+            compression=compression.value,
+        )
     )

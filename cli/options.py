@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from birm_logs.format.names import COMPRESSION, Compression
 
 PlannerName = Annotated[
     str,
@@ -57,3 +60,20 @@ Foxglove = Annotated[
         "/birm/log) beside /birm/cycle; --no-foxglove: a minimal log.",
     ),
 ]
+
+
+ChunkCompression = StrEnum(  # type: ignore[misc]
+    "ChunkCompression", {name: name for name in Compression.ALL}
+)
+"""The chunk compressions a log can be written with (`birm_logs.format.names.Compression`)."""
+
+CompressionOption = Annotated[
+    ChunkCompression,
+    typer.Option(
+        "--compression",
+        help="Chunk compression of the log written: lz4 reads ~3x faster (a read's floor "
+        "~0.2 µs a cycle against ~1.2 for zstd); zstd makes files ~15-20 % smaller.",
+        case_sensitive=False,
+    ),
+]
+DEFAULT_COMPRESSION = ChunkCompression(COMPRESSION)

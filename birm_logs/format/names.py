@@ -55,7 +55,18 @@ SCHEMA_ENCODING: Final = "protobuf"
 PROFILE: Final = ""
 """MCAP profile: none is registered for protobuf."""
 
-COMPRESSION: Final = "zstd"
+
+class Compression:
+    """Chunk compressions the recorder writes (the reader also reads uncompressed chunks)."""
+
+    LZ4: Final = "lz4"
+    ZSTD: Final = "zstd"
+    ALL: Final = (LZ4, ZSTD)
+
+
+COMPRESSION: Final = Compression.LZ4
+"""The recorder's default: lz4 decompresses 3-4x faster than zstd, so a read's floor falls
+below issue 18's 1 µs a cycle; its chunks are ~12-20 % larger (zstd stays selectable)."""
 
 
 class Metadata:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from birm_logs.errors import ImportInputError, LogError
-from birm_logs.format.names import VERSION, LogSource
+from birm_logs.format.names import COMPRESSION, VERSION, LogSource
 from birm_logs.format.run_metadata import parse_run, run_metadata
 from birm_logs.ingest.measured import Measured, pose_rows, reference_rows, velocities
 from birm_logs.ingest.robot import FieldRobot
@@ -52,6 +52,7 @@ def write_field_log(
     source: Path,
     settings: dict[str, Any],
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> FieldLogSummary:
     """Write ``measured`` as a field log at ``out``. ``t`` of each cycle is its stamp minus the
     first stamp (the log's ``start_time_ns``), so the original stamps are kept exactly;
@@ -93,7 +94,12 @@ def write_field_log(
         with (
             atomic_output(out) as tmp,
             Recorder(
-                tmp, info, start_time_ns=int(stamps[0]), watchdog=False, foxglove=foxglove
+                tmp,
+                info,
+                start_time_ns=int(stamps[0]),
+                watchdog=False,
+                foxglove=foxglove,
+                compression=compression,
             ) as rec,
         ):
             for k in range(t.size):

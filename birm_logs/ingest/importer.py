@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from birm_logs.errors import ImportInputError
+from birm_logs.format.names import COMPRESSION
 from birm_logs.ingest.csv_table import read_csv_table
 from birm_logs.ingest.field_log import FieldLogSummary, write_field_log
 from birm_logs.ingest.robot import FieldRobot, robot_from_scenario, robot_from_urdf
@@ -35,11 +36,20 @@ def import_ros2(
     joint_map: dict[str, str] | None = None,
     topics: BagTopics | None = None,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> FieldLogSummary:
     measured, settings = read_ros2_bag(
         bag, robot.joint_names, joint_map or {}, topics or BagTopics()
     )
-    return write_field_log(out, robot, measured, source=bag, settings=settings, foxglove=foxglove)
+    return write_field_log(
+        out,
+        robot,
+        measured,
+        source=bag,
+        settings=settings,
+        foxglove=foxglove,
+        compression=compression,
+    )
 
 
 def import_csv(
@@ -49,6 +59,15 @@ def import_csv(
     *,
     joint_map: dict[str, str] | None = None,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> FieldLogSummary:
     measured, settings = read_csv_table(table, robot.joint_names, joint_map or {})
-    return write_field_log(out, robot, measured, source=table, settings=settings, foxglove=foxglove)
+    return write_field_log(
+        out,
+        robot,
+        measured,
+        source=table,
+        settings=settings,
+        foxglove=foxglove,
+        compression=compression,
+    )

@@ -1,6 +1,7 @@
 """The MCAP sink of the planner: one ``birm.Cycle`` message per control cycle.
 
-Crash safety (bounded loss). Messages are gathered into a zstd chunk in memory; a chunk is
+Crash safety (bounded loss). Messages are gathered into a chunk in memory (lz4-compressed by
+default, ``compression="zstd"`` for ~15 % smaller files that read ~3x slower); a chunk is
 closed, compressed and handed to the OS with one ``write`` when it is ``flush_interval_s / 2``
 old (checked on every ``write`` and by a watchdog thread every ``flush_interval_s / 4``, so a
 stalled controller loop does not hold data back) or when it reaches ``chunk_size`` bytes.
@@ -36,6 +37,7 @@ from birm_logs.format.cycle_encoder import (
 )
 from birm_logs.format.names import (
     CHANNEL_SCHEMA_VERSION_KEY,
+    COMPRESSION,
     MESSAGE_ENCODING,
     PROFILE,
     REPLAN_EVENT_PREFIX,
@@ -45,6 +47,7 @@ from birm_logs.format.names import (
     STATUS_PREFIX,
     VERSION,
     Attachment,
+    Compression,
     LogSource,
     Metadata,
     SchemaName,
@@ -64,6 +67,8 @@ from planner.robot.model import urdf_joints
 
 LIBRARY = f"birm_logs/{VERSION}"
 _LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
+_ZSTD_LEVEL = 1
+"""The recorder's zstd level (the writer's default, 3, costs the I/O thread more CPU)."""
 
 
 class Recorder:
@@ -78,6 +83,8 @@ class Recorder:
     The file is finished (summary and index written) on ``close``/exit of the ``with`` block,
     also when the block raises. ``foxglove=False`` leaves out Foxglove's channels (/tf,
     /joint_states, /birm/scene, /robot_description, /birm/log) for a minimal log.
+    ``compression``: the chunks' (``names.Compression``: lz4 by default, or zstd), at
+    ``compression_level`` (default: lz4's 0, zstd's 1).
     """
 
     def __init__(
@@ -88,7 +95,8 @@ class Recorder:
         flush_interval_s: float = 1.0,
         fsync: bool = False,
         chunk_size: int = 1 << 20,
-        compression_level: int = 1,
+        compression: str = COMPRESSION,
+        compression_level: int | None = None,
         robot_points: Sequence[str] = (),
         start_time_ns: int | None = None,
         watchdog: bool = True,
@@ -119,7 +127,10 @@ class Recorder:
                 library=LIBRARY,
                 profile=PROFILE,
                 chunk_size=chunk_size,
-                compression_level=compression_level,
+                compression=compression,
+                compression_level=_ZSTD_LEVEL
+                if compression_level is None and compression == Compression.ZSTD
+                else compression_level,
                 fsync=fsync,
                 background=background,
             )

@@ -14,7 +14,14 @@ from mcap.records import Channel, Schema
 
 from birm_logs.errors import CorruptChunkError, CorruptLogError, LogError, NotBirmLogError
 from birm_logs.format.foxglove_run import FoxgloveRun
-from birm_logs.format.names import VERSION, Attachment, FoxgloveTopic, Metadata, Topic
+from birm_logs.format.names import (
+    COMPRESSION,
+    VERSION,
+    Attachment,
+    FoxgloveTopic,
+    Metadata,
+    Topic,
+)
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
 from birm_logs.io.cycle_columns import NameTable, iter_columns
@@ -135,13 +142,14 @@ class _Salvage:
     covered: list[tuple[int, int]] = field(default_factory=list)
 
 
-def recover(path: str | Path, out: str | Path) -> RecoverReport:
+def recover(path: str | Path, out: str | Path, *, compression: str = COMPRESSION) -> RecoverReport:
     """Salvage every complete, CRC-valid chunk (and the run description) of a truncated or
     damaged log into a new, valid, indexed log ``out``, and report what was lost.
 
     Chunks are found by scanning for their headers, so damage anywhere (a missing summary, a
     cut mid-chunk, a corrupt chunk, a damaged record between chunks) only costs the chunks it
-    touches: birm chunks carry their own schema, channel and name-table records.
+    touches: birm chunks carry their own schema, channel and name-table records. ``out``'s
+    chunks are compressed with ``compression`` whatever the source's were.
     """
     src, dst = Path(path), Path(out)
     refuse_inputs_as_outputs([src], [dst])
@@ -158,7 +166,7 @@ def recover(path: str | Path, out: str | Path) -> RecoverReport:
         sv = _salvage(f)
         size = f.size
     with atomic_output(dst) as tmp:
-        _write_salvage(sv, rep, src, tmp)
+        _write_salvage(sv, rep, src, tmp, compression)
         if rep.cycles == 0:
             # an empty "recovered" log would pass for data; the previous `out`, if any, stays
             raise NotBirmLogError(
@@ -261,8 +269,12 @@ def _scan_run_records(mm: mmap.mmap, f: McapFile, sv: _Salvage) -> None:
             p = mm.find(pat, p + 1)
 
 
-def _write_salvage(sv: _Salvage, rep: RecoverReport, src: Path, dst: Path) -> None:
-    w = McapFileWriter(dst, library=f"birm_logs/{VERSION} recover", background=False)
+def _write_salvage(
+    sv: _Salvage, rep: RecoverReport, src: Path, dst: Path, compression: str
+) -> None:
+    w = McapFileWriter(
+        dst, library=f"birm_logs/{VERSION} recover", compression=compression, background=False
+    )
     try:
         for name, media, data, lt, ct in sv.attachments:
             w.add_attachment(name, media, data, lt, ct)

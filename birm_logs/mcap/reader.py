@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import overload
 
+import lz4.frame  # type: ignore[import-not-found]
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -36,8 +37,10 @@ from birm_logs.errors import (
     NotMcapError,
     TruncatedLogError,
 )
+from birm_logs.format.names import Compression
 from birm_logs.mcap.constants import MAGIC
 from birm_logs.mcap.crc import crc32
+from birm_logs.mcap.lz4_frames import decompress_into
 
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
@@ -437,7 +440,7 @@ def _decode(
     comp = body[p:]
     data: bytes | memoryview | None
     try:
-        if compression == "zstd":
+        if compression == Compression.ZSTD:
             size = zstandard.frame_content_size(comp)
             if size != usize:
                 raise CorruptChunkError(
@@ -446,10 +449,18 @@ def _decode(
             data = None if into is None else _zstd_into(memoryview(comp), usize, into)
             if data is None:
                 data = _decompressor().decompress(comp, max_output_size=usize)
-        elif compression == "lz4":
-            import lz4.frame  # type: ignore[import-not-found]
-
-            data = lz4.frame.decompress(comp)
+        elif compression == Compression.LZ4:
+            size = lz4.frame.get_frame_info(comp)["content_size"]
+            if size and size != usize:  # (0: the frame does not say)
+                raise CorruptChunkError(
+                    "lz4 frame size disagrees with the chunk", path, offset=offset
+                )
+            data = None
+            if into is not None:
+                out = into.data(usize)
+                data = out if decompress_into(memoryview(comp), out) else None
+            if data is None:
+                data = lz4.frame.decompress(comp)
         elif compression == "":
             data = comp
         else:
@@ -460,8 +471,6 @@ def _decode(
         raise
     except (zstandard.ZstdError, RuntimeError, ValueError, MemoryError) as exc:
         raise CorruptChunkError(f"chunk does not decompress: {exc}", path, offset=offset) from None
-    except ImportError:
-        raise LogError("lz4 chunks need the lz4 package", path) from None
     if len(data) != usize:
         raise CorruptChunkError("chunk decompresses to the wrong size", path, offset=offset)
     if crc != 0 and crc32(data, 0) != crc:

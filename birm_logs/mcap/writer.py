@@ -10,8 +10,8 @@ loses its channels) and has no notion of a record to repeat per chunk. This writ
 * builds the open chunk in one byte buffer (birm_logs.mcap.chunk_buffer) that compiled
   encoders write whole Message records into, and writes each finished chunk and its
   MessageIndex records with a single ``write`` call;
-* compresses and writes on a background I/O thread (zstd releases the GIL), so the caller's
-  loop pays only for building the chunk in memory;
+* compresses (lz4 frames by default, zstd on request) and writes on a background I/O thread
+  (both release the GIL), so the caller's loop pays only for building the chunk in memory;
 * computes the chunk CRCs, the data-section CRC, the summary CRC and a full summary
   (schemas, channels, statistics, chunk/attachment/metadata indexes, summary offsets).
 
@@ -20,13 +20,16 @@ Non-hot records are serialized with ``mcap.records`` so their layout is mcap-pyt
 
 from __future__ import annotations
 
+import functools
 import os
 import queue
 import struct
 import threading
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
+import lz4.frame  # type: ignore[import-not-found]
 import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
@@ -47,12 +50,23 @@ from mcap.records import (
     SummaryOffset,
 )
 
+from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.mcap.chunk_buffer import ChunkBuffer, message_index_entries
 from birm_logs.mcap.chunk_split import split_chunk
 from birm_logs.mcap.constants import MAGIC
 
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
 _MAX_U64 = (1 << 64) - 1
+_DEFAULT_LEVEL = {Compression.LZ4: 0, Compression.ZSTD: 3}
+"""Each compression's level when none is given (lz4's 0: its fast default)."""
+
+
+def _compressor(compression: str, level: int) -> Callable[[bytes | memoryview], bytes]:
+    """One chunk's bytes to its compressed frame. lz4: a frame with the content size, no
+    checksum of its own (the chunk's CRC covers the data)."""
+    if compression == Compression.ZSTD:
+        return zstandard.ZstdCompressor(level=level).compress  # type: ignore[no-any-return]
+    return functools.partial(lz4.frame.compress, compression_level=level, store_size=True)
 
 
 def record_bytes(*records: McapRecord) -> bytes:
@@ -73,17 +87,25 @@ class McapFileWriter:
         library: str,
         profile: str = "",
         chunk_size: int = 1 << 20,
-        compression_level: int = 3,
+        compression: str = COMPRESSION,
+        compression_level: int | None = None,
         fsync: bool = False,
         background: bool = True,
         max_pending_chunks: int = 64,
     ) -> None:
+        if compression not in Compression.ALL:
+            raise ValueError(
+                f"unknown chunk compression {compression!r} (one of {Compression.ALL})"
+            )
         self._file = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in finish()
         # state owned by the I/O side
         self._pos = 0
         self._crc = 0
         self._fsync = fsync
-        self._cctx = zstandard.ZstdCompressor(level=compression_level)
+        self.compression = compression
+        level = _DEFAULT_LEVEL[compression] if compression_level is None else compression_level
+        self._compress = _compressor(compression, level)
+        self._compression_name = struct.pack("<I", len(compression)) + compression.encode()
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
@@ -187,13 +209,13 @@ class McapFileWriter:
         self, data: bytes | memoryview, index: dict[int, bytes], c_start: int, c_end: int
     ) -> None:
         crc = zlib.crc32(data)
-        comp = self._cctx.compress(data)
-        body_len = 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(comp)
+        comp = self._compress(data)
+        name = self._compression_name
+        body_len = 8 + 8 + 8 + 4 + len(name) + 8 + len(comp)
         chunk = b"".join(
             [
                 _CHUNK_HEAD.pack(Opcode.CHUNK, body_len, c_start, c_end, len(data), crc),
-                struct.pack("<I", 4),
-                b"zstd",
+                name,
                 struct.pack("<Q", len(comp)),
                 comp,
             ]
@@ -226,7 +248,7 @@ class McapFileWriter:
                 chunk_length=len(chunk),
                 message_index_offsets=offsets,
                 message_index_length=len(blob) - len(chunk),
-                compression="zstd",
+                compression=self.compression,
                 compressed_size=len(comp),
                 uncompressed_size=len(data),
             )

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from birm_logs.errors import LogError
+from birm_logs.format.names import COMPRESSION
 from birm_logs.runs.task_executor import DEFAULT_RESTARTS, Progress, map_tasks
 
 # ------------------------------------------------------------------ tasks
@@ -36,6 +37,8 @@ class ReplayTask:
     out: Path
     foxglove: bool = True
     """Write Foxglove's channels beside /birm/cycle (birm_logs.io.foxglove_channels)."""
+    compression: str = COMPRESSION
+    """The output's chunk compression (`birm_logs.format.names.Compression`)."""
 
     def __str__(self) -> str:
         return f"{self.log.name} {self.planner} {self.mode}"
@@ -66,6 +69,7 @@ def plan_replays(
     mode: str = "closed-loop",
     *,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> list[ReplayTask]:
     """One task per (log, planner), outputs named by `replay_output_name` in ``out_dir``.
 
@@ -92,7 +96,7 @@ def plan_replays(
                     "rename one or replay them into different directories"
                 )
             seen[out] = log
-            tasks.append(ReplayTask(log, name, mode, out, foxglove))
+            tasks.append(ReplayTask(log, name, mode, out, foxglove, compression))
     return tasks
 
 
@@ -102,7 +106,7 @@ def replay_task(task: ReplayTask) -> ReplayResult:
 
     t0, c0 = time.perf_counter(), time.process_time()
     result: Any = REPLAY_MODES[task.mode](
-        task.log, task.planner, task.out, None, foxglove=task.foxglove
+        task.log, task.planner, task.out, None, foxglove=task.foxglove, compression=task.compression
     )
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     if isinstance(result, int):  # open loop returns the cycle count

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 import numpy as np
 
 from birm_logs.errors import LogError
-from birm_logs.format.names import LogSource
+from birm_logs.format.names import COMPRESSION, LogSource
 from birm_logs.io.outputs import KeepPartial, atomic_output
 from birm_logs.runs.interrupts import Interrupted, InterruptibleSink, deferred_interrupts
 from planner.planners.base import Planner
@@ -65,6 +65,7 @@ def record_to(
     *,
     live: CycleSink | None = None,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> R:
     """Record ``body(sink)`` (a simulation or a replay) to ``out`` through a temporary file that
     is renamed onto ``out`` when done.
@@ -74,7 +75,8 @@ def record_to(
     `Interrupted` is re-raised: the user asked for that recording, and it is valid. Any other
     failure (a full disk, a planner error) leaves the temporary file with the cycles flushed
     before it, named in the error, and an older ``out`` as it was; so does SIGKILL, and
-    ``birm info/check/recover OUT`` then find the temporary file."""
+    ``birm info/check/recover OUT`` then find the temporary file. ``foxglove`` and
+    ``compression`` are the `Recorder`'s."""
     from birm_logs.io.recorder import Recorder
 
     cycles = 0
@@ -84,7 +86,7 @@ def record_to(
             deferred_interrupts(),
         ):
             try:
-                with Recorder(tmp, info, foxglove=foxglove) as rec:
+                with Recorder(tmp, info, foxglove=foxglove, compression=compression) as rec:
                     sink = InterruptibleSink(rec if live is None else TeeSink(rec, live))
                     try:
                         return body(sink)
@@ -122,6 +124,7 @@ def record_simulation(
     live: CycleSink | None = None,
     planner_settings: dict[str, Any] | None = None,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> SimulationResult:
     """Simulate `planner_name` on `scenario`, recording every cycle to `out` (MCAP)."""
     planner = make_planner(planner_name, scenario, collision=collision, **(planner_settings or {}))
@@ -145,6 +148,7 @@ def record_simulation(
         ),
         live=live,
         foxglove=foxglove,
+        compression=compression,
     )
 
 
@@ -220,6 +224,7 @@ def replay_closed_loop(
     progress: Progress | None = None,
     *,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> SimulationResult:
     """Re-run the log's scenario, platform poses and seed with another planner."""
     run, scenario, frame, planner, info = _replay_inputs(
@@ -250,6 +255,7 @@ def replay_closed_loop(
             progress=progress,
         ),
         foxglove=foxglove,
+        compression=compression,
     )
 
 
@@ -315,6 +321,7 @@ def replay_open_loop(
     *,
     batched: bool = True,
     foxglove: bool = True,
+    compression: str = COMPRESSION,
 ) -> int:
     """Re-solve every recorded cycle from its recorded state; returns the cycle count.
 
@@ -333,7 +340,7 @@ def replay_open_loop(
             if progress is not None and (k % every == 0 or k == total - 1):
                 progress(k + 1, total)
 
-    record_to(out, info, body, foxglove=foxglove)
+    record_to(out, info, body, foxglove=foxglove, compression=compression)
     return total
 
 
@@ -346,6 +353,7 @@ class ReplayMode(Protocol):
         progress: Progress | None = None,
         *,
         foxglove: bool = True,
+        compression: str = COMPRESSION,
     ) -> object: ...
 
 

@@ -1,4 +1,4 @@
-"""Reading a log into Arrow (`read_cycles_arrow`) against its floors, in one run: zstd
+"""Reading a log into Arrow (`read_cycles_arrow`) against its floors, in one run: the
 decompression of the log's chunks alone, decompression plus the CRC-32 a strict reader checks
 (of all chunks, and of the chunks the reader opens plus the data-section CRC), and the plain
 mcap-protobuf decode loop.
@@ -10,8 +10,12 @@ poorly, an upper bound of the bytes per cycle) and a recorded closed-loop `ke-qp
 `bridge-i` (the Foxglove channels included, as every birm log carries them, in chunks of their
 own that the reader leaves closed: the "needed chunks" floor is what it must decompress and
 check; with zlib's CRC-32, as the floor was first measured, and with the one the reader uses,
-ISA-L's). Times are the process's CPU time, best of the repeats (the code is single-threaded:
-"per core").
+ISA-L's). Each is written twice, with the recorder's default chunk compression (lz4: the
+issue's target is read on these) and with zstd (``<name>.zstd.mcap``), the same cycles.
+Decompression is the reader's: zstd into a new buffer (the reader reuses one, at the same speed),
+lz4 into one buffer reused for
+every chunk (birm_logs/mcap/lz4_frames.py). Times are the process's CPU time, best of the
+repeats (the code is single-threaded: "per core").
 """
 
 from __future__ import annotations
@@ -27,7 +31,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import lz4.frame
 import zstandard
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -40,20 +43,25 @@ from bench_logs import birm_write, plain_read
 
 import birm_logs
 from birm_logs.analysis.logged_model import logged_model
+from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
 from birm_logs.io.log_reader import read_run
 from birm_logs.mcap.crc import crc32 as reader_crc32
+from birm_logs.mcap.lz4_frames import decompress_into
 from birm_logs.mcap.reader import McapFile
 from birm_logs.runs.recorded_runs import record_simulation
 from birm_logs.testing import synthetic_cycles
 from planner.world.scenario import load_scenario
 
 TARGET_CYCLES_PER_S = 1_000_000.0
-NEEDED = "zstd + crc32, needed chunks"
+DECOMPRESS = "decompress"
+"""Every chunk of the log decompressed (the Foxglove ones too), nothing checked."""
+DECOMPRESS_CRC = "decompress + crc32"
+NEEDED = "decompress + crc32, needed chunks"
 """The integrity floor of the strict reader: decompress and check the chunks it opens (those
 holding the birm channels) and, when it leaves others closed, the file's data-section CRC."""
-NEEDED_READER = "zstd + reader's crc32, needed"
+NEEDED_READER = "decompress + reader's crc32, needed"
 """The same floor with the CRC-32 the reader checks with (birm_logs/mcap/crc.py: ISA-L's where
 installed), the floor of the reader as it is built."""
 LOGGED = "logged columns only"
@@ -67,11 +75,8 @@ buffers): the floor as the reader does it, plus finding the messages in each chu
 PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
-LZ4_FLOOR = "lz4 + reader's crc32, needed"
-"""NEEDED_READER's floor if the chunks were lz4 frames (`lz4_floor`), data-section CRC from
-memory."""
-ZSTD_FLOOR_MEM = "zstd + reader's crc32, needed (mem)"
-"""NEEDED_READER computed as LZ4_FLOOR is (data-section CRC from memory): its zstd twin."""
+COMPRESSIONS = (COMPRESSION, *(c for c in Compression.ALL if c != COMPRESSION))
+"""Each log is written with the default compression first, then with the others."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
 MESSAGE_RECORD = 9 + 22
 """An MCAP Message record's bytes before its data (opcode, length, channel, sequence, times)."""
@@ -114,61 +119,35 @@ def channel_bytes(path: Path, cycles: int) -> dict[str, float]:
     return {k: v / cycles for k, v in sorted(out.items(), key=lambda kv: -kv[1])}
 
 
-def lz4_floor(
-    needed: list[Chunk], chunks: list[Chunk], data_end: int, skips: bool, repeat: int
-) -> dict[str, float]:
-    """The integrity floor if the chunks were lz4 frames (the reader reads them; the recorder
-    writes zstd only): each needed chunk recompressed with lz4 (default level), then the CPU
-    time of decompressing and checking them and of the data-section CRC over the section as
-    it would be with lz4 chunks; the same floor with zstd computed the same way (the data
-    section CRC from memory, not the file), and both sections' sizes."""
+def _decoder(chunks: list[Chunk]) -> Callable[[Chunk], bytes | memoryview]:
+    """A chunk's decompressed bytes, decompressed as the reader does (lz4: into one reused
+    buffer; the bytes are valid until the next chunk)."""
     dz = zstandard.ZstdDecompressor()
-    plain = {id(c): dz.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks}
-    lz4s = {id(c): lz4.frame.compress(plain[id(c)]) for c in chunks}
-    lz4_end = data_end - sum(len(c.data) for c in chunks) + sum(len(v) for v in lz4s.values())
+    out = memoryview(bytearray(max((c.uncompressed_size for c in chunks), default=0)))
 
-    def section(size: int) -> bytes:
-        block = bytes(range(256)) * (1 << 12)
-        return (block * (size // len(block) + 1))[:size]
+    def decode(c: Chunk) -> bytes | memoryview:
+        if c.compression == Compression.ZSTD:
+            return dz.decompress(c.data, max_output_size=c.uncompressed_size)  # type: ignore[no-any-return]
+        into = out[: c.uncompressed_size]
+        assert c.compression == Compression.LZ4 and decompress_into(memoryview(c.data), into)
+        return into
 
-    zstd_section, lz4_section = section(data_end), section(lz4_end)
-
-    def floor(decode: Callable[[Chunk], bytes], data: bytes) -> Callable[[], None]:
-        def run() -> None:
-            for c in needed:
-                reader_crc32(decode(c), 0)
-            if skips:
-                reader_crc32(data, 0)
-
-        return run
-
-    def zstd_chunk(c: Chunk) -> bytes:
-        return dz.decompress(c.data, max_output_size=c.uncompressed_size)
-
-    def lz4_chunk(c: Chunk) -> bytes:
-        return lz4.frame.decompress(lz4s[id(c)])  # type: ignore[no-any-return]
-
-    return {
-        LZ4_FLOOR: _cpu(floor(lz4_chunk, lz4_section), repeat),
-        ZSTD_FLOOR_MEM: _cpu(floor(zstd_chunk, zstd_section), repeat),
-        "lz4 data section MB": lz4_end / 1e6,
-        "zstd data section MB": data_end / 1e6,
-    }
+    return decode
 
 
 def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     chunks = _chunks(path)
     n = len(birm_logs.read_cycles_arrow(path))
     raw = sum(c.uncompressed_size for c in chunks)
-    dz = zstandard.ZstdDecompressor()
+    decode = _decoder(chunks)
 
-    def zstd() -> None:
+    def decompress() -> None:
         for c in chunks:
-            dz.decompress(c.data, max_output_size=c.uncompressed_size)
+            decode(c)
 
-    def zstd_crc() -> None:
+    def decompress_crc() -> None:
         for c in chunks:
-            zlib.crc32(dz.decompress(c.data, max_output_size=c.uncompressed_size))
+            zlib.crc32(decode(c))
 
     needed, skips = _needed(path, chunks)
 
@@ -180,7 +159,7 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     def needed_with(crc: Callable[[bytes, int], int]) -> Callable[[], None]:
         def run() -> None:
             for c in needed:
-                crc(dz.decompress(c.data, max_output_size=c.uncompressed_size), 0)
+                crc(decode(c), 0)
             if skips:  # the data-section CRC that vouches for the chunks left closed
                 value = 0
                 with open(path, "rb") as f:
@@ -205,14 +184,15 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
 
     row: dict[str, Any] = {
         "log": path.name,
+        "compression": chunks[0].compression if chunks else "",
         "cycles": n,
         "file_mb": os.path.getsize(path) / 1e6,
         "bytes_per_cycle": raw / n,
     }
     row["needed_bytes_per_cycle"] = sum(c.uncompressed_size for c in needed) / n
     for name, fn in (
-        ("zstd", zstd),
-        ("zstd + crc32", zstd_crc),
+        (DECOMPRESS, decompress),
+        (DECOMPRESS_CRC, decompress_crc),
         (NEEDED, needed_with(zlib.crc32)),
         (NEEDED_READER, needed_with(reader_crc32)),
         (CHUNKS, reader_chunks),
@@ -223,28 +203,38 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         row[name] = _cpu(fn, repeat)
     if plain:
         row["plain decode loop"] = _cpu(lambda: plain_read(path), 1)
-    row["zstd GB/s"] = raw / row["zstd"] / 1e9
-    row.update(lz4_floor(needed, chunks, data_end, skips, repeat))
+    row["decompress GB/s"] = raw / row[DECOMPRESS] / 1e9
+    row["data section MB"] = data_end / 1e6
     row["bytes per cycle by channel"] = channel_bytes(path, n)
     return row
 
 
 def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="bench-read-") as tmp:
-        synth = Path(tmp) / "synthetic.mcap"
-        birm_write(synth, list(synthetic_cycles(cycles, pairs=8)), flush_interval_s=float("inf"))
-        real = Path(tmp) / "bridge-i.ke-qp.mcap"
-        record_simulation(load_scenario("bridge-i"), "ke-qp", real, cycles=sim_cycles)
+        records = list(synthetic_cycles(cycles, pairs=8))
+        paths = []
+        for name, write in (
+            ("synthetic", lambda path, how: birm_write(
+                path, records, flush_interval_s=float("inf"), compression=how
+            )),
+            ("bridge-i.ke-qp", lambda path, how: record_simulation(
+                load_scenario("bridge-i"), "ke-qp", path, cycles=sim_cycles, compression=how
+            )),
+        ):  # fmt: skip
+            for how in COMPRESSIONS:
+                suffix = "" if how == COMPRESSION else f".{how}"
+                paths.append(Path(tmp) / f"{name}{suffix}.mcap")
+                write(paths[-1], how)
         load = [os.getloadavg()[0]]
-        rows = [measure(synth, repeat, plain=True), measure(real, repeat, plain=True)]
+        rows = [measure(path, repeat, plain=True) for path in paths]
         load.append(os.getloadavg()[0])
     ratios: list[dict[str, Any]] = []
     targets: list[dict[str, Any]] = []
     for r in rows:
         arrow = r["read_cycles_arrow"]
         for base in (
-            "zstd",
-            "zstd + crc32",
+            DECOMPRESS,
+            DECOMPRESS_CRC,
             NEEDED,
             NEEDED_READER,
             CHUNKS,
@@ -261,6 +251,21 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
                         "met": None,
                     }
                 )
+        if r["compression"] != COMPRESSION:
+            default = next(
+                d for d in rows if d["log"] == r["log"].replace(f".{r['compression']}", "")
+            )
+            for key in ("read_cycles_arrow", NEEDED_READER):
+                ratios.append(
+                    {
+                        "name": f"read {r['log']} / {default['log']}: {key} (CPU time)",
+                        "value": r[key] / default[key],
+                        "baseline": f"{key} of the {COMPRESSION} log",
+                        "goal": None,
+                        "met": None,
+                    }
+                )
+            continue  # the issue's target is read on the logs the recorder writes by default
         us = arrow / r["cycles"] * 1e6
         targets.append(
             {
@@ -285,7 +290,7 @@ def above_floor(r: dict[str, Any]) -> str:
     us = {k: v / r["cycles"] * 1e6 for k, v in r.items() if isinstance(v, float) and k != "file_mb"}
     floor, read, logged = us[NEEDED_READER], us["read_cycles_arrow"], us[LOGGED]
     return (
-        f"  floor (zstd + the reader's CRC of the needed chunks, data-section CRC) "
+        f"  floor ({r['compression']} + the reader's CRC of the needed chunks, data-section CRC) "
         f"{floor:.2f} µs/cycle: read_cycles_arrow is {read / floor:.2f}x it, {read - floor:.2f}"
         f" µs above: the reader's chunk loop {us[CHUNKS] - floor:+.2f}, parsing and Arrow "
         f"{logged - us[CHUNKS]:.2f}, the measured columns and timestamps {read - logged:.2f} "
@@ -304,12 +309,13 @@ def print_report(res: dict[str, Any]) -> None:
         print(
             f"\n{r['log']}: {n:,} cycles, {r['file_mb']:.1f} MB, "
             f"{r['bytes_per_cycle']:.0f} B/cycle uncompressed (all channels), "
-            f"{r['needed_bytes_per_cycle']:.0f} in the chunks the reader opens; zstd "
-            f"{r['zstd GB/s']:.2f} GB/s of output"
+            f"{r['needed_bytes_per_cycle']:.0f} in the chunks the reader opens; "
+            f"{r['compression']} {r['decompress GB/s']:.2f} GB/s of output, data section "
+            f"{r['data section MB']:.1f} MB"
         )
         for key in (
-            "zstd",
-            "zstd + crc32",
+            DECOMPRESS,
+            DECOMPRESS_CRC,
             NEEDED,
             NEEDED_READER,
             CHUNKS,
@@ -324,13 +330,6 @@ def print_report(res: dict[str, Any]) -> None:
                     f"  (x{r[key] / r['read_cycles_arrow']:.3g} of read_cycles_arrow's time)"
                 )
         print(above_floor(r))
-        print(
-            f"  if the chunks were lz4 (recompressed, default level): floor "
-            f"{r[LZ4_FLOOR] / n * 1e6:.3f} µs/cycle against zstd's "
-            f"{r[ZSTD_FLOOR_MEM] / n * 1e6:.3f} measured the same way; data section "
-            f"{r['lz4 data section MB']:.1f} MB against "
-            f"{r['zstd data section MB']:.1f}"
-        )
         by_channel = ", ".join(f"{k} {v:.0f}" for k, v in r["bytes per cycle by channel"].items())
         print(f"  uncompressed bytes per cycle by channel: {by_channel}")
     print()

@@ -113,7 +113,8 @@ def test_open_loop_bench_runs() -> None:
 def test_read_bench_runs() -> None:
     bench = _load("bench_read")
     res = bench.run(cycles=300, sim_cycles=40, repeat=1)
-    assert [r["cycles"] for r in res["rows"]] == [300, 40]
+    assert [r["cycles"] for r in res["rows"]] == [300, 300, 40, 40]
+    assert [r["compression"] for r in res["rows"]] == ["lz4", "zstd", "lz4", "zstd"]
     assert all(math.isfinite(q["value"]) and q["value"] > 0 for q in res["ratios"])
     bench.print_report(res)
 
