@@ -4,7 +4,7 @@ or as ``CycleRecord`` objects."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -274,7 +274,7 @@ def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
 def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa.Array:
     if ids.size and int(ids.max()) >= len(table):
         raise CorruptLogError(f"a {what} index is outside the name table", path)
-    return pa.array(table, pa.string()).take(pa.array(ids.astype(np.int64)))
+    return pa.array(table, pa.string()).take(pa.array(ids))
 
 
 def is_field_log(log: LogFile) -> bool:
@@ -365,12 +365,20 @@ def columns_to_arrow(
 def _finish(
     out: list[tuple[str, pa.Array]], path: Path, schema_version: int, joints: Joints | None
 ) -> pa.Table:
-    """The table of ``out`` with its units and the schema metadata."""
-    table = with_units(pa.table(dict(out)), [t for _, t in joints or ()])
+    """The table of ``out`` with each field's SI unit as its metadata ``{"unit": ...}``
+    (birm_logs.format.units) and the schema metadata, made in one step (a table, then a
+    table with units, then one with the metadata cost ~0.3 ms a read more)."""
+    joint_types = [t for _, t in joints or ()]
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
-    return table.replace_schema_metadata(meta)
+    fields = []
+    for name, array in out:
+        unit = column_unit(name, joint_types)
+        fields.append(
+            pa.field(name, array.type, metadata={UNIT_KEY: unit.encode()} if unit else None)
+        )
+    return pa.Table.from_arrays([a for _, a in out], schema=pa.schema(fields, metadata=meta))
 
 
 def _measured_table(
@@ -386,19 +394,6 @@ def _measured_table(
     for name in measured_fields(cols):
         out += _fixed_columns(name, *cols.lists[name], n, widths[name])
     return _finish(out, path, schema_version, joints)
-
-
-def with_units(table: pa.Table, joint_types: Sequence[str]) -> pa.Table:
-    """``table`` with each field's SI unit as its metadata ``{"unit": ...}`` (birm_logs.format.
-    units); schema metadata kept."""
-    fields = []
-    for f in table.schema:
-        unit = column_unit(f.name, joint_types)
-        fields.append(f.with_metadata({UNIT_KEY: unit.encode()}) if unit else f)
-    # the same columns under the new schema (a cast to the same types did the same, slower)
-    return pa.Table.from_arrays(
-        table.columns, schema=pa.schema(fields, metadata=table.schema.metadata)
-    )
 
 
 def records(
