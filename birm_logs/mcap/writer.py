@@ -12,7 +12,8 @@ loses its channels) and has no notion of a record to repeat per chunk. This writ
   MessageIndex records with a single ``write`` call;
 * compresses (lz4 frames by default, zstd on request) and writes on a background I/O thread
   (both release the GIL), so the caller's loop pays only for building the chunk in memory;
-* computes the chunk CRCs, the data-section CRC, the summary CRC and a full summary
+* computes the chunk CRCs, the data-section CRC (the reader's CRC-32, birm_logs/mcap/crc.py:
+  ~3x zlib's, on the I/O thread), the summary CRC and a full summary
   (schemas, channels, statistics, chunk/attachment/metadata indexes, summary offsets).
 
 Non-hot records are serialized with ``mcap.records`` so their layout is mcap-python's own.
@@ -25,7 +26,6 @@ import os
 import queue
 import struct
 import threading
-import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -54,6 +54,7 @@ from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.mcap.chunk_buffer import ChunkBuffer, message_index_entries
 from birm_logs.mcap.chunk_split import split_chunk
 from birm_logs.mcap.constants import MAGIC
+from birm_logs.mcap.crc import crc32
 
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
 _MAX_U64 = (1 << 64) - 1
@@ -187,7 +188,7 @@ class McapFileWriter:
             if n is None:  # pragma: no cover - only for non-blocking files
                 continue
             view = view[n:]
-        self._crc = zlib.crc32(data, self._crc)
+        self._crc = crc32(data, self._crc)
         self._pos += len(data)
 
     def _write_chunk(self, data: np.ndarray, rows: np.ndarray) -> None:
@@ -208,7 +209,7 @@ class McapFileWriter:
     def _write_one_chunk(
         self, data: bytes | memoryview, index: dict[int, bytes], c_start: int, c_end: int
     ) -> None:
-        crc = zlib.crc32(data)
+        crc = crc32(data, 0)
         comp = self._compress(data)
         name = self._compression_name
         body_len = 8 + 8 + 8 + 4 + len(name) + 8 + len(comp)
@@ -329,7 +330,7 @@ class McapFileWriter:
         footer_head = struct.pack(
             "<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start
         )
-        crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
+        crc = crc32(footer_head, crc32(bytes(summary), 0))
         footer = Footer(
             summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
         )
