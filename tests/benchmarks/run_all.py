@@ -97,7 +97,7 @@ BENCHES = (
     Bench(
         "read",
         "bench_read.py",
-        "read_cycles_arrow vs zstd, zstd + CRC-32 and the plain decode loop",
+        "read_cycles_arrow (lz4 and zstd logs) vs decompression, + CRC-32, the plain decode loop",
         ["--quick"],
         ["--cycles", "100000"],
     ),
