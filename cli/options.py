@@ -71,8 +71,8 @@ CompressionOption = Annotated[
     ChunkCompression,
     typer.Option(
         "--compression",
-        help="Chunk compression of the log written: lz4 reads ~3x faster (a read's floor "
-        "~0.2 µs a cycle against ~1.2 for zstd); zstd makes files ~15-20 % smaller.",
+        help="Chunk compression of the log written: lz4 decompresses ~4x faster (a read's "
+        "floor ~0.45 µs a cycle against ~1.25 with zstd); zstd makes files 10-20 % smaller.",
         case_sensitive=False,
     ),
 ]

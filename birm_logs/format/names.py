@@ -65,8 +65,9 @@ class Compression:
 
 
 COMPRESSION: Final = Compression.LZ4
-"""The recorder's default: lz4 decompresses 3-4x faster than zstd, so a read's floor falls
-below issue 18's 1 µs a cycle; its chunks are ~12-20 % larger (zstd stays selectable)."""
+"""The recorder's default: lz4 decompresses ~4x faster than zstd, so a read's floor falls
+below issue 18's 1 µs a cycle (0.42-0.49 against 1.22-1.29 µs, tests/benchmarks/README.md);
+its files are 12-20 % larger (zstd stays selectable)."""
 
 
 class Metadata:

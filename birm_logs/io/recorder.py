@@ -1,7 +1,7 @@
 """The MCAP sink of the planner: one ``birm.Cycle`` message per control cycle.
 
 Crash safety (bounded loss). Messages are gathered into a chunk in memory (lz4-compressed by
-default, ``compression="zstd"`` for ~15 % smaller files that read ~3x slower); a chunk is
+default; ``compression="zstd"``: files 10-20 % smaller, ~4x slower to decompress); a chunk is
 closed, compressed and handed to the OS with one ``write`` when it is ``flush_interval_s / 2``
 old (checked on every ``write`` and by a watchdog thread every ``flush_interval_s / 4``, so a
 stalled controller loop does not hold data back) or when it reaches ``chunk_size`` bytes.

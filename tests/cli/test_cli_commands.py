@@ -134,3 +134,35 @@ def test_report_and_view(runner: CliRunner, short_log: Path, tmp_path: Path) -> 
     result = runner.invoke(app, ["view", str(short_log), "--save", str(rrd)])
     assert result.exit_code == 0, result.output
     assert rrd.stat().st_size > 0
+
+
+def _chunk_compressions(log: Path) -> set[str]:
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    return {ci.compression for ci in summary.chunk_indexes}
+
+
+def test_compression_lz4_by_default_zstd_on_request(
+    runner: CliRunner, short_log: Path, tmp_path: Path
+) -> None:
+    assert _chunk_compressions(short_log) == {"lz4"}
+    replay = ["replay", str(short_log), "-p", "ke-qp", "--mode", "open-loop", "-o"]
+    result = runner.invoke(app, [*replay, str(tmp_path / "z"), "--compression", "zstd"])
+    assert result.exit_code == 0, result.output
+    replayed = tmp_path / "z" / f"{short_log.stem}.ke-qp.open-loop.mcap"
+    assert _chunk_compressions(replayed) == {"zstd"}
+    for how in ("zstd", "lz4"):
+        out = tmp_path / f"recovered-{how}.mcap"
+        result = runner.invoke(
+            app, ["recover", str(replayed), "-o", str(out), "--compression", how]
+        )
+        assert result.exit_code == 0, result.output
+        assert _chunk_compressions(out) == {how}
+        assert len(birm_logs.read_cycles(out)) == 300
+    result = runner.invoke(
+        app, ["recover", str(short_log), "-o", str(tmp_path / "x.mcap"), "--compression", "gzip"]
+    )
+    assert result.exit_code != 0 and not (tmp_path / "x.mcap").exists()
