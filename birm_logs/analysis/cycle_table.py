@@ -23,7 +23,7 @@ import pandas as pd
 import pyarrow as pa
 
 from birm_logs.analysis.logged_model import LoggedModel, logged_model, needed_columns
-from birm_logs.analysis.measured_columns import measured_columns
+from birm_logs.analysis.measured_columns import compiled_model, kernel_columns
 from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS, frame_chunks
 from birm_logs.analysis.series import iter_series
 from birm_logs.errors import LogError
@@ -43,17 +43,23 @@ def _measured(table: pa.Table, log: LogFile) -> tuple[dict[str, np.ndarray], str
     n = table.num_rows
     empty = {name: np.full(n, np.nan) for name in DERIVED}
     try:
-        lm = logged_model(log_reader.log_run(log))
+        info = log_reader.log_run(log)
     except (LogError, PlannerError) as exc:
         return empty, str(exc)
-    try:
-        fast = measured_columns(lm, table)
-    except (PlannerError, ValueError, ArithmeticError):
-        fast = None  # the reference path says what is wrong
+    model = compiled_model(info)
+    if isinstance(model, str):  # the model cannot be built: why
+        return empty, model
+    fast = None
+    if model.kernel is not None:
+        try:
+            fast = kernel_columns(model.kernel, model.n, float(info.dt), table)
+        except (PlannerError, ValueError, ArithmeticError):
+            fast = None  # the reference path says what is wrong
     if fast is not None:
         return fast, None
     try:
-        return measured_reference(lm, table), None
+        # the reference's own model: it holds pinocchio's data, which is not to be shared
+        return measured_reference(logged_model(info), table), None
     except (PlannerError, ValueError, ArithmeticError) as exc:
         # values no model can take (e.g. |q| ~ 1e308): the logged columns still read
         return empty, f"the measured series cannot be computed: {exc}"

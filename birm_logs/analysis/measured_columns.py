@@ -3,10 +3,14 @@
 birm_logs/analysis/measured_kernel.py; None when that loop does not apply (a joint that is not
 a 1-DoF rotation or translation about a fixed axis, or a cycle whose geometry is not finite),
 and the caller then takes the reference path (birm_logs/analysis/series.py), which handles
-every case. Where it applies, the values are the reference's to rounding."""
+every case. Where it applies, the values are the reference's to rounding. The compiled model of
+a log (`compiled_model`) is kept per distinct robot and obstacle set in the process."""
 
 from __future__ import annotations
 
+import json
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -16,18 +20,16 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from birm_logs.analysis.clearance import PRUNE_SLACK
-from birm_logs.analysis.logged_model import POSE_COLS, XREF_COLS, LoggedModel, cols
+from birm_logs.analysis.logged_model import POSE_COLS, XREF_COLS, LoggedModel, cols, logged_model
 from birm_logs.analysis.measured_kernel import measured_cycles
-from birm_logs.analysis.series import (
-    IDENTITY_POSE,
-    RawChunk,
-    base_rotations,
-    state_ok,
-    tracking,
-)
+from birm_logs.analysis.series import GAP_TOLERANCE
+from birm_logs.errors import LogError
+from planner.errors import PlannerError
 from planner.geometry.polytope import ConvexPolytope
+from planner.planners.cycle_record import RunInfo
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,72 @@ def kernel_model(lm: LoggedModel) -> KernelModel | None:
         shapes,
         *_obstacle_arrays(lm),
     )
+
+
+MODEL_CACHE_SIZE = 8
+"""Distinct robots (URDF, end-effector frame, limits, Δt) with obstacle sets whose compiled
+model a process keeps, so that reading many logs of one robot builds its model (pinocchio's
+URDF model, the obstacles' hulls: ~6 ms for Bridge-I) once."""
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    """What the compiled loop needs of a log's model: ``kernel`` (None when the chain is not
+    one it takes) and the robot's joint count."""
+
+    kernel: KernelModel | None
+    n: int
+
+
+_models: OrderedDict[str, CompiledModel | str] = OrderedDict()
+_models_lock = threading.Lock()
+
+
+def _model_key(info: RunInfo) -> str | None:
+    """The exact text of what `logged_model` reads (floats as repr: round trip), or None when
+    a field is not plain JSON data (a caller's own RunInfo): then nothing is cached."""
+    try:
+        return json.dumps([info.urdf, info.ee_frame, info.limits, info.obstacles, info.dt])
+    except (TypeError, ValueError):
+        return None
+
+
+def _build(info: RunInfo) -> CompiledModel | str:
+    try:
+        lm = logged_model(info)
+    except (LogError, PlannerError) as exc:
+        return str(exc)
+    try:
+        kernel = kernel_model(lm)
+    except (PlannerError, ValueError, ArithmeticError):
+        kernel = None  # the reference path says what is wrong
+    return CompiledModel(kernel, lm.n)
+
+
+def compiled_model(info: RunInfo) -> CompiledModel | str:
+    """The compiled loop's model of the log described by ``info``, or why it has none (the
+    message of the error `logged_model` raises): built once per distinct robot and obstacle
+    set in the process (the last MODEL_CACHE_SIZE of them are kept; their arrays are only read)."""
+    key = _model_key(info)
+    if key is None:
+        return _build(info)
+    with _models_lock:
+        hit = _models.get(key)
+        if hit is not None:
+            _models.move_to_end(key)
+            return hit
+    model = _build(info)
+    with _models_lock:
+        _models[key] = model
+        while len(_models) > MODEL_CACHE_SIZE:
+            _models.popitem(last=False)
+    return model
+
+
+def clear_model_cache() -> None:
+    """Forget every kept model (what a process's first read of a log pays, for the benchmark)."""
+    with _models_lock:
+        _models.clear()
 
 
 def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
@@ -126,62 +194,52 @@ def obstacle_balls(polytopes: Sequence[ConvexPolytope]) -> tuple[FloatArray, Flo
     return centres, radii
 
 
-def _column_block(table: pa.Table, names: list[str]) -> FloatArray:
-    """The float columns ``names`` as an (N, k) array, nulls NaN; all NaN if one is missing."""
+def stacked_columns(table: pa.Table, n_joints: int) -> tuple[FloatArray, IntArray]:
+    """The float columns the compiled loop reads, one row each (t, q_0…, dq_0…, x_ref_0…2,
+    base_pose_0…6; nulls NaN, a family with a missing column all NaN, as
+    series._raw_from_frame takes them from a DataFrame), and the cycle indexes (int64; their
+    row numbers when the table has no ``index``)."""
     n = table.num_rows
-    if not all(c in table.column_names for c in names):
-        return np.full((n, len(names)), np.nan)
-    out = np.empty((n, len(names)))
-    for i, c in enumerate(names):
-        out[:, i] = table.column(c).to_numpy().astype(float, copy=False)
-    return out
-
-
-def raw_from_table(table: pa.Table, n_joints: int) -> RawChunk:
-    """The columns the measured series read, as series._raw_from_frame takes them from a
-    DataFrame (a missing column: NaN; no platform pose: the world origin)."""
-    n = table.num_rows
-    pose = _column_block(table, POSE_COLS)
-    pose[np.isnan(pose).all(axis=1)] = IDENTITY_POSE
+    families = (["t"], cols("q", n_joints), cols("dq", n_joints), XREF_COLS, POSE_COLS)
+    out = np.empty((sum(len(f) for f in families), n))
+    row = 0
+    for names in families:
+        if not all(c in table.column_names for c in names):
+            out[row : row + len(names)] = np.nan
+        else:
+            for i, c in enumerate(names):
+                out[row + i] = table.column(c).to_numpy().astype(float, copy=False)
+        row += len(names)
     index = (
         table.column("index").to_numpy().astype(np.int64)
         if "index" in table.column_names
         else np.arange(n, dtype=np.int64)
     )
-    nothing = np.zeros(0)
-    return RawChunk(
-        t=table.column("t").to_numpy().astype(float, copy=False),
-        index=index,
-        q=_column_block(table, cols("q", n_joints)),
-        dq=_column_block(table, cols("dq", n_joints)),
-        x_ref=_column_block(table, XREF_COLS),
-        pose=pose,
-        status=np.zeros(0, object),
-        iterations=nothing,
-        solve_time=nothing,
-        logged_clearance=nothing,
-    )
+    return out, index
 
 
 def measured_columns(lm: LoggedModel, table: pa.Table) -> dict[str, FloatArray] | None:
     """``kinetic_energy``, ``tracking_error`` and ``clearance`` (N,) of the cycles table, NaN
     where undefined (inf: nothing to measure); None when the compiled loop does not apply."""
     km = kernel_model(lm)
-    if km is None:
-        return None
-    raw = raw_from_table(table, lm.n)
-    n = len(raw)
-    valid = state_ok(raw)
-    ke = np.full(n, np.nan)
-    x_base = np.full((n, 3), np.nan)
-    clearance = np.full(n, np.nan)
-    rotations = np.ascontiguousarray(base_rotations(raw, valid))
+    return None if km is None else kernel_columns(km, lm.n, lm.dt, table)
+
+
+def kernel_columns(
+    km: KernelModel, n_joints: int, dt: float, table: pa.Table, prune_slack: float = PRUNE_SLACK
+) -> dict[str, FloatArray] | None:
+    """`measured_columns` from the model's compiled form ``km`` (of a robot of ``n_joints``,
+    cycles ``dt`` s apart), pruning the clearance's pairs with ``prune_slack`` (m; inf: every
+    pair computed, for the tests)."""
+    columns, index = stacked_columns(table, n_joints)
+    n = table.num_rows
+    ke = np.empty(n)
+    err = np.empty(n)
+    clearance = np.empty(n)
     ok = measured_cycles(
-        raw.q,
-        raw.dq,
-        rotations,
-        np.ascontiguousarray(raw.pose[:, :3]),
-        valid,
+        columns,
+        index,
+        (dt, GAP_TOLERANCE * dt),
         km.chain,
         km.bodies,
         km.ee_joint,
@@ -189,12 +247,11 @@ def measured_columns(lm: LoggedModel, table: pa.Table) -> dict[str, FloatArray] 
         km.shapes,
         km.polys,
         km.bounds,
-        PRUNE_SLACK,
+        prune_slack,
         ke,
-        x_base,
+        err,
         clearance,
     )
     if not ok:
         return None
-    _, _, err = tracking(raw, None, valid, x_base, lm.dt, rotations)
     return {"kinetic_energy": ke, "tracking_error": err, "clearance": clearance}

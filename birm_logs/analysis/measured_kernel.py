@@ -1,7 +1,9 @@
-"""The measured per-cycle quantities of a log's cycles table in one compiled loop over cycles:
-forward kinematics of the logged URDF's serial chain, the kinetic energy ½ q̇ᵀM(q)q̇ of the
-measured state, the end-effector position in the robot base, and the exact clearance (every
-collision capsule under the logged platform pose against every obstacle polytope).
+"""The measured per-cycle quantities of a log's cycles table in one compiled pass over the
+table's stacked columns: each cycle's validity (t, q, q̇ and the platform pose finite), forward
+kinematics of the logged URDF's serial chain, the kinetic energy ½ q̇ᵀM(q)q̇ of the measured
+state, the tracking error ‖x_ref − FK(q)‖ against the previous record's target, and the exact
+clearance (every collision capsule under the logged platform pose against every obstacle
+polytope). One pass: the joint frames serve all three, and no per-column temporaries are made.
 
 Why compiled: the reference (birm_logs/analysis/series.py) calls pinocchio four times per cycle
 from Python and the vectorised distances per chunk, ~40 µs per cycle; this is the same arithmetic
@@ -12,6 +14,9 @@ at a few hundred ns. What it computes, as the reference does:
 - K = Σ_bodies ½ (m |v_c|² + ωᵀ I_c ω), the body velocities from the joint axes: the same
   quadratic form as ½ q̇ᵀ M q̇ with pinocchio's CRBA M (model.inertias: mass, centre of mass and
   rotational inertia about it in the joint frame, fixed links already merged);
+- the tracking error as `birm_logs.analysis.series.tracking` gives it, to the bit (its sums in
+  numpy's order): FK moved by the platform pose, against the previous record's x_ref where the
+  step to it is no gap;
 - the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: lower bounds of every
   shape × obstacle pair (its facet planes', and a ball's about an obstacle that is no solid), then
   the pairs in increasing bound, computed exactly
@@ -19,7 +24,8 @@ at a few hundred ns. What it computes, as the reference does:
   more than PRUNE_SLACK (no later pair can be the minimum). The reference keeps every pair within
   the slack of its first pair's distance; both return the minimum over all pairs.
 
-tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12.
+tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12 (the
+tracking error to numpy's of the same FK bit for bit).
 """
 
 from __future__ import annotations
@@ -108,16 +114,73 @@ def _world_point(
     s: int,
     Rb: FloatArray,
     pb: FloatArray,
-    c: int,
     tmp: FloatArray,
     out: FloatArray,
 ) -> None:
-    """out[s] = Rb[c] (R[j] x[s] + p[j]) + pb[c]: a point of joint j's frame in the world
+    """out[s] = Rb (R[j] x[s] + p[j]) + pb: a point of joint j's frame in the world
     (indexes, not array views: a view per point cost its reference counting)."""
     for i in range(3):
         tmp[i] = (R[j, i, 0] * x[s, 0] + R[j, i, 1] * x[s, 1] + R[j, i, 2] * x[s, 2]) + p[j, i]
     for i in range(3):
-        out[s, i] = (Rb[c, i, 0] * tmp[0] + Rb[c, i, 1] * tmp[1] + Rb[c, i, 2] * tmp[2]) + pb[c, i]
+        out[s, i] = (Rb[i, 0] * tmp[0] + Rb[i, 1] * tmp[1] + Rb[i, 2] * tmp[2]) + pb[i]
+
+
+@njit_inline
+def _cycle_state(
+    columns: FloatArray, c: int, n: int, q: FloatArray, dq: FloatArray, pose: FloatArray
+) -> bool:
+    """Cycle c's q, q̇ and platform pose out of the stacked columns (a pose that is all NaN:
+    a fixed robot, at the world origin); whether they and t are finite (`series.state_ok`)."""
+    ok = math.isfinite(columns[0, c])
+    for j in range(n):
+        q[j] = columns[1 + j, c]
+        dq[j] = columns[1 + n + j, c]
+        ok = ok and math.isfinite(q[j]) and math.isfinite(dq[j])
+    unset = True
+    at = 4 + 2 * n
+    for i in range(7):
+        pose[i] = columns[at + i, c]
+        unset = unset and math.isnan(pose[i])
+    if unset:
+        for i in range(7):
+            pose[i] = 0.0
+        pose[6] = 1.0
+    for i in range(7):
+        ok = ok and math.isfinite(pose[i])
+    return ok
+
+
+@njit_inline
+def _base_rotation(pose: FloatArray, Rb: FloatArray) -> None:
+    """The platform's rotation from its quaternion xyzw (`planner.robot.quaternion`'s
+    rotation_entries, the same products in the same order)."""
+    x, y, z, w = pose[3], pose[4], pose[5], pose[6]
+    Rb[0, 0] = 1 - 2 * (y * y + z * z)
+    Rb[0, 1] = 2 * (x * y - z * w)
+    Rb[0, 2] = 2 * (x * z + y * w)
+    Rb[1, 0] = 2 * (x * y + z * w)
+    Rb[1, 1] = 1 - 2 * (x * x + z * z)
+    Rb[1, 2] = 2 * (y * z - x * w)
+    Rb[2, 0] = 2 * (x * z - y * w)
+    Rb[2, 1] = 2 * (y * z + x * w)
+    Rb[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit_inline
+def _tracking_error(
+    columns: FloatArray, c: int, n: int, Rb: FloatArray, pose: FloatArray, x_base: FloatArray
+) -> float:
+    """‖x_ref(t_c) − x_world‖, x_ref(t_c) the previous record's target, x_world the end
+    effector moved by the platform pose; in the order numpy's `series.tracking` sums them (its
+    einsum over j adds terms 0 and 2 in one SIMD lane, then term 1; the norm adds left to
+    right), so the column is the reference's to the bit."""
+    at = 1 + 2 * n
+    d2 = 0.0
+    for i in range(3):
+        xw = ((Rb[i, 0] * x_base[0] + Rb[i, 2] * x_base[2]) + Rb[i, 1] * x_base[1]) + pose[i]
+        d = columns[at + i, c - 1] - xw
+        d2 = d * d if i == 0 else d2 + d * d
+    return math.sqrt(d2)
 
 
 @njit_inline
@@ -143,11 +206,9 @@ def _sphere_bound(A: FloatArray, B: FloatArray, s: int, centre: FloatArray, k: i
 
 @njit
 def measured_cycles(
-    q: FloatArray,
-    dq: FloatArray,
-    base_R: FloatArray,
-    base_p: FloatArray,
-    valid: BoolArray,
+    columns: FloatArray,
+    index: IntArray,
+    gap: tuple[float, float],
     chain: tuple[IntArray, FloatArray, FloatArray, FloatArray, BoolArray, BoolArray],
     bodies: tuple[FloatArray, FloatArray, FloatArray],
     ee_joint: int,
@@ -157,11 +218,14 @@ def measured_cycles(
     bounds: tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray],
     prune_slack: float,
     ke: FloatArray,
-    x_base: FloatArray,
+    tracking_error: FloatArray,
     clearance: FloatArray,
 ) -> bool:
-    """For every valid cycle k: ke[k], x_base[k] (the end effector in the base frame) and
-    clearance[k] (inf when there is nothing to measure); invalid cycles are left as they are.
+    """ke[k], tracking_error[k] and clearance[k] (inf when there is nothing to measure) of
+    every cycle k, NaN where undefined: a cycle whose t, q, q̇ or platform pose is not finite;
+    for the tracking error also the first cycle and one after a gap (index step ≠ 1 or a time
+    step off Δt by more than the tolerance: gap = (Δt, tolerance in s)). ``columns``: the
+    stacked float columns t, q_0…, dq_0…, x_ref_0…2, base_pose_0…6 (one row each, N cycles).
     False when a capsule end point is not finite (the reference refuses such a cycle)."""
     parent, place_R, place_p, axis, prismatic, support = chain
     mass, lever, inertia = bodies
@@ -169,7 +233,8 @@ def measured_cycles(
     # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
     normals, solid = polys[0], polys[8]
     lb_normals, lb_offsets, lb_none, centre, ball = bounds
-    n = q.shape[1]
+    dt, gap_tol = gap
+    n = axis.shape[0]
     S = radius.shape[0]
     P = solid.shape[0]
     R = np.empty((n, 3, 3))
@@ -177,6 +242,11 @@ def measured_cycles(
     Mx = np.empty((3, 3))
     L = np.empty((3, 3))
     lp = np.empty(3)
+    q = np.empty(n)
+    dq = np.empty(n)
+    pose = np.empty(7)
+    Rb = np.empty((3, 3))
+    x_base = np.empty(3)
     A = np.empty((S, 3))
     B = np.empty((S, 3))
     lb = np.empty(S * P)
@@ -185,28 +255,38 @@ def measured_cycles(
     tmp = np.empty(3)
     axes = np.empty((n, 3))
     order = np.empty(S * P, np.int64)
-    for c in range(q.shape[0]):
-        if not valid[c]:
+    prev_ok = False
+    for c in range(columns.shape[1]):
+        ok = _cycle_state(columns, c, n, q, dq, pose)
+        step_ok = ok and prev_ok and index[c] - index[c - 1] == 1
+        step_ok = step_ok and abs((columns[0, c] - columns[0, c - 1]) - dt) <= gap_tol
+        prev_ok = ok
+        if not ok:
+            ke[c] = np.nan
+            tracking_error[c] = np.nan
+            clearance[c] = np.nan
             continue
-        chain_frames_into(q[c], parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
-        ke[c] = _kinetic_energy(dq[c], R, p, axis, prismatic, support, mass, lever, inertia, axes)
+        _base_rotation(pose, Rb)
+        chain_frames_into(q, parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
+        ke[c] = _kinetic_energy(dq, R, p, axis, prismatic, support, mass, lever, inertia, axes)
         for i in range(3):
             if ee_joint < 0:
-                x_base[c, i] = ee_p[i]
+                x_base[i] = ee_p[i]
             else:
-                x_base[c, i] = (
+                x_base[i] = (
                     R[ee_joint, i, 0] * ee_p[0]
                     + R[ee_joint, i, 1] * ee_p[1]
                     + R[ee_joint, i, 2] * ee_p[2]
                     + p[ee_joint, i]
                 )
+        tracking_error[c] = _tracking_error(columns, c, n, Rb, pose, x_base) if step_ok else np.nan
         if S == 0 or P == 0:
             clearance[c] = np.inf
             continue
         for s in range(S):
             j = shape_joint[s]
-            _world_point(R, p, j, shape_a, s, base_R, base_p, c, tmp, A)
-            _world_point(R, p, j, shape_b, s, base_R, base_p, c, tmp, B)
+            _world_point(R, p, j, shape_a, s, Rb, pose, tmp, A)
+            _world_point(R, p, j, shape_b, s, Rb, pose, tmp, B)
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False

@@ -20,15 +20,15 @@ from birm_logs.analysis.clearance import PRUNE_SLACK, clearance_pairs, shape_seg
 from birm_logs.analysis.cycle_table import measured_reference
 from birm_logs.analysis.logged_model import LoggedModel, logged_model
 from birm_logs.analysis.measured_columns import (
+    kernel_columns,
     kernel_model,
     measured_columns,
     obstacle_balls,
-    raw_from_table,
 )
-from birm_logs.analysis.measured_kernel import measured_cycles
-from birm_logs.analysis.series import base_rotations, iter_series, state_ok
+from birm_logs.analysis.series import iter_series, state_ok, tracking
 from birm_logs.io import log_reader
 from planner.errors import PlannerError
+from planner.robot.chain_frames import chain_frames
 from planner.robot.model import RobotModel
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -136,16 +136,9 @@ def _clearance(lm: LoggedModel, table: pa.Table, slack: float) -> np.ndarray:
     """The compiled loop's clearance column, pruning with ``slack`` (inf: no pair pruned)."""
     km = kernel_model(lm)
     assert km is not None
-    raw = raw_from_table(table, lm.n)
-    n = len(raw)
-    valid = state_ok(raw)
-    ke, x_base, clearance = np.full(n, np.nan), np.full((n, 3), np.nan), np.full(n, np.nan)
-    rot = np.ascontiguousarray(base_rotations(raw, valid))
-    pos = np.ascontiguousarray(raw.pose[:, :3])
-    model = (km.chain, km.bodies, km.ee_joint, km.ee_p, km.shapes, km.polys, km.bounds)
-    ok = measured_cycles(raw.q, raw.dq, rot, pos, valid, *model, slack, ke, x_base, clearance)
-    assert ok
-    return clearance
+    out = kernel_columns(km, lm.n, lm.dt, table, slack)
+    assert out is not None
+    return out["clearance"]
 
 
 @pytest.mark.parametrize(
@@ -229,3 +222,28 @@ def test_geometry_that_is_not_finite_goes_the_reference_way(axis: int, sign: flo
         return
     assert fast is not None
     assert_same(fast, ref)
+
+
+def test_the_tracking_error_is_numpys_to_the_bit() -> None:
+    """The compiled loop's tracking error is `series.tracking` of the same end-effector
+    positions (the chain's FK), bit for bit: the same sums in numpy's order (its einsum's
+    lanes, the norm's), on random states with NaN rows, gaps and a platform left unset."""
+    lm = _bridge_model()
+    km = kernel_model(lm)
+    assert km is not None
+    table = _random_table(lm, 1500, seed=9, spread=0.3)
+    for i in range(7):
+        table = _set(table, f"base_pose_{i}", 30, np.nan)  # no platform pose: the origin
+    _, raw = next(iter_series(lm, [table.to_pandas()]))
+    valid = state_ok(raw)
+    x_base = np.full((len(raw), 3), np.nan)
+    e = [float(v) for v in km.ee_p]
+    for k in np.flatnonzero(valid):
+        R, p = chain_frames(raw.q[k], *km.chain[:5])
+        Re, pe = R[km.ee_joint].tolist(), p[km.ee_joint].tolist()
+        x_base[k] = [Re[i][0] * e[0] + Re[i][1] * e[1] + Re[i][2] * e[2] + pe[i] for i in range(3)]
+    _, _, want = tracking(raw, None, valid, x_base, lm.dt)
+    got = kernel_columns(km, lm.n, lm.dt, table)
+    assert got is not None
+    assert np.isfinite(want).sum() > 1000
+    assert got["tracking_error"].tobytes() == want.tobytes()

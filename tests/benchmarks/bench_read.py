@@ -40,6 +40,7 @@ from bench_logs import birm_write, plain_read
 
 import birm_logs
 from birm_logs.analysis.logged_model import logged_model
+from birm_logs.analysis.measured_columns import clear_model_cache
 from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
 from birm_logs.io.log_reader import read_run
@@ -67,6 +68,10 @@ buffers): the floor as the reader does it, plus finding the messages in each chu
 PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
+FIRST_READ = "read_cycles_arrow, first read"
+"""`read_cycles_arrow` with the process's kept models forgotten (`clear_model_cache`): the
+first read of a log of its robot and obstacles in a process, which builds the model; the
+read_cycles_arrow row is a read of one more log of a robot already read (the model kept)."""
 LZ4_FLOOR = "lz4 + reader's crc32, needed"
 """NEEDED_READER's floor if the chunks were lz4 frames (`lz4_floor`), data-section CRC from
 memory."""
@@ -192,6 +197,10 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     def arrow() -> None:
         birm_logs.read_cycles_arrow(path)
 
+    def first_read() -> None:
+        clear_model_cache()
+        birm_logs.read_cycles_arrow(path)
+
     def reader_chunks() -> None:
         with LogFile(path) as log:
             for _ in log.chunk_contents(cycles_only=True, reuse_buffers=True):
@@ -218,6 +227,7 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         (CHUNKS, reader_chunks),
         (PER_LOG, run_model),
         (LOGGED, logged),
+        (FIRST_READ, first_read),
         ("read_cycles_arrow", arrow),
     ):
         row[name] = _cpu(fn, repeat)
@@ -261,16 +271,17 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
                         "met": None,
                     }
                 )
-        us = arrow / r["cycles"] * 1e6
-        targets.append(
-            {
-                "name": f"read {r['log']}: read_cycles_arrow µs/cycle (CPU) "
-                "[issue 18: >= 1M cycles/s]",
-                "value": us,
-                "limit": 1e6 / TARGET_CYCLES_PER_S,
-                "met": bool(us <= 1e6 / TARGET_CYCLES_PER_S),
-            }
-        )
+        for key, what in (("read_cycles_arrow", ""), (FIRST_READ, ", first read of its robot")):
+            us = r[key] / r["cycles"] * 1e6
+            targets.append(
+                {
+                    "name": f"read {r['log']}: read_cycles_arrow{what} µs/cycle (CPU) "
+                    "[issue 18: >= 1M cycles/s]",
+                    "value": us,
+                    "limit": 1e6 / TARGET_CYCLES_PER_S,
+                    "met": bool(us <= 1e6 / TARGET_CYCLES_PER_S),
+                }
+            )
     return {
         "bench": "read",
         "config": {"repeat": repeat, "load_average": load},
@@ -289,7 +300,9 @@ def above_floor(r: dict[str, Any]) -> str:
         f"{floor:.2f} µs/cycle: read_cycles_arrow is {read / floor:.2f}x it, {read - floor:.2f}"
         f" µs above: the reader's chunk loop {us[CHUNKS] - floor:+.2f}, parsing and Arrow "
         f"{logged - us[CHUNKS]:.2f}, the measured columns and timestamps {read - logged:.2f} "
-        f"(of which the per-log model {us[PER_LOG]:.2f}); 1 µs/cycle is {1 / floor:.2f}x the floor"
+        f"(the model kept from a read of the same robot: a first read costs "
+        f"{us[FIRST_READ] - read:+.2f} more, the per-log model alone {us[PER_LOG]:.2f}); "
+        f"1 µs/cycle is {1 / floor:.2f}x the floor"
     )
 
 
@@ -315,6 +328,7 @@ def print_report(res: dict[str, Any]) -> None:
             CHUNKS,
             PER_LOG,
             LOGGED,
+            FIRST_READ,
             "read_cycles_arrow",
             "plain decode loop",
         ):
