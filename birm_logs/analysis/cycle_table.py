@@ -17,20 +17,28 @@ ones are then null and the schema metadata ``birm.derived_unavailable`` says why
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 
 from birm_logs.analysis.logged_model import LoggedModel, logged_model, needed_columns
-from birm_logs.analysis.measured_columns import compiled_model, kernel_columns
+from birm_logs.analysis.measured_columns import (
+    MODEL_CACHE_SIZE,
+    KeptValues,
+    compiled_model,
+    kernel_columns,
+)
 from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS, frame_chunks
 from birm_logs.analysis.series import iter_series
 from birm_logs.errors import LogError
+from birm_logs.format.run_metadata import start_time_ns
 from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_reader
 from birm_logs.io.log_file import LogFile
 from planner.errors import PlannerError
+from planner.planners.cycle_record import RunInfo
 
 DERIVED = ("kinetic_energy", "tracking_error", "clearance")
 TIMESTAMP = "timestamp"
@@ -39,11 +47,29 @@ MAX_T_S = 4.0e9
 """Largest |t| (s) given a timestamp (int64 ns from the start time must not overflow)."""
 
 
-def _measured(table: pa.Table, log: LogFile) -> tuple[dict[str, np.ndarray], str | None]:
+RunRecords = tuple[dict[str, str] | None, dict[str, bytes]]
+
+_runs: KeptValues[tuple[Any, ...], RunInfo] = KeptValues(MODEL_CACHE_SIZE)
+
+
+def _run_info(log: LogFile, records: RunRecords) -> RunInfo:
+    """`log_reader.log_run` of the run records read: a description parsed before from the same
+    records is kept (what it says depends on nothing else; one that fails is parsed again, so
+    its error names its log)."""
+    meta, atts = records
+    key = (None if meta is None else tuple(meta.items()), tuple(atts.items()))
+    return _runs.get(key, lambda: log_reader.run_of_records(log.path, meta, atts))
+
+
+def _measured(
+    table: pa.Table, log: LogFile, records: RunRecords | LogError
+) -> tuple[dict[str, np.ndarray], str | None]:
     n = table.num_rows
     empty = {name: np.full(n, np.nan) for name in DERIVED}
+    if isinstance(records, LogError):
+        return empty, str(records)
     try:
-        info = log_reader.log_run(log)
+        info = _run_info(log, records)
     except (LogError, PlannerError) as exc:
         return empty, str(exc)
     model = compiled_model(info)
@@ -97,16 +123,18 @@ def with_derived(table: pa.Table, path: str | Path) -> pa.Table:
 
 def _with_derived(table: pa.Table, log: LogFile) -> pa.Table:
     t = table.column("t").to_numpy()
-    try:
-        start: int | None = log_reader.log_start_time_ns(log)
+    records: RunRecords | LogError
+    try:  # read once: the start time and the run description
+        records = log.run_records()
+        start: int | None = start_time_ns(records[0] or {})
         reason = None
     except LogError as exc:  # a damaged run record: the cycles still read
-        start, reason = None, str(exc)
+        records, start, reason = exc, None, str(exc)
     ok = np.isfinite(t) & (np.abs(t) < MAX_T_S) & (start is not None)
     ns = np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64) + (start or 0)
     stamps = pa.array(ns, pa.timestamp("ns", tz="UTC"), mask=~ok)
     out = table.add_column(1, pa.field(TIMESTAMP, stamps.type), stamps)
-    values, why = _measured(table, log)
+    values, why = _measured(table, log, records)
     reason = reason or why
     for name in DERIVED:
         out = out.append_column(_field(name, pa.float64()), _nullable(values[name]))

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -30,6 +30,8 @@ from planner.planners.cycle_record import RunInfo
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
 
 
 @dataclass(frozen=True)
@@ -89,13 +91,38 @@ class CompiledModel:
     n: int
 
 
-_models: OrderedDict[str, CompiledModel | str] = OrderedDict()
-_models_lock = threading.Lock()
+class KeptValues(Generic[K, V]):
+    """The values of the last ``size`` distinct keys asked for (least recently used first out),
+    for threads too (a value is built outside the lock: two threads may both build one)."""
+
+    def __init__(self, size: int) -> None:
+        self._size = size
+        self._values: OrderedDict[K, V] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: K, build: Callable[[], V]) -> V:
+        with self._lock:
+            if key in self._values:
+                self._values.move_to_end(key)
+                return self._values[key]
+        value = build()
+        with self._lock:
+            self._values[key] = value
+            while len(self._values) > self._size:
+                self._values.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._values.clear()
+
+
+_models: KeptValues[str, CompiledModel | str] = KeptValues(MODEL_CACHE_SIZE)
 
 
 def _model_key(info: RunInfo) -> str | None:
     """The exact text of what `logged_model` reads (floats as repr: round trip), or None when
-    a field is not plain JSON data (a caller's own RunInfo): then nothing is cached."""
+    a field is not plain JSON data (a caller's own RunInfo): then nothing is kept."""
     try:
         return json.dumps([info.urdf, info.ee_frame, info.limits, info.obstacles, info.dt])
     except (TypeError, ValueError):
@@ -119,30 +146,19 @@ def compiled_model(info: RunInfo) -> CompiledModel | str:
     message of the error `logged_model` raises): built once per distinct robot and obstacle
     set in the process (the last MODEL_CACHE_SIZE of them are kept; their arrays are only read)."""
     key = _model_key(info)
-    if key is None:
-        return _build(info)
-    with _models_lock:
-        hit = _models.get(key)
-        if hit is not None:
-            _models.move_to_end(key)
-            return hit
-    model = _build(info)
-    with _models_lock:
-        _models[key] = model
-        while len(_models) > MODEL_CACHE_SIZE:
-            _models.popitem(last=False)
-    return model
+    return _build(info) if key is None else _models.get(key, lambda: _build(info))
 
 
 def clear_model_cache() -> None:
     """Forget every kept model (what a process's first read of a log pays, for the benchmark)."""
-    with _models_lock:
-        _models.clear()
+    _models.clear()
 
 
 def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """The obstacles' stacked features and the facet planes of the clearance lower bounds (each
-    polytope's own, padded by repeating its first; ``none``: it has none, bound −inf)."""
+    """The obstacles' stacked features and what the clearance's lower bounds read: the facet
+    planes (each polytope's own, padded by repeating its first; ``none``: it has none, bound
+    −inf), a ball about each and its box (the least and largest coordinates of its extreme
+    points)."""
     if lm.obstacles is None:
         z3 = np.zeros((0, 1, 3))
         z = np.zeros((0, 1))
@@ -150,7 +166,15 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
         nothing: tuple[Any, ...] = (
             z3, z, np.zeros((0, 1, 1, 3)), np.zeros((0, 1, 1)), z3, z3, z, z3, zb, zb,
         )  # fmt: skip
-        return nothing, (z3, z, zb, np.zeros((0, 3)), np.zeros(0))
+        return nothing, (
+            z3,
+            z,
+            zb,
+            np.zeros((0, 3)),
+            np.zeros(0),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+        )
     f = lm.obstacles.features
     polys = tuple(
         np.ascontiguousarray(a)
@@ -179,7 +203,10 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
         idx = np.concatenate([np.arange(len(off)), np.zeros(width - len(off), np.intp)])
         normals[k] = nrm[idx]
         offsets[k] = off[idx]
-    return polys, (normals, offsets, none, *obstacle_balls(lm.obstacles.polytopes))
+    boxes = [np.asarray(p.extreme_vertices, float).reshape(-1, 3) for p in lm.obstacles.polytopes]
+    lo = np.array([v.min(axis=0) for v in boxes]).reshape(-1, 3)
+    hi = np.array([v.max(axis=0) for v in boxes]).reshape(-1, 3)
+    return polys, (normals, offsets, none, *obstacle_balls(lm.obstacles.polytopes), lo, hi)
 
 
 def obstacle_balls(polytopes: Sequence[ConvexPolytope]) -> tuple[FloatArray, FloatArray]:
@@ -200,11 +227,13 @@ def stacked_columns(table: pa.Table, n_joints: int) -> tuple[FloatArray, IntArra
     series._raw_from_frame takes them from a DataFrame), and the cycle indexes (int64; their
     row numbers when the table has no ``index``)."""
     n = table.num_rows
-    families = (["t"], cols("q", n_joints), cols("dq", n_joints), XREF_COLS, POSE_COLS)
-    out = np.empty((sum(len(f) for f in families), n))
-    row = 0
+    have = set(table.column_names)
+    families = (cols("q", n_joints), cols("dq", n_joints), XREF_COLS, POSE_COLS)
+    out = np.empty((1 + sum(len(f) for f in families), n))
+    out[0] = table.column("t").to_numpy().astype(float, copy=False)
+    row = 1
     for names in families:
-        if not all(c in table.column_names for c in names):
+        if not have.issuperset(names):
             out[row : row + len(names)] = np.nan
         else:
             for i, c in enumerate(names):
@@ -212,7 +241,7 @@ def stacked_columns(table: pa.Table, n_joints: int) -> tuple[FloatArray, IntArra
         row += len(names)
     index = (
         table.column("index").to_numpy().astype(np.int64)
-        if "index" in table.column_names
+        if "index" in have
         else np.arange(n, dtype=np.int64)
     )
     return out, index

@@ -17,12 +17,15 @@ at a few hundred ns. What it computes, as the reference does:
 - the tracking error as `birm_logs.analysis.series.tracking` gives it, to the bit (its sums in
   numpy's order): FK moved by the platform pose, against the previous record's x_ref where the
   step to it is no gap;
-- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: lower bounds of every
-  shape × obstacle pair (its facet planes', and a ball's about an obstacle that is no solid), then
-  the pairs in increasing bound, computed exactly
-  (birm_logs/analysis/clearance_kernel.py) until a bound exceeds the best distance so far by
-  more than PRUNE_SLACK (no later pair can be the minimum). The reference keeps every pair within
-  the slack of its first pair's distance; both return the minimum over all pairs.
+- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it, the minimum over
+  every shape × obstacle pair of their exact signed distance
+  (birm_logs/analysis/clearance_kernel.py), computed for fewer pairs: first the previous
+  cycle's nearest pair (on a trajectory, most often the nearest again), then each other pair
+  unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
+  (it cannot be the minimum): first the gap between the boxes about the segment and the
+  obstacle, then the facet planes' bound (and a ball's about an obstacle that is no solid). The
+  reference keeps every pair within the slack of its first pair's distance; both return the
+  minimum over all pairs, and the minimum of the same exact values is the same to the bit.
 
 tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12 (the
 tracking error to numpy's of the same FK bit for bit).
@@ -204,6 +207,52 @@ def _sphere_bound(A: FloatArray, B: FloatArray, s: int, centre: FloatArray, k: i
     return math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
 
+@njit_inline
+def _boxes_apart(
+    A: FloatArray, B: FloatArray, s: int, lo: FloatArray, hi: FloatArray, k: int, limit: float
+) -> bool:
+    """Whether the box about segment A_s B_s and polytope k's box (lo[k], hi[k], of its extreme
+    points) are more than ``limit`` apart: then the segment is, too (disjoint boxes bound the
+    distance of what they hold from below; touching ones say nothing, not even of a
+    penetration)."""
+    g2 = 0.0
+    for i in range(3):
+        a, b = A[s, i], B[s, i]
+        g = max(lo[k, i] - max(a, b), min(a, b) - hi[k, i])
+        if g > 0.0:
+            g2 += g * g
+    return g2 > 0.0 and (limit < 0.0 or g2 > limit * limit)
+
+
+@njit_inline
+def _pair_bound(
+    A: FloatArray,
+    B: FloatArray,
+    s: int,
+    k: int,
+    solid: BoolArray,
+    lb_normals: FloatArray,
+    lb_offsets: FloatArray,
+    lb_none: BoolArray,
+    centre: FloatArray,
+    ball: FloatArray,
+) -> float:
+    """A lower bound on the signed distance of segment A_s B_s to polytope k: the larger of its
+    facet planes' (what bounds a box) and, for an obstacle that is no solid, a ball's about it
+    (what bounds a flat polygon in its plane; for a box the planes' bound is the tighter one
+    where it matters)."""
+    best = -np.inf if solid[k] else _sphere_bound(A, B, s, centre, k) - ball[k]
+    if lb_none[k]:
+        return best
+    for f in range(lb_normals.shape[1]):
+        va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]
+        va = va + A[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+        vb = B[s, 0] * lb_normals[k, f, 0] + B[s, 1] * lb_normals[k, f, 1]
+        vb = vb + B[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+        best = max(best, min(va, vb))
+    return best
+
+
 @njit
 def measured_cycles(
     columns: FloatArray,
@@ -215,7 +264,9 @@ def measured_cycles(
     ee_p: FloatArray,
     shapes: tuple[IntArray, FloatArray, FloatArray, FloatArray],
     polys: tuple[Any, ...],
-    bounds: tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray],
+    bounds: tuple[
+        FloatArray, FloatArray, BoolArray, FloatArray, FloatArray, FloatArray, FloatArray
+    ],
     prune_slack: float,
     ke: FloatArray,
     tracking_error: FloatArray,
@@ -232,7 +283,7 @@ def measured_cycles(
     shape_joint, shape_a, shape_b, radius = shapes
     # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
     normals, solid = polys[0], polys[8]
-    lb_normals, lb_offsets, lb_none, centre, ball = bounds
+    lb_normals, lb_offsets, lb_none, centre, ball, box_lo, box_hi = bounds
     dt, gap_tol = gap
     n = axis.shape[0]
     S = radius.shape[0]
@@ -249,12 +300,11 @@ def measured_cycles(
     x_base = np.empty(3)
     A = np.empty((S, 3))
     B = np.empty((S, 3))
-    lb = np.empty(S * P)
     s0 = np.empty(normals.shape[1])
     s1 = np.empty(normals.shape[1])
     tmp = np.empty(3)
     axes = np.empty((n, 3))
-    order = np.empty(S * P, np.int64)
+    nearest = -1  # the previous cycle's nearest pair (s·P + k)
     prev_ok = False
     for c in range(columns.shape[1]):
         ok = _cycle_state(columns, c, n, q, dq, pose)
@@ -290,38 +340,32 @@ def measured_cycles(
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False
-        for s in range(S):
-            for k in range(P):
-                # the larger of two lower bounds: its facet planes (what bounds a box) and, for
-                # an obstacle that is no solid, a ball about it (what bounds a flat polygon in
-                # its plane; for a box the planes' bound is the tighter one where it matters)
-                best = -np.inf if solid[k] else _sphere_bound(A, B, s, centre, k) - ball[k]
-                if lb_none[k]:
-                    lb[s * P + k] = best - radius[s]
-                    continue
-                for f in range(lb_normals.shape[1]):
-                    va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]
-                    va = va + A[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
-                    vb = B[s, 0] * lb_normals[k, f, 0] + B[s, 1] * lb_normals[k, f, 1]
-                    vb = vb + B[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
-                    best = max(best, min(va, vb))
-                lb[s * P + k] = best - radius[s]
-        # pairs by increasing bound; one whose bound exceeds the best distance so far by more
-        # than the slack cannot be the minimum, nor can any after it
+        # the previous cycle's nearest pair first (the first cycle's: the one of the smallest
+        # bound), computed exactly: it bounds the minimum from above; then every other pair
+        # unless a bound shows that it exceeds that minimum by more than the slack, so it cannot
+        # be the minimum (a pair of disjoint boxes at that distance; the pair's own bound)
+        if nearest < 0:
+            low = np.inf
+            for i in range(S * P):
+                b = _pair_bound(A, B, i // P, i % P, solid, lb_normals, lb_offsets, lb_none,
+                                centre, ball) - radius[i // P]  # fmt: skip
+                if nearest < 0 or b < low:
+                    nearest, low = i, b
+        first = nearest
+        out_d = segment_distance(A[first // P], B[first // P], first % P, *polys, s0, s1)  # type: ignore[call-arg]
+        out_d -= radius[first // P]
         for i in range(S * P):
-            order[i] = i
-            r = i
-            while r > 0 and lb[order[r - 1]] > lb[i]:
-                order[r] = order[r - 1]
-                r -= 1
-            order[r] = i
-        out_d = np.inf
-        for r in range(S * P):
-            i = order[r]
-            if r > 0 and not lb[i] <= out_d + prune_slack:
-                break
-            d = segment_distance(A[i // P], B[i // P], i % P, *polys, s0, s1)  # type: ignore[call-arg]
-            d -= radius[i // P]
-            out_d = min(out_d, d)
+            if i == first:
+                continue
+            sh, k = i // P, i % P
+            if _boxes_apart(A, B, sh, box_lo, box_hi, k, out_d + prune_slack + radius[sh]):
+                continue
+            b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
+            if not b - radius[sh] <= out_d + prune_slack:
+                continue
+            d = segment_distance(A[sh], B[sh], k, *polys, s0, s1)  # type: ignore[call-arg]
+            d -= radius[sh]
+            if d < out_d:
+                out_d, nearest = d, i
         clearance[c] = out_d
     return True

@@ -99,8 +99,13 @@ def read_run(path: str | Path) -> RunInfo:
 
 def log_run(log: LogFile) -> RunInfo:
     """``read_run`` of an open log (read tolerantly, the records before a cut count)."""
-    path = log.path
-    meta, atts = log.run_records()
+    return run_of_records(log.path, *log.run_records())
+
+
+def run_of_records(
+    path: str | Path | None, meta: dict[str, str] | None, atts: dict[str, bytes]
+) -> RunInfo:
+    """`log_run` of the run records ``LogFile.run_records`` gave (of the log at ``path``)."""
     if meta is None:
         raise NotBirmLogError(f"no {Metadata.RUN} metadata record", path)
     if Attachment.URDF not in atts:

@@ -2,7 +2,8 @@
 (birm_logs/analysis/measured_columns.py `compiled_model`): a read through a kept model gives the
 table a first read gives, a model is kept per distinct robot, limits, Δt and obstacle set (a
 change of one bit of any of them builds another), at most MODEL_CACHE_SIZE of them, and a model
-that cannot be built is kept as its reason."""
+that cannot be built is kept as its reason; the run description parsed from the same records is
+kept too, a failure never (`KeptValues`)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import birm_logs
 from birm_logs.analysis.logged_model import logged_model
 from birm_logs.analysis.measured_columns import (
     MODEL_CACHE_SIZE,
+    KeptValues,
     clear_model_cache,
     compiled_model,
 )
@@ -113,3 +115,22 @@ def test_a_run_description_that_is_not_plain_data_is_built_each_time() -> None:
     assert a.kernel is not None and plain.kernel is not None
     for x, y in zip(a.kernel.polys, plain.kernel.polys, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_kept_values_keep_no_failure_and_the_last_ones_used() -> None:
+    kept: KeptValues[int, str] = KeptValues(2)
+    calls: list[int] = []
+
+    def build(k: int) -> str:
+        calls.append(k)
+        if k < 0:
+            raise ValueError(k)
+        return str(k)
+
+    for k in (1, 2, 1, 3, 1, 2):  # 2 goes when 3 comes (1 was used since), then comes again
+        assert kept.get(k, lambda k=k: build(k)) == str(k)  # type: ignore[misc]
+    assert calls == [1, 2, 3, 2]
+    for _ in range(2):
+        with pytest.raises(ValueError):
+            kept.get(-1, lambda: build(-1))
+    assert calls == [1, 2, 3, 2, -1, -1]  # a failure is built again, not kept
