@@ -20,7 +20,8 @@ at a few hundred ns. What it computes, as the reference does:
 - the clearance as `birm_logs.analysis.clearance.min_clearance` gives it, the minimum over
   every shape × obstacle pair of their exact signed distance
   (birm_logs/analysis/clearance_kernel.py), computed for fewer pairs: first the previous
-  cycle's nearest pair (on a trajectory, most often the nearest again), then each other pair
+  cycle's nearest pair (on a trajectory, most often the nearest again; the first cycle's: any
+  pair), then each other pair
   unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
   (it cannot be the minimum): first the gap between the boxes about the segment and the
   obstacle, then the facet planes' bound (and a ball's about an obstacle that is no solid). The
@@ -43,12 +44,15 @@ from birm_logs.analysis.clearance_kernel import segment_distance
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 
+_chain_frames = njit_inline(chain_frames_into.py_func)
+"""`chain_frames_into` inlined into the loop below (its call cost ~100 ns a cycle)."""
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 
-@njit
+@njit_inline
 def _kinetic_energy(
     dq: FloatArray,
     R: FloatArray,
@@ -281,8 +285,7 @@ def measured_cycles(
     parent, place_R, place_p, axis, prismatic, support = chain
     mass, lever, inertia = bodies
     shape_joint, shape_a, shape_b, radius = shapes
-    # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
-    normals, solid = polys[0], polys[8]
+    normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat = polys
     lb_normals, lb_offsets, lb_none, centre, ball, box_lo, box_hi = bounds
     dt, gap_tol = gap
     n = axis.shape[0]
@@ -304,7 +307,7 @@ def measured_cycles(
     s1 = np.empty(normals.shape[1])
     tmp = np.empty(3)
     axes = np.empty((n, 3))
-    nearest = -1  # the previous cycle's nearest pair (s·P + k)
+    nearest = 0  # the previous cycle's nearest pair (s·P + k)
     prev_ok = False
     for c in range(columns.shape[1]):
         ok = _cycle_state(columns, c, n, q, dq, pose)
@@ -317,7 +320,7 @@ def measured_cycles(
             clearance[c] = np.nan
             continue
         _base_rotation(pose, Rb)
-        chain_frames_into(q, parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
+        _chain_frames(q, parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
         ke[c] = _kinetic_energy(dq, R, p, axis, prismatic, support, mass, lever, inertia, axes)
         for i in range(3):
             if ee_joint < 0:
@@ -340,32 +343,28 @@ def measured_cycles(
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False
-        # the previous cycle's nearest pair first (the first cycle's: the one of the smallest
-        # bound), computed exactly: it bounds the minimum from above; then every other pair
-        # unless a bound shows that it exceeds that minimum by more than the slack, so it cannot
-        # be the minimum (a pair of disjoint boxes at that distance; the pair's own bound)
-        if nearest < 0:
-            low = np.inf
-            for i in range(S * P):
-                b = _pair_bound(A, B, i // P, i % P, solid, lb_normals, lb_offsets, lb_none,
-                                centre, ball) - radius[i // P]  # fmt: skip
-                if nearest < 0 or b < low:
-                    nearest, low = i, b
+        # the pairs from the previous cycle's nearest on (the first cycle's: pair 0), the
+        # first computed exactly: it bounds the minimum from above; each other one unless a
+        # bound shows that it exceeds the best distance so far by more than the slack, so it
+        # cannot be the minimum (disjoint boxes at that distance; the pair's own bound)
         first = nearest
-        out_d = segment_distance(A[first // P], B[first // P], first % P, *polys, s0, s1)  # type: ignore[call-arg]
-        out_d -= radius[first // P]
-        for i in range(S * P):
-            if i == first:
-                continue
+        out_d = np.inf
+        for r in range(S * P):
+            i = (first + r) % (S * P)
             sh, k = i // P, i % P
-            if _boxes_apart(A, B, sh, box_lo, box_hi, k, out_d + prune_slack + radius[sh]):
-                continue
-            b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
-            if not b - radius[sh] <= out_d + prune_slack:
-                continue
-            d = segment_distance(A[sh], B[sh], k, *polys, s0, s1)  # type: ignore[call-arg]
+            if r > 0:
+                limit = out_d + prune_slack
+                if _boxes_apart(A, B, sh, box_lo, box_hi, k, limit + radius[sh]):
+                    continue
+                b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
+                if not b - radius[sh] <= limit:
+                    continue
+            d = segment_distance(
+                A[sh], B[sh], k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
+                edge_inv, verts, solid, flat, s0, s1,
+            )  # fmt: skip
             d -= radius[sh]
-            if d < out_d:
+            if r == 0 or d < out_d:
                 out_d, nearest = d, i
         clearance[c] = out_d
     return True
