@@ -61,6 +61,12 @@ def _run_info(log: LogFile, records: RunRecords) -> RunInfo:
     return _runs.get(key, lambda: log_reader.run_of_records(log.path, meta, atts))
 
 
+def clear_run_cache() -> None:
+    """Forget every kept run description (with `measured_columns.clear_model_cache`: what a
+    process's first read of a log pays, for the benchmark)."""
+    _runs.clear()
+
+
 def _measured(
     table: pa.Table, log: LogFile, records: RunRecords | LogError
 ) -> tuple[dict[str, np.ndarray], str | None]:
@@ -133,15 +139,20 @@ def _with_derived(table: pa.Table, log: LogFile) -> pa.Table:
     ok = np.isfinite(t) & (np.abs(t) < MAX_T_S) & (start is not None)
     ns = np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64) + (start or 0)
     stamps = pa.array(ns, pa.timestamp("ns", tz="UTC"), mask=~ok)
-    out = table.add_column(1, pa.field(TIMESTAMP, stamps.type), stamps)
     values, why = _measured(table, log, records)
     reason = reason or why
-    for name in DERIVED:
-        out = out.append_column(_field(name, pa.float64()), _nullable(values[name]))
     meta = dict(table.schema.metadata or {})
     if reason is not None:
         meta[UNAVAILABLE_KEY] = reason.encode()
-    return out.replace_schema_metadata(meta)
+    # one table built (each add or append made a table and its schema: ~0.1 ms apiece)
+    fields: list[pa.Field] = list(table.schema)
+    columns: list[pa.Array | pa.ChunkedArray] = list(table.columns)
+    fields.insert(1, pa.field(TIMESTAMP, stamps.type))
+    columns.insert(1, stamps)
+    for name in DERIVED:
+        fields.append(_field(name, pa.float64()))
+        columns.append(_nullable(values[name]))
+    return pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta))
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:

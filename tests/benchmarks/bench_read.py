@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_logs import birm_write, plain_read
 
 import birm_logs
+from birm_logs.analysis.cycle_table import clear_run_cache
 from birm_logs.analysis.logged_model import logged_model
 from birm_logs.analysis.measured_columns import clear_model_cache
 from birm_logs.io.log_file import LogFile
@@ -69,9 +70,13 @@ PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
 FIRST_READ = "read_cycles_arrow, first read"
-"""`read_cycles_arrow` with the process's kept models forgotten (`clear_model_cache`): the
-first read of a log of its robot and obstacles in a process, which builds the model; the
-read_cycles_arrow row is a read of one more log of a robot already read (the model kept)."""
+"""`read_cycles_arrow` with what the process keeps forgotten (`clear_model_cache`,
+`clear_run_cache`): the first read of a log of its robot and obstacles in a process, which
+parses the run description and builds the model."""
+OTHER_LOG = "read_cycles_arrow, other log"
+"""`read_cycles_arrow` with the kept run descriptions forgotten, the model kept: a log of a
+robot and obstacles already read (a fleet's next log: its run description is its own); the
+read_cycles_arrow row reads the same log again (both kept)."""
 LZ4_FLOOR = "lz4 + reader's crc32, needed"
 """NEEDED_READER's floor if the chunks were lz4 frames (`lz4_floor`), data-section CRC from
 memory."""
@@ -199,6 +204,11 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
 
     def first_read() -> None:
         clear_model_cache()
+        clear_run_cache()
+        birm_logs.read_cycles_arrow(path)
+
+    def other_log() -> None:
+        clear_run_cache()
         birm_logs.read_cycles_arrow(path)
 
     def reader_chunks() -> None:
@@ -228,6 +238,7 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         (PER_LOG, run_model),
         (LOGGED, logged),
         (FIRST_READ, first_read),
+        (OTHER_LOG, other_log),
         ("read_cycles_arrow", arrow),
     ):
         row[name] = _cpu(fn, repeat)
@@ -271,7 +282,11 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
                         "met": None,
                     }
                 )
-        for key, what in (("read_cycles_arrow", ""), (FIRST_READ, ", first read of its robot")):
+        for key, what in (
+            ("read_cycles_arrow", ""),
+            (FIRST_READ, ", first read of its robot"),
+            (OTHER_LOG, ", another log of a robot read"),
+        ):
             us = r[key] / r["cycles"] * 1e6
             targets.append(
                 {
@@ -300,9 +315,9 @@ def above_floor(r: dict[str, Any]) -> str:
         f"{floor:.2f} µs/cycle: read_cycles_arrow is {read / floor:.2f}x it, {read - floor:.2f}"
         f" µs above: the reader's chunk loop {us[CHUNKS] - floor:+.2f}, parsing and Arrow "
         f"{logged - us[CHUNKS]:.2f}, the measured columns and timestamps {read - logged:.2f} "
-        f"(the model kept from a read of the same robot: a first read costs "
-        f"{us[FIRST_READ] - read:+.2f} more, the per-log model alone {us[PER_LOG]:.2f}); "
-        f"1 µs/cycle is {1 / floor:.2f}x the floor"
+        f"(the same log read again: its run description and model kept; another log of the "
+        f"robot reads at {us[OTHER_LOG]:.2f} µs/cycle, a first read at {us[FIRST_READ]:.2f}, "
+        f"the per-log model alone {us[PER_LOG]:.2f}); 1 µs/cycle is {1 / floor:.2f}x the floor"
     )
 
 
@@ -329,6 +344,7 @@ def print_report(res: dict[str, Any]) -> None:
             PER_LOG,
             LOGGED,
             FIRST_READ,
+            OTHER_LOG,
             "read_cycles_arrow",
             "plain decode loop",
         ):
