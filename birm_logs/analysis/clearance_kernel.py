@@ -91,8 +91,9 @@ def _point_distance(
 
 @njit
 def segment_distance(
-    a: FloatArray,
-    b: FloatArray,
+    A: FloatArray,
+    B: FloatArray,
+    seg: int,
     p: int,
     normals: FloatArray,
     offsets: FloatArray,
@@ -107,28 +108,31 @@ def segment_distance(
     s0: FloatArray,
     s1: FloatArray,
 ) -> float:
-    """Signed distance (m, no radius) of the segment a–b to polytope p; s0, s1: scratch of one
-    entry per facet."""
+    """Signed distance (m, no radius) of the segment A[seg]–B[seg] to polytope p; s0, s1:
+    scratch of one entry per facet (rows, not views: a view per call cost its reference
+    counting)."""
+    a0, a1, a2 = A[seg, 0], A[seg, 1], A[seg, 2]
+    b0, b1, b2 = B[seg, 0], B[seg, 1], B[seg, 2]
     sol = bool(solid[p])
     d0 = _point_distance(
-        a[0], a[1], a[2], p, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv,
+        a0, a1, a2, p, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv,
         sol, s0,
     )  # fmt: skip
     d1 = _point_distance(
-        b[0], b[1], b[2], p, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv,
+        b0, b1, b2, p, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv,
         sol, s1,
     )  # fmt: skip
-    u0 = b[0] - a[0]
-    u1 = b[1] - a[1]
-    u2 = b[2] - a[2]
+    u0 = b0 - a0
+    u1 = b1 - a1
+    u2 = b2 - a2
     uu = u0 * u0 + u1 * u1 + u2 * u2
     uinv = 1.0 / uu if uu > 0.0 else 0.0
     # the polytope's vertices against the segment
     dv2 = np.inf
     for m in range(verts.shape[1]):
-        w0 = verts[p, m, 0] - a[0]
-        w1 = verts[p, m, 1] - a[1]
-        w2 = verts[p, m, 2] - a[2]
+        w0 = verts[p, m, 0] - a0
+        w1 = verts[p, m, 1] - a1
+        w2 = verts[p, m, 2] - a2
         t = min(max((w0 * u0 + w1 * u1 + w2 * u2) * uinv, 0.0), 1.0)
         r0 = w0 - t * u0
         r1 = w1 - t * u1
@@ -141,9 +145,9 @@ def segment_distance(
     ne = edge_a.shape[1]
     for k in range(ne):
         D = edge_d[p, k]
-        w0 = a[0] - edge_a[p, k, 0]
-        w1 = a[1] - edge_a[p, k, 1]
-        w2 = a[2] - edge_a[p, k, 2]
+        w0 = a0 - edge_a[p, k, 0]
+        w1 = a1 - edge_a[p, k, 1]
+        w2 = a2 - edge_a[p, k, 2]
         e = D[0] * D[0] + D[1] * D[1] + D[2] * D[2]
         bb = _dot3(u0, u1, u2, D)
         c = w0 * u0 + w1 * u1 + w2 * u2
@@ -193,8 +197,8 @@ def segment_distance(
             v = _dot3(c0, c1, c2, verts[p, m])
             vmax = max(vmax, v)
             vmin = min(vmin, v)
-        wa0 = _dot3(c0, c1, c2, a)
-        wa1 = _dot3(c0, c1, c2, b)
+        wa0 = c0 * a0 + c1 * a1 + c2 * a2
+        wa1 = c0 * b0 + c1 * b1 + c2 * b2
         depth = min(depth, vmax - min(wa0, wa1))
         depth = min(depth, -vmin + max(wa0, wa1))
         if not depth > 0.0:
@@ -205,9 +209,9 @@ def segment_distance(
     if not s0[0] * s1[0] < 0.0:
         return d_out
     tau = s0[0] / (s0[0] - s1[0])
-    x0 = a[0] + tau * u0
-    x1 = a[1] + tau * u1
-    x2 = a[2] + tau * u2
+    x0 = a0 + tau * u0
+    x1 = a1 + tau * u1
+    x2 = a2 + tau * u2
     for k in range(hp_normals.shape[2]):
         if _dot3(x0, x1, x2, hp_normals[p, 0, k]) - hp_offsets[p, 0, k] > 0.0:
             return d_out

@@ -360,7 +360,7 @@ def measured_cycles(
                 if not b - radius[sh] <= limit:
                     continue
             d = segment_distance(
-                A[sh], B[sh], k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
+                A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
                 edge_inv, verts, solid, flat, s0, s1,
             )  # fmt: skip
             d -= radius[sh]
