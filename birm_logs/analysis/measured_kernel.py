@@ -44,8 +44,9 @@ from birm_logs.analysis.clearance_kernel import segment_distance
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 
-# planner.jit types a compiled function as the Python one; the dispatcher holds it as py_func
-_chain_frames = njit_inline(chain_frames_into.py_func)  # type: ignore[attr-defined]
+# the dispatcher holds the Python function as py_func (none under NUMBA_DISABLE_JIT=1, where
+# chain_frames_into is that function)
+_chain_frames = njit_inline(getattr(chain_frames_into, "py_func", chain_frames_into))
 """`chain_frames_into` (its Python function, compiled again) inlined into the loop below: its
 call cost ~100 ns a cycle; the planner's compiled function is unchanged."""
 
