@@ -1,7 +1,9 @@
-"""The measured per-cycle quantities of a log's cycles table in one compiled loop over cycles:
-forward kinematics of the logged URDF's serial chain, the kinetic energy ½ q̇ᵀM(q)q̇ of the
-measured state, the end-effector position in the robot base, and the exact clearance (every
-collision capsule under the logged platform pose against every obstacle polytope).
+"""The measured per-cycle quantities of a log's cycles table in one compiled pass over the
+table's stacked columns: each cycle's validity (t, q, q̇ and the platform pose finite), forward
+kinematics of the logged URDF's serial chain, the kinetic energy ½ q̇ᵀM(q)q̇ of the measured
+state, the tracking error ‖x_ref − FK(q)‖ against the previous record's target, and the exact
+clearance (every collision capsule under the logged platform pose against every obstacle
+polytope). One pass: the joint frames serve all three, and no per-column temporaries are made.
 
 Why compiled: the reference (birm_logs/analysis/series.py) calls pinocchio four times per cycle
 from Python and the vectorised distances per chunk, ~40 µs per cycle; this is the same arithmetic
@@ -12,14 +14,22 @@ at a few hundred ns. What it computes, as the reference does:
 - K = Σ_bodies ½ (m |v_c|² + ωᵀ I_c ω), the body velocities from the joint axes: the same
   quadratic form as ½ q̇ᵀ M q̇ with pinocchio's CRBA M (model.inertias: mass, centre of mass and
   rotational inertia about it in the joint frame, fixed links already merged);
-- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it: lower bounds of every
-  shape × obstacle pair (its facet planes', and a ball's about an obstacle that is no solid), then
-  the pairs in increasing bound, computed exactly
-  (birm_logs/analysis/clearance_kernel.py) until a bound exceeds the best distance so far by
-  more than PRUNE_SLACK (no later pair can be the minimum). The reference keeps every pair within
-  the slack of its first pair's distance; both return the minimum over all pairs.
+- the tracking error as `birm_logs.analysis.series.tracking` gives it, to the bit (its sums in
+  numpy's order): FK moved by the platform pose, against the previous record's x_ref where the
+  step to it is no gap;
+- the clearance as `birm_logs.analysis.clearance.min_clearance` gives it, the minimum over
+  every shape × obstacle pair of their exact signed distance
+  (birm_logs/analysis/clearance_kernel.py), computed for fewer pairs: first the previous
+  cycle's nearest pair (on a trajectory, most often the nearest again; the first cycle's: any
+  pair), then each other pair
+  unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
+  (it cannot be the minimum): first the gap between the boxes about the segment and the
+  obstacle, then the facet planes' bound (and a ball's about an obstacle that is no solid). The
+  reference keeps every pair within the slack of its first pair's distance; both return the
+  minimum over all pairs, and the minimum of the same exact values is the same to the bit.
 
-tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12.
+tests/analysis/test_measured_kernel.py holds the results equal to the reference to 1e-12 (the
+tracking error to numpy's of the same FK bit for bit).
 """
 
 from __future__ import annotations
@@ -34,12 +44,18 @@ from birm_logs.analysis.clearance_kernel import segment_distance
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 
+# the dispatcher holds the Python function as py_func (none under NUMBA_DISABLE_JIT=1, where
+# chain_frames_into is that function)
+_chain_frames = njit_inline(getattr(chain_frames_into, "py_func", chain_frames_into))
+"""`chain_frames_into` (its Python function, compiled again) inlined into the loop below: its
+call cost ~100 ns a cycle; the planner's compiled function is unchanged."""
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 
-@njit
+@njit_inline
 def _kinetic_energy(
     dq: FloatArray,
     R: FloatArray,
@@ -108,16 +124,73 @@ def _world_point(
     s: int,
     Rb: FloatArray,
     pb: FloatArray,
-    c: int,
     tmp: FloatArray,
     out: FloatArray,
 ) -> None:
-    """out[s] = Rb[c] (R[j] x[s] + p[j]) + pb[c]: a point of joint j's frame in the world
+    """out[s] = Rb (R[j] x[s] + p[j]) + pb: a point of joint j's frame in the world
     (indexes, not array views: a view per point cost its reference counting)."""
     for i in range(3):
         tmp[i] = (R[j, i, 0] * x[s, 0] + R[j, i, 1] * x[s, 1] + R[j, i, 2] * x[s, 2]) + p[j, i]
     for i in range(3):
-        out[s, i] = (Rb[c, i, 0] * tmp[0] + Rb[c, i, 1] * tmp[1] + Rb[c, i, 2] * tmp[2]) + pb[c, i]
+        out[s, i] = (Rb[i, 0] * tmp[0] + Rb[i, 1] * tmp[1] + Rb[i, 2] * tmp[2]) + pb[i]
+
+
+@njit_inline
+def _cycle_state(
+    columns: FloatArray, c: int, n: int, q: FloatArray, dq: FloatArray, pose: FloatArray
+) -> bool:
+    """Cycle c's q, q̇ and platform pose out of the stacked columns (a pose that is all NaN:
+    a fixed robot, at the world origin); whether they and t are finite (`series.state_ok`)."""
+    ok = math.isfinite(columns[0, c])
+    for j in range(n):
+        q[j] = columns[1 + j, c]
+        dq[j] = columns[1 + n + j, c]
+        ok = ok and math.isfinite(q[j]) and math.isfinite(dq[j])
+    unset = True
+    at = 4 + 2 * n
+    for i in range(7):
+        pose[i] = columns[at + i, c]
+        unset = unset and math.isnan(pose[i])
+    if unset:
+        for i in range(7):
+            pose[i] = 0.0
+        pose[6] = 1.0
+    for i in range(7):
+        ok = ok and math.isfinite(pose[i])
+    return ok
+
+
+@njit_inline
+def _base_rotation(pose: FloatArray, Rb: FloatArray) -> None:
+    """The platform's rotation from its quaternion xyzw (`planner.robot.quaternion`'s
+    rotation_entries, the same products in the same order)."""
+    x, y, z, w = pose[3], pose[4], pose[5], pose[6]
+    Rb[0, 0] = 1 - 2 * (y * y + z * z)
+    Rb[0, 1] = 2 * (x * y - z * w)
+    Rb[0, 2] = 2 * (x * z + y * w)
+    Rb[1, 0] = 2 * (x * y + z * w)
+    Rb[1, 1] = 1 - 2 * (x * x + z * z)
+    Rb[1, 2] = 2 * (y * z - x * w)
+    Rb[2, 0] = 2 * (x * z - y * w)
+    Rb[2, 1] = 2 * (y * z + x * w)
+    Rb[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit_inline
+def _tracking_error(
+    columns: FloatArray, c: int, n: int, Rb: FloatArray, pose: FloatArray, x_base: FloatArray
+) -> float:
+    """‖x_ref(t_c) − x_world‖, x_ref(t_c) the previous record's target, x_world the end
+    effector moved by the platform pose; in the order numpy's `series.tracking` sums them (its
+    einsum over j adds terms 0 and 2 in one SIMD lane, then term 1; the norm adds left to
+    right), so the column is the reference's to the bit."""
+    at = 1 + 2 * n
+    d2 = 0.0
+    for i in range(3):
+        xw = ((Rb[i, 0] * x_base[0] + Rb[i, 2] * x_base[2]) + Rb[i, 1] * x_base[1]) + pose[i]
+        d = columns[at + i, c - 1] - xw
+        d2 = d * d if i == 0 else d2 + d * d
+    return math.sqrt(d2)
 
 
 @njit_inline
@@ -141,35 +214,84 @@ def _sphere_bound(A: FloatArray, B: FloatArray, s: int, centre: FloatArray, k: i
     return math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
 
+@njit_inline
+def _boxes_apart(
+    A: FloatArray, B: FloatArray, s: int, lo: FloatArray, hi: FloatArray, k: int, limit: float
+) -> bool:
+    """Whether the box about segment A_s B_s and polytope k's box (lo[k], hi[k], of its extreme
+    points) are more than ``limit`` apart: then the segment is, too (disjoint boxes bound the
+    distance of what they hold from below; touching ones say nothing, not even of a
+    penetration)."""
+    g2 = 0.0
+    for i in range(3):
+        a, b = A[s, i], B[s, i]
+        g = max(lo[k, i] - max(a, b), min(a, b) - hi[k, i])
+        if g > 0.0:
+            g2 += g * g
+    return g2 > 0.0 and (limit < 0.0 or g2 > limit * limit)
+
+
+@njit_inline
+def _pair_bound(
+    A: FloatArray,
+    B: FloatArray,
+    s: int,
+    k: int,
+    solid: BoolArray,
+    lb_normals: FloatArray,
+    lb_offsets: FloatArray,
+    lb_none: BoolArray,
+    centre: FloatArray,
+    ball: FloatArray,
+) -> float:
+    """A lower bound on the signed distance of segment A_s B_s to polytope k: the larger of its
+    facet planes' (what bounds a box) and, for an obstacle that is no solid, a ball's about it
+    (what bounds a flat polygon in its plane; for a box the planes' bound is the tighter one
+    where it matters)."""
+    best = -np.inf if solid[k] else _sphere_bound(A, B, s, centre, k) - ball[k]
+    if lb_none[k]:
+        return best
+    for f in range(lb_normals.shape[1]):
+        va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]
+        va = va + A[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+        vb = B[s, 0] * lb_normals[k, f, 0] + B[s, 1] * lb_normals[k, f, 1]
+        vb = vb + B[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
+        best = max(best, min(va, vb))
+    return best
+
+
 @njit
 def measured_cycles(
-    q: FloatArray,
-    dq: FloatArray,
-    base_R: FloatArray,
-    base_p: FloatArray,
-    valid: BoolArray,
+    columns: FloatArray,
+    index: IntArray,
+    gap: tuple[float, float],
     chain: tuple[IntArray, FloatArray, FloatArray, FloatArray, BoolArray, BoolArray],
     bodies: tuple[FloatArray, FloatArray, FloatArray],
     ee_joint: int,
     ee_p: FloatArray,
     shapes: tuple[IntArray, FloatArray, FloatArray, FloatArray],
     polys: tuple[Any, ...],
-    bounds: tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray],
+    bounds: tuple[
+        FloatArray, FloatArray, BoolArray, FloatArray, FloatArray, FloatArray, FloatArray
+    ],
     prune_slack: float,
     ke: FloatArray,
-    x_base: FloatArray,
+    tracking_error: FloatArray,
     clearance: FloatArray,
 ) -> bool:
-    """For every valid cycle k: ke[k], x_base[k] (the end effector in the base frame) and
-    clearance[k] (inf when there is nothing to measure); invalid cycles are left as they are.
+    """ke[k], tracking_error[k] and clearance[k] (inf when there is nothing to measure) of
+    every cycle k, NaN where undefined: a cycle whose t, q, q̇ or platform pose is not finite;
+    for the tracking error also the first cycle and one after a gap (index step ≠ 1 or a time
+    step off Δt by more than the tolerance: gap = (Δt, tolerance in s)). ``columns``: the
+    stacked float columns t, q_0…, dq_0…, x_ref_0…2, base_pose_0…6 (one row each, N cycles).
     False when a capsule end point is not finite (the reference refuses such a cycle)."""
     parent, place_R, place_p, axis, prismatic, support = chain
     mass, lever, inertia = bodies
     shape_joint, shape_a, shape_b, radius = shapes
-    # normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat
-    normals, solid = polys[0], polys[8]
-    lb_normals, lb_offsets, lb_none, centre, ball = bounds
-    n = q.shape[1]
+    normals, offsets, hp_normals, hp_offsets, edge_a, edge_d, edge_inv, verts, solid, flat = polys
+    lb_normals, lb_offsets, lb_none, centre, ball, box_lo, box_hi = bounds
+    dt, gap_tol = gap
+    n = axis.shape[0]
     S = radius.shape[0]
     P = solid.shape[0]
     R = np.empty((n, 3, 3))
@@ -177,71 +299,75 @@ def measured_cycles(
     Mx = np.empty((3, 3))
     L = np.empty((3, 3))
     lp = np.empty(3)
+    q = np.empty(n)
+    dq = np.empty(n)
+    pose = np.empty(7)
+    Rb = np.empty((3, 3))
+    x_base = np.empty(3)
     A = np.empty((S, 3))
     B = np.empty((S, 3))
-    lb = np.empty(S * P)
     s0 = np.empty(normals.shape[1])
     s1 = np.empty(normals.shape[1])
     tmp = np.empty(3)
     axes = np.empty((n, 3))
-    order = np.empty(S * P, np.int64)
-    for c in range(q.shape[0]):
-        if not valid[c]:
+    nearest = 0  # the previous cycle's nearest pair (s·P + k)
+    prev_ok = False
+    for c in range(columns.shape[1]):
+        ok = _cycle_state(columns, c, n, q, dq, pose)
+        step_ok = ok and prev_ok and index[c] - index[c - 1] == 1
+        step_ok = step_ok and abs((columns[0, c] - columns[0, c - 1]) - dt) <= gap_tol
+        prev_ok = ok
+        if not ok:
+            ke[c] = np.nan
+            tracking_error[c] = np.nan
+            clearance[c] = np.nan
             continue
-        chain_frames_into(q[c], parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
-        ke[c] = _kinetic_energy(dq[c], R, p, axis, prismatic, support, mass, lever, inertia, axes)
+        _base_rotation(pose, Rb)
+        _chain_frames(q, parent, place_R, place_p, axis, prismatic, R, p, Mx, L, lp)
+        ke[c] = _kinetic_energy(dq, R, p, axis, prismatic, support, mass, lever, inertia, axes)
         for i in range(3):
             if ee_joint < 0:
-                x_base[c, i] = ee_p[i]
+                x_base[i] = ee_p[i]
             else:
-                x_base[c, i] = (
+                x_base[i] = (
                     R[ee_joint, i, 0] * ee_p[0]
                     + R[ee_joint, i, 1] * ee_p[1]
                     + R[ee_joint, i, 2] * ee_p[2]
                     + p[ee_joint, i]
                 )
+        tracking_error[c] = _tracking_error(columns, c, n, Rb, pose, x_base) if step_ok else np.nan
         if S == 0 or P == 0:
             clearance[c] = np.inf
             continue
         for s in range(S):
             j = shape_joint[s]
-            _world_point(R, p, j, shape_a, s, base_R, base_p, c, tmp, A)
-            _world_point(R, p, j, shape_b, s, base_R, base_p, c, tmp, B)
+            _world_point(R, p, j, shape_a, s, Rb, pose, tmp, A)
+            _world_point(R, p, j, shape_b, s, Rb, pose, tmp, B)
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False
-        for s in range(S):
-            for k in range(P):
-                # the larger of two lower bounds: its facet planes (what bounds a box) and, for
-                # an obstacle that is no solid, a ball about it (what bounds a flat polygon in
-                # its plane; for a box the planes' bound is the tighter one where it matters)
-                best = -np.inf if solid[k] else _sphere_bound(A, B, s, centre, k) - ball[k]
-                if lb_none[k]:
-                    lb[s * P + k] = best - radius[s]
-                    continue
-                for f in range(lb_normals.shape[1]):
-                    va = A[s, 0] * lb_normals[k, f, 0] + A[s, 1] * lb_normals[k, f, 1]
-                    va = va + A[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
-                    vb = B[s, 0] * lb_normals[k, f, 0] + B[s, 1] * lb_normals[k, f, 1]
-                    vb = vb + B[s, 2] * lb_normals[k, f, 2] - lb_offsets[k, f]
-                    best = max(best, min(va, vb))
-                lb[s * P + k] = best - radius[s]
-        # pairs by increasing bound; one whose bound exceeds the best distance so far by more
-        # than the slack cannot be the minimum, nor can any after it
-        for i in range(S * P):
-            order[i] = i
-            r = i
-            while r > 0 and lb[order[r - 1]] > lb[i]:
-                order[r] = order[r - 1]
-                r -= 1
-            order[r] = i
+        # the pairs from the previous cycle's nearest on (the first cycle's: pair 0), the
+        # first computed exactly: it bounds the minimum from above; each other one unless a
+        # bound shows that it exceeds the best distance so far by more than the slack, so it
+        # cannot be the minimum (disjoint boxes at that distance; the pair's own bound)
+        first = nearest
         out_d = np.inf
         for r in range(S * P):
-            i = order[r]
-            if r > 0 and not lb[i] <= out_d + prune_slack:
-                break
-            d = segment_distance(A[i // P], B[i // P], i % P, *polys, s0, s1)  # type: ignore[call-arg]
-            d -= radius[i // P]
-            out_d = min(out_d, d)
+            i = (first + r) % (S * P)
+            sh, k = i // P, i % P
+            if r > 0:
+                limit = out_d + prune_slack
+                if _boxes_apart(A, B, sh, box_lo, box_hi, k, limit + radius[sh]):
+                    continue
+                b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
+                if not b - radius[sh] <= limit:
+                    continue
+            d = segment_distance(
+                A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
+                edge_inv, verts, solid, flat, s0, s1,
+            )  # fmt: skip
+            d -= radius[sh]
+            if r == 0 or d < out_d:
+                out_d, nearest = d, i
         clearance[c] = out_d
     return True

@@ -42,7 +42,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_logs import birm_write, plain_read
 
 import birm_logs
+from birm_logs.analysis.cycle_table import clear_run_cache
 from birm_logs.analysis.logged_model import logged_model
+from birm_logs.analysis.measured_columns import clear_model_cache
 from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
@@ -75,6 +77,14 @@ buffers): the floor as the reader does it, plus finding the messages in each chu
 PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
+FIRST_READ = "read_cycles_arrow, first read"
+"""`read_cycles_arrow` with what the process keeps forgotten (`clear_model_cache`,
+`clear_run_cache`): the first read of a log of its robot and obstacles in a process, which
+parses the run description and builds the model."""
+OTHER_LOG = "read_cycles_arrow, other log"
+"""`read_cycles_arrow` with the kept run descriptions forgotten, the model kept: a log of a
+robot and obstacles already read (a fleet's next log: its run description is its own); the
+read_cycles_arrow row reads the same log again (both kept)."""
 COMPRESSIONS = (COMPRESSION, *(c for c in Compression.ALL if c != COMPRESSION))
 """Each log is written with the default compression first, then with the others."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
@@ -182,6 +192,15 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     def logged() -> None:
         logged_cycles_arrow(path)
 
+    def first_read() -> None:
+        clear_model_cache()
+        clear_run_cache()
+        birm_logs.read_cycles_arrow(path)
+
+    def other_log() -> None:
+        clear_run_cache()
+        birm_logs.read_cycles_arrow(path)
+
     row: dict[str, Any] = {
         "log": path.name,
         "compression": chunks[0].compression if chunks else "",
@@ -199,6 +218,8 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
         (PER_LOG, run_model),
         (LOGGED, logged),
         ("read_cycles_arrow", arrow),
+        (FIRST_READ, first_read),
+        (OTHER_LOG, other_log),
     ):
         row[name] = _cpu(fn, repeat)
     if plain:
@@ -266,16 +287,21 @@ def run(cycles: int, sim_cycles: int, repeat: int) -> dict[str, Any]:
                     }
                 )
             continue  # the issue's target is read on the logs the recorder writes by default
-        us = arrow / r["cycles"] * 1e6
-        targets.append(
-            {
-                "name": f"read {r['log']}: read_cycles_arrow µs/cycle (CPU) "
-                "[issue 18: >= 1M cycles/s]",
-                "value": us,
-                "limit": 1e6 / TARGET_CYCLES_PER_S,
-                "met": bool(us <= 1e6 / TARGET_CYCLES_PER_S),
-            }
-        )
+        for key, what in (
+            ("read_cycles_arrow", ""),
+            (FIRST_READ, ", first read of its robot"),
+            (OTHER_LOG, ", another log of a robot read"),
+        ):
+            us = r[key] / r["cycles"] * 1e6
+            targets.append(
+                {
+                    "name": f"read {r['log']}: read_cycles_arrow{what} µs/cycle (CPU) "
+                    "[issue 18: >= 1M cycles/s]",
+                    "value": us,
+                    "limit": 1e6 / TARGET_CYCLES_PER_S,
+                    "met": bool(us <= 1e6 / TARGET_CYCLES_PER_S),
+                }
+            )
     return {
         "bench": "read",
         "config": {"repeat": repeat, "load_average": load},
@@ -294,7 +320,9 @@ def above_floor(r: dict[str, Any]) -> str:
         f"{floor:.2f} µs/cycle: read_cycles_arrow is {read / floor:.2f}x it, {read - floor:.2f}"
         f" µs above: the reader's chunk loop {us[CHUNKS] - floor:+.2f}, parsing and Arrow "
         f"{logged - us[CHUNKS]:.2f}, the measured columns and timestamps {read - logged:.2f} "
-        f"(of which the per-log model {us[PER_LOG]:.2f}); 1 µs/cycle is {1 / floor:.2f}x the floor"
+        f"(the same log read again: its run description and model kept; another log of the "
+        f"robot reads at {us[OTHER_LOG]:.2f} µs/cycle, a first read at {us[FIRST_READ]:.2f}, "
+        f"the per-log model alone {us[PER_LOG]:.2f}); 1 µs/cycle is {1 / floor:.2f}x the floor"
     )
 
 
@@ -322,6 +350,8 @@ def print_report(res: dict[str, Any]) -> None:
             PER_LOG,
             LOGGED,
             "read_cycles_arrow",
+            FIRST_READ,
+            OTHER_LOG,
             "plain decode loop",
         ):
             if key in r:
