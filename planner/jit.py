@@ -94,3 +94,70 @@ class BoundKernel:
     def __reduce__(self) -> tuple[Any, ...]:
         # a copy or a pickle (a planner sent to a worker) resolves its own entry point
         return (BoundKernel, (self._dispatcher, self._vectors))
+
+
+def _holds_no_reference(ty: Any) -> bool:
+    """Arrays, numbers, bools, None, and tuples of those: what `unowned` can copy."""
+    from numba.core import types
+
+    if isinstance(ty, types.Array):
+        return True
+    if isinstance(ty, types.BaseTuple):
+        return all(_holds_no_reference(t) for t in cast(Any, ty).types)
+    return isinstance(ty, (types.Number, types.Boolean, types.NoneType))
+
+
+def _unowned_value(context: Any, builder: Any, ty: Any, value: Any) -> Any:
+    from numba.core import cgutils, types
+
+    if isinstance(ty, types.Array):
+        src = context.make_array(ty)(context, builder, value=value)
+        dst = context.make_array(ty)(context, builder)
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        for field in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(dst, field, getattr(src, field))
+        return dst._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        items = [
+            _unowned_value(context, builder, t, builder.extract_value(value, i))
+            for i, t in enumerate(cast(Any, ty).types)
+        ]
+        return context.make_tuple(builder, ty, items)
+    return value
+
+
+def _unowned_intrinsic() -> Any:
+    from numba.core import config
+    from numba.extending import intrinsic
+
+    if getattr(config, "DISABLE_JIT", False):  # plain Python: the value itself
+        return lambda value: value
+
+    @intrinsic
+    def unowned(typingctx: Any, value: Any) -> Any:
+        if not _holds_no_reference(value):
+            return None
+
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            return _unowned_value(context, builder, sig.args[0], args[0])
+
+        return value(value), codegen
+
+    return unowned
+
+
+unowned = _unowned_intrinsic()
+"""In compiled code, `unowned(x)`: the array x (or every array of the tuple x, nested tuples
+and namedtuples included) as a view of the same memory that holds no reference to it (no
+meminfo, as `numba.carray` makes; the same numba type, so callees compile once for both).
+
+Why: numba counts references with atomic operations, one increment at a compiled call's entry
+and one decrement at its exits for every array it is given (a tuple of 30 arrays: 60), and its
+pruning pass cannot remove them from a function with early returns and variables that die
+midway. On a view without meminfo those updates are a null test. A block loop that calls the
+per-cycle kernels thousands of times hands them such views.
+
+Safety: the views must not outlive the arrays' owner. Use it only on a function's own arguments
+(its caller holds them until it returns), never on an array made in the same function, and never
+return such a view to Python."""

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit
+from planner.jit import njit, unowned
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, solve_cycle
 from planner.planners.ke_qp_parts import cycle_setup
 from planner.robot.chain_frames import chain_frames_into
@@ -46,16 +46,41 @@ def open_loop_block(
     acceleration band (centred on the measured q̇); `prev_pose` the pose of the cycle before the
     block, used when `first_has_prev`. `out`: `ke_qp_kernel.block_out` for N cycles. Returns how
     many cycles were done."""
-    N, n = q.shape
-    max_rows = out[7].shape[1]
-    work = cycle_work(n, max_rows)
+    work = cycle_work(q.shape[1], out[7].shape[1])
+    return _block_cycles(
+        (q, dq, x_ref, xdot_ref, pose, prev_pose, M), first_has_prev, model, cycle, collision,
+        settings_address, check_tol, relax_weight, work, out,
+    )  # fmt: skip
+
+
+@njit
+def _block_cycles(
+    states: tuple[Any, ...],
+    first_has_prev: bool,
+    model: tuple[Any, ...],
+    cycle: tuple[Any, ...],
+    collision: tuple[Any, ...],
+    settings_address: int,
+    check_tol: float,
+    relax_weight: float,
+    work: tuple[Any, ...],
+    out: tuple[Any, ...],
+) -> int:
+    """`open_loop_block`'s loop, over its arrays and `ke_qp_kernel.cycle_work`'s.
+
+    The loop calls `ke_qp_cycle`'s two halves itself, on the tables unpacked once per block, and
+    hands them `unowned` views (planner/jit.py): a compiled call updates the reference count of
+    every array it is given, atomically, on entry and on exit (~150 arrays a cycle for the two
+    halves), and on those views an update is a null test. The views point into this function's
+    arguments, which the caller holds until it returns."""
+    q, dq, x_ref, xdot_ref, pose, prev_pose, M = unowned(states)
+    model, cycle, collision = unowned((model, cycle, collision))
+    work, out = unowned((work, out))
+    N = q.shape[0]
     scratch = work[18]
     code = out[0]
     count = 0
     for k in range(N):
-        # `ke_qp_cycle`'s two halves called from here, on the tables unpacked once per block:
-        # a compiled call costs a reference-count update per array it is given (~100 for
-        # ke_qp_cycle), and what this loop passes on is held once, by this call
         has_prev = first_has_prev if k == 0 else True
         before = prev_pose if k == 0 else pose[k - 1]
         H = M[k]
