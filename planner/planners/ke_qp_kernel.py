@@ -40,6 +40,7 @@ from planner.planners.ke_qp_parts import (
     write_command,
 )
 from planner.qp.solvers.daqp_direct import RESULT_WORDS, quadprog
+from planner.qp.solvers.daqp_workspace import WORKSPACE_WORDS
 from planner.qp.solvers.residuals import ACTIVE_TOL, point_residuals_into
 
 FloatArray = NDArray[np.float64]
@@ -96,6 +97,7 @@ def cycle_work(n: int, max_rows: int) -> tuple[Any, ...]:
         np.empty(2 * n + max_rows, dtype=np.bool_),  # point_residuals_into's flags
         np.zeros(2, dtype=np.int64),  # the clock's timespec
         np.empty(2 * n + max_rows, dtype=np.int64),  # a relaxed QP's active set
+        np.zeros(WORKSPACE_WORDS, dtype=np.int64),  # a daqp workspace, when a block sets one up
     )
 
 
@@ -145,7 +147,7 @@ def _solve_relaxed(
     _, _, _, problem, result, xs, lam, _, _, _, _, Hr, fr, bu_all, bl_all, sense_all, J0, x0 = work[
         :18
     ]
-    flags, active = work[19], work[21]
+    flags, active, workspace = work[19], work[21], work[22]
     n = H.shape[0]
     p = G.shape[0]
     relaxed_cost(H, J, xt, w, Hr, fr)
@@ -171,6 +173,7 @@ def _solve_relaxed(
         lam[: n + p],
         problem,
         result,
+        workspace,
     )
     if (flag != 1 and flag != 2) or not _finite(xs):
         return False, 0, 0.0, active[:0]
@@ -226,6 +229,7 @@ def solve_task_qp(
         lam[: n + m + p],
         problem,
         result,
+        work[22],
     )
 
 

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from planner.jit import njit, unowned
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, solve_cycle
 from planner.planners.ke_qp_parts import cycle_setup
+from planner.qp.solvers.daqp_workspace import workspace_free, workspace_setup
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.chain_mass import mass_matrix_into
 
@@ -76,10 +77,13 @@ def _block_cycles(
     q, dq, x_ref, xdot_ref, pose, prev_pose, M = unowned(states)
     model, cycle, collision = unowned((model, cycle, collision))
     work, out = unowned((work, out))
-    N = q.shape[0]
+    N, n = q.shape
     scratch = work[18]
     code = out[0]
     count = 0
+    # one daqp workspace for the block's QPs (the largest: n bounds, 3 task rows, every damper
+    # row), each solved from the state daqp_quadprog gives it (daqp_workspace.py)
+    workspace_setup(work[22], n, work[8].shape[0], settings_address)
     for k in range(N):
         has_prev = first_has_prev if k == 0 else True
         before = prev_pose if k == 0 else pose[k - 1]
@@ -97,6 +101,7 @@ def _block_cycles(
         )  # fmt: skip
         if done != NOT_DONE:
             count += 1
+    workspace_free(work[22])
     return count
 
 

@@ -20,7 +20,7 @@ from planner.planners import open_loop
 from planner.planners.cycle_record import CycleRecord
 from planner.planners.open_loop import RecordedStates, batchable, open_loop_records
 from planner.planners.registry import make_planner
-from planner.qp.solvers import daqp_direct
+from planner.qp.solvers import daqp_direct, daqp_workspace
 from planner.world.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -168,9 +168,11 @@ def test_planners_with_memory_go_cycle_by_cycle() -> None:
 
 
 def test_daqp_entry_point_equals_the_wrapper() -> None:
-    """Random QPs of the planner's shape (5 variables, 3 equalities, bounds, 0–12 rows), feasible
-    and not: the same exit flag and iteration count, and at an optimum the same point and
-    multipliers, bit for bit."""
+    """Random QPs of the planner's shapes (5 variables, bounds, 0–12 rows; 3 equalities, or none
+    as the relaxed QPs), feasible and not: the same exit flag and iteration count, and at an
+    optimum the same point and multipliers, bit for bit. Each QP twice: by `daqp_quadprog`,
+    and in one workspace kept for all of them (daqp_workspace.py), so a QP's state left in it
+    would show in the next."""
     rng = np.random.default_rng(7)
     settings = {"primal_tol": 1e-9, "eq_reduction": 1}
     st = daqp_direct.settings_struct(settings)
@@ -179,29 +181,43 @@ def test_daqp_entry_point_equals_the_wrapper() -> None:
     address = ctypes.addressof(st)
     problem = np.zeros(daqp_direct.PROBLEM_WORDS, dtype=np.int64)
     result = np.zeros(daqp_direct.RESULT_WORDS, dtype=np.int64)
+    none = np.zeros(daqp_workspace.WORKSPACE_WORDS, dtype=np.int64)
+    kept = np.zeros(daqp_workspace.WORKSPACE_WORDS, dtype=np.int64)
+    daqp_workspace.workspace_setup(kept, 5, 5 + 3 + 12, address)
     flags = set()
-    for trial in range(300):
-        n, p = 5, int(rng.integers(0, 13))
-        B = rng.normal(size=(n, n))
-        H = B @ B.T + 0.1 * np.eye(n)
-        A = np.ascontiguousarray(rng.normal(size=(3 + p, n)))
-        xdot = rng.normal(size=3) * (0.1 if trial % 3 else 3.0)
-        bu = np.concatenate((np.full(n, 1.0), xdot, rng.normal(size=p)))
-        bl = np.concatenate((np.full(n, -1.0), xdot, np.full(p, -1e30)))
-        sense = np.zeros(n + 3 + p, dtype=np.intc)
-        sense[n : n + 3] = 5
-        f = np.zeros(n)
-        x_ref, _, flag_ref, info = daqp.solve(H, f, A, bu, bl, sense, **settings)
-        x = np.empty(n)
-        lam = np.empty(n + 3 + p)
-        flag, iters = daqp_direct.quadprog(
-            H, f, A, bu, bl, sense, n, address, x, lam, problem, result
-        )
-        flags.add(flag)
-        assert (flag, iters) == (flag_ref, info["iterations"])
-        if flag in (1, 2):  # otherwise daqp leaves x and lam unwritten (np.empty in both)
-            np.testing.assert_array_equal(x, x_ref)
-            np.testing.assert_array_equal(lam, info["lam"])
+    try:
+        for trial in range(400):
+            n, p = 5, int(rng.integers(0, 13))
+            e = 0 if trial % 4 == 3 else 3  # a relaxed QP: no equalities
+            B = rng.normal(size=(n, n))
+            H = B @ B.T + 0.1 * np.eye(n)
+            A = np.ascontiguousarray(rng.normal(size=(e + p, n)))
+            xdot = rng.normal(size=e) * (0.1 if trial % 3 else 3.0)
+            bu = np.concatenate((np.full(n, 1.0), xdot, rng.normal(size=p)))
+            bl = np.concatenate((np.full(n, -1.0), xdot, np.full(p, -1e30)))
+            sense = np.zeros(n + e + p, dtype=np.intc)
+            sense[n : n + e] = 5
+            f = np.zeros(n) if e else rng.normal(size=n)
+            x_ref, _, flag_ref, info = daqp.solve(H, f, A, bu, bl, sense, **settings)
+            for workspace in (none, kept):
+                x = np.empty(n)
+                lam = np.empty(n + e + p)
+                flag, iters = daqp_direct.quadprog(
+                    H, f, A, bu, bl, sense, n, address, x, lam, problem, result, workspace
+                )
+                flags.add(flag)
+                assert (flag, iters) == (flag_ref, info["iterations"]), trial
+                if flag in (1, 2):  # otherwise daqp leaves x and lam unwritten
+                    np.testing.assert_array_equal(x, x_ref)
+                    np.testing.assert_array_equal(lam, info["lam"])
+            # the kept workspace did solve it (quadprog falls back when it cannot)
+            result[2:] = 0
+            assert daqp_workspace.solve_in_workspace(
+                kept, n, n, sense, problem.ctypes.data, result.ctypes.data, result
+            )
+            assert (np.int32(result[4] & 0xFFFFFFFF), result[4] >> 32) == (flag_ref, iters)
+    finally:
+        daqp_workspace.workspace_free(kept)
     assert 1 in flags and -1 in flags
 
 

@@ -9,7 +9,9 @@ holds a whole recorded log to that).
 The three C structs are laid out by hand (`DAQPProblem`, `DAQPSettings`, `DAQPResult` of the
 installed daqp's csrc/include/types.h and api.h). They are checked against the daqp versions read
 (`LAYOUT_VERSIONS`); for any other version `available()` is False and the callers keep the
-wrapper, so a changed layout can never be misread.
+wrapper, so a changed layout can never be misread. A block of QPs can also be solved in one
+workspace kept for all of them, with `daqp_quadprog`'s results (daqp_workspace.py, whose
+struct `available()` also checks against the library).
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from numba import types
 from numpy.typing import NDArray
 
 from planner.jit import njit_inline
+from planner.qp.solvers import daqp_workspace
+from planner.qp.solvers.daqp_workspace import solve_in_workspace
 
 FloatArray = NDArray[np.float64]
 
@@ -69,21 +73,30 @@ solve_time, setup_time."""
 
 
 @cache
-def _entry() -> int:
-    """Address of `daqp_quadprog` in the loaded daqp extension, 0 when it cannot be used."""
+def _library() -> ctypes.CDLL | None:
+    """The loaded daqp extension when its structs are the ones laid out here and in
+    daqp_workspace.py (checked against the library), else None."""
     try:
         import daqp
 
         if metadata.version("daqp") not in LAYOUT_VERSIONS:
-            return 0
+            return None
         lib = ctypes.CDLL(str(daqp.__file__))
-        return int(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value or 0)
+        if not daqp_workspace.layout_ok(lib, _Settings()):
+            return None
+        return lib
     except (ImportError, OSError, AttributeError, metadata.PackageNotFoundError):
-        return 0
+        return None
+
+
+def _entry() -> int:
+    """Address of `daqp_quadprog` in the loaded daqp extension, 0 when it cannot be used."""
+    lib = _library()
+    return 0 if lib is None else int(ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value or 0)
 
 
 def available() -> bool:
-    """The C entry point is there and its structs are the ones laid out here."""
+    """The C entry points are there and their structs are the ones laid out here."""
     return _entry() != 0
 
 
@@ -117,8 +130,10 @@ which the x86-64 and AArch64 C ABIs pass as they pass pointers."""
 
 def _register() -> None:
     address = _entry()
-    if address:
+    lib = _library()
+    if address and lib is not None:
         llvm.add_symbol(_SYMBOL, address)
+        daqp_workspace.register(lib)
 
 
 _register()
@@ -138,12 +153,15 @@ def quadprog(
     lam: FloatArray,
     problem: NDArray[np.int64],
     result: NDArray[np.int64],
+    workspace: NDArray[np.int64],
 ) -> tuple[int, int]:
     """One `daqp_quadprog` call (requires `available()`), with the inputs as `daqp.solve`
     passes them: H (n, n), A (rows, n) C-contiguous, bupper / blower / sense (intc) of length
     m = n + rows, the first n entries simple bounds; `settings_address` of `settings_struct`;
-    `problem` (PROBLEM_WORDS,) and `result` (RESULT_WORDS,) int64 scratch. Writes x (n,) and
-    lam (m,); returns (exit flag, iterations)."""
+    `problem` (PROBLEM_WORDS,) and `result` (RESULT_WORDS,) int64 scratch; `workspace`
+    (daqp_workspace.WORKSPACE_WORDS,) int64: solved there when it is set up for this problem
+    (`daqp_workspace.workspace_setup`, the same results), by `daqp_quadprog` otherwise. Writes
+    x (n,) and lam (m,); returns (exit flag, iterations)."""
     m = bupper.shape[0]
     problem[0] = n | (m << 32)
     problem[1] = n
@@ -159,7 +177,9 @@ def quadprog(
     result[1] = lam.ctypes.data
     for i in range(2, RESULT_WORDS):
         result[i] = 0
-    _quadprog_c(result.ctypes.data, problem.ctypes.data, settings_address)
+    result_address = result.ctypes.data
+    if not solve_in_workspace(workspace, n, n, sense, problem.ctypes.data, result_address, result):
+        _quadprog_c(result_address, problem.ctypes.data, settings_address)
     word = result[4]
     flag = np.int32(word & 0xFFFFFFFF)
     iters = np.int32((word >> 32) & 0xFFFFFFFF)
