@@ -3,7 +3,8 @@ one Python object per cycle, their fields on first access.
 
 A record's fields are views of the block's arrays and scalars of its bulk lists, as the records
 made field by field were; what waits for the first access is building them (a 28-entry dict and
-13 views: ~4 µs of a ~25 µs cycle, where the whole solve costs ~13 µs). A consumer that reads
+13 views: ~4 µs of a ~25 µs cycle, where the whole solve costs ~13 µs), and the block's bulk
+lists, made when its first record is read (~0.2 µs a cycle). A consumer that reads
 every field (the recorder) pays that cost then, once per record; one that reads a few fields
 of some records (an analysis of the commands) pays for what it reads.
 
@@ -57,7 +58,9 @@ class SolvedBlock:
 
     __slots__ = (
         "_arrays",
+        "_codes",
         "_fixed",
+        "_listed",
         "_no_b",
         "_no_rows",
         "_plain_defaults",
@@ -98,34 +101,43 @@ class SolvedBlock:
             out[7],
             out[14],
         )
-        # scalars taken now, in bulk (as the eager records took them when made)
-        self._scalars = (
-            states.t[s].tolist(),
-            states.index[s].tolist(),
-            out[0].tolist(),  # code
-            out[6].tolist(),  # n_rows
-            out[8].tolist(),  # row_set
-            out[12].tolist(),  # min_clr
-            out[13].tolist(),  # n_active
-            out[15].tolist(),  # iterations
-            out[16].tolist(),  # residual
-            out[17].tolist(),  # kinetic_energy
-            (out[18] * 1e-9).tolist(),  # solve time (s)
+        self._codes: list[int] = out[0].tolist()
+        # the scalar fields' columns, made Python lists in bulk when a record of the block is
+        # first read (as the eager records took them), not for a consumer that reads none
+        self._scalars: tuple[Any, ...] = (
+            states.t[s],
+            states.index[s],
+            out[6],  # n_rows
+            out[8],  # row_set
+            out[12],  # min_clr
+            out[13],  # n_active
+            out[15],  # iterations
+            out[16],  # residual
+            out[17],  # kinetic_energy
+            out[18],  # solve time (ns)
         )
+        self._listed = False
         self._plain_defaults = _PLAIN_DEFAULTS
 
     @property
     def codes(self) -> list[int]:
         """`ke_qp_kernel` code of every cycle of the block (NOT_DONE: not solved here)."""
-        codes: list[int] = self._scalars[2]
-        return codes
+        return self._codes
+
+    def _scalar_lists(self) -> tuple[Any, ...]:
+        if not self._listed:
+            *columns, solve_ns = self._scalars
+            self._scalars = (*(c.tolist() for c in columns), (solve_ns * 1e-9).tolist())
+            self._listed = True
+        return self._scalars
 
     def values(self, j: int) -> dict[str, Any]:
         """Every field of cycle j's record (a new dict; arrays are views of the block's)."""
         q, dq, x_ref, xdot_ref, pose, dq_cmd, lo, hi, x, xt, G, h, d, row_idx, active = self._arrays
-        t, index, code, n_rows, row_set, min_clr, n_active, iters, residual, ke, solve_s = (
-            self._scalars
+        t, index, n_rows, row_set, min_clr, n_active, iters, residual, ke, solve_s = (
+            self._scalar_lists()
         )
+        code = self._codes
         r = n_rows[j]
         cache = self._row_names
         hit = None if cache is None else cache.get(row_set[j])
