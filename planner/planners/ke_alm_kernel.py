@@ -110,8 +110,8 @@ def ke_alm_cycle(
     code = out[0]
     code[k] = NOT_DONE
     ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
-        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision, scratch,
-        out, k,
+        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, np.bool_(False), model, cycle,
+        collision, scratch, out, k,
     )  # fmt: skip
     if not ready:
         return NOT_DONE, 0, 0, 0.0

@@ -138,6 +138,7 @@ def ke_plan_cycle(
         before,
         has_prev,
         M,
+        np.bool_(False),  # not a literal: cycle_setup compiles once (ke_qp_parts)
         model,
         cycle,
         collision,

@@ -298,8 +298,8 @@ def ke_qp_cycle(
     (row_set: the kept rows as a bit set, when there are at most 63 rows)."""
     out[0][k] = NOT_DONE
     ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
-        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, model, cycle, collision,
-        work[18], out, k,
+        q, dq, anchor, x_ref, xdot_ref, pk, before, has_prev, H, np.bool_(False), model, cycle,
+        collision, work[18], out, k,
     )  # fmt: skip
     if not ready:
         return NOT_DONE

@@ -142,6 +142,7 @@ def cycle_setup(
     before: FloatArray,
     has_prev: bool,
     H: FloatArray,
+    frames_given: bool | np.bool_,
     model: tuple[Any, ...],
     cycle: tuple[Any, ...],
     collision: tuple[Any, ...],
@@ -154,7 +155,10 @@ def cycle_setup(
     `setup_work`'s), slot k's x_world, xdot_task and damper rows
     (n_rows, row_idx, row_set, G, h, d, min_clr), and (ready, lower, upper, crossed, safe_lower,
     safe_upper, rows given to the solver); not ready when an input or QP datum is not finite or
-    the damper kernel does not answer (the general path's cycle)."""
+    the damper kernel does not answer (the general path's cycle). `frames_given`: scratch's joint
+    frames (scratch[2], scratch[3]) already hold q's, as `chain_frames_into` makes them (a caller
+    that computed M(q) from them); callers pass it as `np.bool_(...)`: numba compiles a function
+    once per value of a literal True / False argument, and this one is large."""
     chain, ee_joint, ee_p = model
     parent, place_R, place_p, axis, prismatic, support = chain
     q_min, q_max, dq_max, ddq_max, dt, braking, margin_s, kp = cycle
@@ -171,7 +175,8 @@ def cycle_setup(
         and _finite(before)
     ):
         return _not_ready()  # the general path names the field
-    chain_frames_into(q, parent, place_R, place_p, axis, prismatic, Rj, pj, fM, fL, flp)
+    if not frames_given:
+        chain_frames_into(q, parent, place_R, place_p, axis, prismatic, Rj, pj, fM, fL, flp)
     _ee_kinematics(Rj, pj, axis, prismatic, support, ee_joint, ee_p, x, J)
     identity = _is_identity(pk)
     quat_matrix_into(pk[3:7], Rb)

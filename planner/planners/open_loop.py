@@ -90,7 +90,7 @@ class _BatchPlan:
         self.planner = fixed.planner
         self.ca = fixed.ca
         self.inertia_args = fixed.bodies
-        """M(q)'s data for `open_loop_kernel.mass_matrices` (mass, centre, inertia, armature)."""
+        """M(q)'s data for `open_loop_kernel.open_loop_block` (mass, centre, inertia, armature)."""
 
     @classmethod
     def of(cls, planner: Planner, states: RecordedStates | None) -> _BatchPlan | None:
@@ -148,15 +148,10 @@ class _BatchPlan:
         start: int,
         stop: int,
     ) -> tuple[Any, ...]:
-        from planner.planners.open_loop_kernel import mass_matrices, open_loop_block
+        from planner.planners.open_loop_kernel import open_loop_block
 
         fixed = self.fixed
-        n = fixed.n
-        b = stop - start
-        M = np.empty((b, n, n))
-        # pinocchio's crba to rounding (~1e-15 relative), without a Python call per cycle
-        mass_matrices(q[start:stop], fixed.model_args[0], *self.inertia_args, M)
-        out = block_out(b, n, fixed.max_rows)
+        out = block_out(stop - start, fixed.n, fixed.max_rows)
         prev = pose[start - 1] if start > 0 else pose[start]
         open_loop_block(
             q[start:stop],
@@ -165,7 +160,7 @@ class _BatchPlan:
             xdot_ref[start:stop],
             pose[start:stop],
             prev,
-            M,
+            self.inertia_args,  # M(q): pinocchio's crba to rounding (~1e-15 relative)
             start > 0,
             fixed.model_args,
             fixed.cycle_args,

@@ -1,8 +1,8 @@
 """The compiled loop of a batched open-loop replay of `ke-qp` (planner/planners/open_loop.py):
 `ke_qp_kernel.ke_qp_cycle` (its two halves, `cycle_setup` and `solve_cycle`) for every cycle of
-a block, each from its recorded state, with the pose of the cycle before as the dampers' memory;
-and M(q) of the block's states (`mass_matrices`: pinocchio's `crba` to rounding, without a
-Python call per cycle).
+a block, each from its recorded state, with the pose of the cycle before as the dampers' memory,
+and M(q) from the chain's bodies (`chain_mass.mass_matrix_into`: pinocchio's `crba` to rounding,
+without a Python call per cycle) on the joint frames `cycle_setup` then uses.
 
 A cycle off the compiled path has code `NOT_DONE` and is left to the cycle-by-cycle path, which
 handles every case.
@@ -33,7 +33,7 @@ def open_loop_block(
     xdot_ref: FloatArray,
     pose: FloatArray,
     prev_pose: FloatArray,
-    M: FloatArray,
+    bodies: tuple[Any, ...],
     first_has_prev: bool,
     model: tuple[Any, ...],
     cycle: tuple[Any, ...],
@@ -43,20 +43,24 @@ def open_loop_block(
     relax_weight: float,
     out: tuple[Any, ...],
 ) -> int:
-    """Cycles k of the block (q, dq, x_ref, xdot_ref, pose: (N, ·); M (N, n, n)), the paper's
-    acceleration band (centred on the measured q̇); `prev_pose` the pose of the cycle before the
-    block, used when `first_has_prev`. `out`: `ke_qp_kernel.block_out` for N cycles. Returns how
-    many cycles were done."""
-    work = cycle_work(q.shape[1], out[7].shape[1])
+    """Cycles k of the block (q, dq, x_ref, xdot_ref, pose: (N, ·)), the paper's acceleration
+    band (centred on the measured q̇); `prev_pose` the pose of the cycle before the block, used
+    when `first_has_prev`; bodies = (mass, lever, inertia, armature) of the chain's bodies
+    (`chain_mass.chain_bodies`). `out`: `ke_qp_kernel.block_out` for N cycles. Returns how many
+    cycles were done."""
+    n = q.shape[1]
+    work = cycle_work(n, out[7].shape[1])
+    H = np.empty((n, n))
     return _block_cycles(
-        (q, dq, x_ref, xdot_ref, pose, prev_pose, M), first_has_prev, model, cycle, collision,
-        settings_address, check_tol, relax_weight, work, out,
+        (q, dq, x_ref, xdot_ref, pose, prev_pose, H), bodies, first_has_prev, model, cycle,
+        collision, settings_address, check_tol, relax_weight, work, out,
     )  # fmt: skip
 
 
 @njit
 def _block_cycles(
     states: tuple[Any, ...],
+    bodies: tuple[Any, ...],
     first_has_prev: bool,
     model: tuple[Any, ...],
     cycle: tuple[Any, ...],
@@ -74,11 +78,14 @@ def _block_cycles(
     every array it is given, atomically, on entry and on exit (~150 arrays a cycle for the two
     halves), and on those views an update is a null test. The views point into this function's
     arguments, which the caller holds until it returns."""
-    q, dq, x_ref, xdot_ref, pose, prev_pose, M = unowned(states)
-    model, cycle, collision = unowned((model, cycle, collision))
+    q, dq, x_ref, xdot_ref, pose, prev_pose, H = unowned(states)
+    bodies, model, cycle, collision = unowned((bodies, model, cycle, collision))
     work, out = unowned((work, out))
+    mass, lever, inertia, armature = bodies
+    parent, place_R, place_p, axis, prismatic, support = model[0]
     N, n = q.shape
     scratch = work[18]
+    Rj, pj, fM, fL, flp = scratch[2:7]
     code = out[0]
     count = 0
     # one daqp workspace for the block's QPs (the largest: n bounds, 3 task rows, every damper
@@ -87,11 +94,16 @@ def _block_cycles(
     for k in range(N):
         has_prev = first_has_prev if k == 0 else True
         before = prev_pose if k == 0 else pose[k - 1]
-        H = M[k]
+        qk = q[k]
         code[k] = NOT_DONE
+        # the joint frames once, for M(q) and for the cycle (cycle_setup's `frames_given`)
+        chain_frames_into(qk, parent, place_R, place_p, axis, prismatic, Rj, pj, fM, fL, flp)
+        mass_matrix_into(
+            Rj, pj, parent, axis, prismatic, support, mass, lever, inertia, armature, H
+        )
         ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
-            q[k], dq[k], dq[k], x_ref[k], xdot_ref[k], pose[k], before, has_prev, H, model,
-            cycle, collision, scratch, out, k,
+            qk, dq[k], dq[k], x_ref[k], xdot_ref[k], pose[k], before, has_prev, H,
+            np.bool_(True), model, cycle, collision, scratch, out, k,
         )  # fmt: skip
         if not ready:
             continue
@@ -103,31 +115,3 @@ def _block_cycles(
             count += 1
     workspace_free(work[22])
     return count
-
-
-@njit
-def mass_matrices(
-    q: FloatArray,
-    chain: tuple[Any, ...],
-    mass: FloatArray,
-    lever: FloatArray,
-    inertia: FloatArray,
-    armature: FloatArray,
-    M: FloatArray,
-) -> None:
-    """M(q) of every state q (N, n) into M (N, n, n) (`chain_mass.mass_matrix_into`); chain =
-    `SerialChain.arrays`, the bodies `chain_mass.chain_bodies`'."""
-    parent, place_R, place_p, axis, prismatic, support = chain
-    N, n = q.shape
-    R = np.empty((n, 3, 3))
-    p = np.empty((n, 3))
-    scratch_M = np.empty((3, 3))
-    scratch_L = np.empty((3, 3))
-    scratch_p = np.empty(3)
-    for k in range(N):
-        chain_frames_into(
-            q[k], parent, place_R, place_p, axis, prismatic, R, p, scratch_M, scratch_L, scratch_p
-        )
-        mass_matrix_into(
-            R, p, parent, axis, prismatic, support, mass, lever, inertia, armature, M[k]
-        )

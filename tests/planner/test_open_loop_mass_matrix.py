@@ -1,5 +1,6 @@
-"""M(q) of the batched open-loop replay (`open_loop_kernel.mass_matrices`) against pinocchio's
-`crba`, and the batched replay computing it without pinocchio."""
+"""M(q) of the compiled blocks (`closed_loop_parts.chain_mass`: the chain's frames and
+`chain_mass.mass_matrix_into`, which the batched open-loop loop calls on the same frames) against
+pinocchio's `crba`, and the batched replay computing it without pinocchio."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import pytest
 
 from birm_logs.io.log_reader import read_cycles, read_run
 from birm_logs.runs.recorded_runs import recorded_states, scenario_of_log
+from planner.planners.closed_loop_parts import chain_mass
 from planner.planners.open_loop import RecordedStates, _BatchPlan, open_loop_records
-from planner.planners.open_loop_kernel import mass_matrices
 from planner.planners.registry import make_planner
 from planner.world.scenario import load_scenario
 
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("scenario_name", ["bridge-i", "bridge-ii"])
-def test_mass_matrices_equal_crba_to_rounding(scenario_name: str) -> None:
+def test_mass_matrix_equals_crba_to_rounding(scenario_name: str) -> None:
     """Random joint positions over and beyond the limits (the prismatic joint included)."""
     planner = make_planner("ke-qp", load_scenario(scenario_name))
     plan = _BatchPlan.of(planner, None)
@@ -34,7 +35,8 @@ def test_mass_matrices_equal_crba_to_rounding(scenario_name: str) -> None:
         size=(500, model.n),
     )
     got = np.empty((len(q), model.n, model.n))
-    mass_matrices(q, plan.fixed.model_args[0], *plan.inertia_args, got)
+    for k in range(len(q)):
+        chain_mass(q[k], plan.fixed.model_args[0], plan.inertia_args, got[k])
     ref = np.array([pin.crba(model.model, model.data, qk) for qk in q])
     scale = np.abs(ref).max()
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14 * scale)
