@@ -14,12 +14,11 @@ import pytest
 import zstandard
 
 import birm_logs
-from birm_logs.errors import CorruptChunkError
 from birm_logs.io.cycle_columns import NameTable, iter_columns
 from birm_logs.io.log_file import LogFile
-from birm_logs.mcap import reader
 from birm_logs.mcap.reader import ChunkBuffers, McapFile
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
+from tests.logs.conftest import chunk_answers
 
 
 @pytest.fixture(scope="module")
@@ -82,16 +81,7 @@ def test_a_damaged_chunk_gets_the_reference_answer(case: str, tmp_path: Path) ->
         bad = bytearray(body)
         bad[len(bad) // 2] ^= 0x40
         body = bytes(bad)
-    into = ChunkBuffers()
-    into.data(len(data) + 100)[:] = b"\xff" * (len(data) + 100)  # stale bytes of a chunk before
-    try:
-        want: bytes | str = reader.decode_chunk(body, tmp_path, 0).data
-    except CorruptChunkError as exc:
-        want = exc.message
-    try:
-        got: bytes | str = bytes(reader.decode_chunk_into(memoryview(body), tmp_path, 0, into).data)
-    except CorruptChunkError as exc:
-        got = exc.message
+    want, got = chunk_answers(body, tmp_path, len(data))
     assert got == want
     assert (want == data) == (case in ("intact", "bytes after the frame"))
 

@@ -17,15 +17,15 @@ import pytest
 from mcap.reader import make_reader
 
 import birm_logs
-from birm_logs.errors import CorruptChunkError
 from birm_logs.format.names import COMPRESSION, Compression, Topic
 from birm_logs.io.cycle_columns import log_joints
 from birm_logs.io.direct_columns import direct_table
 from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import general_cycles_arrow
 from birm_logs.mcap import reader
-from birm_logs.mcap.reader import ChunkBuffers, McapFile
+from birm_logs.mcap.reader import McapFile
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
+from tests.logs.conftest import chunk_answers
 
 CYCLES = 600
 
@@ -158,16 +158,7 @@ def test_a_damaged_lz4_chunk_gets_the_reference_answer(case: str, tmp_path: Path
         bad = bytearray(body)
         bad[len(bad) // 2] ^= 0x40
         body = bytes(bad)
-    into = ChunkBuffers()
-    into.data(len(data) + 100)[:] = b"\xff" * (len(data) + 100)  # stale bytes of a chunk before
-    try:
-        want: bytes | str = reader.decode_chunk(body, tmp_path, 0).data
-    except CorruptChunkError as exc:
-        want = exc.message
-    try:
-        got: bytes | str = bytes(reader.decode_chunk_into(memoryview(body), tmp_path, 0, into).data)
-    except CorruptChunkError as exc:
-        got = exc.message
+    want, got = chunk_answers(body, tmp_path, len(data))
     assert got == want
     assert (want == data) == (case in ("intact", "no size in the frame", "bytes after the frame"))
 
