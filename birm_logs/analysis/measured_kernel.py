@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from birm_logs.analysis.clearance_kernel import segment_distance
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
+from planner.robot.quaternion import rotation_entries
 
 # the dispatcher holds the Python function as py_func (none under NUMBA_DISABLE_JIT=1, where
 # chain_frames_into is that function)
@@ -160,20 +161,16 @@ def _cycle_state(
     return ok
 
 
+_rotation_entries = njit_inline(rotation_entries)
+
+
 @njit_inline
 def _base_rotation(pose: FloatArray, Rb: FloatArray) -> None:
     """The platform's rotation from its quaternion xyzw (`planner.robot.quaternion`'s
-    rotation_entries, the same products in the same order)."""
-    x, y, z, w = pose[3], pose[4], pose[5], pose[6]
-    Rb[0, 0] = 1 - 2 * (y * y + z * z)
-    Rb[0, 1] = 2 * (x * y - z * w)
-    Rb[0, 2] = 2 * (x * z + y * w)
-    Rb[1, 0] = 2 * (x * y + z * w)
-    Rb[1, 1] = 1 - 2 * (x * x + z * z)
-    Rb[1, 2] = 2 * (y * z - x * w)
-    Rb[2, 0] = 2 * (x * z - y * w)
-    Rb[2, 1] = 2 * (y * z + x * w)
-    Rb[2, 2] = 1 - 2 * (x * x + y * y)
+    rotation_entries compiled in, as the reference's `series.base_rotations` computes it)."""
+    (
+        Rb[0, 0], Rb[0, 1], Rb[0, 2], Rb[1, 0], Rb[1, 1], Rb[1, 2], Rb[2, 0], Rb[2, 1], Rb[2, 2]
+    ) = _rotation_entries(pose[3], pose[4], pose[5], pose[6])  # fmt: skip
 
 
 @njit_inline
