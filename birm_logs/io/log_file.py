@@ -280,21 +280,26 @@ class LogFile:
         outside chunks come last, grouped into pieces of about BATCH_BYTES). ``cycles_only``:
         chunks without cycles, names or events may be skipped (``_skippable``).
         ``reuse_buffers``: every indexed chunk is read and decompressed into the same buffers,
-        so a ``ChunkContent``'s ``data`` is valid only until the next one is yielded (its names
-        and events are copies and stay valid)."""
+        so a ``ChunkContent``'s ``data`` is valid only until the next one is yielded or the
+        iteration ends (the buffers then serve the next read; its names and events are copies
+        and stay valid)."""
         if self._linear is None:
             skip = self._skippable() if cycles_only else set()
-            into = ChunkBuffers() if reuse_buffers else None
-            for ci in self._chunk_order:
-                if ci.chunk_start_offset in skip:
-                    continue
-                got = self._tolerate(
-                    ci.chunk_start_offset,
-                    ci.chunk_length,
-                    lambda ci=ci: self._split(self.f.chunk(ci, into)),  # type: ignore[misc]
-                )
-                if got is not None:
-                    yield got
+            into = ChunkBuffers.lend() if reuse_buffers else None
+            try:
+                for ci in self._chunk_order:
+                    if ci.chunk_start_offset in skip:
+                        continue
+                    got = self._tolerate(
+                        ci.chunk_start_offset,
+                        ci.chunk_length,
+                        lambda ci=ci: self._split(self.f.chunk(ci, into)),  # type: ignore[misc]
+                    )
+                    if got is not None:
+                        yield got
+            finally:
+                if into is not None:
+                    into.give_back()
             return
         loose: list[bytes] = []
         size = 0

@@ -145,7 +145,9 @@ class ChunkBuffers:
     from the file and its decompressed bytes. Why: a new bytes object per chunk (the record,
     its compressed part sliced off it, the decompressed data: ~1.5 MB per chunk) takes fresh
     pages from the allocator that fault on first touch, which on this machine cost about as
-    much as the chunks' CRC; reused, they stay mapped (and mostly in cache)."""
+    much as the chunks' CRC; reused, they stay mapped (and mostly in cache). `lend` hands out
+    the buffers a finished read gave back (`give_back`), so a read of a short log does not
+    fault them in afresh either (~1 ms a read: as much as parsing 2000 cycles)."""
 
     def __init__(self) -> None:
         self._record = bytearray()
@@ -165,6 +167,28 @@ class ChunkBuffers:
         """Room for ``n`` decompressed bytes (the previous chunk's are overwritten)."""
         self._data = self._fit(self._data, n)
         return memoryview(self._data)[:n]
+
+    @classmethod
+    def lend(cls) -> ChunkBuffers:
+        """Buffers for one sequential read: a set given back by a finished one, or new ones."""
+        with _SPARE_LOCK:
+            return _SPARES.pop() if _SPARES else cls()
+
+    def give_back(self) -> None:
+        """The read that was lent these is done with them (and with every view of them): the
+        next `lend` may hand them out. Kept only while small (a damaged or odd log's huge chunk
+        does not stay in memory), at most two sets."""
+        if len(self._record) + len(self._data) > _SPARE_BYTES:
+            return
+        with _SPARE_LOCK:
+            if len(_SPARES) < 2 and all(s is not self for s in _SPARES):
+                _SPARES.append(self)
+
+
+_SPARES: list[ChunkBuffers] = []
+_SPARE_LOCK = threading.Lock()
+_SPARE_BYTES = 64 << 20
+"""The largest buffers kept for the next read (birm writes chunks of about 1 MiB)."""
 
 
 class McapFile:
@@ -289,9 +313,13 @@ class McapFile:
         if want == 0:
             return False
         crc = 0
-        block = memoryview(bytearray(min(_CRC_BLOCK, end)))
-        for at in range(0, end, _CRC_BLOCK):
-            crc = crc32(self.read_into(at, block[: min(_CRC_BLOCK, end - at)]), crc)
+        into = ChunkBuffers.lend()
+        try:
+            block = into.record(min(_CRC_BLOCK, end))
+            for at in range(0, end, _CRC_BLOCK):
+                crc = crc32(self.read_into(at, block[: min(_CRC_BLOCK, end - at)]), crc)
+        finally:
+            into.give_back()
         return crc == want
 
     # -- chunks -----------------------------------------------------------------------------

@@ -110,3 +110,24 @@ def test_the_table_read_through_the_buffers_is_the_one_read_without(
         assert a.keys() == b.keys()
         for k in a:
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_two_reads_at_once_each_have_their_own_buffers(log_path: Path) -> None:
+    """A finished read gives its buffers to the next one (no fresh pages to fault in), and two
+    reads under way at once, in one thread, never share them."""
+    with LogFile(log_path) as a, LogFile(log_path) as b:
+        want = {ci.chunk_start_offset: bytes(a.f.chunk(ci).data) for ci in a._chunk_order}
+        both = zip(
+            a.chunk_contents(cycles_only=True, reuse_buffers=True),
+            b.chunk_contents(cycles_only=True, reuse_buffers=True),
+            strict=True,
+        )
+        owners = set()
+        for ca, cb in both:
+            assert bytes(ca.data) == bytes(cb.data) == want[ca.offset]
+            owners.add((id(ca.data.obj), id(cb.data.obj)))
+        assert all(x != y for x, y in owners)
+    with LogFile(log_path) as log:
+        first = {id(cc.data.obj) for cc in log.chunk_contents(reuse_buffers=True)}
+        again = {id(cc.data.obj) for cc in log.chunk_contents(reuse_buffers=True)}
+    assert first & again  # the second read was lent the first one's buffers
