@@ -68,9 +68,11 @@ _PARSE_ERRORS = (
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _DATA_END_LEN = 9 + 4
-_CRC_BLOCK = 1 << 20
+_CRC_BLOCK = 256 << 10
 """Bytes read at a time for the data-section CRC (into one reused buffer that stays in the
-L2 cache; a fresh 8 MiB bytes object per block cost its pages' first-touch faults)."""
+L2 cache, 1 MiB here; a fresh 8 MiB bytes object per block cost its pages' first-touch faults,
+and a 1 MiB block, not quite in L2, 2.4 ms for the 5.4 MB of a 6000-cycle Bridge-I log against
+0.9 for 128-512 KiB)."""
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")
 
