@@ -27,6 +27,7 @@ from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
+from birm_logs.io.name_lists import names_array
 from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord
 from planner.robot.model import urdf_joints
@@ -274,7 +275,7 @@ def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
 def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa.Array:
     if ids.size and int(ids.max()) >= len(table):
         raise CorruptLogError(f"a {what} index is outside the name table", path)
-    return pa.array(table, pa.string()).take(pa.array(ids))
+    return names_array(ids, table)
 
 
 def is_field_log(log: LogFile) -> bool:
