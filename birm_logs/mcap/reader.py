@@ -87,6 +87,45 @@ def parse_body(cls: type, body: bytes, path: Path, offset: int) -> object:
         ) from None
 
 
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")
+_CHUNK_INDEX_ENTRY = struct.Struct("<HQ")
+_CHUNK_INDEX_TAIL = struct.Struct("<QQ")
+
+
+def chunk_index(body: bytes, path: Path, offset: int) -> ChunkIndex:
+    """`parse_body` of a ChunkIndex record, by a few ``struct`` calls where the record is well
+    formed (mcap's stream reader takes ~20 calls of Python a record: ~15 us, 5 ms for the 340
+    chunks of a 100 MB log); anything else goes to `parse_body`, whose answer (its error) it is."""
+    try:
+        start, end, chunk_start, chunk_length, n = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
+        p = _CHUNK_INDEX_HEAD.size
+        if n % _CHUNK_INDEX_ENTRY.size or p + n + 12 > len(body):
+            raise ValueError
+        offsets = dict(_CHUNK_INDEX_ENTRY.iter_unpack(body[p : p + n]))
+        p += n
+        index_length, name_length = struct.unpack_from("<QI", body, p)
+        p += 12
+        if p + name_length + _CHUNK_INDEX_TAIL.size > len(body):
+            raise ValueError
+        compression = str(body[p : p + name_length], "utf-8")
+        compressed, uncompressed = _CHUNK_INDEX_TAIL.unpack_from(body, p + name_length)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        ci = parse_body(ChunkIndex, body, path, offset)
+        assert isinstance(ci, ChunkIndex)
+        return ci
+    return ChunkIndex(
+        message_start_time=start,
+        message_end_time=end,
+        chunk_start_offset=chunk_start,
+        chunk_length=chunk_length,
+        message_index_offsets=offsets,
+        message_index_length=index_length,
+        compression=compression,
+        compressed_size=compressed,
+        uncompressed_size=uncompressed,
+    )
+
+
 def read_string(buf: bytes | memoryview, p: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, p)
     end = p + 4 + n
@@ -288,9 +327,7 @@ class McapFile:
                 assert isinstance(st, Statistics)
                 s.statistics = st
             elif op == OP_CHUNK_INDEX:
-                ci = parse_body(ChunkIndex, body, self.path, off)
-                assert isinstance(ci, ChunkIndex)
-                s.chunk_indexes.append(ci)
+                s.chunk_indexes.append(chunk_index(body, self.path, off))
             elif op == OP_ATTACHMENT_INDEX:
                 ai = parse_body(AttachmentIndex, body, self.path, off)
                 assert isinstance(ai, AttachmentIndex)
