@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from birm_logs.analysis.bounded_distance import feature_facets
 from birm_logs.analysis.clearance import PRUNE_SLACK
 from birm_logs.analysis.logged_model import POSE_COLS, XREF_COLS, LoggedModel, cols, logged_model
 from birm_logs.analysis.measured_kernel import measured_cycles
@@ -45,6 +46,7 @@ class KernelModel:
     shapes: tuple[Any, ...]
     polys: tuple[Any, ...]
     bounds: tuple[Any, ...]
+    facets: tuple[Any, ...]
 
 
 def kernel_model(lm: LoggedModel) -> KernelModel | None:
@@ -154,11 +156,13 @@ def clear_model_cache() -> None:
     _models.clear()
 
 
-def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+def _obstacle_arrays(
+    lm: LoggedModel,
+) -> tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...]]:
     """The obstacles' stacked features and what the clearance's lower bounds read: the facet
     planes (each polytope's own, padded by repeating its first; ``none``: it has none, bound
     −inf), a ball about each and its box (the least and largest coordinates of its extreme
-    points)."""
+    points), and the facets each edge and vertex lies on (`bounded_distance.feature_facets`)."""
     if lm.obstacles is None:
         z3 = np.zeros((0, 1, 3))
         z = np.zeros((0, 1))
@@ -166,14 +170,23 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
         nothing: tuple[Any, ...] = (
             z3, z, np.zeros((0, 1, 1, 3)), np.zeros((0, 1, 1)), z3, z3, z, z3, zb, zb,
         )  # fmt: skip
-        return nothing, (
-            z3,
-            z,
-            zb,
-            np.zeros((0, 3)),
-            np.zeros(0),
-            np.zeros((0, 3)),
-            np.zeros((0, 3)),
+        return (
+            nothing,
+            (
+                z3,
+                z,
+                zb,
+                np.zeros((0, 3)),
+                np.zeros(0),
+                np.zeros((0, 3)),
+                np.zeros((0, 3)),
+            ),
+            (
+                np.zeros((0, 1, 2), np.int64),
+                np.zeros((0, 1, 3), np.int64),
+                np.zeros(0),
+                np.zeros((0, 2), np.bool_),
+            ),
         )
     f = lm.obstacles.features
     polys = tuple(
@@ -206,7 +219,8 @@ def _obstacle_arrays(lm: LoggedModel) -> tuple[tuple[Any, ...], tuple[Any, ...]]
     boxes = [np.asarray(p.extreme_vertices, float).reshape(-1, 3) for p in lm.obstacles.polytopes]
     lo = np.array([v.min(axis=0) for v in boxes]).reshape(-1, 3)
     hi = np.array([v.max(axis=0) for v in boxes]).reshape(-1, 3)
-    return polys, (normals, offsets, none, *obstacle_balls(lm.obstacles.polytopes), lo, hi)
+    bounds = (normals, offsets, none, *obstacle_balls(lm.obstacles.polytopes), lo, hi)
+    return polys, bounds, feature_facets(f.normals, f.offsets, f.edge_a, f.edge_d, f.verts)
 
 
 def obstacle_balls(polytopes: Sequence[ConvexPolytope]) -> tuple[FloatArray, FloatArray]:
@@ -276,6 +290,7 @@ def kernel_columns(
         km.shapes,
         km.polys,
         km.bounds,
+        km.facets,
         prune_slack,
         ke,
         err,

@@ -19,7 +19,8 @@ at a few hundred ns. What it computes, as the reference does:
   step to it is no gap;
 - the clearance as `birm_logs.analysis.clearance.min_clearance` gives it, the minimum over
   every shape × obstacle pair of their exact signed distance
-  (birm_logs/analysis/clearance_kernel.py), computed for fewer pairs: first the previous
+  (birm_logs/analysis/clearance_kernel.py; each computed as bounded_distance.py does it, the
+  same value from fewer of its candidates), computed for fewer pairs: first the previous
   cycle's nearest pair (on a trajectory, most often the nearest again; the first cycle's: any
   pair), then each other pair
   unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from birm_logs.analysis.clearance_kernel import segment_distance
+from birm_logs.analysis.bounded_distance import bounded_segment_distance
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.quaternion import rotation_entries
@@ -271,6 +272,7 @@ def measured_cycles(
     bounds: tuple[
         FloatArray, FloatArray, BoolArray, FloatArray, FloatArray, FloatArray, FloatArray
     ],
+    facets: tuple[IntArray, IntArray, FloatArray, BoolArray],
     prune_slack: float,
     ke: FloatArray,
     tracking_error: FloatArray,
@@ -303,8 +305,7 @@ def measured_cycles(
     x_base = np.empty(3)
     A = np.empty((S, 3))
     B = np.empty((S, 3))
-    s0 = np.empty(normals.shape[1])
-    s1 = np.empty(normals.shape[1])
+    planes = np.empty((3, normals.shape[1] + 1))
     tmp = np.empty(3)
     axes = np.empty((n, 3))
     nearest = 0  # the previous cycle's nearest pair (s·P + k)
@@ -347,24 +348,26 @@ def measured_cycles(
         # first computed exactly: it bounds the minimum from above; each other one unless a
         # bound shows that it exceeds the best distance so far by more than the slack, so it
         # cannot be the minimum (disjoint boxes at that distance; the pair's own bound)
-        first = nearest
         out_d = np.inf
+        sh, k = nearest // P, nearest % P  # stepped on below (a division per pair cost ~10 ns)
         for r in range(S * P):
-            i = (first + r) % (S * P)
-            sh, k = i // P, i % P
             if r > 0:
+                k += 1
+                if k == P:
+                    k = 0
+                    sh = sh + 1 if sh + 1 < S else 0
                 limit = out_d + prune_slack
                 if _boxes_apart(A, B, sh, box_lo, box_hi, k, limit + radius[sh]):
                     continue
                 b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
                 if not b - radius[sh] <= limit:
                     continue
-            d = segment_distance(
+            d = bounded_segment_distance(
                 A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
-                edge_inv, verts, solid, flat, s0, s1,
+                edge_inv, verts, solid, flat, facets, prune_slack, planes,
             )  # fmt: skip
             d -= radius[sh]
             if r == 0 or d < out_d:
-                out_d, nearest = d, i
+                out_d, nearest = d, sh * P + k
         clearance[c] = out_d
     return True
