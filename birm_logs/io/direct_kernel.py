@@ -81,6 +81,23 @@ def _varint(buf: U8, p: int, end: int) -> tuple[int, int]:
     return 0, -1
 
 
+@njit_inline
+def _head(buf: U8, p: int, end: int) -> tuple[int, int, np.uint8]:
+    """(tag, position after it, the byte there or 128 past the message) of the field at ``p``
+    (p < end); position -1 when the tag is malformed. Why: the three bytes are loaded at once,
+    not each after the one before it is decoded (a field of a cycle took ~10 ns, measured: the
+    walk from field to field is a chain of dependent loads and branches)."""
+    b0 = buf[np.uint64(p)]
+    b1 = buf[np.uint64(p + 1)] if p + 1 < end else np.uint8(0x80)
+    if b0 < 0x80:
+        return int(b0), p + 1, b1
+    b2 = buf[np.uint64(p + 2)] if p + 2 < end else np.uint8(0x80)
+    if b1 < 0x80:
+        return int(b0 & 0x7F) | (int(b1) << 7), p + 2, b2
+    tag, q = _varint(buf, p, end)
+    return tag, q, buf[np.uint64(q)] if 0 <= q < end else np.uint8(0x80)
+
+
 BLOCK = 64
 """Cycles staged row by row before their values go to their columns: ~50 columns written a
 value at a time each (a cache-line fill from memory for every 8 rows of each) cost ~15 ns a
@@ -150,7 +167,9 @@ def parse_into(
         for j in range(n32):
             stage32[i, j] = 0
         while p < e:
-            tag, p = _varint(buf, p, e)
+            # the tag (fields 1-15: one byte, 16-2047: two) and the byte after it read at once:
+            # a value or length below 128 is that byte (see _head)
+            tag, p, nxt = _head(buf, p, e)
             if p < 0:
                 return NEEDS_GENERAL
             f = tag >> 3
@@ -160,9 +179,12 @@ def parse_into(
             k = kind[np.uint64(f)] if f < top else SKIP
             s = slot[np.uint64(f)] if f < top else 0
             if wt == 0:
-                v, q = _varint(buf, p, e)
-                if q < 0:
-                    return NEEDS_GENERAL
+                if nxt < 0x80:
+                    v, q = int(nxt), p + 1
+                else:
+                    v, q = _varint(buf, p, e)
+                    if q < 0:
+                        return NEEDS_GENERAL
                 if k == VARINT:
                     stage32[i, s] = np.uint32(v & 0xFFFFFFFF)
                 elif k == UINT_LIST:  # one unpacked entry
@@ -200,7 +222,10 @@ def parse_into(
                     return NEEDS_GENERAL
                 p += 4
             elif wt == 2:
-                ln, q = _varint(buf, p, e)
+                if nxt < 0x80:
+                    ln, q = int(nxt), p + 1
+                else:
+                    ln, q = _varint(buf, p, e)
                 if q < 0 or ln < 0 or ln > MAX_LENGTH or q + ln > e:
                     return NEEDS_GENERAL
                 stop = q + ln
@@ -225,6 +250,15 @@ def parse_into(
                     r = q
                     c = cursors[s]
                     into32 = uvals[s - nd]
+                    high = np.uint8(0)
+                    for t in range(ln):  # every index below 128 (one byte each): copied as is
+                        high |= buf[np.uint64(q + t)]
+                    if high < 0x80:
+                        if c + ln <= room[s]:
+                            for t in range(ln):
+                                into32[np.uint64(c + t)] = np.uint32(buf[np.uint64(q + t)])
+                        c += ln
+                        r = stop
                     while r < stop:
                         b0 = buf[np.uint64(r)]
                         if b0 < 0x80:  # an index below 128: one byte

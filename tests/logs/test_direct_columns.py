@@ -264,6 +264,7 @@ def test_any_encoding_reads_as_the_protobuf_runtime_reads_it(variant: str) -> No
         payloads = [p + _tag(19, 1) + struct.pack("<d", 0.5) for p in payloads]
     elif variant == "unknown":
         junk = _tag(99, 0) + b"\x05" + _tag(98, 2) + b"\x02ab" + _tag(97, 5) + bytes(4)
+        junk += _tag(3000, 0) + b"\x85\x01" + _tag(3001, 2) + b"\x81\x01" + bytes(129)
         payloads = [junk + p + _tag(96, 1) + bytes(8) for p in payloads]
     _assert_columns(_parse(payloads), decode_reference(payloads))
 
@@ -282,6 +283,10 @@ def test_any_encoding_reads_as_the_protobuf_runtime_reads_it(variant: str) -> No
         b"\x8a\x01\x02\x01\x81",  # packed active ending inside a varint
         b"\x0e",  # wire type 6
         b"\xad\x01" + bytes(4),  # status (a varint) as fixed32
+        b"\x78",  # an unpacked distance_points entry's tag (one byte) and nothing after it
+        b"\xa8\x01",  # status's tag (two bytes) and nothing after it
+        b"\x62",  # a_rows' tag without its length
+        b"\x80\x80",  # a tag cut short
     ],
 )
 def test_what_it_cannot_read_goes_to_the_general_path(payload: bytes) -> None:
