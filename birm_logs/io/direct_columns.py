@@ -12,7 +12,8 @@ Memory: every value is written once, into the array the table keeps. Fresh pages
 as much as the values' copy on this machine (a page fault per 4 KiB), so nothing is grown by
 copying in the usual case: the rows come from the summary's cycle count, and each list's room
 from its entries in the first chunk (counted by a first run of the kernel over that chunk
-only), scaled to the count; a list that outgrows it is moved once to twice its need.
+only), scaled to the count; a list that outgrows it is moved once to twice its need. The arrays
+are Arrow buffers (`_empty`), so a read after a read writes into pages its allocator kept.
 """
 
 from __future__ import annotations
@@ -59,6 +60,14 @@ MESSAGE_RECORD = 9 + MESSAGE_HEADER
 ROOM = 2.0
 """A list's room: its entries per cycle in the first chunk, times the cycles, times this (room
 not written to takes no memory; a list that grows later in a run moves less often)."""
+
+
+def _empty(n: int, dtype: type | np.dtype) -> np.ndarray:
+    """``np.empty(n, dtype)`` in a buffer of Arrow's allocator (mimalloc), which keeps freed
+    pages mapped: the next read reuses a finished table's memory instead of faulting fresh pages
+    in (a 100 MB table: ~30 ms of page faults a read at load, a third of the parse's time)."""
+    dt = np.dtype(dtype)
+    return np.frombuffer(pa.allocate_buffer(n * dt.itemsize), dt)
 
 
 def _tables() -> tuple[I64, I64]:
@@ -120,9 +129,10 @@ class _Columns:
 
     def _alloc(self, cap: int) -> None:
         self.cap = cap
-        self.cols = np.empty(self.n64 * cap, np.uint64)
-        self.cols32 = np.empty(len(SCALARS_32) * cap, np.uint32)
-        self.offsets = np.zeros((len(LISTS), cap + 1), np.int32)
+        self.cols = _empty(self.n64 * cap, np.uint64)
+        self.cols32 = _empty(len(SCALARS_32) * cap, np.uint32)
+        self.offsets = _empty(len(LISTS) * (cap + 1), np.int32).reshape(len(LISTS), cap + 1)
+        self.offsets[:, 0] = 0  # the kernel writes each row's end
 
     def ensure_rows(self, more: int) -> None:
         need = self.rows + more
@@ -145,7 +155,7 @@ class _Columns:
             lists = self.dvals if s < len(VAR_DOUBLES) else self.uvals
             at = s if s < len(VAR_DOUBLES) else s - len(VAR_DOUBLES)
             old = lists[at]
-            new = np.empty(need, old.dtype)
+            new = _empty(need, old.dtype)
             c = min(int(self.cursors[s]), had)  # the entries written (a FULL run wrote fewer)
             new[:c] = old[:c]
             lists[at] = new

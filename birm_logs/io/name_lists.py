@@ -56,12 +56,14 @@ def names_array(ids: np.ndarray, table: list[str]) -> pa.Array:
     starts = np.zeros(len(encoded), np.int64)
     np.cumsum(lengths[:-1], out=starts[1:])
     ids = np.ascontiguousarray(ids)
-    offsets = np.empty(ids.size + 1, np.int32)
+    # Arrow's buffers (its allocator keeps freed pages mapped: a read after a read does not
+    # fault fresh ones in, as numpy's ~1 MB arrays did, ~1 ms a column at load)
+    offsets_buffer = pa.allocate_buffer(4 * (ids.size + 1))
+    offsets = np.frombuffer(offsets_buffer, np.int32)
     total = _offsets(ids, lengths, offsets)
     if total > MAX_BYTES:
         return pa.array(table, pa.string()).take(pa.array(ids))
-    data = np.empty(total, np.uint8)
+    data_buffer = pa.allocate_buffer(total)
+    data = np.frombuffer(data_buffer, np.uint8)
     _gather(ids, starts, offsets, np.frombuffer(b"".join(encoded), np.uint8), data)
-    return pa.Array.from_buffers(
-        pa.string(), ids.size, [None, pa.py_buffer(offsets), pa.py_buffer(data)]
-    )
+    return pa.Array.from_buffers(pa.string(), ids.size, [None, offsets_buffer, data_buffer])
