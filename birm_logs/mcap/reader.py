@@ -7,7 +7,6 @@ hang or exhaust memory.
 
 from __future__ import annotations
 
-import io
 import os
 import struct
 import threading
@@ -18,8 +17,6 @@ from typing import overload
 
 import lz4.frame  # type: ignore[import-not-found]
 import zstandard
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.records import (
     AttachmentIndex,
     Channel,
@@ -41,6 +38,8 @@ from birm_logs.format.names import Compression
 from birm_logs.mcap.constants import MAGIC
 from birm_logs.mcap.crc import crc32
 from birm_logs.mcap.lz4_frames import decompress_into
+from birm_logs.mcap.read_buffers import ChunkBuffers
+from birm_logs.mcap.record_bodies import chunk_index, parse_body
 
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
@@ -55,16 +54,6 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 10
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 11, 12, 13, 14, 15
 
-_PARSE_ERRORS = (
-    struct.error,
-    UnicodeDecodeError,
-    ValueError,
-    McapError,
-    KeyError,
-    IndexError,
-    OverflowError,
-    EOFError,
-)
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _DATA_END_LEN = 9 + 4
@@ -75,55 +64,6 @@ and a 1 MiB block, not quite in L2, 2.4 ms for the 5.4 MB of a 6000-cycle Bridge
 0.9 for 128-512 KiB)."""
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")
-
-
-def parse_body(cls: type, body: bytes, path: Path, offset: int) -> object:
-    """``cls.read`` of mcap.records over ``body``; CorruptLogError if it does not parse."""
-    try:
-        return cls.read(ReadDataStream(io.BytesIO(body)))  # type: ignore[attr-defined]
-    except _PARSE_ERRORS as exc:
-        raise CorruptLogError(
-            f"malformed {cls.__name__} record: {exc}", path, offset=offset
-        ) from None
-
-
-_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")
-_CHUNK_INDEX_ENTRY = struct.Struct("<HQ")
-_CHUNK_INDEX_TAIL = struct.Struct("<QQ")
-
-
-def chunk_index(body: bytes, path: Path, offset: int) -> ChunkIndex:
-    """`parse_body` of a ChunkIndex record, by a few ``struct`` calls where the record is well
-    formed (mcap's stream reader takes ~20 calls of Python a record: ~15 us, 5 ms for the 340
-    chunks of a 100 MB log); anything else goes to `parse_body`, whose answer (its error) it is."""
-    try:
-        start, end, chunk_start, chunk_length, n = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
-        p = _CHUNK_INDEX_HEAD.size
-        if n % _CHUNK_INDEX_ENTRY.size or p + n + 12 > len(body):
-            raise ValueError
-        offsets = dict(_CHUNK_INDEX_ENTRY.iter_unpack(body[p : p + n]))
-        p += n
-        index_length, name_length = struct.unpack_from("<QI", body, p)
-        p += 12
-        if p + name_length + _CHUNK_INDEX_TAIL.size > len(body):
-            raise ValueError
-        compression = str(body[p : p + name_length], "utf-8")
-        compressed, uncompressed = _CHUNK_INDEX_TAIL.unpack_from(body, p + name_length)
-    except (struct.error, ValueError, UnicodeDecodeError):
-        ci = parse_body(ChunkIndex, body, path, offset)
-        assert isinstance(ci, ChunkIndex)
-        return ci
-    return ChunkIndex(
-        message_start_time=start,
-        message_end_time=end,
-        chunk_start_offset=chunk_start,
-        chunk_length=chunk_length,
-        message_index_offsets=offsets,
-        message_index_length=index_length,
-        compression=compression,
-        compressed_size=compressed,
-        uncompressed_size=uncompressed,
-    )
 
 
 def read_string(buf: bytes | memoryview, p: int) -> tuple[str, int]:
@@ -179,57 +119,6 @@ class Summary:
     chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
     metadata_indexes: list[MetadataIndex] = field(default_factory=list)
-
-
-class ChunkBuffers:
-    """Two growable buffers a sequential read reuses for every chunk: the Chunk record as read
-    from the file and its decompressed bytes. Why: a new bytes object per chunk (the record,
-    its compressed part sliced off it, the decompressed data: ~1.5 MB per chunk) takes fresh
-    pages from the allocator that fault on first touch, which on this machine cost about as
-    much as the chunks' CRC; reused, they stay mapped (and mostly in cache). `lend` hands out
-    the buffers a finished read gave back (`give_back`), so a read of a short log does not
-    fault them in afresh either (~1 ms a read: as much as parsing 2000 cycles)."""
-
-    def __init__(self) -> None:
-        self._record = bytearray()
-        self._data = bytearray()
-
-    @staticmethod
-    def _fit(buf: bytearray, n: int) -> bytearray:
-        # a larger one replaces it (views of the old one, still held, keep theirs alive)
-        return buf if len(buf) >= n else bytearray(max(n, 2 * len(buf)))
-
-    def record(self, n: int) -> memoryview:
-        """Room for a record body of ``n`` bytes (the previous one is overwritten)."""
-        self._record = self._fit(self._record, n)
-        return memoryview(self._record)[:n]
-
-    def data(self, n: int) -> memoryview:
-        """Room for ``n`` decompressed bytes (the previous chunk's are overwritten)."""
-        self._data = self._fit(self._data, n)
-        return memoryview(self._data)[:n]
-
-    @classmethod
-    def lend(cls) -> ChunkBuffers:
-        """Buffers for one sequential read: a set given back by a finished one, or new ones."""
-        with _SPARE_LOCK:
-            return _SPARES.pop() if _SPARES else cls()
-
-    def give_back(self) -> None:
-        """The read that was lent these is done with them (and with every view of them): the
-        next `lend` may hand them out. Kept only while small (a damaged or odd log's huge chunk
-        does not stay in memory), at most two sets."""
-        if len(self._record) + len(self._data) > _SPARE_BYTES:
-            return
-        with _SPARE_LOCK:
-            if len(_SPARES) < 2 and all(s is not self for s in _SPARES):
-                _SPARES.append(self)
-
-
-_SPARES: list[ChunkBuffers] = []
-_SPARE_LOCK = threading.Lock()
-_SPARE_BYTES = 64 << 20
-"""The largest buffers kept for the next read (birm writes chunks of about 1 MiB)."""
 
 
 class McapFile:

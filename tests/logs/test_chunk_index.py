@@ -13,7 +13,8 @@ from mcap.records import ChunkIndex
 
 import birm_logs
 from birm_logs.errors import CorruptLogError
-from birm_logs.mcap.reader import OP_CHUNK_INDEX, McapFile, chunk_index, iter_records, parse_body
+from birm_logs.mcap.reader import OP_CHUNK_INDEX, McapFile, iter_records
+from birm_logs.mcap.record_bodies import chunk_index, parse_body
 from birm_logs.testing import synthetic_cycles, synthetic_run_info
 
 
