@@ -172,6 +172,41 @@ def _order_ccw(points: FloatArray, n: FloatArray) -> FloatArray:
     return points[np.argsort(ang)]
 
 
+def _merged_facets(
+    V: FloatArray, simp: IntArray, label: IntArray, normals: FloatArray
+) -> tuple[list[tuple[FloatArray, FloatArray]], IntArray]:
+    """Each merged facet's in-plane half-planes (group k: the triangles of ``simp`` labelled
+    k, its polygon counter-clockwise about normals[k]) and the polygons' vertex pairs: what
+    `_polygon_halfplanes` gives per polygon, the same floats, vectorised over the facets of one
+    vertex count (a Python loop per facet cost ~50 µs of a box's ~1 ms)."""
+    ng = len(normals)
+    mark = np.zeros((ng, len(V)), np.bool_)
+    mark[np.repeat(label, simp.shape[1]), simp.reshape(-1)] = True
+    sizes = mark.sum(axis=1)
+    rows, cols = np.nonzero(mark)  # each group's vertices, ascending (np.unique's order)
+    halfplanes: list[tuple[FloatArray, FloatArray]] = [(np.zeros((0, 3)), np.zeros(0))] * ng
+    pairs = []
+    for K in np.unique(sizes):
+        groups = np.flatnonzero(sizes == K)
+        idx = cols[np.isin(rows, groups)].reshape(len(groups), K)
+        basis = [_plane_basis(n) for n in normals[groups]]
+        u = np.array([b[0] for b in basis])
+        w = np.array([b[1] for b in basis])
+        # the angles as each polygon's own products give them (a batched product may round
+        # otherwise, and a −0 for a +0 at ±π turns the polygon's first vertex)
+        for j in range(len(groups)):
+            q = V[idx[j]] - V[idx[j]].mean(axis=0)
+            idx[j] = idx[j][np.argsort(np.arctan2(q @ w[j], q @ u[j]))]
+        poly = V[idx]  # (G, K, 3)
+        m = _cross(_next(poly, axis=1) - poly, normals[groups][:, None, :])
+        m /= np.linalg.norm(m, axis=-1, keepdims=True)
+        c = np.einsum("ij,ij->i", m.reshape(-1, 3), poly.reshape(-1, 3)).reshape(len(groups), K)
+        for j, g in enumerate(groups):
+            halfplanes[g] = (m[j], c[j])
+        pairs.append(np.stack([idx, _next(idx, axis=1)], axis=-1).reshape(-1, 2))
+    return halfplanes, np.concatenate(pairs)
+
+
 def _edges_arrays(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     d = b - a
     dd = np.einsum("ij,ij->i", d, d)
@@ -217,19 +252,6 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
             P0, P1, P2 = V[simp[:, 0]], V[simp[:, 1]], V[simp[:, 2]]
             flip = np.einsum("ij,ij->i", _cross(P1 - P0, P2 - P0), eqs[:, :3]) < 0
             simp = np.where(flip[:, None], simp[:, [0, 2, 1]], simp)
-            polys: list[IntArray] = list(simp)
-            g_eq = eqs
-        else:
-            polys = []
-            first = [int(np.flatnonzero(label == k)[0]) for k in range(ng)]
-            g_eq = eqs[first]
-            for k in range(ng):
-                idx = np.unique(simp[label == k])
-                nrm = g_eq[k, :3]
-                u, w = _plane_basis(nrm)
-                q = V[idx] - V[idx].mean(axis=0)
-                polys.append(idx[np.argsort(np.arctan2(q @ w, q @ u))])
-        if ng == nF:
             T = V[simp]  # (F, 3, 3), counter-clockwise about the normal
             d = _next(T, axis=1) - T
             m3 = _cross(d, eqs[:, None, :3])
@@ -239,14 +261,14 @@ def _build_features(name: str, V: FloatArray) -> tuple[int, FloatArray, Polytope
             facets_hp = list(zip(m3, np.einsum("fkj,fkj->fk", m3, T), strict=True))
             pairs = np.concatenate([simp[:, [0, 1]], simp[:, [1, 2]], simp[:, [2, 0]]])
         else:
-            for k, idx in enumerate(polys):
-                nrm = g_eq[k, :3]
-                m, c = _polygon_halfplanes(V[idx], nrm)
-                facets_n.append(nrm)
-                facets_b.append(-float(g_eq[k, 3]))
-                facets_hp.append((m, c))
-            pairs = np.concatenate([np.column_stack([p, _next(p)]) for p in polys])
-        pairs = np.unique(np.sort(pairs, axis=1), axis=0)
+            g_eq = eqs[np.unique(label, return_index=True)[1]]  # each group's first triangle
+            facets_n = list(g_eq[:, :3])
+            facets_b = list(-g_eq[:, 3])
+            facets_hp, pairs = _merged_facets(V, simp, label, g_eq[:, :3])
+        # the edges: the distinct vertex pairs in lexicographic order (np.unique of the rows)
+        ends = np.sort(pairs, axis=1).astype(np.int64)
+        keys = np.unique(ends[:, 0] * len(V) + ends[:, 1])
+        pairs = np.column_stack([keys // len(V), keys % len(V)])
         edge_arrays = (V[pairs[:, 0]], V[pairs[:, 1]])
         verts = ext
     elif dim == 2:
