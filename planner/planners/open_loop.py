@@ -13,6 +13,8 @@ tests hold the blocks to (tests/planner/test_open_loop_batch.py).
 
 from __future__ import annotations
 
+import sys
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +36,10 @@ BLOCK_CYCLES = 512
 """Cycles per compiled call: enough that the call's own cost is small per cycle, few
 enough that a block's outputs (~4 kB a cycle: G holds every damper row; ~2 MB) come from memory
 the allocator reuses once a consumer has dropped a block's records. At 2048 cycles (8 MB) each
-block took fresh pages from the system: 0.67 page faults a cycle, ~1.5 µs of a ~15 µs cycle."""
+block took fresh pages from the system: 0.67 page faults a cycle, ~1.5 µs of a ~15 µs cycle.
+Even at 512 the allocator gives a block's ~2 MB back to the system often enough for 0.2–0.5
+faults a cycle (a consumer holds a block's last record while the next is solved): `_OutputPool`
+hands a block the arrays of an earlier one that nothing holds any more."""
 
 
 @dataclass(frozen=True)
@@ -151,7 +156,7 @@ class _BatchPlan:
         from planner.planners.open_loop_kernel import open_loop_block
 
         fixed = self.fixed
-        out = block_out(stop - start, fixed.n, fixed.max_rows)
+        out = _OUTPUTS.take(stop - start, fixed.n, fixed.max_rows)
         prev = pose[start - 1] if start > 0 else pose[start]
         open_loop_block(
             q[start:stop],
@@ -194,3 +199,64 @@ class _BatchPlan:
             yield record
         if codes[-1] != NOT_DONE:  # as step leaves it (a step above set it otherwise)
             planner._last_command = out[1][-1]
+
+
+_ZEROED = (0, 6, 8, 13, 15, 18)
+"""The `block_out` arrays it makes with np.zeros (the others with np.empty)."""
+
+
+class _OutputPool:
+    """`block_out` arrays for BLOCK_CYCLES cycles, reused from one block (and replay) to the
+    next once nothing holds them any more: a block's records and every view of its arrays
+    dropped. Why: new arrays of a block's size (~2 MB for Bridge-I) come from pages the
+    allocator has just given back to the system, each faulted in and cleared again on first
+    touch (0.5 faults a cycle, ~1 µs of a ~10 µs cycle, when a consumer holds earlier records);
+    reused ones are in memory already. A block is handed views of a set (its first rows: the
+    last block of a replay is shorter), so while anything holds a block's record or a view of
+    its arrays, the set's arrays have more references than the pool's own and are not handed
+    out again. A set handed out is as `block_out` makes one: the arrays it zeroes zeroed again,
+    the others as they are (np.empty: the kernel writes every entry a record reads)."""
+
+    KEPT = 2
+    """Sets kept, for every robot shape together (~4 MB for Bridge-I): while block i is solved, a
+    consumer that drops each record still holds block i − 1's last one, not block i − 2's."""
+
+    def __init__(self) -> None:
+        self._sets: list[tuple[Any, ...]] = []
+        self._lock = threading.Lock()  # two replays in two threads never take the same set
+
+    def take(self, cycles: int, n: int, max_rows: int) -> tuple[Any, ...]:
+        """`block_out(cycles, n, max_rows)`, in a free set if there is one, else in a new one
+        (kept in place of the oldest)."""
+        with self._lock:
+            for base in self._sets:
+                if base[9].shape == (base[9].shape[0], max_rows, n) and _fits(base, cycles):
+                    break
+            else:
+                base = block_out(max(cycles, BLOCK_CYCLES), n, max_rows)
+                self._sets.insert(0, base)
+                del self._sets[self.KEPT :]
+            out = tuple(a[:cycles] for a in base)
+        for z in _ZEROED:
+            out[z].fill(0)
+        return out
+
+
+_OUTPUTS = _OutputPool()
+
+
+def _most_references(arrays: tuple[Any, ...]) -> int:
+    return max(sys.getrefcount(a) for a in arrays)
+
+
+_HELD_BY_POOL = _most_references((np.empty(0),))
+"""What `_most_references` counts for arrays that nothing but their tuple holds."""
+
+
+def _fits(base: tuple[Any, ...], cycles: int) -> bool:
+    return bool(base[0].shape[0] >= cycles) and _unheld(base)
+
+
+def _unheld(arrays: tuple[Any, ...]) -> bool:
+    """No reference to any of the arrays but their tuple's (a view holds its base)."""
+    return _most_references(arrays) <= _HELD_BY_POOL
