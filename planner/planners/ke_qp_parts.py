@@ -215,8 +215,9 @@ def cycle_setup(
         pk, prev, has_prev and feedforward, Rb, R0, damper.dt, damper.max_platform_speed
     )
     pb = pk[:3]
+    # the vectors of the pairs within influence only: kept_rows_into reads no others
     status, mc = measure_pairs(
-        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
+        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt, np.bool_(False)
     )
     if status != OK:
         return _not_ready()

@@ -154,8 +154,8 @@ def damper_into(
     p0 = prev_pose[:3]
     feed = platform_feed(pose, prev_pose, use_prev, Rb, R0, damper.dt, damper.max_platform_speed)
     status, min_clr = measure_pairs(
-        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt
-    )
+        Rj, pj, Rb, pb, shapes, prisms, damper.influence, dist, normal, rpt, opt, np.bool_(True)
+    )  # every pair's vectors: `damper_cycle` returns them
     rows = 0
     if status == OK:
         rows = kept_rows_into(
@@ -215,6 +215,7 @@ def measure_pairs(
     normal: FloatArray,
     rpt: FloatArray,
     opt: FloatArray,
+    far_vectors: bool | np.bool_,
 ) -> tuple[int, float]:
     """Fill dist, normal, rpt, opt (base frame); (status, min clearance).
 
@@ -222,7 +223,11 @@ def measure_pairs(
     nearest its axis, −1 for none) are the best candidates of each class of the shape's own
     search: end a against the edges, end b against the edges, the vertices against the segment.
     A feature of a pair beyond `influence` is not measured, nor one at the pair's own nearest
-    point (`_same_witness`: its row would be the pair's): distance inf, vectors 0."""
+    point (`_same_witness`: its row would be the pair's): distance inf, vectors 0. Without
+    `far_vectors` a pair beyond `influence` gets its distance only (its features inf), its
+    vectors left as they were: a caller that reads the vectors of the pairs within influence
+    only (the rows: `damper_rows.kept_rows_into`) is spared their arithmetic. Callers pass it
+    as `np.bool_(...)` (a literal bool would compile this function once per value)."""
     shape_joint, shape_a, shape_b, radius, features = (
         shapes.joint,
         shapes.a,
@@ -346,10 +351,11 @@ def measure_pairs(
                     cc = c0 if cls == 0 else (c1 if cls == 1 else c2)
                     if not near:
                         dist[slot, pm] = np.inf
-                        for i in range(3):
-                            normal[slot, pm, i] = 0.0
-                            rpt[slot, pm, i] = 0.0
-                            opt[slot, pm, i] = 0.0
+                        if far_vectors:
+                            for i in range(3):
+                                normal[slot, pm, i] = 0.0
+                                rpt[slot, pm, i] = 0.0
+                                opt[slot, pm, i] = 0.0
                         continue
                 if cls < 2:
                     qy = V[pm, kk, 0] + cc * Eh[pm, kk, 0]
@@ -365,6 +371,13 @@ def measure_pairs(
                 gy = sg1 - qy
                 gz = sg2 - qz
                 dd = math.hypot(gy, gz)
+                d = dd - radius[slot]
+                dist[slot, pm] = d
+                if t == 0:
+                    min_clr = min(min_clr, d)
+                    near = d < influence
+                    if not (near or far_vectors):
+                        continue  # the features of a far pair: inf, above
                 nw0 = 0.0
                 if dd > tiny[pm]:
                     nw1 = gy / dd
@@ -380,12 +393,7 @@ def measure_pairs(
                 for i in range(3):
                     rpt[slot, pm, i] = Rb[0, i] * sx + Rb[1, i] * sy + Rb[2, i] * sz
                     opt[slot, pm, i] = Rb[0, i] * sx + Rb[1, i] * oy + Rb[2, i] * oz
-                d = dd - radius[slot]
-                dist[slot, pm] = d
-                if t == 0:
-                    min_clr = min(min_clr, d)
-                    near = d < influence
-                elif _same_witness(dist, rpt, slot, si, pm):
+                if t > 0 and _same_witness(dist, rpt, slot, si, pm):
                     # the pair's own nearest point (the class that holds its minimum, or one
                     # tied with it at the same point, as an end nearest a corner): its row again
                     dist[slot, pm] = np.inf
