@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from birm_logs.errors import LogError
 from birm_logs.format.columns import (
     DOUBLE_LISTS,
     DOUBLE_SCALARS,
@@ -43,6 +44,7 @@ from birm_logs.io.cycle_columns import (
     is_field_log,
 )
 from birm_logs.io.log_file import LogFile
+from birm_logs.io.single_read import single_read
 from birm_logs.mcap.record_scan import MESSAGE_HEADER
 
 I64 = NDArray[np.int64]
@@ -232,12 +234,21 @@ def direct_table(log: LogFile, joints: Joints | None) -> pa.Table | None:
     names = NameTable()
     hint = _cycles_hint(log)
     out = _Columns(_widths(len(joints)), hint)
-    for cc in log.chunk_contents(cycles_only=True, reuse_buffers=True):
-        names.update(cc.names, log.path)
-        if len(cc.starts) and not out.parse(
-            np.frombuffer(cc.data, np.uint8), cc.starts, cc.ends, hint
-        ):
-            return None
+    once = single_read(log)
+    chunks = log.chunk_contents(cycles_only=True, reuse_buffers=True) if once is None else once
+    try:
+        for cc in chunks:
+            names.update(cc.names, log.path)
+            if len(cc.starts) and not out.parse(
+                np.frombuffer(cc.data, np.uint8), cc.starts, cc.ends, hint
+            ):
+                return None
+    except LogError:
+        if once is None:
+            raise
+        return None  # the general path judges the damage (birm_logs/io/single_read.py)
+    if once is not None and not once.vouched:
+        return None
     got = out.columns() if out.rows else None
     if got is None:
         return None

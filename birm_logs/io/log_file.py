@@ -259,19 +259,24 @@ class LogFile:
         bytes, so skipping them misses no damage a chunk CRC would have caught. Empty when the
         log is read tolerantly, has no such chunk, or the CRC cannot vouch (then every chunk is
         read and checked, as it always was)."""
-        if self.lost is not None or self.summary is None or self._footer is None:
-            return set()
-        wanted = {self.cycle_channel, self.names_channel, self.event_channel} - {None}
-        foreign = {
-            ci.chunk_start_offset
-            for ci in self._chunk_order
-            if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets)
-        }
-        if not foreign:
+        foreign = self.foreign_chunks()
+        if not foreign or self._footer is None:
             return set()
         if self._data_intact is None:
             self._data_intact = self.f.data_section_intact(self._footer)
         return foreign if self._data_intact else set()
+
+    def foreign_chunks(self) -> set[int]:
+        """Offsets of the chunks that, by the summary, hold messages of other channels than the
+        cycles, names and events only (none when read tolerantly or without a summary)."""
+        if self.lost is not None or self.summary is None or self._linear is not None:
+            return set()
+        wanted = {self.cycle_channel, self.names_channel, self.event_channel} - {None}
+        return {
+            ci.chunk_start_offset
+            for ci in self._chunk_order
+            if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets)
+        }
 
     def chunk_contents(
         self, *, cycles_only: bool = False, reuse_buffers: bool = False

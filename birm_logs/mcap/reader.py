@@ -231,24 +231,35 @@ class McapFile:
         """The DataEnd record before the summary holds a data-section CRC (not 0) and every byte
         from the start of the file to it matches it: the chunks, the message indexes and the
         records between them are the ones the writer wrote. False when it cannot tell."""
-        end = footer.summary_start - _DATA_END_LEN
-        if footer.summary_start == 0 or end < 8:
+        got = self.data_end_crc(footer)
+        if got is None:
             return False
-        rec = self.read_at(end, _DATA_END_LEN)
-        if rec[0] != OP_DATA_END or _U64.unpack_from(rec, 1)[0] != 4:
-            return False
-        (want,) = struct.unpack_from("<I", rec, 9)
-        if want == 0:
-            return False
-        crc = 0
+        end, want = got
         into = ChunkBuffers.lend()
         try:
-            block = into.record(min(_CRC_BLOCK, end))
-            for at in range(0, end, _CRC_BLOCK):
-                crc = crc32(self.read_into(at, block[: min(_CRC_BLOCK, end - at)]), crc)
+            return self.crc_of_range(0, end, 0, into) == want
         finally:
             into.give_back()
-        return crc == want
+
+    def data_end_crc(self, footer: Footer) -> tuple[int, int] | None:
+        """(where the DataEnd record starts: the data section's end, its data-section CRC), or
+        None when the file has no such record or its CRC is 0 (not computed)."""
+        end = footer.summary_start - _DATA_END_LEN
+        if footer.summary_start == 0 or end < 8:
+            return None
+        rec = self.read_at(end, _DATA_END_LEN)
+        if rec[0] != OP_DATA_END or _U64.unpack_from(rec, 1)[0] != 4:
+            return None
+        (want,) = struct.unpack_from("<I", rec, 9)
+        return None if want == 0 else (end, want)
+
+    def crc_of_range(self, start: int, end: int, crc: int, into: ChunkBuffers) -> int:
+        """``crc`` carried on over the file's bytes start..end, read into ``into``'s record
+        buffer a block at a time."""
+        for at in range(start, end, _CRC_BLOCK):
+            block = into.record(min(_CRC_BLOCK, end - at))
+            crc = crc32(self.read_into(at, block), crc)
+        return crc
 
     # -- chunks -----------------------------------------------------------------------------
     def read_record(self, offset: int, expect: int, length: int | None = None) -> bytes:
@@ -283,6 +294,26 @@ class McapFile:
         else:
             body = self.read_into(at + 9, into.record(ln))
             cd = decode_chunk_into(body, self.path, at, into)
+        self._check_agrees(index, cd)
+        return cd
+
+    def chunk_of_record(
+        self, index: ChunkIndex, record: memoryview, into: ChunkBuffers
+    ) -> ChunkView:
+        """`chunk` of the chunk record ``record`` (header and body) already read from the file
+        (the same checks; a record that is not a chunk of the index's length is refused)."""
+        op, ln = _REC.unpack_from(record, 0)
+        if op != OP_CHUNK or ln != len(record) - 9:
+            raise CorruptLogError(
+                f"expected record opcode {OP_CHUNK} of the index, found {op}",
+                self.path,
+                offset=index.chunk_start_offset,
+            )
+        cd = decode_chunk_into(record[9:], self.path, index.chunk_start_offset, into)
+        self._check_agrees(index, cd)
+        return cd
+
+    def _check_agrees(self, index: ChunkIndex, cd: ChunkData | ChunkView) -> None:
         if (
             cd.message_start_time != index.message_start_time
             or cd.message_end_time != index.message_end_time
@@ -291,7 +322,6 @@ class McapFile:
             raise CorruptChunkError(
                 "chunk disagrees with its index", self.path, offset=index.chunk_start_offset
             )
-        return cd
 
     def scan(self, start: int = 8) -> Iterator[tuple[int, bytes, int]]:
         """Top-level records from ``start`` to the footer: (opcode, body, offset). Raises

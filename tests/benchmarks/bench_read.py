@@ -49,6 +49,7 @@ from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.io.log_file import LogFile
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
 from birm_logs.io.log_reader import read_run
+from birm_logs.io.single_read import single_read
 from birm_logs.mcap.crc import crc32 as reader_crc32
 from birm_logs.mcap.lz4_frames import decompress_into
 from birm_logs.mcap.reader import McapFile
@@ -72,8 +73,9 @@ columns the analysis derives per cycle (measured kinetic energy, tracking error,
 forward kinematics, M(q) and capsule–polytope distances, birm_logs/analysis/measured_kernel.py)
 that `birm_logs.read_cycles_arrow` adds."""
 CHUNKS = "reader: chunks read + checked"
-"""The strict reader's own chunk loop (`LogFile.chunk_contents`, cycles only, into reused
-buffers): the floor as the reader does it, plus finding the messages in each chunk."""
+"""The strict reader's own chunk loop (birm_logs/io/single_read.py where the log's Foxglove
+chunks are left closed, else `LogFile.chunk_contents`, cycles only, into reused buffers): the
+floor as the reader does it, plus finding the messages in each chunk."""
 PER_LOG = "per log: run model"
 """What a read costs once per log whatever its length: the run description, the logged URDF's
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
@@ -183,7 +185,9 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
 
     def reader_chunks() -> None:
         with LogFile(path) as log:
-            for _ in log.chunk_contents(cycles_only=True, reuse_buffers=True):
+            once = single_read(log)
+            chunks = log.chunk_contents(cycles_only=True, reuse_buffers=True)
+            for _ in chunks if once is None else once:
                 pass
 
     def run_model() -> None:
