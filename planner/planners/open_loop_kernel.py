@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.jit import njit, unowned
+from planner.jit import njit, njit_inline, unowned
 from planner.planners.ke_qp_kernel import NOT_DONE, cycle_work, solve_cycle
 from planner.planners.ke_qp_parts import cycle_setup
 from planner.qp.solvers.daqp_workspace import workspace_free, workspace_setup
@@ -23,6 +23,17 @@ from planner.robot.chain_frames import chain_frames_into
 from planner.robot.chain_mass import mass_matrix_into
 
 FloatArray = NDArray[np.float64]
+
+_setup_here = njit_inline(getattr(cycle_setup, "py_func", cycle_setup))
+_solve_here = njit_inline(getattr(solve_cycle, "py_func", solve_cycle))
+"""`cycle_setup` and `solve_cycle` compiled into `_block_cycles` itself (numba IR inlining), for
+this loop only (their other callers keep the compiled calls). Why: numba passes an array as its
+~7 words one by one, and the two halves take ~150 arrays (the tables, the scratch, the outputs):
+~1,800 moves a cycle just to make the two calls, ~0.3 µs, and inlined, the tables' loads are
+hoisted out of the loop. Measured: 9.6–9.9 → 8.1–8.4 µs a cycle (a standalone loop over the
+recorded Bridge-I states, best of 10, interleaved, load 7.6–10), the records bit for bit the
+same. Compiling it costs no more CPU cold than the two calls did (a first batched replay from
+an empty cache), as this loop no longer needs the two compiled on their own."""
 
 
 @njit
@@ -73,11 +84,11 @@ def _block_cycles(
 ) -> int:
     """`open_loop_block`'s loop, over its arrays and `ke_qp_kernel.cycle_work`'s.
 
-    The loop calls `ke_qp_cycle`'s two halves itself, on the tables unpacked once per block, and
-    hands them `unowned` views (planner/jit.py): a compiled call updates the reference count of
-    every array it is given, atomically, on entry and on exit (~150 arrays a cycle for the two
-    halves), and on those views an update is a null test. The views point into this function's
-    arguments, which the caller holds until it returns."""
+    The loop runs `ke_qp_cycle`'s two halves itself (inlined, above), on the tables unpacked once
+    per block, over `unowned` views (planner/jit.py): the compiled code updates the reference
+    count of every array it handles, atomically (~150 arrays a cycle for the two halves), and on
+    those views an update is a null test. The views point into this function's arguments, which
+    the caller holds until it returns."""
     q, dq, x_ref, xdot_ref, pose, prev_pose, H = unowned(states)
     bodies, model, cycle, collision = unowned((bodies, model, cycle, collision))
     work, out = unowned((work, out))
@@ -101,13 +112,13 @@ def _block_cycles(
         mass_matrix_into(
             Rj, pj, parent, axis, prismatic, support, mass, lever, inertia, armature, H
         )
-        ready, lo, hi, crossed, safe_lo, safe_hi, p = cycle_setup(
+        ready, lo, hi, crossed, safe_lo, safe_hi, p = _setup_here(
             qk, dq[k], dq[k], x_ref[k], xdot_ref[k], pose[k], before, has_prev, H,
             np.bool_(True), model, cycle, collision, scratch, out, k,
         )  # fmt: skip
         if not ready:
             continue
-        done = solve_cycle(
+        done = _solve_here(
             H, lo, hi, crossed, safe_lo, safe_hi, p, settings_address, check_tol, relax_weight,
             work, out, k,
         )  # fmt: skip
