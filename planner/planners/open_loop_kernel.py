@@ -32,8 +32,8 @@ this loop only (their other callers keep the compiled calls). Why: numba passes 
 ~1,800 moves a cycle just to make the two calls, ~0.3 µs, and inlined, the tables' loads are
 hoisted out of the loop. Measured: 9.6–9.9 → 8.1–8.4 µs a cycle (a standalone loop over the
 recorded Bridge-I states, best of 10, interleaved, load 7.6–10), the records bit for bit the
-same. Compiling it costs no more CPU cold than the two calls did (a first batched replay from
-an empty cache), as this loop no longer needs the two compiled on their own."""
+same. The cost is compile time: the two bodies are compiled once more, here (a first batched
+replay after the warm-up, from an empty cache: 12.0 → 20.6 s CPU)."""
 
 
 @njit
