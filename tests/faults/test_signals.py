@@ -9,6 +9,7 @@ import os
 import shutil
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -201,12 +202,25 @@ def _busy(root: Path) -> bool:
 
 def _signal_when_busy(runs: list[tuple[int, Path, subprocess.Popen[str]]]) -> None:
     """Send each its signal once a temporary or lock file shows it writing under its root; then
-    each ended well or as that signal, in one line, leaving nothing temporary (but SIGKILL)."""
+    each ended well or as that signal, in one line, leaving nothing temporary (but SIGKILL).
+
+    All are watched at once: the commands run side by side, so their writing windows overlap,
+    and waiting for one after another missed the later ones' (a dataset export of the Bridge-II
+    samples writes for ~0.4 s)."""
     hit = 0
-    for sig, root, proc in runs:
-        if wait_until(lambda root=root: _busy(root), proc):  # type: ignore[misc]
-            proc.send_signal(sig)
-            hit += 1
+    waiting = list(runs)
+    deadline = time.monotonic() + 600
+    while waiting and time.monotonic() < deadline:
+        for run in list(waiting):
+            sig, root, proc = run
+            ended = proc.poll() is not None
+            if _busy(root):
+                proc.send_signal(sig)
+                hit += 1
+                waiting.remove(run)
+            elif ended:
+                waiting.remove(run)
+        time.sleep(0.005)
     assert hit >= 2, "the commands finished before any signal could land"
     print(f"signals landed while writing: {hit} of {len(runs)}")
     for sig, root, proc in runs:
