@@ -34,6 +34,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from birm_logs.analysis.clearance_kernel import penetration
 from planner.jit import njit_inline
 
 FloatArray = NDArray[np.float64]
@@ -99,7 +100,9 @@ def bounded_segment_distance(
     candidates whose bound exceeds the least one found by more than ``slack`` (m; inf: none
     skipped) plus the rounding margin; ``facets``: `feature_facets` of the polytopes; sv:
     scratch (3, facets + 1). One body, no helpers taking arrays: an inlined helper's array
-    arguments kept their reference counting in the loop (~60 ns a pair on Bridge-I)."""
+    arguments kept their reference counting in the loop (~60 ns a pair on Bridge-I). The one
+    exception, `clearance_kernel.penetration`, is reached only when every facet plane leaves
+    the segment possibly inside."""
     edge_facets, vert_facets, reach, complete = facets
     nf = normals.shape[1]
     ne = edge_a.shape[1]
@@ -243,42 +246,7 @@ def bounded_segment_distance(
             depth = h
     if not depth > 0.0:
         return d_out
-    for k in range(ne):
-        D0, D1, D2 = edge_d[p, k, 0], edge_d[p, k, 1], edge_d[p, k, 2]
-        e = D0 * D0 + D1 * D1 + D2 * D2
-        c0 = D1 * u2 - D2 * u1
-        c1 = D2 * u0 - D0 * u2
-        c2 = D0 * u1 - D1 * u0
-        ncr = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        lens = math.sqrt(e * uu)
-        if not ncr > 1e-12 * (lens if lens > 0 else 1.0):
-            continue
-        c0 /= ncr
-        c1 /= ncr
-        c2 /= ncr
-        vmax = -np.inf
-        vmin = np.inf
-        for m in range(verts.shape[1]):
-            v = c0 * verts[p, m, 0] + c1 * verts[p, m, 1] + c2 * verts[p, m, 2]
-            vmax = max(vmax, v)
-            vmin = min(vmin, v)
-        wa0 = c0 * a0 + c1 * a1 + c2 * a2
-        wa1 = c0 * b0 + c1 * b1 + c2 * b2
-        depth = min(depth, vmax - min(wa0, wa1))
-        depth = min(depth, -vmin + max(wa0, wa1))
-        if not depth > 0.0:
-            return d_out
-    if sol:
-        return -depth
-    # a flat polygon: only a transversal crossing through it penetrates
-    if not sv[0, 0] * sv[1, 0] < 0.0:
-        return d_out
-    tau = sv[0, 0] / (sv[0, 0] - sv[1, 0])
-    x0 = a0 + tau * u0
-    x1 = a1 + tau * u1
-    x2 = a2 + tau * u2
-    for k in range(nk):
-        h = x0 * hp_normals[p, 0, k, 0] + x1 * hp_normals[p, 0, k, 1]
-        if h + x2 * hp_normals[p, 0, k, 2] - hp_offsets[p, 0, k] > 0.0:
-            return d_out
-    return -depth
+    return penetration(
+        depth, d_out, a0, a1, a2, b0, b1, b2, u0, u1, u2, uu, p, edge_d, verts, hp_normals,
+        hp_offsets, sol, sv[0, 0], sv[1, 0],
+    )  # fmt: skip

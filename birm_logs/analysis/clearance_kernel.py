@@ -89,6 +89,61 @@ def _point_distance(
     return d_face if d_face <= d_edge else d_edge
 
 
+@njit_inline
+def penetration(
+    depth: float, d_out: float, a0: float, a1: float, a2: float, b0: float, b1: float,
+    b2: float, u0: float, u1: float, u2: float, uu: float, p: int, edge_d: FloatArray,
+    verts: FloatArray, hp_normals: FloatArray, hp_offsets: FloatArray, sol: bool, s00: float,
+    s10: float,
+) -> float:  # fmt: skip
+    """The end of a segment–polytope distance once the facet normals leave the segment A–B
+    (u = B − A, uu = |u|²) possibly inside polytope p: ``depth`` (> 0) the least penetration
+    over the facet normals, ``d_out`` the distance from outside, s00 and s10 the ends' values
+    of facet 0's plane (a flat polygon's). The edge × axis directions lower the depth; −depth
+    where the segment is inside (a solid) or crosses the polygon, else d_out. Shared by
+    `segment_distance` and `bounded_distance.bounded_segment_distance`, so both give the same
+    value."""
+    for k in range(edge_d.shape[1]):
+        D0, D1, D2 = edge_d[p, k, 0], edge_d[p, k, 1], edge_d[p, k, 2]
+        e = D0 * D0 + D1 * D1 + D2 * D2
+        c0 = D1 * u2 - D2 * u1
+        c1 = D2 * u0 - D0 * u2
+        c2 = D0 * u1 - D1 * u0
+        ncr = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        lens = math.sqrt(e * uu)
+        if not ncr > 1e-12 * (lens if lens > 0 else 1.0):
+            continue
+        c0 /= ncr
+        c1 /= ncr
+        c2 /= ncr
+        vmax = -np.inf
+        vmin = np.inf
+        for m in range(verts.shape[1]):
+            v = c0 * verts[p, m, 0] + c1 * verts[p, m, 1] + c2 * verts[p, m, 2]
+            vmax = max(vmax, v)
+            vmin = min(vmin, v)
+        wa0 = c0 * a0 + c1 * a1 + c2 * a2
+        wa1 = c0 * b0 + c1 * b1 + c2 * b2
+        depth = min(depth, vmax - min(wa0, wa1))
+        depth = min(depth, -vmin + max(wa0, wa1))
+        if not depth > 0.0:
+            return d_out
+    if sol:
+        return -depth
+    # a flat polygon: only a transversal crossing through it penetrates
+    if not s00 * s10 < 0.0:
+        return d_out
+    tau = s00 / (s00 - s10)
+    x0 = a0 + tau * u0
+    x1 = a1 + tau * u1
+    x2 = a2 + tau * u2
+    for k in range(hp_normals.shape[2]):
+        h = x0 * hp_normals[p, 0, k, 0] + x1 * hp_normals[p, 0, k, 1]
+        if h + x2 * hp_normals[p, 0, k, 2] - hp_offsets[p, 0, k] > 0.0:
+            return d_out
+    return -depth
+
+
 @njit
 def segment_distance(
     A: FloatArray,
@@ -178,41 +233,7 @@ def segment_distance(
             depth = h
     if not depth > 0.0:
         return d_out
-    for k in range(ne):
-        D = edge_d[p, k]
-        e = D[0] * D[0] + D[1] * D[1] + D[2] * D[2]
-        c0 = D[1] * u2 - D[2] * u1
-        c1 = D[2] * u0 - D[0] * u2
-        c2 = D[0] * u1 - D[1] * u0
-        ncr = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        lens = math.sqrt(e * uu)
-        if not ncr > 1e-12 * (lens if lens > 0 else 1.0):
-            continue
-        c0 /= ncr
-        c1 /= ncr
-        c2 /= ncr
-        vmax = -np.inf
-        vmin = np.inf
-        for m in range(verts.shape[1]):
-            v = _dot3(c0, c1, c2, verts[p, m])
-            vmax = max(vmax, v)
-            vmin = min(vmin, v)
-        wa0 = c0 * a0 + c1 * a1 + c2 * a2
-        wa1 = c0 * b0 + c1 * b1 + c2 * b2
-        depth = min(depth, vmax - min(wa0, wa1))
-        depth = min(depth, -vmin + max(wa0, wa1))
-        if not depth > 0.0:
-            return d_out
-    if sol:
-        return -depth
-    # a flat polygon: only a transversal crossing through it penetrates
-    if not s0[0] * s1[0] < 0.0:
-        return d_out
-    tau = s0[0] / (s0[0] - s1[0])
-    x0 = a0 + tau * u0
-    x1 = a1 + tau * u1
-    x2 = a2 + tau * u2
-    for k in range(hp_normals.shape[2]):
-        if _dot3(x0, x1, x2, hp_normals[p, 0, k]) - hp_offsets[p, 0, k] > 0.0:
-            return d_out
-    return -depth
+    return penetration(
+        depth, d_out, a0, a1, a2, b0, b1, b2, u0, u1, u2, uu, p, edge_d, verts, hp_normals,
+        hp_offsets, sol, s0[0], s1[0],
+    )  # fmt: skip
