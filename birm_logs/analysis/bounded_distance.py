@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from birm_logs.analysis.clearance_kernel import penetration
+from birm_logs.analysis.clearance_kernel import PARALLEL, penetration
 from planner.jit import njit_inline
 
 FloatArray = NDArray[np.float64]
@@ -223,7 +223,7 @@ def bounded_segment_distance(
             c = w0 * u0 + w1 * u1 + w2 * u2
             fd = w0 * D0 + w1 * D1 + w2 * D2
             den = uu * e - bb * bb
-            if not den > 1e-14 * uu * e:
+            if not den > PARALLEL * uu * e:
                 continue
             se = (bb * fd - c * e) / den
             te = (uu * fd - bb * c) / den

@@ -22,6 +22,12 @@ from planner.jit import njit, njit_inline
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
+PARALLEL = 1e-14
+"""An edge and the segment are taken as parallel (their interior closest points not a
+candidate; the ends' candidates stand for them) where sin² of their angle is at most this:
+there the distance computed exceeds the true one by at most sin·(overlap), or
+PARALLEL·(overlap)²/(2·distance) away from touching."""
+
 
 @njit_inline
 def _dot3(a0: float, a1: float, a2: float, b: FloatArray) -> float:
@@ -208,7 +214,7 @@ def segment_distance(
         c = w0 * u0 + w1 * u1 + w2 * u2
         fd = _dot3(w0, w1, w2, D)
         den = uu * e - bb * bb
-        if not den > 1e-14 * uu * e:
+        if not den > PARALLEL * uu * e:
             continue
         se = (bb * fd - c * e) / den
         te = (uu * fd - bb * c) / den

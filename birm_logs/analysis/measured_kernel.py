@@ -25,7 +25,11 @@ at a few hundred ns. What it computes, as the reference does:
   pair), then each other pair
   unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
   (it cannot be the minimum): first the gap between the boxes about the segment and the
-  obstacle, then the facet planes' bound (and a ball's about an obstacle that is no solid). The
+  obstacle, then the bound the pair's last exact distance carries (birm_logs/analysis/
+  carried_bound.py: that distance less how far the segment has moved since; what prunes the
+  pairs a few centimetres beyond the nearest on a slow trajectory), then the facet planes'
+  bound (and a ball's about an obstacle that is no solid). A pair whose segment has not moved
+  to the bit since its last exact distance takes that value (a robot at rest). The
   reference keeps every pair within the slack of its first pair's distance; both return the
   minimum over all pairs, and the minimum of the same exact values is the same to the bit.
 
@@ -42,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from birm_logs.analysis.bounded_distance import bounded_segment_distance
+from birm_logs.analysis.carried_bound import carried_apart, carried_bound, same_ends
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.quaternion import rotation_entries
@@ -308,6 +313,19 @@ def measured_cycles(
     planes = np.empty((3, normals.shape[1] + 1))
     tmp = np.empty(3)
     axes = np.empty((n, 3))
+    # per pair (s·P + k): its last exact distance (no radius), the segment's ends then and the
+    # lower bound it carries on later cycles (`carried_bound`)
+    last_d = np.empty(S * P)
+    then_a = np.empty((S * P, 3))
+    then_b = np.empty((S * P, 3))
+    carried = np.full(S * P, -np.inf)
+    known = np.zeros(S * P, np.bool_)
+    seg_mag = np.empty(S)  # this cycle's largest |coordinate| of each segment
+    poly_mag = np.zeros(P)
+    for k in range(P):
+        for m in range(verts.shape[1]):
+            for i in range(3):
+                poly_mag[k] = max(poly_mag[k], abs(verts[k, m, i]))
     nearest = 0  # the previous cycle's nearest pair (s·P + k)
     prev_ok = False
     for c in range(columns.shape[1]):
@@ -341,13 +359,18 @@ def measured_cycles(
             j = shape_joint[s]
             _world_point(R, p, j, shape_a, s, Rb, pose, tmp, A)
             _world_point(R, p, j, shape_b, s, Rb, pose, tmp, B)
+            mag = 0.0
             for i in range(3):
                 if not (np.isfinite(A[s, i]) and np.isfinite(B[s, i])):
                     return False
+                mag = max(mag, max(abs(A[s, i]), abs(B[s, i])))
+            seg_mag[s] = mag
         # the pairs from the previous cycle's nearest on (the first cycle's: pair 0), the
         # first computed exactly: it bounds the minimum from above; each other one unless a
         # bound shows that it exceeds the best distance so far by more than the slack, so it
-        # cannot be the minimum (disjoint boxes at that distance; the pair's own bound)
+        # cannot be the minimum (disjoint boxes at that distance; the bound its last exact
+        # distance carries; the pair's own bound). A pair whose segment has not moved since its
+        # last exact distance has that distance.
         out_d = np.inf
         sh, k = nearest // P, nearest % P  # stepped on below (a division per pair cost ~10 ns)
         for r in range(S * P):
@@ -356,18 +379,35 @@ def measured_cycles(
                 if k == P:
                     k = 0
                     sh = sh + 1 if sh + 1 < S else 0
+            pair = sh * P + k
+            scale = 1.0 + seg_mag[sh] + poly_mag[k]
+            if r > 0:
                 limit = out_d + prune_slack
                 if _boxes_apart(A, B, sh, box_lo, box_hi, k, limit + radius[sh]):
+                    continue
+                bound = carried[pair]
+                if carried_apart(A, B, sh, then_a, then_b, pair, bound, scale, limit + radius[sh]):
                     continue
                 b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
                 if not b - radius[sh] <= limit:
                     continue
-            d = bounded_segment_distance(
-                A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
-                edge_inv, verts, solid, flat, facets, prune_slack, planes,
-            )  # fmt: skip
+            if known[pair] and same_ends(A, B, sh, then_a, then_b, pair):
+                d = last_d[pair]
+            else:
+                d = bounded_segment_distance(
+                    A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
+                    edge_inv, verts, solid, flat, facets, prune_slack, planes,
+                )  # fmt: skip
+                uu = 0.0
+                for i in range(3):
+                    then_a[pair, i] = A[sh, i]
+                    then_b[pair, i] = B[sh, i]
+                    uu += (B[sh, i] - A[sh, i]) * (B[sh, i] - A[sh, i])
+                last_d[pair] = d
+                known[pair] = True
+                carried[pair] = carried_bound(d, uu, scale)
             d -= radius[sh]
             if r == 0 or d < out_d:
-                out_d, nearest = d, sh * P + k
+                out_d, nearest = d, pair
         clearance[c] = out_d
     return True
