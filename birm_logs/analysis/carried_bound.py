@@ -1,10 +1,12 @@
-"""The lower bound a pair's exact clearance distance carries to later cycles
+"""The lower bound a clearance distance carries to later cycles
 (birm_logs/analysis/measured_kernel.py): on a slow trajectory, or one that keeps near an
 obstacle, the boxes about a segment and an obstacle say little of pairs a few centimetres
 farther than the nearest, while the segment moves a few millimetres a cycle; the distance
 computed some cycles ago, less how far the segment has moved since, still shows such a pair
-cannot be the minimum. tests/analysis/test_carried_bound.py checks the bound against the
-distance computed at the new place, for moves from one ulp to metres."""
+cannot be the minimum. The kernel carries one per pair (from its last exact distance) and one
+per segment (the least of its pairs' bounds, so that one test can pass over all of them).
+tests/analysis/test_carried_bound.py checks the bound against the distance computed at the new
+place, for moves from one ulp to metres."""
 
 from __future__ import annotations
 
@@ -35,36 +37,38 @@ def carried_bound(d: float, uu: float, scale: float) -> float:
 
 
 @njit_inline
-def carried_apart(
+def carried_lower(
     A: FloatArray,
     B: FloatArray,
     s: int,
     then_a: FloatArray,
     then_b: FloatArray,
-    pair: int,
+    at: int,
     bound: float,
-    scale: float,
-    limit: float,
-) -> bool:
-    """Whether segment A_s B_s is now more than ``limit`` (and more than nothing) from the
-    polytope, known to have been at least ``bound`` away (a `carried_bound`) when the segment
-    ran from then_a[pair] to then_b[pair]; ``scale``: now's (`carried_bound`). Moving the ends
-    by ΔA and ΔB moves every point of the segment by at most max(|ΔA|, |ΔB|), and the distance
-    to a convex set is 1-Lipschitz in the segment: it is now at least bound − max(|ΔA|, |ΔB|),
-    so the segment is outside and its computed distance is at least that less its rounding
-    (ROUNDING_MARGIN · scale)."""
-    h = bound - ROUNDING_MARGIN * scale - max(limit, 0.0)
-    if not h > 0.0:
-        return False
+) -> float:
+    """A lower bound on the true distance of segment A_s B_s to a polytope (or to each of a
+    set of them) that was at least ``bound`` (a `carried_bound`) when the segment ran from
+    then_a[at] to then_b[at]. Moving the ends by ΔA and ΔB moves every point of the segment by
+    at most max(|ΔA|, |ΔB|), and the distance to a convex set is 1-Lipschitz in the segment:
+    it is now at least bound − max(|ΔA|, |ΔB|) (the squares' and the root's rounding, a few
+    ulps, covered by the factor)."""
     da = 0.0
     db = 0.0
     for i in range(3):
-        x = A[s, i] - then_a[pair, i]
-        y = B[s, i] - then_b[pair, i]
+        x = A[s, i] - then_a[at, i]
+        y = B[s, i] - then_b[at, i]
         da += x * x
         db += y * y
-    # the squares' rounding (a few ulps of each) is covered by the factor
-    return h * h > max(da, db) * (1.0 + 1e-12)
+    return bound - math.sqrt(max(da, db)) * (1.0 + 1e-12)
+
+
+@njit_inline
+def apart(lower: float, scale: float, limit: float) -> bool:
+    """Whether a segment whose true distance is at least ``lower`` (> 0: outside) has a
+    computed distance beyond ``limit``: the computed one is the true one to within its
+    rounding and the features' own (ROUNDING_MARGIN · ``scale``, `carried_bound`'s), and
+    outside it is the unsigned distance."""
+    return lower - ROUNDING_MARGIN * scale > max(limit, 0.0)
 
 
 @njit_inline

@@ -22,14 +22,15 @@ at a few hundred ns. What it computes, as the reference does:
   (birm_logs/analysis/clearance_kernel.py; each computed as bounded_distance.py does it, the
   same value from fewer of its candidates), computed for fewer pairs: first the previous
   cycle's nearest pair (on a trajectory, most often the nearest again; the first cycle's: any
-  pair), then each other pair
-  unless a lower bound shows that it exceeds the best distance so far by more than PRUNE_SLACK
-  (it cannot be the minimum): first the gap between the boxes about the segment and the
-  obstacle, then the bound the pair's last exact distance carries (birm_logs/analysis/
-  carried_bound.py: that distance less how far the segment has moved since; what prunes the
-  pairs a few centimetres beyond the nearest on a slow trajectory), then the facet planes'
-  bound (and a ball's about an obstacle that is no solid). A pair whose segment has not moved
-  to the bit since its last exact distance takes that value (a robot at rest). The
+  pair), then each segment's other pairs unless the bound the segment carries
+  (birm_logs/analysis/carried_bound.py: the least bound found on its pairs when it was last
+  looked at, less how far it has moved since) shows them all beyond the best distance so far
+  by more than PRUNE_SLACK (they cannot be the minimum), then each pair unless a lower bound
+  shows that of it: first the gap between the boxes about the segment and the obstacle, then
+  the bound the pair's last exact distance carries (what prunes the pairs a few centimetres
+  beyond the nearest on a slow trajectory), then the facet planes' bound (and a ball's about
+  an obstacle that is no solid). A pair whose segment has not moved to the bit since its last
+  exact distance takes that value (a robot at rest). The
   reference keeps every pair within the slack of its first pair's distance; both return the
   minimum over all pairs, and the minimum of the same exact values is the same to the bit.
 
@@ -45,8 +46,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from birm_logs.analysis.bounded_distance import bounded_segment_distance
-from birm_logs.analysis.carried_bound import carried_apart, carried_bound, same_ends
+from birm_logs.analysis.bounded_distance import ROUNDING_MARGIN, bounded_segment_distance
+from birm_logs.analysis.carried_bound import apart, carried_bound, carried_lower, same_ends
 from planner.jit import njit, njit_inline
 from planner.robot.chain_frames import chain_frames_into
 from planner.robot.quaternion import rotation_entries
@@ -218,20 +219,20 @@ def _sphere_bound(A: FloatArray, B: FloatArray, s: int, centre: FloatArray, k: i
 
 
 @njit_inline
-def _boxes_apart(
-    A: FloatArray, B: FloatArray, s: int, lo: FloatArray, hi: FloatArray, k: int, limit: float
-) -> bool:
-    """Whether the box about segment A_s B_s and polytope k's box (lo[k], hi[k], of its extreme
-    points) are more than ``limit`` apart: then the segment is, too (disjoint boxes bound the
-    distance of what they hold from below; touching ones say nothing, not even of a
-    penetration)."""
+def _box_gap2(
+    A: FloatArray, B: FloatArray, s: int, lo: FloatArray, hi: FloatArray, k: int
+) -> float:
+    """The squared gap between the box about segment A_s B_s and polytope k's box (lo[k],
+    hi[k], of its extreme points): where it is > 0, the segment is at least its root from the
+    polytope (disjoint boxes bound the distance of what they hold from below); 0 where they
+    touch, which says nothing, not even of a penetration. Without branches: whether an axis
+    has a gap is as good as random a pair to the next."""
     g2 = 0.0
     for i in range(3):
         a, b = A[s, i], B[s, i]
-        g = max(lo[k, i] - max(a, b), min(a, b) - hi[k, i])
-        if g > 0.0:
-            g2 += g * g
-    return g2 > 0.0 and (limit < 0.0 or g2 > limit * limit)
+        g = max(max(lo[k, i] - max(a, b), min(a, b) - hi[k, i]), 0.0)
+        g2 += g * g
+    return g2
 
 
 @njit_inline
@@ -316,16 +317,23 @@ def measured_cycles(
     # per pair (s·P + k): its last exact distance (no radius), the segment's ends then and the
     # lower bound it carries on later cycles (`carried_bound`)
     last_d = np.empty(S * P)
-    then_a = np.empty((S * P, 3))
-    then_b = np.empty((S * P, 3))
+    then_a = np.zeros((S * P, 3))  # zeros, not garbage: no NaN in a bound's arithmetic
+    then_b = np.zeros((S * P, 3))
     carried = np.full(S * P, -np.inf)
     known = np.zeros(S * P, np.bool_)
+    # per segment: a lower bound on its distance to every polytope but seg_x[s] (the nearest
+    # when it was found; −1: none left out) when its ends were seg_a[s], seg_b[s]
+    seg_lb = np.full(S, -np.inf)
+    seg_a = np.zeros((S, 3))
+    seg_b = np.zeros((S, 3))
+    seg_x = np.full(S, -1)
     seg_mag = np.empty(S)  # this cycle's largest |coordinate| of each segment
     poly_mag = np.zeros(P)
     for k in range(P):
         for m in range(verts.shape[1]):
             for i in range(3):
                 poly_mag[k] = max(poly_mag[k], abs(verts[k, m, i]))
+    poly_reach = poly_mag.max() if P > 0 else 0.0
     nearest = 0  # the previous cycle's nearest pair (s·P + k)
     prev_ok = False
     for c in range(columns.shape[1]):
@@ -365,49 +373,78 @@ def measured_cycles(
                     return False
                 mag = max(mag, max(abs(A[s, i]), abs(B[s, i])))
             seg_mag[s] = mag
-        # the pairs from the previous cycle's nearest on (the first cycle's: pair 0), the
-        # first computed exactly: it bounds the minimum from above; each other one unless a
-        # bound shows that it exceeds the best distance so far by more than the slack, so it
-        # cannot be the minimum (disjoint boxes at that distance; the bound its last exact
-        # distance carries; the pair's own bound). A pair whose segment has not moved since its
-        # last exact distance has that distance.
+        # the previous cycle's nearest pair first (the first cycle's: pair 0), exactly: it
+        # bounds the minimum from above. Then each segment's pairs, unless what the segment
+        # carries shows them all beyond the best distance so far by more than the slack (they
+        # cannot be the minimum), then each pair unless a bound shows that of it: disjoint
+        # boxes at that distance, the bound its last exact distance carries, its own bound.
+        # A pair whose segment has not moved since its last exact distance has that distance.
         out_d = np.inf
-        sh, k = nearest // P, nearest % P  # stepped on below (a division per pair cost ~10 ns)
-        for r in range(S * P):
-            if r > 0:
-                k += 1
-                if k == P:
-                    k = 0
-                    sh = sh + 1 if sh + 1 < S else 0
-            pair = sh * P + k
-            scale = 1.0 + seg_mag[sh] + poly_mag[k]
-            if r > 0:
-                limit = out_d + prune_slack
-                if _boxes_apart(A, B, sh, box_lo, box_hi, k, limit + radius[sh]):
-                    continue
-                bound = carried[pair]
-                if carried_apart(A, B, sh, then_a, then_b, pair, bound, scale, limit + radius[sh]):
-                    continue
-                b = _pair_bound(A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball)
-                if not b - radius[sh] <= limit:
-                    continue
-            if known[pair] and same_ends(A, B, sh, then_a, then_b, pair):
-                d = last_d[pair]
-            else:
-                d = bounded_segment_distance(
-                    A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
-                    edge_inv, verts, solid, flat, facets, prune_slack, planes,
-                )  # fmt: skip
-                uu = 0.0
+        sh0, k0 = nearest // P, nearest % P
+        sh = sh0
+        for t in range(S):
+            rs = radius[sh]
+            seg_scale = 1.0 + seg_mag[sh]
+            whole = False  # every pair of the segment but seg_x's beyond reach
+            fresh = np.inf  # the least bound found on its pairs (but the nearest)
+            k = k0
+            for u in range(P):
+                pair = sh * P + k
+                scale = seg_scale + poly_mag[k]
+                if t > 0 or u > 0:
+                    limit = out_d + prune_slack
+                    if u == (1 if t == 0 else 0):
+                        lower = carried_lower(A, B, sh, seg_a, seg_b, sh, seg_lb[sh])
+                        whole = apart(lower, seg_scale + poly_reach, limit + rs)
+                    if whole and k != seg_x[sh]:
+                        k = k + 1 if k + 1 < P else 0
+                        continue
+                    g2 = _box_gap2(A, B, sh, box_lo, box_hi, k)
+                    lr = limit + rs
+                    if g2 > 0.0 and (lr < 0.0 or g2 > lr * lr):
+                        if not whole:
+                            fresh = min(fresh, math.sqrt(g2) - ROUNDING_MARGIN * scale)
+                        k = k + 1 if k + 1 < P else 0
+                        continue
+                    lower = carried_lower(A, B, sh, then_a, then_b, pair, carried[pair])
+                    if apart(lower, scale, lr):
+                        fresh = min(fresh, lower)
+                        k = k + 1 if k + 1 < P else 0
+                        continue
+                    b = _pair_bound(
+                        A, B, sh, k, solid, lb_normals, lb_offsets, lb_none, centre, ball
+                    )  # fmt: skip
+                    if not b - rs <= limit:
+                        fresh = min(fresh, max(b - ROUNDING_MARGIN * scale, lower))
+                        k = k + 1 if k + 1 < P else 0
+                        continue
+                if known[pair] and same_ends(A, B, sh, then_a, then_b, pair):
+                    d = last_d[pair]
+                else:
+                    d = bounded_segment_distance(
+                        A, B, sh, k, normals, offsets, hp_normals, hp_offsets, edge_a, edge_d,
+                        edge_inv, verts, solid, flat, facets, prune_slack, planes,
+                    )  # fmt: skip
+                    uu = 0.0
+                    for i in range(3):
+                        then_a[pair, i] = A[sh, i]
+                        then_b[pair, i] = B[sh, i]
+                        uu += (B[sh, i] - A[sh, i]) * (B[sh, i] - A[sh, i])
+                    last_d[pair] = d
+                    known[pair] = True
+                    carried[pair] = carried_bound(d, uu, scale)
+                if t > 0 or u > 0:
+                    fresh = min(fresh, carried[pair])
+                d -= rs
+                if (t == 0 and u == 0) or d < out_d:
+                    out_d, nearest = d, pair
+                k = k + 1 if k + 1 < P else 0
+            if not whole:
+                seg_lb[sh] = fresh
+                seg_x[sh] = k0 if t == 0 else -1
                 for i in range(3):
-                    then_a[pair, i] = A[sh, i]
-                    then_b[pair, i] = B[sh, i]
-                    uu += (B[sh, i] - A[sh, i]) * (B[sh, i] - A[sh, i])
-                last_d[pair] = d
-                known[pair] = True
-                carried[pair] = carried_bound(d, uu, scale)
-            d -= radius[sh]
-            if r == 0 or d < out_d:
-                out_d, nearest = d, pair
+                    seg_a[sh, i] = A[sh, i]
+                    seg_b[sh, i] = B[sh, i]
+            sh = sh + 1 if sh + 1 < S else 0
         clearance[c] = out_d
     return True

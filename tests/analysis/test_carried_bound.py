@@ -15,7 +15,7 @@ import pytest
 
 import birm_logs.testing
 from birm_logs.analysis.bounded_distance import bounded_segment_distance, feature_facets
-from birm_logs.analysis.carried_bound import carried_apart, carried_bound
+from birm_logs.analysis.carried_bound import apart, carried_bound, carried_lower
 from birm_logs.analysis.clearance import PRUNE_SLACK
 from birm_logs.analysis.logged_model import LoggedModel
 from planner.geometry.polytope import ConvexPolytope, PolytopeSet
@@ -91,7 +91,7 @@ def _violations(
     facets = feature_facets(arrays[0], arrays[1], arrays[4], arrays[5], arrays[7])
     planes = np.empty((3, arrays[0].shape[1] + 1))
     reach = np.abs(f.verts).reshape(len(polys), -1).max(axis=1)
-    wrong = apart = 0
+    wrong = useful = 0
     for p, then, now in cases:
         A = np.ascontiguousarray(np.array([then[0], now[0]]))
         B = np.ascontiguousarray(np.array([then[1], now[1]]))
@@ -107,18 +107,19 @@ def _violations(
         if scale_of_move != 1.0:
             then_a = A[1:] + (then_a - A[1:]) * scale_of_move
             then_b = B[1:] + (then_b - B[1:]) * scale_of_move
+        lower = carried_lower(A, B, 1, then_a, then_b, 0, bound)
         rounding = scale_now if margin else 0.0
         # d_now is not beyond d_now: any "apart" is wrong
-        wrong += carried_apart(A, B, 1, then_a, then_b, 0, bound, rounding, d_now)
-        apart += carried_apart(A, B, 1, then_a, then_b, 0, bound, rounding, d_now - 1e-3)
-    return wrong, apart
+        wrong += apart(lower, rounding, d_now)
+        useful += apart(lower, rounding, d_now - 1e-3)
+    return wrong, useful
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_carried_bound_never_passes_the_new_distance(seed: int) -> None:
-    wrong, apart = _violations(seed)
+    wrong, useful = _violations(seed)
     assert wrong == 0
-    assert apart > 1000  # of 11220 cases, about half: clear, moved by < 1 mm
+    assert useful > 1000  # of 11220 cases, about half: clear, moved by < 1 mm
 
 
 @pytest.mark.parametrize(
