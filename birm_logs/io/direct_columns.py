@@ -57,6 +57,12 @@ SCALARS_32 = (*FIXED32_SCALARS.values(), *VARINT_SCALARS.values())
 PLAN_VELOCITY = "plan_velocity"
 MAX_ENTRIES = 2**31 - 2
 """More entries in a list than int32 offsets count: the general path (a large list)."""
+BYTES_PER_ENTRY = np.array([8] * len(VAR_DOUBLES) + [1] * len(UINT_LISTS), np.int64)
+"""The fewest bytes of a message an entry of each list takes (a double; a varint index)."""
+FIRST_ROOM_BYTES = 4 << 20
+"""A first chunk up to this size gets room for the entries its bytes can hold (~1 MiB chunks,
+the recorder's: 3 MiB for the double lists and 12 MiB for the index ones, of which the pages
+not written to take no memory), any larger one is counted by a first run of the kernel."""
 MESSAGE_RECORD = 9 + MESSAGE_HEADER
 """The fewest bytes a cycle takes in a chunk (an MCAP Message record of an empty message)."""
 ROOM = 2.0
@@ -174,16 +180,27 @@ class _Columns:
         """The chunk's cycles as the next rows; False when the general path must decide.
         ``hint``: the cycles the log holds (the lists' room when this is the first chunk)."""
         self.ensure_rows(len(starts))
+        first = not self.rows and not self.room.any()
+        if first and len(buf) <= FIRST_ROOM_BYTES:
+            # as many entries as the chunk's bytes can hold (a double takes 8 of them, an index
+            # at least 1): the first chunk is parsed once, not run a first time to count them
+            self.make_room(len(buf) // BYTES_PER_ENTRY + 1)
         cursors, mismatch = self.cursors.copy(), self.mismatch.copy()
         while (status := self._run(buf, starts, ends)) == dk.FULL:
-            # the cursors count what each list needs: room for the log's cycles at the entries
-            # per cycle so far (a list none of them had: one a cycle)
-            rows = self.rows + len(starts)
-            scale = max(ROOM * hint / rows, 1.5)
-            self.make_room((scale * np.maximum(self.cursors, rows)).astype(np.int64) + 64)
+            self._room_for_the_log(hint, len(starts))
             self.cursors[:], self.mismatch[:] = cursors, mismatch
         self.rows += len(starts)
+        if first and status == dk.OK and hint > self.rows:
+            self._room_for_the_log(hint, 0)
         return status == dk.OK and int(self.cursors.max()) <= MAX_ENTRIES
+
+    def _room_for_the_log(self, hint: int, more: int) -> None:
+        """The cursors count what each list needs after ``more`` rows beyond those parsed: room
+        for the log's cycles at the entries per cycle so far (a list none of them had: one a
+        cycle)."""
+        rows = self.rows + more
+        scale = max(ROOM * hint / rows, 1.5)
+        self.make_room((scale * np.maximum(self.cursors, rows)).astype(np.int64) + 64)
 
     def column(self, j: int, dtype: type) -> np.ndarray:
         """Column j of the uint64 store (as ``dtype``)."""

@@ -111,6 +111,7 @@ class LogFile:
         self.truncated_at: int | None = None
         """Read tolerantly: the offset of the record the end of the file cuts."""
         self._data_intact: bool | None = None
+        self._run: tuple[dict[str, str] | None, dict[str, bytes], bool] | None = None
         self._known_ids: tuple[int, ...] | None = None
         self._known = np.zeros(0, np.bool_)
         try:
@@ -381,7 +382,18 @@ class LogFile:
         self, *, attachments: bool = True
     ) -> tuple[dict[str, str] | None, dict[str, bytes]]:
         """The birm.run metadata and (unless ``attachments`` is False) the attachments
-        (CRC-checked)."""
+        (CRC-checked). Read from the file once per open log (a read asks three times: the
+        joints, whether it is a field log, the measured columns), each caller given its own
+        dicts; a read that fails is tried again, so each caller gets the error."""
+        if self._run is None or (attachments and not self._run[2]):
+            meta, atts = self._read_run_records(attachments)
+            self._run = (meta, atts, attachments)
+        meta, atts, _ = self._run
+        return (None if meta is None else dict(meta)), (dict(atts) if attachments else {})
+
+    def _read_run_records(
+        self, attachments: bool
+    ) -> tuple[dict[str, str] | None, dict[str, bytes]]:
         meta: dict[str, str] | None = None
         atts: dict[str, bytes] = {}
         if self.summary is not None and (
@@ -457,8 +469,23 @@ def _expected_fields() -> dict[str, tuple[int, int, int]]:
 _EXPECTED_FIELDS = _expected_fields()
 
 
+_AGREEING: dict[bytes, None] = {}
+"""Schema data `_check_descriptor` passed, by its bytes (a log read again, or another of the
+same writer, embeds the same ~1 kB: its parse took ~30 us a read). At most _AGREEING_KEPT."""
+_AGREEING_KEPT = 16
+
+
 def _check_descriptor(data: bytes, path: Path) -> None:
     """The log's embedded birm.Cycle must agree with ours on every field both define."""
+    if data in _AGREEING:
+        return
+    _check_descriptor_fields(data, path)
+    if len(_AGREEING) >= _AGREEING_KEPT:
+        _AGREEING.pop(next(iter(_AGREEING)), None)
+    _AGREEING[bytes(data)] = None
+
+
+def _check_descriptor_fields(data: bytes, path: Path) -> None:
     try:
         fds = FileDescriptorSet.FromString(data)
     except DecodeError:

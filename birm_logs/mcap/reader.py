@@ -11,13 +11,13 @@ import os
 import struct
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import overload
 
 import lz4.frame  # type: ignore[import-not-found]
 import zstandard
-from mcap.records import (
+from mcap.records import (  # noqa: F401 - the record types, for the modules reading them here
     AttachmentIndex,
     Channel,
     ChunkIndex,
@@ -35,11 +35,29 @@ from birm_logs.errors import (
     TruncatedLogError,
 )
 from birm_logs.format.names import Compression
-from birm_logs.mcap.constants import MAGIC
+from birm_logs.mcap.constants import (  # noqa: F401 - the opcodes, for the modules reading them here
+    MAGIC,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+)
 from birm_logs.mcap.crc import crc32
 from birm_logs.mcap.lz4_frames import decompress_into
 from birm_logs.mcap.read_buffers import ChunkBuffers
-from birm_logs.mcap.record_bodies import chunk_index, parse_body
+from birm_logs.mcap.record_bodies import chunk_index, iter_records, parse_body  # noqa: F401
+from birm_logs.mcap.summary_records import Summary, summary_of
 
 FOOTER_LEN = 9 + 20
 MAX_CHUNK = 1 << 30
@@ -49,10 +67,6 @@ MAX_INFLATION = 1000
 from 80 kB) is refused before it is inflated. Real chunks inflate about 3 times."""
 CHUNK_FLOOR = 64 << 20
 """Chunks up to this uncompressed size are accepted at any ratio (birm writes 1 MiB ones)."""
-
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 10
-OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 11, 12, 13, 14, 15
 
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
@@ -109,16 +123,6 @@ class ChunkView:
     data: memoryview
     message_start_time: int
     message_end_time: int
-
-
-@dataclass
-class Summary:
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    statistics: Statistics | None = None
-    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
-    attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
-    metadata_indexes: list[MetadataIndex] = field(default_factory=list)
 
 
 class McapFile:
@@ -201,31 +205,7 @@ class McapFile:
                 raise CorruptLogError(
                     "summary section fails its CRC", self.path, offset=footer.summary_start
                 )
-        s = Summary()
-        for op, body, off in iter_records(data, 0, len(data), self.path, footer.summary_start):
-            if op == OP_SCHEMA:
-                sc = parse_body(Schema, body, self.path, off)
-                assert isinstance(sc, Schema)
-                s.schemas[sc.id] = sc
-            elif op == OP_CHANNEL:
-                ch = parse_body(Channel, body, self.path, off)
-                assert isinstance(ch, Channel)
-                s.channels[ch.id] = ch
-            elif op == OP_STATISTICS:
-                st = parse_body(Statistics, body, self.path, off)
-                assert isinstance(st, Statistics)
-                s.statistics = st
-            elif op == OP_CHUNK_INDEX:
-                s.chunk_indexes.append(chunk_index(body, self.path, off))
-            elif op == OP_ATTACHMENT_INDEX:
-                ai = parse_body(AttachmentIndex, body, self.path, off)
-                assert isinstance(ai, AttachmentIndex)
-                s.attachment_indexes.append(ai)
-            elif op == OP_METADATA_INDEX:
-                mi = parse_body(MetadataIndex, body, self.path, off)
-                assert isinstance(mi, MetadataIndex)
-                s.metadata_indexes.append(mi)
-        return s
+        return summary_of(data, self.path, footer.summary_start)
 
     def data_section_intact(self, footer: Footer) -> bool:
         """The DataEnd record before the summary holds a data-section CRC (not 0) and every byte
@@ -342,21 +322,6 @@ class McapFile:
             if op == OP_FOOTER:
                 return
             p += 9 + ln
-
-
-def iter_records(
-    buf: bytes, start: int, end: int, path: Path, base: int
-) -> Iterator[tuple[int, bytes, int]]:
-    """Records of ``buf[start:end]``: (opcode, body, offset + base)."""
-    p = start
-    while p < end:
-        if p + 9 > end:
-            raise CorruptLogError("record header runs past its section", path, offset=base + p)
-        op, ln = _REC.unpack_from(buf, p)
-        if p + 9 + ln > end:
-            raise CorruptLogError("record runs past its section", path, offset=base + p)
-        yield op, buf[p + 9 : p + 9 + ln], base + p
-        p += 9 + ln
 
 
 _local = threading.local()

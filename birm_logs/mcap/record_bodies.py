@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import struct
+from collections.abc import Iterator
 from pathlib import Path
 
 from mcap.data_stream import ReadDataStream
@@ -12,6 +13,8 @@ from mcap.exceptions import McapError
 from mcap.records import ChunkIndex
 
 from birm_logs.errors import CorruptLogError
+
+_REC = struct.Struct("<BQ")
 
 _PARSE_ERRORS = (
     struct.error,
@@ -72,3 +75,18 @@ def chunk_index(body: bytes, path: Path, offset: int) -> ChunkIndex:
         compressed_size=compressed,
         uncompressed_size=uncompressed,
     )
+
+
+def iter_records(
+    buf: bytes, start: int, end: int, path: Path, base: int
+) -> Iterator[tuple[int, bytes, int]]:
+    """Records of ``buf[start:end]``: (opcode, body, offset + base)."""
+    p = start
+    while p < end:
+        if p + 9 > end:
+            raise CorruptLogError("record header runs past its section", path, offset=base + p)
+        op, ln = _REC.unpack_from(buf, p)
+        if p + 9 + ln > end:
+            raise CorruptLogError("record runs past its section", path, offset=base + p)
+        yield op, buf[p + 9 : p + 9 + ln], base + p
+        p += 9 + ln
