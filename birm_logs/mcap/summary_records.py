@@ -15,7 +15,6 @@ for a 6000-cycle log, ~60 KB for a 100,000-cycle one).
 
 from __future__ import annotations
 
-import copy
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -55,11 +54,15 @@ class Summary:
 
 
 def _record_copy(record: object) -> object:
-    """The record with its own dicts (channel metadata, message counts, message index offsets)."""
-    out = copy.copy(record)
-    for name, value in vars(out).items():
-        if isinstance(value, dict):
-            setattr(out, name, dict(value))
+    """The record with its own dicts (channel metadata, message counts, message index offsets);
+    its other fields are ints, strings and bytes. (``copy.copy`` takes ~3 us a record, a parse
+    of the summary's ~50 almost as long as parsing them.)"""
+    out = object.__new__(type(record))
+    values = record.__dict__.copy()
+    for name, value in values.items():
+        if type(value) is dict:
+            values[name] = value.copy()
+    out.__dict__ = values
     return out
 
 
