@@ -4,7 +4,6 @@ or as ``CycleRecord`` objects."""
 from __future__ import annotations
 
 import json
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,10 +24,10 @@ from birm_logs.format.names import (
     SchemaKey,
 )
 from birm_logs.format.proto import cycle_pb2
-from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
 from birm_logs.io.name_lists import names_array
+from birm_logs.io.table_fields import arrow_array, table_fields
 from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord
 from planner.robot.model import urdf_joints
@@ -190,7 +189,7 @@ def _fixed_columns(
     width = max(nominal, int(counts.max()) if n else 0)
     if n and (counts == width).all():
         mat = values.reshape(n, width)
-        return [(f"{name}_{i}", _array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
+        return [(f"{name}_{i}", arrow_array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
     mat = np.full((n, width), np.nan)
     mask = np.ones((n, width), bool)
     rows = np.repeat(np.arange(n), counts)
@@ -222,7 +221,7 @@ def _fixed_columns_of_parts(
         for i in range(width):
             columns[i][at : at + m] = mat[:, i]
         at += m
-    return [(f"{name}_{i}", _array(columns[i])) for i in range(width)]
+    return [(f"{name}_{i}", arrow_array(columns[i])) for i in range(width)]
 
 
 def _concat_list(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -267,27 +266,13 @@ def parts_to_arrow(
     return columns_to_arrow(rest, names, path, schema_version, joints, fixed_parts=fixed)
 
 
-_ARROW_TYPES = {
-    np.dtype(t): pa.from_numpy_dtype(t)
-    for t in (np.float64, np.int64, np.uint64, np.int32, np.uint32, np.int8)
-}
 _STATUS_DICTIONARY = pa.array(STATUS_CATEGORIES)
-
-
-def _array(values: np.ndarray) -> pa.Array:
-    """``pa.array(values)`` (no nulls, the same buffer), made straight from the values' buffer
-    when they are a 1-d contiguous array of a type it keeps as is: ``pa.array`` takes ~0.8 us
-    more an array for its general checks, and a table has ~60 columns."""
-    typ = _ARROW_TYPES.get(values.dtype)
-    if typ is None or values.ndim != 1 or not values.flags.c_contiguous:
-        return pa.array(values)
-    return pa.Array.from_buffers(typ, len(values), [None, pa.py_buffer(values)], null_count=0)
 
 
 def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
     if offsets[-1] < 2**31 - 1:
-        return pa.ListArray.from_arrays(_array(offsets.astype(np.int32, copy=False)), values)
-    return pa.LargeListArray.from_arrays(_array(offsets), values)
+        return pa.ListArray.from_arrays(arrow_array(offsets.astype(np.int32, copy=False)), values)
+    return pa.LargeListArray.from_arrays(arrow_array(offsets), values)
 
 
 def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa.Array:
@@ -332,15 +317,15 @@ def columns_to_arrow(
 
     def fixed_columns(name: str, width: int) -> list[tuple[str, pa.Array]]:
         if vectors is not None:
-            return [(f"{name}_{i}", _array(c)) for i, c in enumerate(vectors[name])]
+            return [(f"{name}_{i}", arrow_array(c)) for i, c in enumerate(vectors[name])]
         if fixed_parts is not None:
             return _fixed_columns_of_parts(name, fixed_parts[name], n, width)
         return _fixed_columns(name, *cols.lists[name], n, width)
 
     n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
-        ("t", _array(cols.scalars["t"])),
-        ("index", _array(cols.scalars["index"])),
+        ("t", arrow_array(cols.scalars["t"])),
+        ("index", arrow_array(cols.scalars["index"])),
     ]
     for name in JOINT_FIELDS:
         out += fixed_columns(name, n_joints)
@@ -353,7 +338,7 @@ def columns_to_arrow(
         elif name == "distance_obstacles":
             arr = _names_array(values, names.obstacles, "obstacle", path)
         else:
-            arr = _array(values)
+            arr = arrow_array(values)
         out.append((name, _list_array(offsets, arr)))
     status = cols.scalars["status"]
     codes = np.where(
@@ -361,15 +346,17 @@ def columns_to_arrow(
     ).astype(np.int8)
     for name in SCALARS_AFTER:
         if name == "status":
-            out.append((name, pa.DictionaryArray.from_arrays(_array(codes), _STATUS_DICTIONARY)))
+            out.append(
+                (name, pa.DictionaryArray.from_arrays(arrow_array(codes), _STATUS_DICTIONARY))
+            )
         else:
-            out.append((RENAMED.get(name, name), _array(cols.scalars[name])))
+            out.append((RENAMED.get(name, name), arrow_array(cols.scalars[name])))
     out += fixed_columns("base_pose", POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
         # a planner with a plan layer (ke-plan): its columns, absent from every other log
         out += fixed_columns("plan_velocity", n_joints)
-        out.append(("plan_version", _array(cols.scalars["plan_version"])))
+        out.append(("plan_version", arrow_array(cols.scalars["plan_version"])))
         out.append(
             (
                 "plan_status",
@@ -389,35 +376,7 @@ def _finish(
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
-    return pa.Table.from_arrays(arrays, schema=pa.schema(_fields(out, joints), metadata=meta))
-
-
-def _fields(out: list[tuple[str, pa.Array]], joints: Joints | None) -> list[pa.Field]:
-    """The table's fields, each with its unit: those made before for the same column names,
-    types and joints (every read of a robot's logs makes the same ~60 again: ~0.15 ms)."""
-    key = (tuple(name for name, _ in out), joints)
-    types = [a.type for _, a in out]
-    with _fields_lock:
-        kept = _kept_fields.get(key)
-    if kept is not None and kept[0] == types:
-        return kept[1]
-    joint_types = [t for _, t in joints or ()]
-    fields = []
-    for (name, _), typ in zip(out, types, strict=True):
-        unit = column_unit(name, joint_types)
-        fields.append(pa.field(name, typ, metadata={UNIT_KEY: unit.encode()} if unit else None))
-    with _fields_lock:
-        _kept_fields[key] = (types, fields)
-        while len(_kept_fields) > FIELDS_KEPT:
-            _kept_fields.pop(next(iter(_kept_fields)))
-    return fields
-
-
-FIELDS_KEPT = 16
-_kept_fields: dict[tuple[object, ...], tuple[list[pa.DataType], list[pa.Field]]] = {}
-"""`_fields`' lists by column names and joints, with their types (used for the same types
-only); a field is immutable, so they are shared. The FIELDS_KEPT last made (a few kB each)."""
-_fields_lock = threading.Lock()
+    return pa.Table.from_arrays(arrays, schema=pa.schema(table_fields(out, joints), metadata=meta))
 
 
 def _measured_table(
@@ -425,8 +384,8 @@ def _measured_table(
 ) -> pa.Table:
     n = cols.n
     out: list[tuple[str, pa.Array]] = [
-        ("t", _array(cols.scalars["t"])),
-        ("index", _array(cols.scalars["index"])),
+        ("t", arrow_array(cols.scalars["t"])),
+        ("index", arrow_array(cols.scalars["index"])),
     ]
     widths = {**dict.fromkeys(JOINT_FIELDS, len(joints) if joints else 0), **VECTOR_WIDTHS}
     widths["base_pose"] = POSE_WIDTH

@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
-from google.protobuf.message import DecodeError
 from mcap.records import Channel, ChunkIndex, Schema
 from numpy.typing import NDArray
 
@@ -26,7 +24,6 @@ from birm_logs.errors import (
     LogError,
     MissingChannelError,
     NotBirmLogError,
-    SchemaVersionError,
     TruncatedLogError,
 )
 from birm_logs.format.names import (
@@ -37,8 +34,8 @@ from birm_logs.format.names import (
     SchemaName,
     Topic,
 )
-from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import MAX_RUN_BYTES, check_schema_version
+from birm_logs.io.cycle_schema import check_descriptor
 from birm_logs.mcap.reader import (
     OP_ATTACHMENT,
     OP_CHANNEL,
@@ -243,7 +240,7 @@ class LogFile:
         self.schema_version = check_schema_version(
             ch.metadata.get(CHANNEL_SCHEMA_VERSION_KEY), self.path
         )
-        _check_descriptor(sc.data, self.path)
+        check_descriptor(sc.data, self.path)
         return ch.id
 
     def _optional_channel(self, topic: str) -> int | None:
@@ -457,51 +454,3 @@ def parse_attachment(body: bytes, path: Path, off: int) -> tuple[str, bytes]:
     if crc != 0 and zlib.crc32(body[:-4]) != crc:
         raise CorruptLogError(f"attachment {name!r} fails its CRC", path, offset=off)
     return name, data
-
-
-def _expected_fields() -> dict[str, tuple[int, int, int]]:
-    fdp = FileDescriptorProto()
-    cycle_pb2.DESCRIPTOR.CopyToProto(fdp)
-    (mt,) = [m for m in fdp.message_type if m.name == "Cycle"]
-    return {f.name: (f.number, f.type, f.label) for f in mt.field}
-
-
-_EXPECTED_FIELDS = _expected_fields()
-
-
-_AGREEING: dict[bytes, None] = {}
-"""Schema data `_check_descriptor` passed, by its bytes (a log read again, or another of the
-same writer, embeds the same ~1 kB: its parse took ~30 us a read). At most _AGREEING_KEPT."""
-_AGREEING_KEPT = 16
-
-
-def _check_descriptor(data: bytes, path: Path) -> None:
-    """The log's embedded birm.Cycle must agree with ours on every field both define."""
-    if data in _AGREEING:
-        return
-    _check_descriptor_fields(data, path)
-    if len(_AGREEING) >= _AGREEING_KEPT:
-        _AGREEING.pop(next(iter(_AGREEING)), None)
-    _AGREEING[bytes(data)] = None
-
-
-def _check_descriptor_fields(data: bytes, path: Path) -> None:
-    try:
-        fds = FileDescriptorSet.FromString(data)
-    except DecodeError:
-        raise CorruptLogError("the birm.Cycle schema does not parse", path) from None
-    for fd in fds.file:
-        if fd.package != "birm":
-            continue
-        for mt in fd.message_type:
-            if mt.name != "Cycle":
-                continue
-            for fld in mt.field:
-                want = _EXPECTED_FIELDS.get(fld.name)
-                got = (fld.number, fld.type, fld.label)
-                if want is not None and want != got:
-                    raise SchemaVersionError(
-                        f"birm.Cycle field {fld.name!r} is {got} in the log, {want} here", path
-                    )
-            return
-    raise NotBirmLogError("the schema data does not define birm.Cycle", path)

@@ -18,6 +18,7 @@ from birm_logs.errors import CorruptLogError, LogError, NotBirmLogError
 from birm_logs.format.names import Attachment, Metadata
 from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import parse_run, start_time_ns
+from birm_logs.io import cycle_schema
 from birm_logs.io.cycle_columns import (
     Joints,
     NameTable,
@@ -30,7 +31,20 @@ from birm_logs.io.cycle_columns import (
 )
 from birm_logs.io.direct_columns import direct_table
 from birm_logs.io.log_file import LogFile
+from birm_logs.io.table_fields import clear_kept_fields
+from birm_logs.mcap import summary_records
 from planner.planners.cycle_record import CycleRecord, RunInfo
+
+
+def clear_kept(*, summaries_only: bool = False) -> None:
+    """Forget what reads keep for the next (the summaries' records; unless ``summaries_only``,
+    also the embedded schemas that agreed and the tables' fields): what a process's first read
+    pays (``summaries_only``: a read of another log of the same writer and robot), for the
+    benchmark."""
+    summary_records.clear()
+    if not summaries_only:
+        cycle_schema.clear_kept()
+        clear_kept_fields()
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:

@@ -47,8 +47,8 @@ from birm_logs.analysis.logged_model import logged_model
 from birm_logs.analysis.measured_columns import clear_model_cache
 from birm_logs.format.names import COMPRESSION, Compression
 from birm_logs.io.log_file import LogFile
+from birm_logs.io.log_reader import clear_kept, read_run
 from birm_logs.io.log_reader import read_cycles_arrow as logged_cycles_arrow
-from birm_logs.io.log_reader import read_run
 from birm_logs.io.single_read import single_read
 from birm_logs.mcap.crc import crc32 as reader_crc32
 from birm_logs.mcap.lz4_frames import decompress_into
@@ -199,10 +199,12 @@ def measure(path: Path, repeat: int, plain: bool) -> dict[str, Any]:
     def first_read() -> None:
         clear_model_cache()
         clear_run_cache()
+        clear_kept()
         birm_logs.read_cycles_arrow(path)
 
     def other_log() -> None:
         clear_run_cache()
+        clear_kept(summaries_only=True)  # another log's summary is another's bytes
         birm_logs.read_cycles_arrow(path)
 
     row: dict[str, Any] = {

@@ -16,7 +16,7 @@ import pytest
 import birm_logs
 from birm_logs.errors import SchemaVersionError
 from birm_logs.format.names import Attachment
-from birm_logs.io import cycle_columns, direct_kernel, log_file
+from birm_logs.io import cycle_columns, cycle_schema, direct_kernel, table_fields
 from birm_logs.io.log_file import LogFile
 from birm_logs.mcap import summary_records
 from tests.logs.conftest import write_log
@@ -113,8 +113,8 @@ def test_a_disagreeing_schema_is_refused_after_an_agreeing_one(tmp_path: Path) -
     with LogFile(path) as log:
         ch = log.channels[log.cycle_channel]
         good = log.schemas[ch.schema_id].data
-    log_file._check_descriptor(good, path)
-    assert bytes(good) in log_file._AGREEING
+    cycle_schema.check_descriptor(good, path)
+    assert bytes(good) in cycle_schema._AGREEING
     from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
     fds = FileDescriptorSet.FromString(good)
@@ -125,8 +125,8 @@ def test_a_disagreeing_schema_is_refused_after_an_agreeing_one(tmp_path: Path) -
     bad = fds.SerializeToString()
     for _ in range(2):
         with pytest.raises(SchemaVersionError):
-            log_file._check_descriptor(bad, path)
-    assert bad not in log_file._AGREEING
+            cycle_schema.check_descriptor(bad, path)
+    assert bad not in cycle_schema._AGREEING
 
 
 def test_the_kept_fields_are_those_of_the_same_types() -> None:
@@ -159,7 +159,7 @@ def test_an_array_from_its_buffer_is_pa_array(dtype: type) -> None:
     values = (rng.normal(size=40) * 100).astype(dtype)
     values[3:5] = np.nan if dtype is np.float64 else values[3:5]
     for v in (values, values[::2], values[5:9], values.reshape(4, 10)[:, 1], values[:0]):
-        got, want = cycle_columns._array(v), pa.array(v)
+        got, want = table_fields.arrow_array(v), pa.array(v)
         assert got.type == want.type and got.null_count == want.null_count == 0
         assert _ipc(got) == _ipc(want)
 
