@@ -27,8 +27,9 @@ from birm_logs.analysis.logged_model import LoggedModel, logged_model, needed_co
 from birm_logs.analysis.measured_columns import (
     MODEL_CACHE_SIZE,
     KeptValues,
-    compiled_model,
+    kept_model,
     kernel_columns,
+    model_key,
 )
 from birm_logs.analysis.metrics import DEFAULT_CHUNK_ROWS, frame_chunks
 from birm_logs.analysis.series import iter_series
@@ -49,16 +50,21 @@ MAX_T_S = 4.0e9
 
 RunRecords = tuple[dict[str, str] | None, dict[str, bytes]]
 
-_runs: KeptValues[tuple[Any, ...], RunInfo] = KeptValues(MODEL_CACHE_SIZE)
+_runs: KeptValues[tuple[Any, ...], tuple[RunInfo, str | None]] = KeptValues(MODEL_CACHE_SIZE)
 
 
-def _run_info(log: LogFile, records: RunRecords) -> RunInfo:
-    """`log_reader.log_run` of the run records read: a description parsed before from the same
-    records is kept (what it says depends on nothing else; one that fails is parsed again, so
-    its error names its log)."""
+def _run_info(log: LogFile, records: RunRecords) -> tuple[RunInfo, str | None]:
+    """`log_reader.log_run` of the run records read, with its model's key
+    (`measured_columns.model_key`): a description parsed before from the same records is kept
+    (what it says depends on nothing else, and nothing changes it: it is never handed out; one
+    that fails is parsed again, so its error names its log)."""
     meta, atts = records
-    key = (None if meta is None else tuple(meta.items()), tuple(atts.items()))
-    return _runs.get(key, lambda: log_reader.run_of_records(log.path, meta, atts))
+
+    def parse() -> tuple[RunInfo, str | None]:
+        info = log_reader.run_of_records(log.path, meta, atts)
+        return info, model_key(info)
+
+    return _runs.get((None if meta is None else tuple(meta.items()), tuple(atts.items())), parse)
 
 
 def clear_run_cache() -> None:
@@ -75,10 +81,10 @@ def _measured(
     if isinstance(records, LogError):
         return empty, str(records)
     try:
-        info = _run_info(log, records)
+        info, key = _run_info(log, records)
     except (LogError, PlannerError) as exc:
         return empty, str(exc)
-    model = compiled_model(info)
+    model = kept_model(key, info)
     if isinstance(model, str):  # the model cannot be built: why
         return empty, model
     fast = None
@@ -120,6 +126,10 @@ def _field(name: str, typ: pa.DataType) -> pa.Field:
     return pa.field(name, typ, metadata={UNIT_KEY: unit.encode()} if unit else None)
 
 
+_TIMESTAMP_FIELD = pa.field(TIMESTAMP, pa.timestamp("ns", tz="UTC"))
+_DERIVED_FIELDS = tuple(_field(name, pa.float64()) for name in DERIVED)
+
+
 def with_derived(table: pa.Table, path: str | Path) -> pa.Table:
     """``table`` (the logged cycles of ``path``, as `birm_logs.io.log_reader`
     .read_cycles_arrow) with ``timestamp`` after ``t`` and the measured series at the end."""
@@ -138,21 +148,18 @@ def _with_derived(table: pa.Table, log: LogFile) -> pa.Table:
         records, start, reason = exc, None, str(exc)
     ok = np.isfinite(t) & (np.abs(t) < MAX_T_S) & (start is not None)
     ns = np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64) + (start or 0)
-    stamps = pa.array(ns, pa.timestamp("ns", tz="UTC"), mask=~ok)
+    stamps = pa.array(ns, _TIMESTAMP_FIELD.type, mask=~ok)
     values, why = _measured(table, log, records)
     reason = reason or why
     meta = dict(table.schema.metadata or {})
     if reason is not None:
         meta[UNAVAILABLE_KEY] = reason.encode()
-    # one table built (each add or append made a table and its schema: ~0.1 ms apiece)
-    fields: list[pa.Field] = list(table.schema)
-    columns: list[pa.Array | pa.ChunkedArray] = list(table.columns)
-    fields.insert(1, pa.field(TIMESTAMP, stamps.type))
-    columns.insert(1, stamps)
-    for name in DERIVED:
-        fields.append(_field(name, pa.float64()))
-        columns.append(_nullable(values[name]))
-    return pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta))
+    # the columns added to the table (~35 us; a table made anew from its ~60 columns and
+    # fields as Python lists: ~0.14 ms)
+    out = table.add_column(1, _TIMESTAMP_FIELD, stamps)
+    for name, f in zip(DERIVED, _DERIVED_FIELDS, strict=True):
+        out = out.append_column(f, _nullable(values[name]))
+    return out.replace_schema_metadata(meta)
 
 
 def read_cycles_arrow(path: str | Path) -> pa.Table:

@@ -122,7 +122,7 @@ class KeptValues(Generic[K, V]):
 _models: KeptValues[str, CompiledModel | str] = KeptValues(MODEL_CACHE_SIZE)
 
 
-def _model_key(info: RunInfo) -> str | None:
+def model_key(info: RunInfo) -> str | None:
     """The exact text of what `logged_model` reads (floats as repr: round trip), or None when
     a field is not plain JSON data (a caller's own RunInfo): then nothing is kept."""
     try:
@@ -147,7 +147,12 @@ def compiled_model(info: RunInfo) -> CompiledModel | str:
     """The compiled loop's model of the log described by ``info``, or why it has none (the
     message of the error `logged_model` raises): built once per distinct robot and obstacle
     set in the process (the last MODEL_CACHE_SIZE of them are kept; their arrays are only read)."""
-    key = _model_key(info)
+    return kept_model(model_key(info), info)
+
+
+def kept_model(key: str | None, info: RunInfo) -> CompiledModel | str:
+    """`compiled_model` of ``info`` whose `model_key` is ``key`` (a caller that keeps ``info``
+    may keep its key: it is ~60 us of JSON a read for Bridge-I's obstacles)."""
     return _build(info) if key is None else _models.get(key, lambda: _build(info))
 
 
