@@ -28,6 +28,7 @@ def _ipc(values: pa.Array) -> bytes:
         ["", "a", "", "a much longer name of a robot point, past sixteen bytes"],
         ["pont-levis é", "梁", "x"],
         ["only"],
+        ["1234567", "12345678", "123456789", "1234567890abcdef", "1234567890abcdefg"],  # words
     ],
 )
 @pytest.mark.parametrize("n", [0, 1, 7, 5000])
