@@ -24,10 +24,10 @@ from birm_logs.format.names import (
     SchemaKey,
 )
 from birm_logs.format.proto import cycle_pb2
-from birm_logs.format.units import UNIT_KEY, column_unit
 from birm_logs.io import log_file
 from birm_logs.io.log_file import ChunkContent, LogFile, LostChunk
 from birm_logs.io.name_lists import names_array
+from birm_logs.io.table_fields import arrow_array, table_fields
 from planner.errors import ModelError
 from planner.planners.cycle_record import CycleRecord
 from planner.robot.model import urdf_joints
@@ -189,7 +189,7 @@ def _fixed_columns(
     width = max(nominal, int(counts.max()) if n else 0)
     if n and (counts == width).all():
         mat = values.reshape(n, width)
-        return [(f"{name}_{i}", pa.array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
+        return [(f"{name}_{i}", arrow_array(np.ascontiguousarray(mat[:, i]))) for i in range(width)]
     mat = np.full((n, width), np.nan)
     mask = np.ones((n, width), bool)
     rows = np.repeat(np.arange(n), counts)
@@ -221,7 +221,7 @@ def _fixed_columns_of_parts(
         for i in range(width):
             columns[i][at : at + m] = mat[:, i]
         at += m
-    return [(f"{name}_{i}", pa.array(columns[i])) for i in range(width)]
+    return [(f"{name}_{i}", arrow_array(columns[i])) for i in range(width)]
 
 
 def _concat_list(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -266,10 +266,13 @@ def parts_to_arrow(
     return columns_to_arrow(rest, names, path, schema_version, joints, fixed_parts=fixed)
 
 
+_STATUS_DICTIONARY = pa.array(STATUS_CATEGORIES)
+
+
 def _list_array(offsets: np.ndarray, values: pa.Array) -> pa.Array:
     if offsets[-1] < 2**31 - 1:
-        return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32, copy=False)), values)
-    return pa.LargeListArray.from_arrays(pa.array(offsets), values)
+        return pa.ListArray.from_arrays(arrow_array(offsets.astype(np.int32, copy=False)), values)
+    return pa.LargeListArray.from_arrays(arrow_array(offsets), values)
 
 
 def _names_array(ids: np.ndarray, table: list[str], what: str, path: Path) -> pa.Array:
@@ -314,15 +317,15 @@ def columns_to_arrow(
 
     def fixed_columns(name: str, width: int) -> list[tuple[str, pa.Array]]:
         if vectors is not None:
-            return [(f"{name}_{i}", pa.array(c)) for i, c in enumerate(vectors[name])]
+            return [(f"{name}_{i}", arrow_array(c)) for i, c in enumerate(vectors[name])]
         if fixed_parts is not None:
             return _fixed_columns_of_parts(name, fixed_parts[name], n, width)
         return _fixed_columns(name, *cols.lists[name], n, width)
 
     n_joints = len(joints) if joints else 0
     out: list[tuple[str, pa.Array]] = [
-        ("t", pa.array(cols.scalars["t"])),
-        ("index", pa.array(cols.scalars["index"])),
+        ("t", arrow_array(cols.scalars["t"])),
+        ("index", arrow_array(cols.scalars["index"])),
     ]
     for name in JOINT_FIELDS:
         out += fixed_columns(name, n_joints)
@@ -335,7 +338,7 @@ def columns_to_arrow(
         elif name == "distance_obstacles":
             arr = _names_array(values, names.obstacles, "obstacle", path)
         else:
-            arr = pa.array(values)
+            arr = arrow_array(values)
         out.append((name, _list_array(offsets, arr)))
     status = cols.scalars["status"]
     codes = np.where(
@@ -344,16 +347,16 @@ def columns_to_arrow(
     for name in SCALARS_AFTER:
         if name == "status":
             out.append(
-                (name, pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(STATUS_CATEGORIES)))
+                (name, pa.DictionaryArray.from_arrays(arrow_array(codes), _STATUS_DICTIONARY))
             )
         else:
-            out.append((RENAMED.get(name, name), pa.array(cols.scalars[name])))
+            out.append((RENAMED.get(name, name), arrow_array(cols.scalars[name])))
     out += fixed_columns("base_pose", POSE_WIDTH)
     plan_status = cols.scalars["plan_status"]
     if plan_status.size and (plan_status != 0).any():
         # a planner with a plan layer (ke-plan): its columns, absent from every other log
         out += fixed_columns("plan_velocity", n_joints)
-        out.append(("plan_version", pa.array(cols.scalars["plan_version"])))
+        out.append(("plan_version", arrow_array(cols.scalars["plan_version"])))
         out.append(
             (
                 "plan_status",
@@ -369,17 +372,11 @@ def _finish(
     """The table of ``out`` with each field's SI unit as its metadata ``{"unit": ...}``
     (birm_logs.format.units) and the schema metadata, made in one step (a table, then a
     table with units, then one with the metadata cost ~0.3 ms a read more)."""
-    joint_types = [t for _, t in joints or ()]
+    arrays = [a for _, a in out]
     meta = {SchemaKey.SCHEMA_VERSION: str(schema_version), SchemaKey.SOURCE: str(path)}
     if joints:
         meta[SchemaKey.JOINT_NAMES] = json.dumps([j for j, _ in joints])
-    fields = []
-    for name, array in out:
-        unit = column_unit(name, joint_types)
-        fields.append(
-            pa.field(name, array.type, metadata={UNIT_KEY: unit.encode()} if unit else None)
-        )
-    return pa.Table.from_arrays([a for _, a in out], schema=pa.schema(fields, metadata=meta))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(table_fields(out, joints), metadata=meta))
 
 
 def _measured_table(
@@ -387,8 +384,8 @@ def _measured_table(
 ) -> pa.Table:
     n = cols.n
     out: list[tuple[str, pa.Array]] = [
-        ("t", pa.array(cols.scalars["t"])),
-        ("index", pa.array(cols.scalars["index"])),
+        ("t", arrow_array(cols.scalars["t"])),
+        ("index", arrow_array(cols.scalars["index"])),
     ]
     widths = {**dict.fromkeys(JOINT_FIELDS, len(joints) if joints else 0), **VECTOR_WIDTHS}
     widths["base_pose"] = POSE_WIDTH

@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from google.protobuf.descriptor_pb2 import FileDescriptorProto, FileDescriptorSet
-from google.protobuf.message import DecodeError
 from mcap.records import Channel, ChunkIndex, Schema
 from numpy.typing import NDArray
 
@@ -26,7 +24,6 @@ from birm_logs.errors import (
     LogError,
     MissingChannelError,
     NotBirmLogError,
-    SchemaVersionError,
     TruncatedLogError,
 )
 from birm_logs.format.names import (
@@ -37,8 +34,8 @@ from birm_logs.format.names import (
     SchemaName,
     Topic,
 )
-from birm_logs.format.proto import cycle_pb2
 from birm_logs.format.run_metadata import MAX_RUN_BYTES, check_schema_version
+from birm_logs.io.cycle_schema import check_descriptor
 from birm_logs.mcap.reader import (
     OP_ATTACHMENT,
     OP_CHANNEL,
@@ -111,6 +108,7 @@ class LogFile:
         self.truncated_at: int | None = None
         """Read tolerantly: the offset of the record the end of the file cuts."""
         self._data_intact: bool | None = None
+        self._run: tuple[dict[str, str] | None, dict[str, bytes], bool] | None = None
         self._known_ids: tuple[int, ...] | None = None
         self._known = np.zeros(0, np.bool_)
         try:
@@ -242,7 +240,7 @@ class LogFile:
         self.schema_version = check_schema_version(
             ch.metadata.get(CHANNEL_SCHEMA_VERSION_KEY), self.path
         )
-        _check_descriptor(sc.data, self.path)
+        check_descriptor(sc.data, self.path)
         return ch.id
 
     def _optional_channel(self, topic: str) -> int | None:
@@ -381,7 +379,18 @@ class LogFile:
         self, *, attachments: bool = True
     ) -> tuple[dict[str, str] | None, dict[str, bytes]]:
         """The birm.run metadata and (unless ``attachments`` is False) the attachments
-        (CRC-checked)."""
+        (CRC-checked). Read from the file once per open log (a read asks three times: the
+        joints, whether it is a field log, the measured columns), each caller given its own
+        dicts; a read that fails is tried again, so each caller gets the error."""
+        if self._run is None or (attachments and not self._run[2]):
+            meta, atts = self._read_run_records(attachments)
+            self._run = (meta, atts, attachments)
+        meta, atts, _ = self._run
+        return (None if meta is None else dict(meta)), (dict(atts) if attachments else {})
+
+    def _read_run_records(
+        self, attachments: bool
+    ) -> tuple[dict[str, str] | None, dict[str, bytes]]:
         meta: dict[str, str] | None = None
         atts: dict[str, bytes] = {}
         if self.summary is not None and (
@@ -445,36 +454,3 @@ def parse_attachment(body: bytes, path: Path, off: int) -> tuple[str, bytes]:
     if crc != 0 and zlib.crc32(body[:-4]) != crc:
         raise CorruptLogError(f"attachment {name!r} fails its CRC", path, offset=off)
     return name, data
-
-
-def _expected_fields() -> dict[str, tuple[int, int, int]]:
-    fdp = FileDescriptorProto()
-    cycle_pb2.DESCRIPTOR.CopyToProto(fdp)
-    (mt,) = [m for m in fdp.message_type if m.name == "Cycle"]
-    return {f.name: (f.number, f.type, f.label) for f in mt.field}
-
-
-_EXPECTED_FIELDS = _expected_fields()
-
-
-def _check_descriptor(data: bytes, path: Path) -> None:
-    """The log's embedded birm.Cycle must agree with ours on every field both define."""
-    try:
-        fds = FileDescriptorSet.FromString(data)
-    except DecodeError:
-        raise CorruptLogError("the birm.Cycle schema does not parse", path) from None
-    for fd in fds.file:
-        if fd.package != "birm":
-            continue
-        for mt in fd.message_type:
-            if mt.name != "Cycle":
-                continue
-            for fld in mt.field:
-                want = _EXPECTED_FIELDS.get(fld.name)
-                got = (fld.number, fld.type, fld.label)
-                if want is not None and want != got:
-                    raise SchemaVersionError(
-                        f"birm.Cycle field {fld.name!r} is {got} in the log, {want} here", path
-                    )
-            return
-    raise NotBirmLogError("the schema data does not define birm.Cycle", path)
