@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import birm_logs
+from birm_logs.io.log_reader import read_cycles_arrow as read_logged_columns
 from birm_logs.io.outputs import find_partials, lock_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -75,11 +76,13 @@ def indexes(path: Path) -> set[int]:
             birm_logs.recover(snap, Path(d) / "rec.mcap")
         except birm_logs.LogError:
             return set()
-        return set(birm_logs.read_cycles(Path(d) / "rec.mcap")["index"].tolist())
+        return cycles_of(Path(d) / "rec.mcap")
 
 
 def cycles_of(path: Path) -> set[int]:
-    return set(birm_logs.read_cycles(path)["index"].tolist())
+    """The cycle indexes of a log: its logged columns' (the measured columns, which the tests
+    that watch a growing file would compute for every look, add nothing to the indexes)."""
+    return set(read_logged_columns(path).column("index").to_pylist())
 
 
 def one_line(err: str) -> bool:

@@ -39,23 +39,43 @@ EARLIER = b"an earlier output, to be kept\n"
 INT, TERM, KILL = signal.SIGINT, signal.SIGTERM, signal.SIGKILL
 
 
-def _flushed(out: Path, proc: subprocess.Popen[str], at_least: int = 1) -> set[int]:
-    """Wait until the recording of ``out`` holds ``at_least`` cycles; those cycles. (A copy is
-    salvaged only when the file grew: chunks land a few times a second.)"""
-    got: set[int] = set()
-    size = -1
+def _signal_after_flushes(
+    runs: list[tuple[int, int, Path, subprocess.Popen[str]]],
+) -> list[set[int]]:
+    """Send each run (signal, flushes, out, process) its signal once the recording of ``out``
+    holds cycles of ``flushes`` flushes (1: any cycle; 2: more than at the first look); the
+    cycles each held then. (A copy is salvaged only when the file grew: chunks land a few times
+    a second.)
 
-    def enough() -> bool:
-        nonlocal got, size
-        p = partial_of(out)
-        now = p.stat().st_size if p is not None else -1
-        if now != size and p is not None:
-            size = now
-            got = indexes(p)
-        return len(got) >= at_least
-
-    assert wait_until(enough, proc, period=0.02), f"{out}: never reached {at_least} cycles"
-    return got
+    All are watched at once: the commands run side by side, and waiting for one after another
+    let the last one end before its turn on a loaded machine (each look salvages and reads a
+    copy of a growing file: a replay ended its 300,000 cycles while the test still waited for
+    the second flush of the one before)."""
+    seen: list[set[int]] = [set() for _ in runs]
+    sizes = [-1] * len(runs)
+    first: list[int | None] = [None] * len(runs)
+    sent: list[set[int] | None] = [None] * len(runs)
+    deadline = time.monotonic() + 600
+    while any(s is None for s in sent) and time.monotonic() < deadline:
+        for i, (sig, flushes, out, proc) in enumerate(runs):
+            if sent[i] is not None:
+                continue
+            ended = proc.poll() is not None
+            p = partial_of(out)
+            now = p.stat().st_size if p is not None else -1
+            if now != sizes[i] and p is not None:
+                sizes[i] = now
+                seen[i] = indexes(p)
+            if first[i] is None and seen[i]:
+                first[i] = len(seen[i])
+            if first[i] is not None and (flushes == 1 or len(seen[i]) > first[i]):
+                proc.send_signal(sig)
+                sent[i] = seen[i]
+            elif ended:
+                raise AssertionError(f"{out}: ended before {flushes} flushes were seen")
+        time.sleep(0.02)
+    assert all(s is not None for s in sent), "the recordings did not grow within 600 s"
+    return [s for s in sent if s is not None]
 
 
 def _check_interrupted(out: Path, sig: int, rc: int, err: str, before: set[int]) -> None:
@@ -83,11 +103,7 @@ def test_signals_during_simulate(tmp_path: Path) -> None:
             "simulate", "bridge-i", "-p", "wpinv", "-o", "run.mcap", "--cycles", "100000", cwd=d
         )
         runs.append((sig, flushes, earlier, d, proc))
-    flushed = []
-    for sig, flushes, _, d, proc in runs:
-        first = _flushed(d / "run.mcap", proc)
-        flushed.append(first if flushes == 1 else _flushed(d / "run.mcap", proc, len(first) + 1))
-        proc.send_signal(sig)
+    flushed = _signal_after_flushes([(s, f, d / "run.mcap", p) for s, f, _, d, p in runs])
     recovers = []
     for (sig, _, earlier, d, proc), before in zip(runs, flushed, strict=True):
         rc, err = finish(proc)
@@ -180,11 +196,7 @@ def test_signals_during_replay(tmp_path: Path, long_log: Path) -> None:
         out.write_bytes(EARLIER)
         proc = birm("replay", log, "-p", "ke-qp", "-o", d / "replays", cwd=d)
         runs.append((sig, flushes, out, proc))
-    flushed = []
-    for sig, flushes, out, proc in runs:
-        first = _flushed(out, proc)
-        flushed.append(first if flushes == 1 else _flushed(out, proc, len(first) + 1))
-        proc.send_signal(sig)
+    flushed = _signal_after_flushes(runs)
     for (sig, _, out, proc), before in zip(runs, flushed, strict=True):
         rc, err = finish(proc)
         if sig == KILL:
