@@ -81,12 +81,12 @@ PER_LOG = "per log: run model"
 model and the obstacles' feature arrays (`logged_model`), in µs per cycle of this log."""
 FIRST_READ = "read_cycles_arrow, first read"
 """`read_cycles_arrow` with what the process keeps forgotten (`clear_model_cache`,
-`clear_run_cache`): the first read of a log of its robot and obstacles in a process, which
-parses the run description and builds the model."""
+`clear_run_cache`, `log_reader.clear_kept`): the first read of a log of its robot and
+obstacles in a process, which parses the run description and builds the model."""
 OTHER_LOG = "read_cycles_arrow, other log"
-"""`read_cycles_arrow` with the kept run descriptions forgotten, the model kept: a log of a
-robot and obstacles already read (a fleet's next log: its run description is its own); the
-read_cycles_arrow row reads the same log again (both kept)."""
+"""`read_cycles_arrow` with the kept run descriptions and summaries forgotten, the model kept:
+a log of a robot and obstacles already read (a fleet's next log: its run description and its
+summary are its own); the read_cycles_arrow row reads the same log again (all kept)."""
 COMPRESSIONS = (COMPRESSION, *(c for c in Compression.ALL if c != COMPRESSION))
 """Each log is written with the default compression first, then with the others."""
 BIRM_TOPICS = {"/birm/cycle", "/birm/names", "/birm/event"}
