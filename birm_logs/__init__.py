@@ -19,10 +19,10 @@ Public API::
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from birm_logs.analysis.cycle_table import export_parquet, read_cycles, read_cycles_arrow
 from birm_logs.errors import (
     CorruptChunkError,
     CorruptLogError,
@@ -36,11 +36,44 @@ from birm_logs.errors import (
     TruncatedLogError,
 )
 from birm_logs.format.names import SCHEMA_VERSION, VERSION
-from birm_logs.io.integrity import CheckReport, Problem, check
-from birm_logs.io.log_reader import iter_cycles, iter_cycles_arrow, read_events, read_run
-from birm_logs.io.recorder import Recorder
-from birm_logs.io.recovery import RecoverReport, recover
-from planner.planners.cycle_record import CycleRecord, RunInfo
+
+if TYPE_CHECKING:
+    from birm_logs.analysis.cycle_table import export_parquet, read_cycles, read_cycles_arrow
+    from birm_logs.io.integrity import CheckReport, Problem, check
+    from birm_logs.io.log_reader import iter_cycles, iter_cycles_arrow, read_events, read_run
+    from birm_logs.io.recorder import Recorder
+    from birm_logs.io.recovery import RecoverReport, recover
+    from planner.planners.cycle_record import CycleRecord, RunInfo
+
+_LAZY: dict[str, str] = {
+    **dict.fromkeys(
+        ("export_parquet", "read_cycles", "read_cycles_arrow"), "birm_logs.analysis.cycle_table"
+    ),
+    **dict.fromkeys(("CheckReport", "Problem", "check"), "birm_logs.io.integrity"),
+    **dict.fromkeys(
+        ("iter_cycles", "iter_cycles_arrow", "read_events", "read_run"), "birm_logs.io.log_reader"
+    ),
+    "Recorder": "birm_logs.io.recorder",
+    **dict.fromkeys(("RecoverReport", "recover"), "birm_logs.io.recovery"),
+    **dict.fromkeys(("CycleRecord", "RunInfo"), "planner.planners.cycle_record"),
+}
+"""Where each public name lives, imported on first use (PEP 562): importing the package, as
+every `birm` command does for its errors, no longer loads pandas, pyarrow, scipy and numba
+(~1.4 s of a `birm --version` of 2.3 s)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = VERSION
 
