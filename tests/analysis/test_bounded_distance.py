@@ -16,7 +16,7 @@ import pytest
 from birm_logs.analysis.bounded_distance import bounded_segment_distance, feature_facets
 from birm_logs.analysis.clearance import PRUNE_SLACK
 from birm_logs.analysis.clearance_kernel import segment_distance
-from planner.geometry.polytope import ConvexPolytope, PolytopeSet
+from planner.geometry.polytope import ConvexPolytope, PolytopeFeatures, PolytopeSet
 
 
 def _rotation(rng: np.random.Generator) -> np.ndarray:
@@ -84,6 +84,17 @@ def _segments(rng: np.random.Generator, poly: ConvexPolytope, n: int) -> np.ndar
     return out
 
 
+def _kernel_arrays(f: PolytopeFeatures) -> tuple[np.ndarray, ...]:
+    """The feature arrays the exact distance kernels take, in their argument order."""
+    return tuple(
+        np.ascontiguousarray(a)
+        for a in (
+            f.normals, f.offsets, f.hp_normals, f.hp_offsets, f.edge_a, f.edge_d, f.edge_inv,
+            f.verts, f.solid.astype(np.bool_), f.flat.astype(np.bool_),
+        )
+    )  # fmt: skip
+
+
 def _compare(
     polys: list[ConvexPolytope],
     segs: list[np.ndarray],
@@ -92,13 +103,7 @@ def _compare(
 ) -> int:
     """Both distances of every segment to its polytope; returns how many differed."""
     f = PolytopeSet(polys).features
-    arrays = tuple(
-        np.ascontiguousarray(a)
-        for a in (
-            f.normals, f.offsets, f.hp_normals, f.hp_offsets, f.edge_a, f.edge_d, f.edge_inv,
-            f.verts, f.solid.astype(np.bool_), f.flat.astype(np.bool_),
-        )
-    )  # fmt: skip
+    arrays = _kernel_arrays(f)
     facets = facets_of(arrays[0], arrays[1], arrays[4], arrays[5], arrays[7])
     F = arrays[0].shape[1]
     planes = np.empty((3, F + 1))

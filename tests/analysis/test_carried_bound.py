@@ -19,7 +19,7 @@ from birm_logs.analysis.carried_bound import apart, carried_bound, carried_lower
 from birm_logs.analysis.clearance import PRUNE_SLACK
 from birm_logs.analysis.logged_model import LoggedModel
 from planner.geometry.polytope import ConvexPolytope, PolytopeSet
-from tests.analysis.test_bounded_distance import _polytopes, _rotation, _segments
+from tests.analysis.test_bounded_distance import _kernel_arrays, _polytopes, _rotation, _segments
 from tests.analysis.test_measured_kernel import (
     DEGENERATE,
     _bridge_model,
@@ -81,13 +81,7 @@ def _violations(
     measured."""
     polys, cases = _cases(seed)
     f = PolytopeSet(polys).features
-    arrays = tuple(
-        np.ascontiguousarray(a)
-        for a in (
-            f.normals, f.offsets, f.hp_normals, f.hp_offsets, f.edge_a, f.edge_d, f.edge_inv,
-            f.verts, f.solid.astype(np.bool_), f.flat.astype(np.bool_),
-        )
-    )  # fmt: skip
+    arrays = _kernel_arrays(f)
     facets = feature_facets(arrays[0], arrays[1], arrays[4], arrays[5], arrays[7])
     planes = np.empty((3, arrays[0].shape[1] + 1))
     reach = np.abs(f.verts).reshape(len(polys), -1).max(axis=1)
