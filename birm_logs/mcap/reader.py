@@ -335,6 +335,26 @@ def _decompressor() -> zstandard.ZstdDecompressor:
     return dz
 
 
+def _lz4_within(comp: bytes | memoryview, usize: int, path: Path, offset: int) -> bytes:
+    """``lz4.frame.decompress(comp)``'s answer for a frame of at most ``usize`` bytes, found
+    without ever holding more than ``usize + 1`` of them: a frame that claims no content size
+    can inflate past what its chunk declares (an lz4 bomb: 1 GiB from 4.4 MB), and is refused
+    once it has. A clean frame's bytes are the answer; anything else (damage, a cut frame,
+    bytes after it) gets lz4.frame.decompress's own answer, which stops where this one did."""
+    decompressor = lz4.frame.LZ4FrameDecompressor()
+    try:
+        head = decompressor.decompress(comp, max_length=usize + 1)
+    except RuntimeError:
+        return bytes(lz4.frame.decompress(comp))
+    if len(head) > usize:
+        raise CorruptChunkError(
+            f"chunk decompresses to more than its {usize} bytes", path, offset=offset
+        )
+    if decompressor.eof and not decompressor.unused_data:
+        return bytes(head)
+    return bytes(lz4.frame.decompress(comp))
+
+
 def _zstd_into(comp: memoryview, usize: int, into: ChunkBuffers) -> memoryview | None:
     """The zstd frame ``comp`` decompressed into ``into``'s data buffer; None when it does not
     give exactly ``usize`` bytes that way (the caller then decides with ``decompress``, so a
@@ -411,7 +431,7 @@ def _decode(
                 out = into.data(usize)
                 data = out if decompress_into(memoryview(comp), out) else None
             if data is None:
-                data = lz4.frame.decompress(comp)
+                data = _lz4_within(comp, usize, path, offset)
         elif compression == "":
             data = comp
         else:

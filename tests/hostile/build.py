@@ -1,6 +1,6 @@
-"""Hostile inputs, built byte by byte from a sample log: zstd bombs, forged indexes, metadata
-that is deep, huge or meaningless (with a valid checksum), URDFs with a DTD, special files,
-out-of-range and misspelt scenario values. `cases(folder)` writes them and returns the case
+"""Hostile inputs, built byte by byte from a sample log: zstd and lz4 bombs, forged indexes,
+metadata that is deep, huge or meaningless (with a valid checksum), URDFs with a DTD, special
+files, out-of-range and misspelt scenario values. `cases(folder)` writes them and returns the case
 list that tests/hostile/test_hostile.py runs (and `python -m tests.hostile.table` tabulates).
 
 The MCAP records are written here by hand (not by birm's writer) because a forger does not
@@ -20,6 +20,7 @@ import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import lz4.frame  # type: ignore[import-not-found]
 import zstandard
 
 from birm_logs.format.run_metadata import _checksum
@@ -78,11 +79,12 @@ class RawChunk:
     usize: int
     compressed: bytes
     crc: int = 0
+    compression: str = "zstd"
 
     def body(self) -> bytes:
         return (
             struct.pack("<QQQI", self.start, self.end, self.usize, self.crc)
-            + _str("zstd")
+            + _str(self.compression)
             + struct.pack("<Q", len(self.compressed))
             + self.compressed
         )
@@ -215,6 +217,18 @@ def zeros_bomb(usize: int) -> bytes:
 
 
 # ----------------------------------------------------------------------------- cases
+def lz4_bomb(inflated: int) -> bytes:
+    """An lz4 frame of ``inflated`` zero bytes that does not say its content size (the frame
+    format lets it), so only decompressing it shows how far it inflates: 1 GiB is 4.4 MB."""
+    compressor = lz4.frame.LZ4FrameCompressor()
+    parts = [compressor.begin()]
+    block = bytes(1 << 24)
+    for _ in range(inflated // len(block)):
+        parts.append(compressor.compress(block))
+    parts.append(compressor.flush())
+    return b"".join(parts)
+
+
 def _birm(*args: object) -> list[str]:
     return [str(a) for a in args]
 
@@ -224,7 +238,7 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     t_end = base.chunks[-1][1]
     n0 = base.cycles_in(base.chunks[0][2])
     cases: list[Case] = []
-    k = "zstd bomb"
+    k = "decompression bomb"
 
     # 1 GiB from about 40 kB, with and without a summary, one and two of them
     gib = zeros_bomb(GIB)
@@ -250,6 +264,18 @@ def log_cases(folder: Path, base: Base) -> list[Case]:
     p = write_mcap(folder / "inflate-20x60MiB.mcap", base, many, summary=False)
     name = "20 chunks of 60 MiB, no summary"
     cases.append(out(k, f"{name}: check", _birm("check", p), rf"{n0} cycles, .*clean", 0))
+    # an lz4 frame that does not say its content size, in a chunk that declares 1 MiB: only
+    # inflating it shows that it is 1 GiB (the reader stops 1 byte past the declared size)
+    lz4_gib = RawChunk(t_end + 1, t_end + 2, 1 << 20, lz4_bomb(GIB), compression="lz4")
+    for summary in (True, False):
+        name = f"lz4 bomb ({'with' if summary else 'no'} summary)"
+        p = write_mcap(
+            folder / f"lz4-bomb-{summary}.mcap", base, [real[0], lz4_gib], summary=summary
+        )
+        lost = rf"{n0} readable cycles(.|\n)*decompresses to more than its"
+        cases.append(out(k, f"{name}: check", _birm("check", p), lost, 1))
+        cases.append(err(k, f"{name}: read_cycles", [str(p)], "more than its", "read_cycles"))
+        cases.append(err(k, f"{name}: compare", _birm("compare", p), "more than its"))
 
     k = "forged index"
     p = write_mcap(folder / "index-3x.mcap", base, real[:1], index_order=[0, 0, 0])

@@ -10,7 +10,7 @@ import pytest
 from tests.hostile.build import Case, cases, judge, run_driver
 
 CLASSES = [
-    "zstd bomb",
+    "decompression bomb",
     "forged index",
     "damaged log counts",
     "deep/huge metadata",
