@@ -10,6 +10,7 @@ from google.protobuf.message import DecodeError
 
 from birm_logs.errors import CorruptLogError, NotBirmLogError, SchemaVersionError
 from birm_logs.format.proto import cycle_pb2
+from birm_logs.mcap.kept import Kept
 
 
 def _expected_fields() -> dict[str, tuple[int, int, int]]:
@@ -22,20 +23,18 @@ def _expected_fields() -> dict[str, tuple[int, int, int]]:
 _EXPECTED_FIELDS = _expected_fields()
 
 
-_AGREEING: dict[bytes, None] = {}
+_AGREEING_KEPT = 16
+_AGREEING: Kept[bytes, bool] = Kept(_AGREEING_KEPT)
 """Schema data `check_descriptor` passed, by its bytes (a log read again, or another of the
 same writer, embeds the same ~1 kB: its parse took ~30 us a read). At most _AGREEING_KEPT."""
-_AGREEING_KEPT = 16
 
 
 def check_descriptor(data: bytes, path: Path) -> None:
     """The log's embedded birm.Cycle must agree with ours on every field both define."""
-    if data in _AGREEING:
+    if _AGREEING.get(data):
         return
     _check_descriptor_fields(data, path)
-    if len(_AGREEING) >= _AGREEING_KEPT:
-        _AGREEING.pop(next(iter(_AGREEING)), None)
-    _AGREEING[bytes(data)] = None
+    _AGREEING.put(bytes(data), True)
 
 
 def _check_descriptor_fields(data: bytes, path: Path) -> None:

@@ -3,12 +3,11 @@
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import pyarrow as pa
 
 from birm_logs.format.units import UNIT_KEY, column_unit
+from birm_logs.mcap.kept import Kept
 
 _ARROW_TYPES = {
     np.dtype(t): pa.from_numpy_dtype(t)
@@ -33,8 +32,7 @@ def table_fields(
     types and joints (every read of a robot's logs makes the same ~60 again: ~0.15 ms)."""
     key = (tuple(name for name, _ in out), joints)
     types = [a.type for _, a in out]
-    with _fields_lock:
-        kept = _kept_fields.get(key)
+    kept = _kept_fields.get(key)
     if kept is not None and kept[0] == types:
         return list(kept[1])  # the caller's own list
     joint_types = [t for _, t in joints or ()]
@@ -42,21 +40,16 @@ def table_fields(
     for (name, _), typ in zip(out, types, strict=True):
         unit = column_unit(name, joint_types)
         fields.append(pa.field(name, typ, metadata={UNIT_KEY: unit.encode()} if unit else None))
-    with _fields_lock:
-        _kept_fields[key] = (types, fields)
-        while len(_kept_fields) > FIELDS_KEPT:
-            _kept_fields.pop(next(iter(_kept_fields)))
+    _kept_fields.put(key, (types, fields))
     return fields
 
 
 FIELDS_KEPT = 16
-_kept_fields: dict[tuple[object, ...], tuple[list[pa.DataType], list[pa.Field]]] = {}
+_kept_fields: Kept[tuple[object, ...], tuple[list[pa.DataType], list[pa.Field]]] = Kept(FIELDS_KEPT)
 """`table_fields`' lists by column names and joints, with their types (used for the same types
-only); a field is immutable, so they are shared. The FIELDS_KEPT last made (a few kB each)."""
-_fields_lock = threading.Lock()
+only); a field is immutable, so they are shared. The FIELDS_KEPT last used (a few kB each)."""
 
 
 def clear_kept_fields() -> None:
     """Forget the kept fields (a process's first read, for the benchmark)."""
-    with _fields_lock:
-        _kept_fields.clear()
+    _kept_fields.clear()

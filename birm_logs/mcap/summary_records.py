@@ -15,8 +15,6 @@ for a 6000-cycle log, ~60 KB for a 100,000-cycle one).
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +35,7 @@ from birm_logs.mcap.constants import (
     OP_SCHEMA,
     OP_STATISTICS,
 )
+from birm_logs.mcap.kept import Kept
 from birm_logs.mcap.record_bodies import chunk_index, iter_records, parse_body
 
 KEPT = 8
@@ -80,30 +79,22 @@ def _copy(s: Summary) -> Summary:
     )
 
 
-_kept: OrderedDict[bytes, Summary] = OrderedDict()
-_lock = threading.Lock()
+_kept: Kept[bytes, Summary] = Kept(KEPT)
 
 
 def summary_of(data: bytes, path: Path, base: int) -> Summary:
     """The summary section ``data`` (at file offset ``base``, its CRC already checked) as a
     `Summary` (CorruptLogError for a malformed record)."""
-    with _lock:
-        kept = _kept.get(data)
-        if kept is not None:
-            _kept.move_to_end(data)
+    kept = _kept.get(data)
     if kept is None:
         kept = _parse(data, path, base)
-        with _lock:
-            _kept[data] = kept
-            while len(_kept) > KEPT:
-                _kept.popitem(last=False)
+        _kept.put(data, kept)
     return _copy(kept)
 
 
 def clear() -> None:
     """Forget the kept summaries (a process's first read, for the benchmark)."""
-    with _lock:
-        _kept.clear()
+    _kept.clear()
 
 
 def _parse(data: bytes, path: Path, base: int) -> Summary:
